@@ -1,0 +1,72 @@
+"""The ``flexsat`` command line: one entry point with sub-commands.
+
+Sub-commands::
+
+    flexsat run      the main job with embedded defaults (see README)
+    flexsat physics  simulate a slew of the default spacecraft and print a summary
+    flexsat bench    speed and accuracy benchmark of the physics core
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def _cmd_physics(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from flexsat_gym.dynamics import HybridModel, default_spacecraft
+
+    model = HybridModel(default_spacecraft(n_modes=args.modes), geometric_stiffening=True)
+    dt, T = model.dt, args.duration
+    t = np.arange(0.0, T + 0.5 * dt, dt)
+
+    def torque(tk, x):  # bang-bang yaw slew: +tau for the first half, -tau for the second
+        return np.array([0.0, 0.0, args.torque if tk < T / 2 else -args.torque])
+
+    xs = model.simulate(model.state(), t, torque=torque, method="rk4")
+    from flexsat_gym.dynamics.rotations import quat_to_rotvec
+
+    yaw = quat_to_rotvec(model.quaternion(xs))[:, 2]
+    tip = model.tip_deflection(xs, appendage=0)[:, 0]
+    root = model.strain(xs, 0, [0.0])[:, 0, 0] * 1e6
+    print(f"flexsat physics: default spacecraft, {model.n_elastic} elastic coordinates, "
+          f"{len(t) - 1} steps of {dt} s")
+    print(f"  free-free frequencies [Hz]: "
+          + ", ".join(f"{f:.3f}" for f in model.natural_frequencies()[:4:2] / (2 * np.pi)))
+    print(f"  final yaw {np.degrees(yaw[-1]):.3f} deg, peak |tip deflection| {np.abs(tip).max()*1e3:.2f} mm, "
+          f"peak |root strain| {np.abs(root).max():.2f} microstrain")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from flexsat_gym.dynamics import bench
+
+    return bench.main(args.rest)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="flexsat", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    for name, help_ in (("run", "the main job with embedded defaults"),
+                        ("physics", "simulate a bang-bang yaw slew of the default spacecraft")):
+        q = sub.add_parser(name, help=help_, description=help_)
+        q.add_argument("--duration", type=float, default=20.0, help="slew duration [s] (default 20)")
+        q.add_argument("--torque", type=float, default=1.0, help="yaw torque magnitude [N m] (default 1)")
+        q.add_argument("--modes", type=int, default=4, help="assumed modes per bending direction (default 4)")
+        q.set_defaults(func=_cmd_physics)
+    b = sub.add_parser("bench", help="physics speed/accuracy benchmark (python -m flexsat_gym.dynamics.bench)")
+    b.add_argument("rest", nargs=argparse.REMAINDER, help="arguments passed to the benchmark")
+    b.set_defaults(func=_cmd_bench)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,21 @@
+"""Pure physics of the hybrid flexible spacecraft (numpy/scipy only; no gymnasium import).
+
+Public interface::
+
+    from flexsat_gym.dynamics import Hub, Appendage, Spacecraft, HybridModel
+
+See :mod:`.model` for the state layout and equations, :mod:`.invariants` for the assumed-modes
+discretisation, :mod:`.integrators` for the fixed-step and reference integrators.
+"""
+
+from .integrators import SimulationDivergedError, simulate
+from .model import DEFAULT_DT, HybridModel, State
+from .modes import cantilever_frequency, cantilever_roots, cantilever_shapes
+from .params import Appendage, Hub, Spacecraft
+from .presets import default_spacecraft, kane_beam, kane_spacecraft
+
+__all__ = [
+    "Appendage", "Hub", "Spacecraft", "HybridModel", "State", "DEFAULT_DT",
+    "SimulationDivergedError", "simulate", "cantilever_frequency", "cantilever_roots",
+    "cantilever_shapes", "default_spacecraft", "kane_beam", "kane_spacecraft",
+]

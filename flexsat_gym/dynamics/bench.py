@@ -1,0 +1,134 @@
+"""Speed and accuracy benchmark of the physics core (prints; no assertions).
+
+    python -m flexsat_gym.dynamics.bench [--modes 4] [--dt 0.05] [--batch 1024] [--repeat 5]
+
+For the default spacecraft it prints: control steps per second for one state and per env in a
+batch, RHS evaluations per second, and the error of the env's integrator ("rk4", ETDRK4, one
+step per control step) against the reference integrator (DOP853, rtol 1e-11) for a 20 s
+three-axis bang-bang slew: hub attitude error [rad] and tip-deflection error as a fraction of
+the tip deflection's RMS.  Plain RK4 is measured alongside at the smallest stable sub-step.
+Timings are the median of ``--repeat`` runs on this machine, single-threaded numpy by default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+
+def _limit_threads() -> None:
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+def _median_time(fn, n_inner: int, repeat: int) -> float:
+    import numpy as np
+
+    fn()
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(n_inner):
+            fn()
+        ts.append((time.perf_counter() - t0) / n_inner)
+    return float(np.median(ts))
+
+
+def slew_torque(T: float, amplitude=(0.5, 0.5, 1.0)):
+    """Three-axis bang-bang torque [N m]: +a for t < T/2, -a after (zero-order hold)."""
+    import numpy as np
+
+    a = np.asarray(amplitude, dtype=float)
+    return lambda t, x: a if t < T / 2 else -a
+
+
+def integrator_error(model, duration: float = 20.0, dt: float = 0.05, method: str = "rk4",
+                     substeps: int = 1, reference=None):
+    """Errors of ``method`` against the reference for the bang-bang slew.
+
+    Returns a dict: ``attitude_error_rad`` (max over time of the rotation angle between the two
+    attitudes), ``tip_error_m`` (max abs, appendage 0, both directions), ``tip_rms_m`` and
+    ``tip_error_rel_rms`` (their ratio), plus the reference trajectory for reuse."""
+    import numpy as np
+
+    from .rotations import quat_multiply, quat_to_rotvec
+
+    t = np.arange(0.0, duration + 0.5 * dt, dt)
+    tq = slew_torque(duration)
+    x0 = model.state()
+    if reference is None:
+        reference = model.simulate(x0, t, torque=tq, method="reference", dt=dt)
+    xs = model.simulate(x0, t, torque=tq, method=method, dt=dt, substeps=substeps)
+    qa, qb = model.quaternion(xs), model.quaternion(reference)
+    qa_inv = qa * np.array([1.0, -1.0, -1.0, -1.0])
+    ang = np.linalg.norm(quat_to_rotvec(quat_multiply(qa_inv, qb)), axis=-1)
+    ta, tb = model.tip_deflection(xs, 0), model.tip_deflection(reference, 0)
+    err = float(np.abs(ta - tb).max())
+    rms = float(np.sqrt(np.mean(tb ** 2)))
+    return {"attitude_error_rad": float(ang.max()), "tip_error_m": err, "tip_rms_m": rms,
+            "tip_error_rel_rms": err / rms, "reference": reference}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m flexsat_gym.dynamics.bench", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--modes", type=int, default=4, help="assumed modes per bending direction (default 4)")
+    p.add_argument("--dt", type=float, default=0.05, help="control step [s] (default 0.05)")
+    p.add_argument("--batch", type=int, default=1024, help="batch size for the batched timings (default 1024)")
+    p.add_argument("--repeat", type=int, default=5, help="timing repeats; the median is printed (default 5)")
+    p.add_argument("--duration", type=float, default=20.0, help="slew duration for the accuracy check [s]")
+    p.add_argument("--skip-accuracy", action="store_true", help="timings only")
+    args = p.parse_args(argv)
+    _limit_threads()
+    import numpy as np
+
+    from . import HybridModel, default_spacecraft
+    from .integrators import classic_rk4_step
+
+    model = HybridModel(default_spacecraft(n_modes=args.modes), dt=args.dt)
+    rng = np.random.default_rng(0)
+    x1 = model.state(omega=(0.01, -0.02, 0.03), eta=rng.normal(size=model.n_elastic) * 1e-3)
+    tq1 = np.array([0.1, -0.2, 0.3])
+    B = args.batch
+    XB = np.tile(x1, (B, 1))
+    TB = np.tile(tq1, (B, 1))
+    model.step(x1, tq1)  # build the integrator (matrix exponentials) outside the timing
+    print(f"flexsat_gym physics benchmark — {platform.processor() or platform.machine()}, "
+          f"python {platform.python_version()}, numpy {np.__version__}")
+    print(f"default spacecraft: {len(model.spacecraft.appendages)} appendages, {args.modes} modes per "
+          f"direction, N = {model.n_elastic}, nx = {model.nx}; control step {args.dt} s")
+    print(f"top free-free frequency {model.natural_frequencies().max():.1f} rad/s "
+          f"(classical RK4 stability limit dt ≈ {2.785 / model.natural_frequencies().max():.4f} s)")
+    rows = []
+    t_rhs1 = _median_time(lambda: model.rhs(x1, tq1), 2000, args.repeat)
+    t_rhsB = _median_time(lambda: model.rhs(XB, TB), 20, args.repeat)
+    t_step1 = _median_time(lambda: model.step(x1, tq1), 500, args.repeat)
+    t_stepB = _median_time(lambda: model.step(XB, TB), 10, args.repeat)
+    rows.append(("RHS evaluation, one state", t_rhs1, 1))
+    rows.append((f"RHS evaluation, batch {B}", t_rhsB, B))
+    rows.append(("control step (rk4 = ETDRK4), one state", t_step1, 1))
+    rows.append((f"control step (rk4 = ETDRK4), batch {B}", t_stepB, B))
+    nsub = int(np.ceil(args.dt * model.natural_frequencies().max() / 2.0))
+    t_c1 = _median_time(lambda: classic_rk4_step(model, x1, tq1, args.dt, nsub), 100, args.repeat)
+    rows.append((f"control step (classic RK4, {nsub} sub-steps), one state", t_c1, 1))
+    print()
+    print(f"{'what':<52} {'per call':>12} {'per state':>12} {'states/s':>12}")
+    for name, t, n in rows:
+        print(f"{name:<52} {t*1e6:>9.1f} µs {t/n*1e6:>9.2f} µs {n/t:>12,.0f}")
+    if not args.skip_accuracy:
+        print()
+        print(f"integrator vs reference (DOP853, rtol 1e-11), {args.duration:g} s three-axis bang-bang slew:")
+        ref = None
+        for method, sub in (("rk4", 1), ("classic-rk4", nsub)):
+            r = integrator_error(model, args.duration, args.dt, method, sub, reference=ref)
+            ref = r["reference"]
+            print(f"  {method:<12} x{sub:<2}  attitude error {r['attitude_error_rad']:.2e} rad   "
+                  f"tip error {r['tip_error_m']:.2e} m = {100*r['tip_error_rel_rms']:.3f} % of tip RMS "
+                  f"({r['tip_rms_m']:.2e} m)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,255 @@
+"""Time integration of the hybrid model: the env's fixed-step integrator and a reference one.
+
+``"rk4"`` (the environments' integrator) is the exponential fourth-order Runge–Kutta method of
+Cox & Matthews (ETDRK4, J. Comput. Phys. 176, 2002) on the split ``x_dot = L x + N(x)``:
+
+* ``L`` is the constant linear part at rest (:meth:`HybridModel.linear_part`): the free-free
+  elastic modes including the hub coupling and the modal damping.  It is propagated *exactly*
+  through matrix exponentials and phi-functions, so the step size follows the rigid motion, not
+  the stiffest mode (4 modes per direction put the top mode near 130 rad/s: classical RK4 is
+  unstable above dt ≈ 0.02 s there, while one ETDRK4 step of 0.05 s is accurate).
+* ``N(x) = f(x) - L x`` holds everything else (gyroscopic and centrifugal terms, the deformed
+  inertia, stiffening, kinematics, the held control input), integrated with fourth order.
+  Where ``L`` vanishes (the kinematic rows) the scheme reduces to classical RK4.
+  A torque held constant over the step is integrated exactly by the linear part.
+
+The phi-functions come from one matrix exponential of an augmented block matrix
+(``expm([[hL, I, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0, 0, 0, 0]])`` has first block row
+``[e^{hL}, phi1, phi2, phi3]``), computed once per step size and cached.
+
+``"classic-rk4"`` is plain RK4 (with ``substeps``), kept for comparison; ``"reference"`` is
+scipy's DOP853 with tight tolerances, restarted at every control instant so that the
+piecewise-constant torque never crosses a step (no discontinuity inside an integration step).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+__all__ = ["ExponentialRK4", "SimulationDivergedError", "simulate", "classic_rk4_step",
+           "describe_component", "check_finite"]
+
+
+class SimulationDivergedError(FloatingPointError, ValueError):
+    """The state turned non-finite during integration (names the time and the component)."""
+
+
+def describe_component(model, j: int) -> str:
+    """Human-readable name of state component ``j`` (e.g. ``eta[3] (appendage 0 'array', mode 4
+    along bending_axis)``)."""
+    names = ["R_X", "R_Y", "R_Z"]
+    names += ["q0", "q1", "q2", "q3"] if model.attitude == "quaternion" else ["theta1", "theta2", "theta3"]
+    names += ["V_x", "V_y", "V_z", "omega_x", "omega_y", "omega_z"]
+    if j < len(names):
+        return names[j]
+    e = j - model.sl_eta.start
+    part = "eta"
+    if e >= model.n_elastic:
+        e -= model.n_elastic
+        part = "eta_dot"
+    k = int(model.inv.app_of_coord[e])
+    a = model.spacecraft.appendages[k]
+    loc = e - int(model.inv.offsets[k])
+    d = "bending_axis" if loc < a.n_modes else "axis x bending_axis"
+    return f"{part}[{e}] (appendage {k} '{a.name}', mode {loc % a.n_modes + 1} along {d})"
+
+
+def check_finite(model, x: np.ndarray, t: float) -> None:
+    """Raise :class:`SimulationDivergedError` if any component of ``x`` is not finite."""
+    if np.all(np.isfinite(x)):
+        return
+    bad = np.argwhere(~np.isfinite(np.atleast_2d(x)))[0]
+    b, j = int(bad[0]), int(bad[1])
+    where = f" in batch member {b}" if np.ndim(x) == 2 else ""
+    raise SimulationDivergedError(
+        f"the state became non-finite at t = {t:.6g} s{where}: {describe_component(model, j)} "
+        f"diverged (check the step size, the torque, or the stiffening setting)"
+    )
+
+
+def _phi_functions(A: np.ndarray) -> tuple[np.ndarray, ...]:
+    n = A.shape[0]
+    W = np.zeros((4 * n, 4 * n))
+    I = np.eye(n)
+    W[:n, :n] = A
+    W[:n, n:2 * n] = I
+    W[n:2 * n, 2 * n:3 * n] = I
+    W[2 * n:3 * n, 3 * n:] = I
+    E = expm(W)
+    return E[:n, :n], E[:n, n:2 * n], E[:n, 2 * n:3 * n], E[:n, 3 * n:]
+
+
+class ExponentialRK4:
+    """ETDRK4 (Cox–Matthews) for one model and one step size ``h`` [s]; batched over states."""
+
+    def __init__(self, model, h: float) -> None:
+        self.model = model
+        self.h = float(h)
+        L = model.linear_part()
+        self.LT = L.T.copy()
+        e, p1, p2, p3 = _phi_functions(h * L)
+        e2, q1, _, _ = _phi_functions(0.5 * h * L)
+        # row-vector form: y_new = y @ M.T
+        self.ET = e.T.copy()
+        self.E2T = e2.T.copy()
+        self.P2T = (0.5 * h * q1).T.copy()
+        self.FT = np.vstack([
+            e.T,
+            (h * (p1 - 3 * p2 + 4 * p3)).T,
+            (2 * h * (p2 - 2 * p3)).T,
+            (h * (4 * p3 - p2)).T,
+        ])  # [u, Nu, Na + Nb, Nc] @ FT
+
+    def _N(self, y, tq, force):
+        return self.model.rhs(y, tq, force) - y @ self.LT
+
+    def step(self, x: np.ndarray, torque=None, force=None) -> np.ndarray:
+        """One step of length h from ``x`` (``(nx,)`` or ``(B, nx)``), inputs held over it."""
+        model = self.model
+        X = np.atleast_2d(x)
+        B = X.shape[0]
+        tq = model._check_input("torque", torque, B)
+        F = model._check_input("force", force, B)
+        Nu = self._N(X, tq, F)
+        uE2 = X @ self.E2T
+        a = uE2 + Nu @ self.P2T
+        Na = self._N(a, tq, F)
+        b = uE2 + Na @ self.P2T
+        Nb = self._N(b, tq, F)
+        c = a @ self.E2T + (2.0 * Nb - Nu) @ self.P2T
+        Nc = self._N(c, tq, F)
+        out = np.concatenate([X, Nu, Na + Nb, Nc], axis=1) @ self.FT
+        _renormalise(model, out)
+        return out[0] if x.ndim == 1 else out
+
+
+def _renormalise(model, X: np.ndarray) -> None:
+    if model.attitude == "quaternion":
+        q = X[:, model.sl_att]
+        X[:, model.sl_att] = q / np.sqrt(np.sum(q * q, axis=1, keepdims=True))
+
+
+def classic_rk4_step(model, x, torque, dt: float, substeps: int = 1, force=None) -> np.ndarray:
+    """Plain RK4 with ``substeps`` equal sub-steps (for comparison; needs small steps)."""
+    X = np.array(np.atleast_2d(x), dtype=float)
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = model.rhs(X, torque, force)
+        k2 = model.rhs(X + 0.5 * h * k1, torque, force)
+        k3 = model.rhs(X + 0.5 * h * k2, torque, force)
+        k4 = model.rhs(X + h * k3, torque, force)
+        X = X + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        _renormalise(model, X)
+    return X[0] if np.ndim(x) == 1 else X
+
+
+TorqueLike = "None | array (3,) / (B, 3) | callable(t, x) -> array"
+
+
+def _torque_at(torque, t, x):
+    if torque is None:
+        return None
+    if callable(torque):
+        return torque(t, x)
+    return torque
+
+
+def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = None,
+             substeps: int = 1, rtol: float = 1e-11, atol: float = 1e-12,
+             force=None, progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+    """Integrate from ``x0`` and return the states at the output times ``t``.
+
+    Args:
+        x0: ``(nx,)`` or ``(B, nx)``.
+        t: increasing output times [s]; ``t[0]`` is the time of ``x0``.
+        torque: body-axis hub torque [N m]: ``None``, a constant ``(3,)``/``(B, 3)``, or a
+            callable ``torque(t, x)`` evaluated at each control instant ``t0 + k dt`` and held
+            over the control step (zero-order hold, as the env applies actions).
+        method: ``"rk4"`` (ETDRK4, one step per control step unless ``substeps``),
+            ``"classic-rk4"``, or ``"reference"`` (DOP853, ``rtol``/``atol``).
+        dt: control step [s], default ``model.dt``.  For the fixed-step methods the output times
+            must lie on the control grid.
+        force: body-axis hub force [N], constant or callable like ``torque``.
+
+    Returns:
+        ``(len(t), nx)`` or ``(len(t), B, nx)``.
+
+    Raises:
+        SimulationDivergedError: the state turned non-finite (names the time and component).
+    """
+    if method not in ("rk4", "classic-rk4", "reference"):
+        raise ValueError(f"simulate method: expected 'rk4', 'classic-rk4' or 'reference', found {method!r}")
+    dt = model.dt if dt is None else float(dt)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"simulate dt: expected a positive time step [s], found {dt!r}")
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    if t.ndim != 1 or len(t) < 1 or np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)):
+        raise ValueError(f"simulate t: expected increasing finite output times [s], found shape {t.shape}")
+    x = np.array(model._check_x(x0), dtype=float)
+    single = x.ndim == 1
+    X = np.atleast_2d(x).copy()
+    check_finite(model, X, float(t[0]))
+    t0 = t[0]
+    k_out = (t - t0) / dt
+    n_steps = int(np.ceil(k_out[-1] - 1e-9)) if len(t) > 1 else 0
+    out = np.empty((len(t),) + X.shape)
+    if method != "reference":
+        ki = np.rint(k_out).astype(int)
+        if np.any(np.abs(k_out - ki) > 1e-6):
+            raise ValueError(f"simulate t: with method {method!r} the output times must lie on the "
+                             f"control grid t0 + k*dt (dt = {dt} s)")
+        stepper = ExponentialRK4(model, dt / substeps) if method == "rk4" else None
+        j = 0
+        while j < len(t) and ki[j] == 0:
+            out[j] = X
+            j += 1
+        for k in range(n_steps):
+            tk = t0 + k * dt
+            tq = _torque_at(torque, tk, X[0] if single else X)
+            fo = _torque_at(force, tk, X[0] if single else X)
+            if stepper is not None:
+                for _ in range(substeps):
+                    X = stepper.step(X, tq, fo)
+            else:
+                X = classic_rk4_step(model, X, tq, dt, substeps, fo)
+            check_finite(model, X, tk + dt)
+            while j < len(t) and ki[j] == k + 1:
+                out[j] = X
+                j += 1
+            if progress is not None:
+                progress(k + 1, n_steps)
+    else:
+        B, nx = X.shape
+        j = 0
+        while j < len(t) and t[j] <= t0:
+            out[j] = X
+            j += 1
+        for k in range(max(n_steps, 0)):
+            ta = t0 + k * dt
+            tb = min(t0 + (k + 1) * dt, t[-1])
+            tq = model._check_input("torque", _torque_at(torque, ta, X[0] if single else X), B)
+            fo = model._check_input("force", _torque_at(force, ta, X[0] if single else X), B)
+
+            def fun(_t, y, tq=tq, fo=fo):
+                return model.rhs(y.reshape(B, nx), tq, fo).ravel()
+
+            sel = [i for i in range(j, len(t)) if t[i] <= tb + 1e-12]
+            sol = solve_ivp(fun, (ta, tb), X.ravel(), method="DOP853", rtol=rtol, atol=atol,
+                            dense_output=bool(sel))
+            if sol.status < 0:
+                check_finite(model, sol.y[:, -1].reshape(B, nx), float(sol.t[-1]))
+                raise SimulationDivergedError(f"reference integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+            Xn = sol.y[:, -1].reshape(B, nx).copy()
+            check_finite(model, Xn, tb)
+            for i in sel:
+                out[i] = sol.sol(t[i]).reshape(B, nx) if t[i] < tb else Xn
+            j += len(sel)
+            _renormalise(model, Xn)
+            X = Xn
+            if progress is not None:
+                progress(k + 1, n_steps)
+    return out[:, 0] if single else out

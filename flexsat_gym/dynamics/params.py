@@ -1,0 +1,263 @@
+"""Physical parameters of the hybrid spacecraft: typed, validated dataclasses.
+
+Every length is in metres, every mass in kilograms, stiffness in N m², inertia in kg m².
+A bad value raises :class:`ValueError` naming the field, what was expected and what was found::
+
+    >>> Appendage(length=-1.0, mass_per_length=1.2, bending_stiffness=(1.0, 1.0))
+    Traceback (most recent call last):
+    ValueError: Appendage.length: expected a positive finite number [m], found -1.0
+
+Geometry of an appendage (body frame, Fig. 3 of the paper generalised to any root/orientation):
+
+* ``root``  r_k: the clamped end, a point on the hub [m];
+* ``axis``  e1: unit vector along the undeformed beam, so a beam point is r(s) = r_k + s e1,
+  s in [0, L];
+* ``bending_axis`` e2: first bending direction (must be orthogonal to ``axis``); the second one is
+  e3 = e1 x e2.  ``bending_stiffness = (EI2, EI3)``: EI2 resists displacement along e2, EI3 along
+  e3.
+
+``mass_per_length`` and the two stiffnesses may be numbers (uniform beam) or vectorised callables
+``f(s) -> array`` of the arc length s [m] from the root (non-uniform beam, integrated by
+quadrature).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Union
+
+import numpy as np
+
+Profile = Union[float, Callable[[np.ndarray], np.ndarray]]
+
+__all__ = ["Hub", "Appendage", "Spacecraft", "Profile"]
+
+
+def _positive(owner: str, name: str, value, unit: str, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"{owner}.{name}: expected a {'non-negative' if allow_zero else 'positive'} "
+            f"finite number [{unit}], found {value!r}"
+        ) from None
+    ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
+    if not ok:
+        kind = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"{owner}.{name}: expected a {kind} finite number [{unit}], found {value!r}")
+    return v
+
+
+def _vector3(owner: str, name: str, value, unit: str, unit_norm: bool = False) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{owner}.{name}: expected 3 finite numbers [{unit}], found {value!r}") from None
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{owner}.{name}: expected 3 finite numbers [{unit}], found {value!r}")
+    if unit_norm:
+        n = float(np.linalg.norm(a))
+        if n < 1e-12:
+            raise ValueError(f"{owner}.{name}: expected a non-zero direction vector, found {value!r}")
+        a = a / n
+    return a
+
+
+def _profile(owner: str, name: str, value: Profile, length: float, unit: str) -> Profile:
+    """Validate a uniform value or a callable profile (sampled on [0, L] to check positivity)."""
+    if callable(value):
+        s = np.linspace(0.0, length, 33)
+        try:
+            v = np.asarray(value(s), dtype=float)
+        except Exception as exc:  # noqa: BLE001 - report any failure of the user's profile
+            raise ValueError(
+                f"{owner}.{name}: expected a callable f(s) returning an array for s in [0, L] "
+                f"[{unit}], calling it failed with {exc!r}"
+            ) from exc
+        v = np.broadcast_to(v, s.shape) if v.ndim == 0 else v
+        if v.shape != s.shape or not np.all(np.isfinite(v)) or np.any(v <= 0):
+            raise ValueError(
+                f"{owner}.{name}: expected a callable returning positive finite values of the "
+                f"same shape as s [{unit}], found values {v!r}"
+            )
+        return value
+    return _positive(owner, name, value, unit)
+
+
+@dataclass(frozen=True)
+class Hub:
+    """The rigid hub. Its reference point O is the origin of the body frame.
+
+    Attributes:
+        mass: hub mass [kg]; its mass centre is at O.
+        inertia: 3x3 inertia matrix of the hub about O, body axes [kg m²]; symmetric positive
+            definite.
+        radius: hub radius [m] (geometry for visualisation and default appendage roots).
+    """
+
+    mass: float
+    inertia: Sequence[Sequence[float]] | np.ndarray
+    radius: float = 0.5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mass", _positive("Hub", "mass", self.mass, "kg"))
+        object.__setattr__(self, "radius", _positive("Hub", "radius", self.radius, "m", allow_zero=True))
+        try:
+            J = np.asarray(self.inertia, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"Hub.inertia: expected a symmetric positive definite 3x3 matrix [kg m²], "
+                f"found {self.inertia!r}"
+            ) from None
+        if J.shape == (3,):
+            J = np.diag(J)
+        ok = J.shape == (3, 3) and np.all(np.isfinite(J))
+        if ok:
+            ok = np.allclose(J, J.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(J).max()))
+        if ok:
+            ok = bool(np.all(np.linalg.eigvalsh(0.5 * (J + J.T)) > 0))
+        if not ok:
+            raise ValueError(
+                f"Hub.inertia: expected a symmetric positive definite 3x3 matrix [kg m²], "
+                f"found {self.inertia!r}"
+            )
+        J = 0.5 * (J + J.T)
+        J.setflags(write=False)
+        object.__setattr__(self, "inertia", J)
+
+
+@dataclass(frozen=True)
+class Appendage:
+    """An Euler–Bernoulli cantilever clamped to the hub, bending in two directions.
+
+    Attributes:
+        length: L [m].
+        mass_per_length: rho(s) [kg/m]; a number or a callable of s [m].
+        bending_stiffness: (EI2, EI3) [N m²]: EI2 for displacement along ``bending_axis``, EI3
+            along ``axis x bending_axis``; numbers or callables of s.
+        root: clamped end r_k in body axes [m].
+        axis: direction e1 of the undeformed beam (normalised here).
+        bending_axis: first bending direction e2, orthogonal to ``axis`` (normalised here).
+        n_modes: number of assumed modes per bending direction (>= 1).
+        damping_ratio: modal damping ratio zeta of the clamped modes [-], 0 <= zeta < 1.
+        tip_mass: point mass at s = L [kg] (no rotary inertia).
+        neutral_axis_distance: (c2, c3) [m]: distance from the neutral axis to the surface where
+            strain is sensed, for bending along e2 and e3 (strain = -c u'').
+        name: label used in diagnostics and plots.
+    """
+
+    length: float
+    mass_per_length: Profile
+    bending_stiffness: tuple[Profile, Profile]
+    root: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0)
+    axis: Sequence[float] | np.ndarray = (1.0, 0.0, 0.0)
+    bending_axis: Sequence[float] | np.ndarray = (0.0, 1.0, 0.0)
+    n_modes: int = 4
+    damping_ratio: float = 0.0
+    tip_mass: float = 0.0
+    neutral_axis_distance: tuple[float, float] = (0.01, 0.01)
+    name: str = field(default="appendage")
+
+    def __post_init__(self) -> None:
+        own = "Appendage"
+        L = _positive(own, "length", self.length, "m")
+        object.__setattr__(self, "length", L)
+        object.__setattr__(
+            self, "mass_per_length", _profile(own, "mass_per_length", self.mass_per_length, L, "kg/m")
+        )
+        bs = self.bending_stiffness
+        if isinstance(bs, (str, bytes)) or not isinstance(bs, Sequence) or len(bs) != 2:
+            if callable(bs) or isinstance(bs, (int, float)):
+                raise ValueError(
+                    f"{own}.bending_stiffness: expected a pair (EI2, EI3) [N m²], found {bs!r}"
+                )
+            try:
+                bs = tuple(bs)
+            except TypeError:
+                raise ValueError(
+                    f"{own}.bending_stiffness: expected a pair (EI2, EI3) [N m²], found {bs!r}"
+                ) from None
+            if len(bs) != 2:
+                raise ValueError(
+                    f"{own}.bending_stiffness: expected a pair (EI2, EI3) [N m²], found {bs!r}"
+                )
+        bs = (
+            _profile(own, "bending_stiffness[0]", bs[0], L, "N m²"),
+            _profile(own, "bending_stiffness[1]", bs[1], L, "N m²"),
+        )
+        object.__setattr__(self, "bending_stiffness", bs)
+        object.__setattr__(self, "root", _vector3(own, "root", self.root, "m"))
+        e1 = _vector3(own, "axis", self.axis, "-", unit_norm=True)
+        e2 = _vector3(own, "bending_axis", self.bending_axis, "-", unit_norm=True)
+        if abs(float(e1 @ e2)) > 1e-9:
+            raise ValueError(
+                f"{own}.bending_axis: expected a direction orthogonal to axis {e1.tolist()}, "
+                f"found {np.asarray(self.bending_axis).tolist()} (cosine {float(e1 @ e2):.3g})"
+            )
+        e2 = e2 - (e1 @ e2) * e1
+        e2 /= np.linalg.norm(e2)
+        for a in (e1, e2):
+            a.setflags(write=False)
+        self.root.setflags(write=False)
+        object.__setattr__(self, "axis", e1)
+        object.__setattr__(self, "bending_axis", e2)
+        n = self.n_modes
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"{own}.n_modes: expected an integer >= 1, found {n!r}")
+        object.__setattr__(self, "n_modes", int(n))
+        z = _positive(own, "damping_ratio", self.damping_ratio, "-", allow_zero=True)
+        if z >= 1.0:
+            raise ValueError(f"{own}.damping_ratio: expected 0 <= zeta < 1, found {self.damping_ratio!r}")
+        object.__setattr__(self, "damping_ratio", z)
+        object.__setattr__(self, "tip_mass", _positive(own, "tip_mass", self.tip_mass, "kg", allow_zero=True))
+        c = self.neutral_axis_distance
+        try:
+            c = tuple(float(v) for v in c)
+        except TypeError:
+            c = ()
+        if len(c) != 2 or not all(math.isfinite(v) and v >= 0 for v in c):
+            raise ValueError(
+                f"{own}.neutral_axis_distance: expected a pair (c2, c3) of non-negative numbers "
+                f"[m], found {self.neutral_axis_distance!r}"
+            )
+        object.__setattr__(self, "neutral_axis_distance", c)
+
+    @property
+    def second_bending_axis(self) -> np.ndarray:
+        """e3 = axis x bending_axis."""
+        return np.cross(self.axis, self.bending_axis)
+
+    @property
+    def is_uniform(self) -> bool:
+        return not (
+            callable(self.mass_per_length)
+            or callable(self.bending_stiffness[0])
+            or callable(self.bending_stiffness[1])
+        )
+
+
+@dataclass(frozen=True)
+class Spacecraft:
+    """A hub with any number of appendages (zero gives a rigid body)."""
+
+    hub: Hub
+    appendages: Sequence[Appendage] = ()
+    name: str = "spacecraft"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.hub, Hub):
+            raise ValueError(f"Spacecraft.hub: expected a Hub, found {type(self.hub).__name__}")
+        apps = tuple(self.appendages)
+        for i, a in enumerate(apps):
+            if not isinstance(a, Appendage):
+                raise ValueError(
+                    f"Spacecraft.appendages[{i}]: expected an Appendage, found {type(a).__name__}"
+                )
+        object.__setattr__(self, "appendages", apps)
+
+    @property
+    def n_elastic(self) -> int:
+        """Number of elastic coordinates N = sum over appendages of 2 n_modes."""
+        return sum(2 * a.n_modes for a in self.appendages)

@@ -4,7 +4,11 @@ Sub-commands::
 
     flexsat run      the main job with embedded defaults (see README)
     flexsat physics  simulate a slew of the default spacecraft and print a summary
-    flexsat bench    speed and accuracy benchmark of the physics core
+    flexsat bench    speed and accuracy benchmark
+
+Other parts of the package contribute sub-commands through a function
+``add_commands(subparsers)`` in the modules listed in ``_PLUGINS`` (each sets ``func`` on its
+parsers); a module that is not there yet, or whose optional dependency is missing, is skipped.
 """
 
 from __future__ import annotations
@@ -60,7 +64,26 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="physics speed/accuracy benchmark (python -m flexsat_gym.dynamics.bench)")
     b.add_argument("rest", nargs=argparse.REMAINDER, help="arguments passed to the benchmark")
     b.set_defaults(func=_cmd_bench)
+    import importlib
+
+    for mod in _PLUGINS:
+        try:
+            m = importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name and (exc.name == mod or mod.startswith(exc.name + ".")):
+                continue   # that part of the package does not exist (yet)
+            raise
+        m.add_commands(sub)
     return p
+
+
+#: modules that add sub-commands (``add_commands(subparsers)``); they must import their
+#: optional dependencies lazily, inside the command functions.
+_PLUGINS = (
+    "flexsat_gym.envs.cli",      # e.g. env benchmark
+    "flexsat_gym.viz.cli",       # viz, replay
+    "flexsat_gym.agents.cli",    # train, evaluate, benchmark
+)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,36 @@
+"""Visualising flexible-spacecraft episodes with rerun (optional ``viz`` extra).
+
+Importing this package needs no rerun; creating a recorder without rerun-sdk raises
+:class:`RerunNotInstalledError` ("install flexsat-gym[viz]").
+
+* :class:`RerunRecorder` — log a spacecraft's episodes (3-D view + time series on ``sim_time``)
+  to an ``.rrd`` file or a live viewer; what ``render_mode="rerun"`` uses.
+* :class:`RecordEpisodes` — a gymnasium wrapper recording chosen episodes of a FlexSat env
+  (every k-th, or a list) to one ``.rrd`` file each; :func:`record_sub_env` for one sub-env of
+  a vector env.
+* :func:`record_rollouts` — run a policy or baseline and record it (``flexsat viz``).
+* :func:`read_rrd` — read a recording back with rerun's reader (tests, scripts).
+"""
+
+from ._rerun import INSTALL_HINT, RerunNotInstalledError, require_rerun, rerun_available
+from .recorder import DEFAULT_EXAGGERATION, RerunRecorder, appendage_centerline, strain_colors
+
+__all__ = [
+    "RerunRecorder", "DEFAULT_EXAGGERATION", "RerunNotInstalledError", "INSTALL_HINT",
+    "require_rerun", "rerun_available", "appendage_centerline", "strain_colors",
+    "RecordEpisodes", "record_sub_env", "record_rollouts", "resolve_policy", "read_rrd",
+]
+
+_LAZY = {
+    "RecordEpisodes": ".wrapper", "record_sub_env": ".wrapper",
+    "record_rollouts": ".rollout", "resolve_policy": ".rollout",
+    "read_rrd": ".readback",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

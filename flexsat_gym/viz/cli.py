@@ -1,0 +1,166 @@
+"""``flexsat viz`` and ``flexsat replay`` (rerun and gymnasium are imported inside the commands)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .recorder import DEFAULT_EXAGGERATION
+
+VIZ_HELP = "run a policy or baseline on a FlexSat env and record it with rerun"
+VIZ_DESCRIPTION = """\
+Run a policy on a FlexSat environment and record every step with rerun: a 3-D view of the
+spacecraft (hub pose, appendages deformed with the deflection exaggerated and coloured by strain,
+torque, boresight and target) beside time series of body rates, attitude error, strain, torque
+and each reward term, all on the sim_time timeline.
+
+By default the recording is written to a file (works headless); open it with
+`flexsat replay FILE.rrd`. With --spawn a viewer is started and shown live.
+
+examples:
+  flexsat viz FlexSat-Vibration-v0 --policy zero --out vibration.rrd
+  flexsat viz FlexSat-Slew-v0 --policy pd --episodes 3 --seed 1 --out slew.rrd
+  flexsat viz FlexSat-Slew-v0 --policy runs/ppo_slew.zip --spawn
+"""
+
+REPLAY_HELP = "open a recording (.rrd) in the rerun viewer"
+REPLAY_DESCRIPTION = """\
+Open a recording written by `flexsat viz` (or the recording wrapper, or render_mode="rerun") in
+the rerun viewer of the installed rerun-sdk. --info prints what the file holds instead (no
+viewer, works headless); --verify checks that the installed rerun loads it.
+"""
+
+
+def _positive_int(s: str) -> int:
+    v = int(s)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, found {s}")
+    return v
+
+
+def _nonneg_float(s: str) -> float:
+    v = float(s)
+    if not v >= 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, found {s}")
+    return v
+
+
+def add_commands(subparsers) -> None:
+    """Add ``viz`` and ``replay`` to the ``flexsat`` sub-command parsers."""
+    fmt = argparse.RawDescriptionHelpFormatter
+    v = subparsers.add_parser("viz", help=VIZ_HELP, description=VIZ_DESCRIPTION,
+                              formatter_class=fmt)
+    v.add_argument("env_id", metavar="ENV_ID",
+                   help="environment id, e.g. FlexSat-Vibration-v0, FlexSat-Slew-v0, "
+                        "FlexSat-Disturbance-v0")
+    v.add_argument("--policy", default="zero", metavar="PATH|zero|pd|lqr|lqg|shaped",
+                   help="a saved Stable-Baselines3 model (.zip), 'zero' (no torque), or a "
+                        "baseline controller: pd, lqr, lqg, shaped (default: zero)")
+    v.add_argument("--algo", default=None, metavar="NAME",
+                   help="SB3 algorithm of a saved model (PPO, SAC, TD3, A2C, DDPG; default: "
+                        "read from the file)")
+    v.add_argument("--episodes", type=_positive_int, default=1, metavar="N",
+                   help="episodes to run, laid end to end on sim_time (default 1)")
+    v.add_argument("--seed", type=int, default=0, metavar="S",
+                   help="reset seed of the first episode; episode i uses S + i (default 0)")
+    v.add_argument("--out", default=None, metavar="FILE.rrd",
+                   help="write the recording here (default without --spawn: "
+                        "flexsat_<ENV_ID>_<policy>_seed<S>.rrd)")
+    v.add_argument("--spawn", action="store_true",
+                   help="start a rerun viewer and stream to it live (needs a display); with "
+                        "--out also writes the file")
+    v.add_argument("--exaggeration", type=_nonneg_float, default=DEFAULT_EXAGGERATION,
+                   metavar="X",
+                   help=f"factor on elastic deflections in the 3-D view (default "
+                        f"{DEFAULT_EXAGGERATION:g})")
+    v.add_argument("--max-steps", type=_positive_int, default=None, metavar="N",
+                   help="stop an episode after N steps (default: the env's own limit)")
+    v.add_argument("--stochastic", action="store_true",
+                   help="sample actions from a stochastic policy (default: deterministic)")
+    v.set_defaults(func=_cmd_viz)
+
+    r = subparsers.add_parser("replay", help=REPLAY_HELP, description=REPLAY_DESCRIPTION,
+                              formatter_class=fmt)
+    r.add_argument("file", metavar="FILE.rrd", help="the recording to open")
+    r.add_argument("--info", action="store_true",
+                   help="print the recording's properties, entities and time span; no viewer")
+    r.add_argument("--verify", action="store_true",
+                   help="check that the installed rerun can load the file (rerun rrd verify); "
+                        "no viewer")
+    r.set_defaults(func=_cmd_replay)
+
+
+def _cmd_viz(args: argparse.Namespace) -> int:
+    from ._rerun import RerunNotInstalledError, require_rerun
+
+    try:
+        require_rerun()
+    except RerunNotInstalledError as exc:
+        print(f"flexsat viz: {exc}", file=sys.stderr)
+        return 2
+    from .rollout import record_rollouts
+
+    out = args.out
+    if out is None and not args.spawn:
+        from pathlib import Path
+
+        from .recorder import entity_name
+
+        pol = Path(args.policy).stem if args.policy not in ("zero", "pd", "lqr", "lqg",
+                                                            "shaped") else args.policy
+        out = f"flexsat_{entity_name(args.env_id, 'env')}_{entity_name(pol, 'policy')}" \
+              f"_seed{args.seed}.rrd"
+    try:
+        res = record_rollouts(args.env_id, args.policy, episodes=args.episodes, seed=args.seed,
+                              out=out, spawn=args.spawn, exaggeration=args.exaggeration,
+                              algo=args.algo, max_steps=args.max_steps,
+                              deterministic=not args.stochastic)
+    except (ValueError, ImportError) as exc:
+        print(f"flexsat viz: {exc}", file=sys.stderr)
+        return 2
+    rets = ", ".join(f"{r:.4g}" for r in res["returns"])
+    print(f"flexsat viz: {args.env_id}, policy {res['policy']}, {len(res['returns'])} "
+          f"episode(s), steps {res['lengths']}, returns [{rets}]")
+    if res["path"] is not None:
+        print(f"  recording: {res['path']}  (open it: flexsat replay {res['path']})")
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ._rerun import RerunNotInstalledError, require_rerun
+
+    path = Path(args.file)
+    if not path.is_file():
+        print(f"flexsat replay: no such file: {path}", file=sys.stderr)
+        return 2
+    try:
+        rr, _ = require_rerun()
+    except RerunNotInstalledError as exc:
+        print(f"flexsat replay: {exc}", file=sys.stderr)
+        return 2
+    if args.info:
+        import warnings
+
+        from .readback import read_rrd
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            data = read_rrd(path)
+        t, _ = data.column("/plots/body_rates", "Scalars:scalars")
+        print(f"{path}: application {data.application_id}, recording {data.recording_id}")
+        print(f"  name: {data.recording_name}")
+        for k, val in sorted(data.properties.items()):
+            print(f"  {k}: {val}")
+        span = f"{t[0]:.3f} .. {t[-1]:.3f} s" if len(t) else "empty"
+        print(f"  sim_time: {len(t)} samples, {span}")
+        print(f"  entities: {len([e for e in data.entity_paths if 'properties' not in e])}")
+        return 0
+    import subprocess
+
+    if args.verify:
+        return subprocess.call([sys.executable, "-m", "rerun_cli", "rrd", "verify", str(path)])
+    cmd = [sys.executable, "-m", "rerun_cli", str(path)]
+    print(f"flexsat replay: opening {path} with rerun {rr.__version__}", file=sys.stderr)
+    return subprocess.call(cmd)

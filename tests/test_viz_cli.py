@@ -1,0 +1,65 @@
+"""``flexsat viz`` / ``flexsat replay``: help texts, argument checking, replay --info/--verify."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flexsat_gym.cli import build_parser, main
+
+
+def _help(capsys, *argv) -> str:
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--help"])
+    assert exc.value.code == 0
+    return capsys.readouterr().out
+
+
+def test_viz_help(capsys):
+    out = _help(capsys, "viz")
+    for s in ("ENV_ID", "--policy", "PATH|zero|pd|lqr|lqg|shaped", "--episodes", "--seed",
+              "--out", "FILE.rrd", "--spawn", "--exaggeration", "sim_time", "flexsat replay"):
+        assert s in out, s
+
+
+def test_replay_help(capsys):
+    out = _help(capsys, "replay")
+    assert "FILE.rrd" in out and "--info" in out and "viewer" in out
+
+
+def test_top_level_lists_commands(capsys):
+    out = _help(capsys)
+    assert "viz" in out and "replay" in out
+
+
+def test_viz_argument_types():
+    p = build_parser()
+    a = p.parse_args(["viz", "FlexSat-Slew-v0", "--policy", "pd", "--episodes", "3", "--seed",
+                      "5", "--out", "x.rrd"])
+    assert (a.env_id, a.policy, a.episodes, a.seed, a.out, a.spawn) == \
+        ("FlexSat-Slew-v0", "pd", 3, 5, "x.rrd", False)
+    with pytest.raises(SystemExit):
+        p.parse_args(["viz", "FlexSat-Slew-v0", "--episodes", "0"])
+
+
+def test_replay_missing_file(capsys, tmp_path):
+    assert main(["replay", str(tmp_path / "nope.rrd"), "--info"]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_replay_info_and_verify(capsys, tmp_path):
+    pytest.importorskip("rerun")
+    from flexsat_gym.dynamics import HybridModel, kane_spacecraft
+    from flexsat_gym.viz import RerunRecorder
+
+    model = HybridModel(kane_spacecraft())
+    t = np.arange(0.0, 0.5 + 1e-9, model.dt)
+    xs = model.simulate(model.state(omega=(0, 0, 0.02)), t, method="rk4")
+    path = tmp_path / "kane.rrd"
+    with RerunRecorder(model, env_id="kane", seed=3, policy="free", path=path) as rec:
+        for tk, x in zip(t, xs, strict=True):
+            rec.log_step(tk, x, np.zeros(3))
+    assert main(["replay", str(path), "--info"]) == 0
+    out = capsys.readouterr().out
+    assert "policy: free" in out and f"sim_time: {len(t)} samples, 0.000 .. 0.500 s" in out
+    assert main(["replay", str(path), "--verify"]) == 0   # the installed rerun loads it

@@ -1,0 +1,188 @@
+"""RerunRecorder against the model directly: record, read back with rerun's reader, compare."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rerun")
+
+import rerun as rr  # noqa: E402
+
+from flexsat_gym.dynamics import HybridModel, default_spacecraft  # noqa: E402
+from flexsat_gym.viz import RerunRecorder, appendage_centerline, read_rrd  # noqa: E402
+
+DURATION = 2.0
+SHORT = 6          # samples of the second episode
+
+
+def _torque(tk, x):
+    return np.array([0.1, 0.0, 1.0 if tk < DURATION / 2 else -1.0])
+
+
+@pytest.fixture(scope="module")
+def model():
+    return HybridModel(default_spacecraft())
+
+
+@pytest.fixture(scope="module")
+def trajectory(model):
+    t = np.arange(0.0, DURATION + 0.5 * model.dt, model.dt)
+    xs = model.simulate(model.state(), t, torque=_torque, method="rk4")
+    return t, xs
+
+
+TARGET = np.array([np.cos(0.05), 0.0, 0.0, np.sin(0.05)])   # 0.1 rad about z
+
+
+@pytest.fixture(scope="module")
+def recording(model, trajectory, tmp_path_factory):
+    t, xs = trajectory
+    path = tmp_path_factory.mktemp("rrd") / "episode.rrd"
+    rec = RerunRecorder(model, env_id="FlexSat-Test-v0", task="slew", seed=7, policy="bang-bang",
+                        path=path, exaggeration=250.0)
+    rec.log_static()
+    rec.start_episode(seed=7)
+    for tk, x in zip(t, xs, strict=True):
+        rec.log_step(tk, x, _torque(tk, x), observation=x[model.sl_omega],
+                     reward_terms={"pointing": -float(tk), "effort": 0.5},
+                     target_quaternion=TARGET,
+                     extras={"yaw_rate2": float(x[model.sl_omega][2] ** 2)})
+    rec.end_episode()
+    # flushed at episode end: the file already holds the whole episode before close()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")   # no footer yet ("legacy format" warning)
+        before_close = read_rrd(path)
+    for tk, x in zip(t[:SHORT], xs[:SHORT], strict=True):   # a second, short episode
+        rec.log_step(tk, x, _torque(tk, x))
+    rec.close()
+    return rec, path, before_close
+
+
+def test_entity_paths(recording):
+    rec, path, _ = recording
+    data = read_rrd(path)
+    apps = rec.appendage_names
+    assert apps == ["wing_px", "wing_-x"]
+    expected = {
+        "/world", "/world/inertial_axes", "/world/spacecraft", "/world/spacecraft/hub",
+        "/world/spacecraft/body_axes", "/world/spacecraft/torque", "/world/pointing/boresight",
+        "/world/pointing/target", "/plots/body_rates", "/plots/attitude_error",
+        "/plots/pointing_error", "/plots/torque", "/plots/reward/pointing", "/plots/reward/effort",
+        "/plots/extras/yaw_rate2", "/observation", "/events", "/__properties/flexsat",
+    }
+    for n in apps:
+        expected |= {f"/world/spacecraft/appendages/{n}/{p}" for p in ("undeformed", "deformed",
+                                                                      "tip")}
+        expected |= {f"/plots/strain/{n}", f"/plots/tip_deflection/{n}"}
+    assert expected <= data.entity_paths, expected - data.entity_paths
+    assert ("/world/spacecraft/hub", "Cylinders3D:radii") in data.static
+    assert data.static[("/world/spacecraft/hub", "Cylinders3D:radii")] == [1.0]
+    assert data.n_blueprints == 1
+    assert data.application_id == "flexsat_gym"
+
+
+def test_metadata(recording):
+    _, path, _ = recording
+    data = read_rrd(path)
+    p = data.properties
+    assert p["env_id"] == "FlexSat-Test-v0" and p["task"] == "slew"
+    assert p["seed"] == 7 and p["policy"] == "bang-bang" and p["exaggeration"] == 250.0
+    assert data.recording_name == "FlexSat-Test-v0 · slew · seed 7 · policy bang-bang"
+    t, text = data.column("/events", "TextLog:text")
+    msgs = [m[0] for m in text]
+    assert msgs[0] == "episode 0 start (seed 7)"
+    assert msgs[1].startswith("episode 0 end: 41 steps, 2.000 s")
+    assert msgs[2] == "episode 1 start" and msgs[3].startswith(f"episode 1 end: {SHORT} steps")
+
+
+def test_time_samples_and_episode_layout(recording, trajectory, model):
+    _, path, before = recording
+    t, _ = trajectory
+    data = read_rrd(path)
+    ts, _ = data.column("/plots/body_rates", "Scalars:scalars")
+    n = len(t)
+    assert len(ts) == n + SHORT
+    np.testing.assert_allclose(ts[:n], t, atol=1e-9)
+    # the second episode starts one control step after the first ended
+    np.testing.assert_allclose(ts[n:], t[-1] + model.dt + t[:SHORT], atol=1e-9)
+    steps, _ = data.column("/plots/body_rates", "Scalars:scalars", timeline="step")
+    np.testing.assert_array_equal(steps, np.arange(n + SHORT))
+    # flushed at the end of episode 0, before close
+    tb, _ = before.column("/plots/body_rates", "Scalars:scalars")
+    assert len(tb) == n
+    for ent in ("/world/spacecraft", "/plots/torque", "/world/pointing/target",
+                "/plots/reward/pointing"):
+        comp = sorted(data.components(ent) - {"SeriesLines:names", "SeriesLines:colors"})[0]
+        assert len(data.column(ent, comp)[0]) in (n, n + SHORT), ent
+
+
+def test_values_match_trajectory(recording, trajectory, model):
+    rec, path, _ = recording
+    t, xs = trajectory
+    n = len(t)
+    data = read_rrd(path)
+    _, w = data.column("/plots/body_rates", "Scalars:scalars")
+    np.testing.assert_allclose(w[:n], np.degrees(xs[:, model.sl_omega]), rtol=1e-12, atol=1e-12)
+    _, q = data.column("/world/spacecraft", "Transform3D:quaternion")
+    q = q.reshape(-1, 4)[:n]                          # stored xyzw, float32
+    qm = model.quaternion(xs)
+    np.testing.assert_allclose(q, qm[:, [1, 2, 3, 0]], atol=2e-7)
+    _, tau = data.column("/plots/torque", "Scalars:scalars")
+    np.testing.assert_allclose(tau[:n], [_torque(tk, x) for tk, x in zip(t, xs, strict=True)])
+    for k, name in enumerate(rec.appendage_names):
+        _, tip = data.column(f"/plots/tip_deflection/{name}", "Scalars:scalars")
+        np.testing.assert_allclose(tip[:n], model.tip_deflection(xs, k) * 1e3, rtol=1e-10,
+                                   atol=1e-12)
+        _, eps = data.column(f"/plots/strain/{name}", "Scalars:scalars")
+        np.testing.assert_allclose(eps[:n], model.strain(xs, k, [0.0])[:, 0, :] * 1e6,
+                                   rtol=1e-10, atol=1e-12)
+        _, strips = data.column(f"/world/spacecraft/appendages/{name}/deformed",
+                                "LineStrips3D:strips")
+        i = n - 1                                     # last sample of episode 0
+        segs = np.asarray(strips[i], dtype=float)     # (n_seg, 2, 3), float32 in the file
+        pts, _ = appendage_centerline(model, xs[i], k, np.linspace(0, 10.0, 21), 250.0)
+        np.testing.assert_allclose(segs[:, 0], pts[:-1], atol=5e-6)
+        np.testing.assert_allclose(segs[:, 1], pts[1:], atol=5e-6)
+        # the exaggerated tip really moved (mm deflection x 250 is visible)
+        assert np.abs(pts[-1] - (model.spacecraft.appendages[k].root
+                                 + 10.0 * model.spacecraft.appendages[k].axis)).max() > 0.05
+    _, err = data.column("/plots/attitude_error", "Scalars:scalars")
+    q0 = qm[0]
+    expect0 = np.degrees(2 * np.arccos(abs(q0 @ TARGET)))
+    assert err[0, 0] == pytest.approx(expect0, abs=1e-9)          # 0.1 rad = 5.73 deg
+    _, r = data.column("/plots/reward/pointing", "Scalars:scalars")
+    np.testing.assert_allclose(r[:, 0], -t, atol=1e-12)
+    _, obs = data.column("/observation", "Scalars:scalars")
+    np.testing.assert_allclose(obs, xs[:, model.sl_omega], atol=1e-15)
+
+
+def test_rrd_opens_with_rerun_reader(recording):
+    """The file written is a complete rrd of the installed rerun (footer, lazy store)."""
+    _, path, _ = recording
+    reader = rr.chunk.RrdReader(path)
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
+    store = reader.store()
+    assert len(store) > 0
+
+
+def test_recorder_validation_and_closed(model, tmp_path):
+    with pytest.raises(ValueError, match="exaggeration"):
+        RerunRecorder(model, path=tmp_path / "a.rrd", exaggeration=-1.0)
+    rec = RerunRecorder(model, path=tmp_path / "b.rrd")
+    rec.close()
+    rec.close()   # idempotent
+    with pytest.raises(RuntimeError, match="closed"):
+        rec.log_step(0.0, model.state(), None)
+    assert read_rrd(tmp_path / "b.rrd").n_blueprints == 1
+
+
+def test_default_path_is_a_file_in_cwd(model, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with RerunRecorder(model, env_id="FlexSat-Vibration-v0") as rec:
+        rec.log_step(0.0, model.state(), np.zeros(3))
+    assert rec.path.parent == type(rec.path)(".")
+    assert rec.path.name.startswith("flexsat_FlexSat-Vibration-v0_")
+    assert (tmp_path / rec.path).stat().st_size > 0

@@ -52,3 +52,18 @@ def test_import_flexsat_gym_without_rerun_installed():
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert "ERR" in out.stdout and "install flexsat-gym[viz]" in out.stdout
+
+
+def test_viz_extra_pins_the_verified_rerun_range():
+    import re
+    from pathlib import Path
+
+    from flexsat_gym.viz._rerun import SUPPORTED
+
+    text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    m = re.search(r'^viz = \["rerun-sdk([^"]+)"\]', text, re.M)
+    assert m and m.group(1) == SUPPORTED
+    rr = pytest.importorskip("rerun")
+    major_minor = tuple(int(v) for v in rr.__version__.split(".")[:2])
+    lo, hi = re.findall(r"(\d+)\.(\d+)", SUPPORTED)
+    assert tuple(map(int, lo)) <= major_minor < tuple(map(int, hi))

@@ -6,8 +6,8 @@ Importing this package needs no rerun; creating a recorder without rerun-sdk rai
 * :class:`RerunRecorder` — log a spacecraft's episodes (3-D view + time series on ``sim_time``)
   to an ``.rrd`` file or a live viewer; what ``render_mode="rerun"`` uses.
 * :class:`RecordEpisodes` — a gymnasium wrapper recording chosen episodes of a FlexSat env
-  (every k-th, or a list) to one ``.rrd`` file each; :func:`record_sub_env` for one sub-env of
-  a vector env.
+  (every k-th, or a list) to one ``.rrd`` file each; :class:`RecordSubEnv` /
+  :func:`record_sub_env` for one sub-env of a vector env.
 * :func:`record_rollouts` — run a policy or baseline and record it (``flexsat viz``).
 * :func:`read_rrd` — read a recording back with rerun's reader (tests, scripts).
 """
@@ -18,11 +18,12 @@ from .recorder import DEFAULT_EXAGGERATION, RerunRecorder, appendage_centerline,
 __all__ = [
     "RerunRecorder", "DEFAULT_EXAGGERATION", "RerunNotInstalledError", "INSTALL_HINT",
     "require_rerun", "rerun_available", "appendage_centerline", "strain_colors",
-    "RecordEpisodes", "record_sub_env", "record_rollouts", "resolve_policy", "read_rrd",
+    "RecordEpisodes", "RecordSubEnv", "record_sub_env", "record_rollouts", "resolve_policy",
+    "read_rrd",
 ]
 
 _LAZY = {
-    "RecordEpisodes": ".wrapper", "record_sub_env": ".wrapper",
+    "RecordEpisodes": ".wrapper", "RecordSubEnv": ".wrapper", "record_sub_env": ".wrapper",
     "record_rollouts": ".rollout", "resolve_policy": ".rollout",
     "read_rrd": ".readback",
 }

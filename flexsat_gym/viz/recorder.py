@@ -21,8 +21,10 @@ What gets logged (entity paths are fixed; the tests read them back)::
     plots/tip_deflection/<name>             tip deflection along e2, e3 [mm]          sim_time
     plots/torque                            torque x, y, z [N m]                      sim_time
     plots/reward/<term>                     each reward term                          sim_time
-    plots/extras/<key>                      caller-supplied numbers                   sim_time
+    plots/strain_gauges                     extras["strain_gauges"] (an env's gauges) [µε]
+    plots/extras/<key>                      other caller-supplied numbers             sim_time
     observation                             the observation vector                    sim_time
+    observation/<channel>                   ... per channel, with an observation_layout
     events                                  episode start/end markers (TextLog)       sim_time
 
 Timelines: ``sim_time`` (a duration in seconds) and ``step`` (a sequence over the whole
@@ -47,6 +49,8 @@ from typing import Any
 
 import numpy as np
 
+from flexsat_gym.dynamics.rotations import quat_to_matrix
+
 from ._rerun import require_rerun
 
 __all__ = [
@@ -55,7 +59,7 @@ __all__ = [
 ]
 
 #: Default exaggeration of elastic deflections in the 3-D view.
-DEFAULT_EXAGGERATION = 200.0
+DEFAULT_EXAGGERATION = 100.0
 
 _AXIS_COLORS = np.array([[230, 60, 60], [60, 200, 60], [60, 110, 240]], dtype=np.uint8)
 _GREY = [150, 150, 150]
@@ -108,12 +112,9 @@ def _quat_angle_deg(q, qt) -> float:
 
 
 def _quat_to_matrix(q) -> np.ndarray:
-    q0, q1, q2, q3 = np.asarray(q, float) / np.linalg.norm(q)
-    return np.array([
-        [q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)],
-        [2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1)],
-        [2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3],
-    ])
+    """Body-to-inertial matrix of a (normalised here) scalar-first quaternion."""
+    q = np.asarray(q, dtype=float)
+    return quat_to_matrix(q / np.linalg.norm(q))
 
 
 class RerunRecorder:
@@ -134,6 +135,10 @@ class RerunRecorder:
         boresight: the body-axis boresight direction drawn against the target.
         strain_scale: |strain| [m/m] drawn full red; ``None``: the peak seen so far.
         recording_id: rerun recording id (a fresh UUID by default).
+        observation_layout: ``{name: channel}`` with ``.slice``, ``.scale``, ``.unit``,
+            ``.labels`` (a FlexSat env's ``observation_layout()``): the observation is then
+            logged per channel in physical units (``observation/<name>``; m/m as µε) instead
+            of as one raw vector (``observation``).
 
     Use::
 
@@ -164,6 +169,7 @@ class RerunRecorder:
         boresight=(0.0, 0.0, 1.0),
         strain_scale: float | None = None,
         recording_id: str | None = None,
+        observation_layout: Mapping | None = None,
     ) -> None:
         rr, rrb = require_rerun()
         self._rr, self._rrb = rr, rrb
@@ -206,6 +212,10 @@ class RerunRecorder:
         self._reward_names: set[str] = set()
         self._extra_names: set[str] = set()
         self._obs_n: int | None = None
+        self.observation_layout = None if observation_layout is None else dict(
+            observation_layout)
+        #: series names for array-valued extras, by key (default ``key[i]``)
+        self.series_names: dict[str, list[str]] = {}
         self.episode = -1              # index of the current (or last) episode
         self._in_episode = False
         self._offset = 0.0             # sim_time of the current episode's t = 0
@@ -250,6 +260,7 @@ class RerunRecorder:
             name="signals",
         )
         more = rrb.Vertical(
+            ts(origin="plots/strain_gauges", name="strain gauges [µε]"),
             ts(origin="plots/tip_deflection", name="tip deflection [mm]"),
             ts(origin="observation", name="observation"),
             ts(origin="plots/extras", name="extras"),
@@ -410,12 +421,7 @@ class RerunRecorder:
             rec.log("plots/torque", rr.Scalars(tau))
 
         if observation is not None:
-            o = np.asarray(observation, dtype=float).reshape(-1)
-            if self._obs_n != o.size:
-                self._obs_n = o.size
-                rec.log("observation", rr.SeriesLines(
-                    names=[f"obs[{i}]" for i in range(o.size)]), static=True)
-            rec.log("observation", rr.Scalars(o))
+            self._log_observation(np.asarray(observation, dtype=float).reshape(-1))
 
         if reward_terms:
             for key, v in reward_terms.items():
@@ -428,13 +434,44 @@ class RerunRecorder:
         if extras:
             for key, v in extras.items():
                 arr = np.asarray(v, dtype=float).reshape(-1)
-                name = entity_name(key, "extra")
-                if name not in self._extra_names:
-                    self._extra_names.add(name)
-                    names = [str(key)] if arr.size == 1 else [f"{key}[{i}]"
-                                                              for i in range(arr.size)]
-                    rec.log(f"plots/extras/{name}", rr.SeriesLines(names=names), static=True)
-                rec.log(f"plots/extras/{name}", rr.Scalars(arr))
+                if key == "strain_gauges":
+                    ent, arr = "plots/strain_gauges", arr * 1e6     # m/m -> µε
+                else:
+                    ent = f"plots/extras/{entity_name(key, 'extra')}"
+                if ent not in self._extra_names:
+                    self._extra_names.add(ent)
+                    names = self.series_names.get(key)
+                    if names is None or len(names) != arr.size:
+                        names = [str(key)] if arr.size == 1 else [f"{key}[{i}]"
+                                                                  for i in range(arr.size)]
+                    rec.log(ent, rr.SeriesLines(names=list(names)), static=True)
+                rec.log(ent, rr.Scalars(arr))
+
+    def _log_observation(self, o: np.ndarray) -> None:
+        rr, rec = self._rr, self.recording
+        layout = self.observation_layout
+        if layout is None:
+            if self._obs_n != o.size:
+                self._obs_n = o.size
+                rec.log("observation", rr.SeriesLines(
+                    names=[f"obs[{i}]" for i in range(o.size)]), static=True)
+            rec.log("observation", rr.Scalars(o))
+            return
+        first = self._obs_n is None
+        self._obs_n = o.size
+        for name, ch in layout.items():
+            v = o[ch.slice] * np.asarray(getattr(ch, "scale", 1.0), dtype=float)
+            unit = str(getattr(ch, "unit", ""))
+            if unit == "m/m":
+                v, unit = v * 1e6, "µε"
+            ent = f"observation/{entity_name(name, 'channel')}"
+            if first:
+                labels = list(getattr(ch, "labels", ()) or ())
+                if len(labels) != v.size:
+                    labels = [f"{name}[{i}]" for i in range(v.size)]
+                rec.log(ent, rr.SeriesLines(names=[f"{lab} [{unit}]" for lab in labels]),
+                        static=True)
+            rec.log(ent, rr.Scalars(v))
 
     def end_episode(self, **summary: Any) -> None:
         """Mark the end of the episode (``summary`` items are added to the marker) and flush the

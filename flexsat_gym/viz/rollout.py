@@ -19,7 +19,7 @@ import numpy as np
 from .recorder import DEFAULT_EXAGGERATION
 
 __all__ = ["BASELINES", "ZeroPolicy", "resolve_policy", "load_sb3", "record_rollouts",
-           "env_sample", "make_env"]
+           "env_sample", "sample_from_info", "env_meta", "make_env"]
 
 #: Baseline controllers by name (implemented in ``flexsat_gym.control``).
 BASELINES = ("pd", "lqr", "lqg", "shaped")
@@ -113,6 +113,10 @@ def make_env(env_id: str, **kwargs):
     return gym.make(env_id, **kwargs)
 
 
+def _has_time(info: dict) -> bool:
+    return any(info.get(k) is not None for k in ("time", "t", "sim_time"))
+
+
 def _first(info: dict, *keys):
     for k in keys:
         if k in info and info[k] is not None:
@@ -120,43 +124,59 @@ def _first(info: dict, *keys):
     return None
 
 
-def env_sample(env, obs, info: dict, action=None, t: float | None = None) -> dict:
-    """Keyword arguments of :meth:`RerunRecorder.log_step` for one env sample: the true state
-    (``info["state"]``), the sim time, the applied torque, the target attitude and the reward
-    terms, taken from ``info`` or the unwrapped env."""
-    u = env.unwrapped
+def sample_from_info(obs, info: dict, action=None, t: float | None = None,
+                     unwrapped=None) -> dict:
+    """Keyword arguments of :meth:`RerunRecorder.log_step` for one FlexSat sample, from its
+    ``info`` (``state``, ``time``, ``torque``, ``target_attitude``, ``reward_terms``, ``strain``,
+    ``disturbance_torque``, ``elastic_energy``); missing ones are taken from ``unwrapped`` (the
+    env) when given."""
+    u = unwrapped
     x = _first(info, "state")
+    if x is None and u is not None:
+        x = u.state
     if x is None:
-        x = getattr(u, "state", None)
+        raise ValueError("FlexSat sample: expected the true state in info['state']")
     if t is None:
-        t = _first(info, "t", "time", "sim_time")
-        if t is None:
-            t = getattr(u, "t", getattr(u, "time", None))
-    torque = _first(info, "torque", "applied_torque")
-    if torque is None:
-        torque = getattr(u, "last_torque", getattr(u, "torque", None))
-        if callable(torque):
-            torque = None
-    target = _first(info, "target_quaternion", "q_target")
-    if target is None:
-        target = getattr(u, "target_quaternion", None)
+        t = _first(info, "time", "t", "sim_time")
+    if t is None:
+        raise ValueError("FlexSat sample: expected the sim time in info['time']")
+    torque = _first(info, "torque")
+    target = _first(info, "target_attitude", "target_quaternion")
+    if target is None and u is not None:
+        target = getattr(u, "target_attitude", None)
+    extras = {}
+    if action is not None:
+        extras["action"] = np.asarray(action, dtype=float)
+    for key in ("disturbance_torque", "elastic_energy"):
+        if info.get(key) is not None:
+            extras[key] = np.asarray(info[key], dtype=float)
+    if info.get("strain") is not None:
+        extras["strain_gauges"] = np.asarray(info["strain"], dtype=float)
     return dict(t=float(t), x=np.asarray(x, dtype=float), torque=torque, observation=obs,
                 reward_terms=info.get("reward_terms"), target_quaternion=target,
-                extras=None if action is None else {"action": np.asarray(action, float)})
+                extras=extras or None)
 
 
-def _env_meta(env) -> dict:
+def env_sample(env, obs, info: dict, action=None, t: float | None = None) -> dict:
+    """:func:`sample_from_info` for a single env (missing items from ``env.unwrapped``)."""
+    return sample_from_info(obs, info, action, t, unwrapped=env.unwrapped)
+
+
+def env_meta(env) -> dict:
+    """Recorder arguments describing an env: ``env_id``, ``task``, ``observation_layout``,
+    ``series_names`` (strain-gauge labels)."""
     u = env.unwrapped
-    spec = getattr(u, "spec", None) or getattr(env, "spec", None)
-    task = getattr(u, "task", None)
-    if task is not None and not isinstance(task, str):
-        task = getattr(task, "name", None) or type(task).__name__
+    spec = getattr(env, "spec", None) or getattr(u, "spec", None)
     cfg = getattr(u, "config", None)
-    if task is None and cfg is not None:
-        task = getattr(cfg, "task_name", None) or getattr(getattr(cfg, "task", None), "name",
-                                                           None)
-    return {"env_id": getattr(spec, "id", None), "task": task,
-            "boresight": getattr(u, "boresight", None)}
+    task = getattr(getattr(cfg, "task", None), "kind", None)
+    layout = None
+    if callable(getattr(u, "observation_layout", None)):
+        layout = u.observation_layout()
+    names = {}
+    if layout and "strain" in layout:
+        names["strain_gauges"] = list(layout["strain"].labels)
+    return {"env_id": getattr(spec, "id", None), "task": task, "observation_layout": layout,
+            "series_names": names}
 
 
 def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None = 0,
@@ -185,22 +205,21 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
         env = make_env(env, **(env_kwargs or {}))
     try:
         pol, pname = resolve_policy(policy, env, algo=algo)
-        meta = _env_meta(env)
+        meta = env_meta(env)
         rec = recorder
         if rec is None:
-            kw = {}
-            if meta["boresight"] is not None:
-                kw["boresight"] = meta["boresight"]
             rec = RerunRecorder(env.unwrapped.model, env_id=meta["env_id"], task=meta["task"],
                                 seed=seed, policy=pname, path=out, spawn=spawn,
-                                exaggeration=exaggeration, **kw)
+                                exaggeration=exaggeration,
+                                observation_layout=meta["observation_layout"])
+            rec.series_names.update(meta["series_names"])
         returns, lengths = [], []
         try:
             for ep in range(episodes):
                 s = None if seed is None else int(seed) + ep
                 obs, info = env.reset(seed=s)
                 rec.start_episode(seed=s)
-                rec.log_step(**env_sample(env, obs, info, t=0.0 if "t" not in info else None))
+                rec.log_step(**env_sample(env, obs, info, t=None if _has_time(info) else 0.0))
                 state, start, ret, n = None, True, 0.0, 0
                 while True:
                     action, state = pol.predict(obs, state=state, episode_start=start,
@@ -209,9 +228,8 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
                     obs, reward, term, trunc, info = env.step(action)
                     ret += float(reward)
                     n += 1
-                    if "t" not in info and "time" not in info:
-                        info = {**info, "t": n * env.unwrapped.model.dt}
-                    rec.log_step(**env_sample(env, obs, info, action))
+                    t = None if _has_time(info) else n * float(env.unwrapped.model.dt)
+                    rec.log_step(**env_sample(env, obs, info, action, t=t))
                     if term or trunc or (max_steps is not None and n >= max_steps):
                         break
                 rec.end_episode(reward=f"{ret:.4g}", terminated=bool(term))

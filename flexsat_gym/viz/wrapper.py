@@ -6,10 +6,16 @@ with its footer) when the episode ends::
 
     env = RecordEpisodes(gym.make("flexsat_gym:FlexSat-Slew-v0"), "recordings", every=10)
 
-For a vector env, wrap one sub-env inside its factory (:func:`record_sub_env`)::
+For a vector env, record one sub-env: :class:`RecordSubEnv` wraps the vector env itself (the
+native batched ``FlexSatVectorEnv`` of ``gym.make_vec(..., vectorization_mode=
+"vector_entry_point")``, or a ``SyncVectorEnv``), or :func:`record_sub_env` wraps one factory
+of a ``SyncVectorEnv`` / ``AsyncVectorEnv``::
 
+    venv = RecordSubEnv(gym.make_vec("FlexSat-Slew-v0", num_envs=8,
+                                     vectorization_mode="vector_entry_point"),
+                        "recordings", index=0, every=5)
     fns = record_sub_env([lambda: gym.make(ENV_ID)] * 8, "recordings", index=0, every=5)
-    venv = gym.vector.SyncVectorEnv(fns)        # or AsyncVectorEnv
+    venv = gym.vector.AsyncVectorEnv(fns)
 """
 
 from __future__ import annotations
@@ -21,9 +27,9 @@ import gymnasium as gym
 import numpy as np
 
 from .recorder import DEFAULT_EXAGGERATION, entity_name
-from .rollout import _env_meta, env_sample
+from .rollout import env_meta, env_sample, sample_from_info
 
-__all__ = ["RecordEpisodes", "record_sub_env", "capped_cubic_schedule"]
+__all__ = ["RecordEpisodes", "RecordSubEnv", "record_sub_env", "capped_cubic_schedule"]
 
 
 def capped_cubic_schedule(episode: int) -> bool:
@@ -63,81 +69,200 @@ class RecordEpisodes(gym.Wrapper):
         from ._rerun import require_rerun
 
         require_rerun()   # fail now, not at the first recorded episode
-        if sum(v is not None for v in (every, episodes, episode_trigger)) > 1:
-            raise ValueError("RecordEpisodes: give at most one of every, episodes, "
-                             "episode_trigger")
-        if every is not None:
-            if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
-                raise ValueError(f"RecordEpisodes.every: expected an integer >= 1, "
-                                 f"found {every!r}")
-            k = int(every)
-            trigger = lambda i: i % k == 0  # noqa: E731
-        elif episodes is not None:
-            chosen = frozenset(int(i) for i in episodes)
-            trigger = chosen.__contains__
-        elif episode_trigger is not None:
-            trigger = episode_trigger
-        else:
-            trigger = capped_cubic_schedule
         if not hasattr(env.unwrapped, "model"):
             raise ValueError("RecordEpisodes: expected a FlexSat env (env.unwrapped.model), "
                              f"found {type(env.unwrapped).__name__}")
-        self.episode_trigger = trigger
-        self.folder = Path(folder)
-        meta = _env_meta(env)
-        self._meta = meta
-        self.name_prefix = name_prefix or entity_name(meta["env_id"] or "flexsat", "flexsat")
-        self.policy = policy
-        self.exaggeration = float(exaggeration)
-        self.spawn = bool(spawn)
-        self.episode_index = -1
-        self.recorded_paths: list[Path] = []
-        self._rec = None
+        self._episodes = _EpisodeFiles(env, folder, every, episodes, episode_trigger,
+                                       name_prefix, policy, exaggeration, spawn,
+                                       "RecordEpisodes")
         self._n = 0
 
-    @property
-    def recording(self) -> bool:
-        """Whether the current episode is being recorded."""
-        return self._rec is not None
-
-    def _finish(self, **summary) -> None:
-        if self._rec is not None:
-            self._rec.end_episode(**summary)
-            self._rec.close()
-            self._rec = None
+    episode_index = property(lambda self: self._episodes.index,
+                             doc="index of the current episode (-1 before the first reset)")
+    recorded_paths = property(lambda self: self._episodes.paths,
+                              doc="the files written so far (complete once the episode ended)")
+    recording = property(lambda self: self._episodes.rec is not None,
+                         doc="whether the current episode is being recorded")
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
-        self._finish(interrupted=True)
-        self.episode_index += 1
         self._n = 0
-        if self.episode_trigger(self.episode_index):
-            from .recorder import RerunRecorder
-
-            path = self.folder / f"{self.name_prefix}-episode-{self.episode_index}.rrd"
-            kw = {} if self._meta["boresight"] is None else {"boresight": self._meta["boresight"]}
-            self._rec = RerunRecorder(
-                self.env.unwrapped.model, env_id=self._meta["env_id"], task=self._meta["task"],
-                seed=seed, policy=self.policy, path=path, spawn=self.spawn,
-                exaggeration=self.exaggeration, **kw)
-            self._rec.start_episode(seed=seed, episode=self.episode_index)
-            self._rec.log_step(**env_sample(self, obs, info, t=None if _has_t(info) else 0.0))
-            self.recorded_paths.append(path)
+        rec = self._episodes.begin(self.env.unwrapped.model, seed)
+        if rec is not None:
+            rec.log_step(**env_sample(self, obs, info, t=None if _has_t(info) else 0.0))
         return obs, info
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._n += 1
-        if self._rec is not None:
+        rec = self._episodes.rec
+        if rec is not None:
             t = None if _has_t(info) else self._n * float(self.env.unwrapped.model.dt)
-            self._rec.log_step(**env_sample(self, obs, info, action, t=t))
+            rec.log_step(**env_sample(self, obs, info, action, t=t))
             if terminated or truncated:
-                self._finish(terminated=bool(terminated))
+                self._episodes.finish(terminated=bool(terminated))
         return obs, reward, terminated, truncated, info
 
     def close(self) -> None:
-        self._finish(interrupted=True)
+        self._episodes.finish(interrupted=True)
         super().close()
+
+
+class _EpisodeFiles:
+    """Which episodes to record, and the recorder of the current one (shared by the wrappers)."""
+
+    def __init__(self, env, folder, every, episodes, episode_trigger, name_prefix, policy,
+                 exaggeration, spawn, owner: str) -> None:
+        from ._rerun import require_rerun
+
+        require_rerun()   # fail now, not at the first recorded episode
+        if sum(v is not None for v in (every, episodes, episode_trigger)) > 1:
+            raise ValueError(f"{owner}: give at most one of every, episodes, episode_trigger")
+        if every is not None:
+            if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+                raise ValueError(f"{owner}.every: expected an integer >= 1, found {every!r}")
+            k = int(every)
+            trigger = lambda i: i % k == 0  # noqa: E731
+        elif episodes is not None:
+            trigger = frozenset(int(i) for i in episodes).__contains__
+        elif episode_trigger is not None:
+            trigger = episode_trigger
+        else:
+            trigger = capped_cubic_schedule
+        self.trigger = trigger
+        self.folder = Path(folder)
+        self.meta = env_meta(env)
+        self.prefix = name_prefix or entity_name(self.meta["env_id"] or "flexsat", "flexsat")
+        self.policy, self.exaggeration, self.spawn = policy, float(exaggeration), bool(spawn)
+        self.index = -1
+        self.paths: list[Path] = []
+        self.rec = None
+
+    def begin(self, model, seed):
+        """A new episode starts (ending a running one); its recorder when it is recorded."""
+        self.finish(interrupted=True)
+        self.index += 1
+        if not self.trigger(self.index):
+            return None
+        from .recorder import RerunRecorder
+
+        path = self.folder / f"{self.prefix}-episode-{self.index}.rrd"
+        m = self.meta
+        self.rec = RerunRecorder(model, env_id=m["env_id"], task=m["task"], seed=seed,
+                                 policy=self.policy, path=path, spawn=self.spawn,
+                                 exaggeration=self.exaggeration,
+                                 observation_layout=m["observation_layout"])
+        self.rec.series_names.update(m["series_names"])
+        self.rec.start_episode(seed=seed, episode=self.index)
+        self.paths.append(path)
+        return self.rec
+
+    def finish(self, **summary) -> None:
+        if self.rec is not None:
+            self.rec.end_episode(**summary)
+            self.rec.close()
+            self.rec = None
+
+
+class RecordSubEnv(gym.vector.VectorWrapper):
+    """Record chosen episodes of sub-env ``index`` of a FlexSat vector env, one ``.rrd`` each.
+
+    Works with the native ``FlexSatVectorEnv`` (both autoreset modes) and with gymnasium's
+    ``SyncVectorEnv`` of FlexSat envs (batched infos with ``state``, ``time``, ...). The other
+    arguments are those of :class:`RecordEpisodes`; the recorded episode's seed is the sub-env's
+    reset seed (``seed + index`` for an int seed) for the first episode, None after autoresets.
+    """
+
+    def __init__(self, env: gym.vector.VectorEnv, folder: str | Path = "recordings", *,
+                 index: int = 0, every: int | None = None,
+                 episodes: Iterable[int] | None = None,
+                 episode_trigger: Callable[[int], bool] | None = None,
+                 name_prefix: str | None = None, policy: str | None = None,
+                 exaggeration: float = DEFAULT_EXAGGERATION, spawn: bool = False) -> None:
+        super().__init__(env)
+        n = env.num_envs
+        if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or \
+                not 0 <= index < n:
+            raise ValueError(f"RecordSubEnv.index: expected 0 <= index < {n}, found {index!r}")
+        self.index = int(index)
+        self._episodes = _EpisodeFiles(env, folder, every, episodes, episode_trigger,
+                                       name_prefix, policy, exaggeration, spawn, "RecordSubEnv")
+        mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
+        self._same_step = mode == gym.vector.AutoresetMode.SAME_STEP
+        self._pending_reset = False
+
+    episode_index = property(lambda self: self._episodes.index)
+    recorded_paths = property(lambda self: self._episodes.paths)
+
+    def _model(self):
+        u = self.env.unwrapped
+        if hasattr(u, "core") and hasattr(u.core, "model_of"):
+            return u.core.model_of(self.index)
+        if hasattr(u, "envs"):
+            return u.envs[self.index].unwrapped.model
+        return u.model
+
+    def _begin(self, obs, info, seed) -> None:
+        rec = self._episodes.begin(self._model(), seed)
+        if rec is not None:
+            rec.log_step(**sample_from_info(obs, info, t=None if _has_t(info) else 0.0))
+
+    def reset(self, *, seed=None, options=None):
+        obs, infos = self.env.reset(seed=seed, options=options)
+        i = self.index
+        s = seed + i if isinstance(seed, (int, np.integer)) else (
+            None if seed is None else list(seed)[i])
+        self._pending_reset = False
+        self._begin(obs[i], _unbatch(infos, i), None if s is None else int(s))
+        return obs, infos
+
+    def step(self, actions):
+        obs, rewards, terminated, truncated, infos = self.env.step(actions)
+        i = self.index
+        done = bool(terminated[i] or truncated[i])
+        if self._pending_reset:                       # next-step autoreset: this is a reset
+            self._pending_reset = False
+            self._begin(obs[i], _unbatch(infos, i), None)
+            return obs, rewards, terminated, truncated, infos
+        rec = self._episodes.rec
+        if self._same_step and done:
+            final_obs = infos["final_obs"][i]
+            fi = infos["final_info"]
+            final = fi[i] if isinstance(fi, np.ndarray) else _unbatch(fi, i)
+            if rec is not None:
+                rec.log_step(**sample_from_info(final_obs, final, np.asarray(actions)[i]))
+            self._episodes.finish(terminated=bool(terminated[i]))
+            self._begin(obs[i], _unbatch(infos, i), None)
+        else:
+            if rec is not None:
+                rec.log_step(**sample_from_info(obs[i], _unbatch(infos, i),
+                                                np.asarray(actions)[i]))
+            if done:
+                self._episodes.finish(terminated=bool(terminated[i]))
+                self._pending_reset = True
+        return obs, rewards, terminated, truncated, infos
+
+    def close(self, **kwargs) -> None:
+        self._episodes.finish(interrupted=True)
+        super().close(**kwargs)
+
+
+def _unbatch(info: dict, i: int) -> dict:
+    """Member ``i`` of a batched vector-env info dict (``_key`` masks dropped)."""
+    out = {}
+    for k, v in info.items():
+        if not isinstance(k, str) or k.startswith("_") or k in ("final_obs", "final_info"):
+            continue
+        if isinstance(v, dict):
+            out[k] = (_unbatch(v, i) if all(isinstance(n, str) for n in v) else v.get(i))
+        elif isinstance(v, (np.ndarray, list, tuple)) and len(v) > i:
+            mask = info.get(f"_{k}")
+            if mask is not None and not bool(np.asarray(mask)[i]):
+                continue
+            out[k] = v[i]
+        else:
+            out[k] = v
+    return out
 
 
 def _has_t(info: dict) -> bool:

@@ -7,7 +7,11 @@ import pytest
 
 pytest.importorskip("rerun")
 gym = pytest.importorskip("gymnasium")
-pytest.importorskip("flexsat_gym.envs")
+import flexsat_gym  # noqa: E402,F401  (registers the env ids, once the envs exist)
+
+if "FlexSat-Vibration-v0" not in gym.envs.registry:
+    pytest.skip("the FlexSat envs are not registered (flexsat_gym.envs missing)",
+                allow_module_level=True)
 
 from flexsat_gym.viz import RecordEpisodes, RecordSubEnv, read_rrd  # noqa: E402
 

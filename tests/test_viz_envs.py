@@ -116,3 +116,26 @@ def test_render_mode_rerun_writes_a_file(tmp_path):
     data = read_rrd(tmp_path / "rm.rrd")
     assert data.properties["env_id"] == "FlexSat-Vibration-v0"
     assert len(data.column("/plots/body_rates", "Scalars:scalars")[0]) >= 5
+
+
+def test_saved_sb3_model_as_policy(tmp_path):
+    """--policy PATH: the SB3 algorithm is read from the file; the logged actions are the
+    model's deterministic actions on the env's observations."""
+    sb3 = pytest.importorskip("stable_baselines3")
+    from flexsat_gym.viz import record_rollouts
+
+    env = gym.make(ENV, max_episode_steps=6)
+    model = sb3.SAC("MlpPolicy", env, buffer_size=10, device="cpu",
+                    policy_kwargs={"net_arch": [8]}, seed=0)
+    model.save(tmp_path / "tiny_sac")
+    res = record_rollouts(env, str(tmp_path / "tiny_sac.zip"), seed=2, out=tmp_path / "s.rrd")
+    assert res["policy"] == "tiny_sac" and res["lengths"] == [6]
+    data = read_rrd(tmp_path / "s.rrd")
+    _, acts = data.column("/plots/extras/action", "Scalars:scalars")
+    obs, _ = env.reset(seed=2)
+    expect = []
+    for _ in range(6):
+        a, _ = model.predict(obs, deterministic=True)
+        expect.append(a)
+        obs, *_ = env.step(a)
+    np.testing.assert_allclose(acts, np.asarray(expect, float), rtol=1e-6, atol=1e-7)

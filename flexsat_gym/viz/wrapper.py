@@ -171,6 +171,7 @@ class RecordSubEnv(gym.vector.VectorWrapper):
     ``SyncVectorEnv`` of FlexSat envs (batched infos with ``state``, ``time``, ...). The other
     arguments are those of :class:`RecordEpisodes`; the recorded episode's seed is the sub-env's
     reset seed (``seed + index`` for an int seed) for the first episode, None after autoresets.
+    Files: ``<folder>/<prefix>-episode-<i>.rrd``, the prefix defaulting to ``<env id>-env<index>``.
     """
 
     def __init__(self, env: gym.vector.VectorEnv, folder: str | Path = "recordings", *,
@@ -185,6 +186,10 @@ class RecordSubEnv(gym.vector.VectorWrapper):
                 not 0 <= index < n:
             raise ValueError(f"RecordSubEnv.index: expected 0 <= index < {n}, found {index!r}")
         self.index = int(index)
+        if name_prefix is None:
+            spec = getattr(env, "spec", None) or getattr(env.unwrapped, "spec", None)
+            base = entity_name(getattr(spec, "id", None) or "flexsat", "flexsat")
+            name_prefix = f"{base}-env{self.index}"
         self._episodes = _EpisodeFiles(env, folder, every, episodes, episode_trigger,
                                        name_prefix, policy, exaggeration, spawn, "RecordSubEnv")
         mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)

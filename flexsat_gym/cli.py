@@ -37,7 +37,7 @@ def _cmd_physics(args: argparse.Namespace) -> int:
     root = model.strain(xs, 0, [0.0])[:, 0, 0] * 1e6
     print(f"flexsat physics: default spacecraft, {model.n_elastic} elastic coordinates, "
           f"{len(t) - 1} steps of {dt} s")
-    print(f"  free-free frequencies [Hz]: "
+    print("  free-free frequencies [Hz]: "
           + ", ".join(f"{f:.3f}" for f in model.natural_frequencies()[:4:2] / (2 * np.pi)))
     print(f"  final yaw {np.degrees(yaw[-1]):.3f} deg, peak |tip deflection| {np.abs(tip).max()*1e3:.2f} mm, "
           f"peak |root strain| {np.abs(root).max():.2f} microstrain")

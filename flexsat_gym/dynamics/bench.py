@@ -94,7 +94,8 @@ def main(argv: list[str] | None = None) -> int:
     B = args.batch
     XB = np.tile(x1, (B, 1))
     TB = np.tile(tq1, (B, 1))
-    model.step(x1, tq1)  # build the integrator (matrix exponentials) outside the timing
+    model.step(x1, tq1)  # build the integrators (matrix exponentials) outside the timing
+    model.step(x1, tq1, method="etd2")
     print(f"flexsat_gym physics benchmark — {platform.processor() or platform.machine()}, "
           f"python {platform.python_version()}, numpy {np.__version__}")
     print(f"default spacecraft: {len(model.spacecraft.appendages)} appendages, {args.modes} modes per "
@@ -106,10 +107,14 @@ def main(argv: list[str] | None = None) -> int:
     t_rhsB = _median_time(lambda: model.rhs(XB, TB), 20, args.repeat)
     t_step1 = _median_time(lambda: model.step(x1, tq1), 500, args.repeat)
     t_stepB = _median_time(lambda: model.step(XB, TB), 10, args.repeat)
+    t_e1 = _median_time(lambda: model.step(x1, tq1, method="etd2"), 500, args.repeat)
+    t_eB = _median_time(lambda: model.step(XB, TB, method="etd2"), 10, args.repeat)
     rows.append(("RHS evaluation, one state", t_rhs1, 1))
     rows.append((f"RHS evaluation, batch {B}", t_rhsB, B))
     rows.append(("control step (rk4 = ETDRK4), one state", t_step1, 1))
     rows.append((f"control step (rk4 = ETDRK4), batch {B}", t_stepB, B))
+    rows.append(("control step (etd2 = ETD2RK), one state", t_e1, 1))
+    rows.append((f"control step (etd2 = ETD2RK), batch {B}", t_eB, B))
     nsub = int(np.ceil(args.dt * model.natural_frequencies().max() / 2.0))
     t_c1 = _median_time(lambda: classic_rk4_step(model, x1, tq1, args.dt, nsub), 100, args.repeat)
     rows.append((f"control step (classic RK4, {nsub} sub-steps), one state", t_c1, 1))
@@ -121,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         print()
         print(f"integrator vs reference (DOP853, rtol 1e-11), {args.duration:g} s three-axis bang-bang slew:")
         ref = None
-        for method, sub in (("rk4", 1), ("classic-rk4", nsub)):
+        for method, sub in (("rk4", 1), ("etd2", 1), ("classic-rk4", nsub)):
             r = integrator_error(model, args.duration, args.dt, method, sub, reference=ref)
             ref = r["reference"]
             print(f"  {method:<12} x{sub:<2}  attitude error {r['attitude_error_rad']:.2e} rad   "

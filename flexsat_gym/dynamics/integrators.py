@@ -17,6 +17,10 @@ The phi-functions come from one matrix exponential of an augmented block matrix
 (``expm([[hL, I, 0, 0], [0, 0, I, 0], [0, 0, 0, I], [0, 0, 0, 0]])`` has first block row
 ``[e^{hL}, phi1, phi2, phi3]``), computed once per step size and cached.
 
+``"etd2"`` is the two-stage exponential Runge–Kutta method ETD2RK of the same paper: same
+exact linear part, second order in the nonlinear remainder, half the right-hand-side
+evaluations (the benchmark prints its error next to ETDRK4's).
+
 ``"classic-rk4"`` is plain RK4 (with ``substeps``), kept for comparison; ``"reference"`` is
 scipy's DOP853 with tight tolerances, restarted at every control instant so that the
 piecewise-constant torque never crosses a step (no discontinuity inside an integration step).
@@ -30,7 +34,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-__all__ = ["ExponentialRK4", "SimulationDivergedError", "simulate", "classic_rk4_step",
+__all__ = ["ExponentialRK4", "ExponentialRK2", "make_integrator", "FIXED_STEP_METHODS",
+           "SimulationDivergedError", "simulate", "classic_rk4_step",
            "describe_component", "check_finite"]
 
 
@@ -59,15 +64,23 @@ def describe_component(model, j: int) -> str:
 
 
 def check_finite(model, x: np.ndarray, t: float) -> None:
-    """Raise :class:`SimulationDivergedError` if any component of ``x`` is not finite."""
+    """Raise :class:`SimulationDivergedError` if any component of ``x`` is not finite.
+
+    The message names the time, the batch member and the non-finite components, dynamic ones
+    (rates, elastic coordinates) first since that is where a divergence starts."""
     if np.all(np.isfinite(x)):
         return
-    bad = np.argwhere(~np.isfinite(np.atleast_2d(x)))[0]
-    b, j = int(bad[0]), int(bad[1])
+    X = np.atleast_2d(x)
+    b = int(np.argwhere(~np.all(np.isfinite(X), axis=1))[0, 0])
+    bad = np.flatnonzero(~np.isfinite(X[b]))
+    o = model.sl_dyn.start
+    order = sorted(bad, key=lambda j: (j < o, j))    # dynamic part first, then R / attitude
+    names = ", ".join(describe_component(model, int(j)) for j in order[:4])
+    more = f" and {len(bad) - 4} more" if len(bad) > 4 else ""
     where = f" in batch member {b}" if np.ndim(x) == 2 else ""
     raise SimulationDivergedError(
-        f"the state became non-finite at t = {t:.6g} s{where}: {describe_component(model, j)} "
-        f"diverged (check the step size, the torque, or the stiffening setting)"
+        f"the state became non-finite at t = {t:.6g} s{where}: {names}{more} diverged "
+        f"(check the step size, the inputs, or the stiffening setting)"
     )
 
 
@@ -127,6 +140,44 @@ class ExponentialRK4:
         return out[0] if x.ndim == 1 else out
 
 
+class ExponentialRK2(ExponentialRK4):
+    """ETD2RK (Cox–Matthews): ``a = e^{hL} u + h phi1 N(u)``, ``u+ = a + h phi2 (N(a) - N(u))``."""
+
+    def __init__(self, model, h: float) -> None:
+        self.model = model
+        self.h = float(h)
+        L = model.linear_part()
+        self.LT = L.T.copy()
+        e, p1, p2, _ = _phi_functions(h * L)
+        self.ET = e.T.copy()
+        self.P1T = (h * p1).T.copy()
+        self.P2T = (h * p2).T.copy()
+
+    def step(self, x: np.ndarray, torque=None, force=None) -> np.ndarray:
+        model = self.model
+        X = np.atleast_2d(x)
+        B = X.shape[0]
+        tq = model._check_input("torque", torque, B)
+        F = model._check_input("force", force, B)
+        Nu = self._N(X, tq, F)
+        a = X @ self.ET + Nu @ self.P1T
+        Na = self._N(a, tq, F)
+        out = a + (Na - Nu) @ self.P2T
+        _renormalise(model, out)
+        return out[0] if x.ndim == 1 else out
+
+
+#: fixed-step integrators by name: the env's "rk4" (ETDRK4) and the cheaper "etd2"
+FIXED_STEP_METHODS = {"rk4": ExponentialRK4, "etd2": ExponentialRK2}
+
+
+def make_integrator(model, h: float, method: str = "rk4"):
+    """The fixed-step exponential integrator ``method`` ("rk4" or "etd2") for step ``h`` [s]."""
+    if method not in FIXED_STEP_METHODS:
+        raise ValueError(f"integrator method: expected one of {sorted(FIXED_STEP_METHODS)}, found {method!r}")
+    return FIXED_STEP_METHODS[method](model, h)
+
+
 def _renormalise(model, X: np.ndarray) -> None:
     if model.attitude == "quaternion":
         q = X[:, model.sl_att]
@@ -150,12 +201,15 @@ def classic_rk4_step(model, x, torque, dt: float, substeps: int = 1, force=None)
 TorqueLike = "None | array (3,) / (B, 3) | callable(t, x) -> array"
 
 
-def _torque_at(torque, t, x):
+def _torque_at(torque, t, x, name="torque"):
     if torque is None:
         return None
-    if callable(torque):
-        return torque(t, x)
-    return torque
+    u = torque(t, x) if callable(torque) else torque
+    u = np.asarray(u, dtype=float)
+    if not np.all(np.isfinite(u)):
+        raise SimulationDivergedError(f"simulate {name} at t = {t:.6g} s: expected finite values, "
+                                      f"found {u.tolist()}")
+    return u
 
 
 def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = None,
@@ -169,8 +223,8 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
         torque: body-axis hub torque [N m]: ``None``, a constant ``(3,)``/``(B, 3)``, or a
             callable ``torque(t, x)`` evaluated at each control instant ``t0 + k dt`` and held
             over the control step (zero-order hold, as the env applies actions).
-        method: ``"rk4"`` (ETDRK4, one step per control step unless ``substeps``),
-            ``"classic-rk4"``, or ``"reference"`` (DOP853, ``rtol``/``atol``).
+        method: ``"rk4"`` (ETDRK4, one step per control step unless ``substeps``), ``"etd2"``
+            (ETD2RK), ``"classic-rk4"``, or ``"reference"`` (DOP853, ``rtol``/``atol``).
         dt: control step [s], default ``model.dt``.  For the fixed-step methods the output times
             must lie on the control grid.
         force: body-axis hub force [N], constant or callable like ``torque``.
@@ -181,8 +235,9 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
     Raises:
         SimulationDivergedError: the state turned non-finite (names the time and component).
     """
-    if method not in ("rk4", "classic-rk4", "reference"):
-        raise ValueError(f"simulate method: expected 'rk4', 'classic-rk4' or 'reference', found {method!r}")
+    if method not in ("rk4", "etd2", "classic-rk4", "reference"):
+        raise ValueError(f"simulate method: expected 'rk4', 'etd2', 'classic-rk4' or 'reference', "
+                         f"found {method!r}")
     dt = model.dt if dt is None else float(dt)
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"simulate dt: expected a positive time step [s], found {dt!r}")
@@ -202,7 +257,7 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
         if np.any(np.abs(k_out - ki) > 1e-6):
             raise ValueError(f"simulate t: with method {method!r} the output times must lie on the "
                              f"control grid t0 + k*dt (dt = {dt} s)")
-        stepper = ExponentialRK4(model, dt / substeps) if method == "rk4" else None
+        stepper = None if method == "classic-rk4" else model.integrator(dt / substeps, method)
         j = 0
         while j < len(t) and ki[j] == 0:
             out[j] = X
@@ -210,7 +265,7 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
         for k in range(n_steps):
             tk = t0 + k * dt
             tq = _torque_at(torque, tk, X[0] if single else X)
-            fo = _torque_at(force, tk, X[0] if single else X)
+            fo = _torque_at(force, tk, X[0] if single else X, "force")
             if stepper is not None:
                 for _ in range(substeps):
                     X = stepper.step(X, tq, fo)
@@ -232,10 +287,14 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
             ta = t0 + k * dt
             tb = min(t0 + (k + 1) * dt, t[-1])
             tq = model._check_input("torque", _torque_at(torque, ta, X[0] if single else X), B)
-            fo = model._check_input("force", _torque_at(force, ta, X[0] if single else X), B)
+            fo = model._check_input("force", _torque_at(force, ta, X[0] if single else X, "force"), B)
 
             def fun(_t, y, tq=tq, fo=fo):
-                return model.rhs(y.reshape(B, nx), tq, fo).ravel()
+                d = model.rhs(y.reshape(B, nx), tq, fo)
+                if not np.all(np.isfinite(d)):   # fail now: DOP853 would shrink its step forever
+                    check_finite(model, y.reshape(B, nx), _t)
+                    check_finite(model, d, _t)
+                return d.ravel()
 
             sel = [i for i in range(j, len(t)) if t[i] <= tb + 1e-12]
             sol = solve_ivp(fun, (ta, tb), X.ravel(), method="DOP853", rtol=rtol, atol=atol,

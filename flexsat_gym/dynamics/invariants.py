@@ -140,7 +140,7 @@ def compute_invariants(craft: Spacecraft, n_quad: int | None = None) -> Invarian
         e1, e2 = a.axis, a.bending_axis
         e3 = np.cross(e1, e2)
         o = offsets[k]
-        for d, e in enumerate((e2, e3)):
+        for d in range(2):
             sl = slice(o + d * n, o + (d + 1) * n)
             Mee[sl, sl] = M1
             K[sl, sl] = K1[d]

@@ -220,180 +220,237 @@ class HybridModel:
 
     # ------------------------------------------------------------------ equations of motion
     def _setup_hot_path(self) -> None:
-        """Constant matrices that turn the equations into a few 2-D matmuls per batch.
+        """Constant matrices that turn Eqs. (15a–c) into a handful of 2-D matmuls per batch.
 
         The generic invariants w (3 x N x N) and J2 (N x N x 3 x 3) of :mod:`.invariants` have an
         exact low-rank structure for beams whose two bending directions share the mode shapes
         (here always): with [a; b] the e2/e3 coordinates of appendage k and M1 its 1-D modal mass,
 
-            sum_i w_i eta_i       = e1 (x) gamma,   gamma = [-M1 b; M1 a]
+            sum_i w_i eta_i          = e1 (x) gamma,   gamma = [-M1 b; M1 a]
             sum_ij J2_ij eta_i eta_j = (s_aa + s_bb) I - s_aa e2 e2^T - s_bb e3 e3^T
-                                    - s_ab (e2 e3^T + e3 e2^T),
+                                       - s_ab (e2 e3^T + e3 e2^T),
             s_aa = a^T M1 a,  s_bb = b^T M1 b,  s_ab = a^T M1 b.
 
-        The model uses these forms; tests check them against the generic invariants.
+        The hot path uses these forms; the tests check them against the generic invariants.
+        Per evaluation: one matmul ``dyn @ _BL`` gives every quantity linear in the state, one
+        elementwise product of two of its column blocks followed by one matmul gives every
+        quadratic-in-eta quantity (J(eta), J_dot, the Schur complement's quadratic part, G eta_dot),
+        and two outer-product matmuls give all cross products.
         """
         inv = self.inv
         N = inv.n_elastic
+        I3 = np.eye(3)
+        apps = self.spacecraft.appendages
         self._m = inv.mass
         self._c0 = inv.c0
-        self._J0f = inv.J0.reshape(9)
-        self._P = inv.P.copy()                                   # (3, N)
-        self._MeeInv = np.linalg.inv(inv.Mee) if N else np.zeros((0, 0))
-        self._MeeInvT = self._MeeInv.T.copy()
-        self._idx = inv.app_of_coord
-        apps = self.spacecraft.appendages
+        Mi = np.linalg.inv(inv.Mee) if N else np.zeros((0, 0))
+        self._MeeInvT = Mi.T.copy()
+        # ---- per-coordinate geometry ----
         swap = np.zeros((N, N))
         sgn = np.zeros(N)
-        E1c = np.zeros((3, N))
+        E1c = np.zeros((3, N))        # e1 of the coordinate's appendage
         Ja = np.zeros((N, 9))
         Jb = np.zeros((N, 9))
         Ee = np.zeros((N, 9))
-        I3 = np.eye(3)
+        A1w = np.zeros((9, N))        # (omega (x) omega) @ A1w = alpha1 per coordinate
+        A0w = np.zeros((9, N))        # ... = (omega.e1)(omega.r_k) - |omega|^2 (e1.r_k)
+        A0c = np.zeros((N, 6))        # alpha0 acceleration part: A0c . [V_dot, omega_dot]
         for k, ap in enumerate(apps):
             o, n = int(inv.offsets[k]), ap.n_modes
-            ia, ib = np.arange(o, o + n), np.arange(o + n, o + 2 * n)
-            swap[ia, ib] = 1.0
-            swap[ib, ia] = 1.0
+            ia, ib, iab = np.arange(o, o + n), np.arange(o + n, o + 2 * n), slice(o, o + 2 * n)
+            swap[ia, ib] = swap[ib, ia] = 1.0
             sgn[ia], sgn[ib] = -1.0, 1.0
-            e1, e2, e3 = inv.axes[k], inv.bend2[k], inv.bend3[k]
-            E1c[:, o:o + 2 * n] = e1[:, None]
+            e1, e2, e3, rk = inv.axes[k], inv.bend2[k], inv.bend3[k], inv.roots[k]
+            E1c[:, iab] = e1[:, None]
             Ja[ia] = (I3 - np.outer(e2, e2)).ravel()
             Ja[ib] = (I3 - np.outer(e3, e3)).ravel()
-            Jb[o:o + 2 * n] = (-0.5 * (np.outer(e2, e3) + np.outer(e3, e2))).ravel()
-            Ee[o:o + 2 * n] = np.outer(e1, e1).ravel()
-        self._Ja, self._Jb, self._sgn, self._E1c = Ja, Jb, sgn, E1c
+            Jb[iab] = (-0.5 * (np.outer(e2, e3) + np.outer(e3, e2))).ravel()
+            Ee[iab] = np.outer(e1, e1).ravel()
+            A1w[:, iab] = (np.outer(e1, e1) - I3).ravel()[:, None]
+            A0w[:, iab] = (np.outer(e1, rk) - (e1 @ rk) * I3).ravel()[:, None]
+            A0c[iab] = np.concatenate([e1, np.cross(rk, e1)])
         Mee = inv.Mee
-        MeeS = Mee @ swap                                        # eta @ MeeS = (M eta) swapped
+        Gam = Mee @ swap * sgn[None, :]           # gamma = eta @ Gam
         J1r = inv.J1.reshape(N, 9)
-        # one matmul gives every linear function of eta used on the hot path:
-        #   [c - c0 (3) | J1 eta (9) | M eta (N) | (M eta)_swapped (N) | G1 eta (N) | G2 eta (N) | eta swapped (N)]
-        self._eta_lin = np.hstack([inv.P.T, J1r, Mee, MeeS, inv.G1, inv.G2, swap])
-        #   eta_dot @ [P (3) | h (3) | J1 (9) | M eta_dot swapped (N) | eta_dot swapped (N)]
-        self._ed_lin = np.hstack([inv.P.T, inv.h.T, J1r, MeeS, swap])
-        # (omega (x) omega) @ [1/2 J1 (N) | Ja (N) | Jb (N)]: centrifugal coefficients
-        self._ww_lin = np.hstack([0.5 * J1r.T, Ja.T, Jb.T])
-        # omega @ [e1 per coordinate (N) | e1_k (n_app) | r_k (n_app)]
-        self._w_lin = np.hstack([E1c, inv.axes.T, inv.roots.T])
-        self._e1r = np.einsum("ka,ka->k", inv.axes, inv.roots)
-        self._KC = np.vstack([inv.K.T, inv.C.T])                 # [eta, eta_dot] @ _KC = K eta + C eta_dot
-        # Schur complement S = Mrr - Mre Mee^-1 Mer', with Mre = R0 + [0; E1c diag(gamma)] ...
-        R0 = np.vstack([inv.P, inv.h])                           # (6, N)
-        Mi = self._MeeInv
-        S0 = np.zeros((6, 6))
-        S0[:3, :3] = inv.mass * I3
-        self._S0f = (S0 - R0 @ Mi @ R0.T).ravel()                # constant part of S
-        MiR0T = Mi @ R0.T                                        # (N, 6)
-        T1 = np.zeros((N, 6, 6))                                 # gamma @ T1: R0 Mi R1^T + R1 Mi R0^T
+        R0 = np.vstack([inv.P, inv.h])            # (6, N): Mre = R0 + [0; E1c diag(gamma)]
+        stiff = self.geometric_stiffening and N > 0
+        Y1 = inv.G1 @ Mi.T if stiff else np.zeros((N, N))     # y1 = Mee^-1 G1 eta = eta @ Y1
+        # ---- placement of 3x3 blocks into the flattened 6x6 Schur complement S ----
+        PJ = np.zeros((9, 36))                    # J -> S[3:, 3:]
+        PC = np.zeros((9, 36))                    # c~ -> S[:3, 3:] = -c~, S[3:, :3] = c~
+        for i in range(3):
+            for j in range(3):
+                PJ[3 * i + j, 6 * (3 + i) + 3 + j] = 1.0
+                PC[3 * i + j, 6 * i + 3 + j] = -1.0
+                PC[3 * i + j, 6 * (3 + i) + j] = 1.0
+        SKP = _SKEW @ PC                          # c @ SKP -> c~ placed
+        T1 = np.zeros((N, 6, 6))                  # gamma @ T1 = R0 Mi R1^T + R1 Mi R0^T
+        MiR0T = Mi @ R0.T
         for j in range(N):
-            blk = np.outer(MiR0T[j], E1c[:, j])                  # (6, 3): [r, b]
+            blk = np.outer(MiR0T[j], E1c[:, j])
             T1[j, :, 3:] += blk
             T1[j, 3:, :] += blk.T
-        self._T1 = T1.reshape(N, 36)
-        Tk = np.zeros((N, 6, 6))                                 # ((gamma Mi) * gamma) @ Tk: R1 Mi R1^T
+        Tk = np.zeros((N, 6, 6))                  # ((gamma Mi) * gamma) @ Tk = R1 Mi R1^T
         Tk[:, 3:, 3:] = Ee.reshape(N, 3, 3)
-        self._Tk = Tk.reshape(N, 36)
-        A0 = (np.hstack([inv.axes, np.cross(inv.roots, inv.axes)]) if len(apps) else np.zeros((0, 6)))
-        A0c = A0[self._idx] if N else np.zeros((0, 6))           # alpha0 = A0c . [V_dot, omega_dot] + ...
-        self._A0cT = A0c.T.copy()
-        self._T3 = (R0.T[:, :, None] * A0c[:, None, :]).reshape(N, 36)        # stiffening, R0 part
-        T4 = np.zeros((N, 6, 6))
+        T3 = R0.T[:, :, None] * A0c[:, None, :]   # y1 @ T3: stiffening, R0 part
+        T4 = np.zeros((N, 6, 6))                  # (gamma * y1) @ T4: stiffening, R1 part
         T4[:, 3:, :] = E1c.T[:, :, None] * A0c[:, None, :]
-        self._T4 = T4.reshape(N, 36)                                           # stiffening, R1 part
+        S0 = np.zeros((6, 6))
+        S0[:3, :3] = inv.mass * I3
+        self._S0f = (S0 - R0 @ Mi @ R0.T).ravel() + inv.c0 @ SKP + inv.J0.ravel() @ PJ
+        # ---- the fused linear maps eta @ _BLe and eta_dot @ _BLd (unique columns only) ----
+        def layout(blocks):
+            cols, off = {}, 0
+            for name, width in blocks:
+                cols[name] = slice(off, off + width)
+                off += width
+            return cols, off
+
+        ce, ne = layout([("c1", 3), ("J1e", 9), ("eta2", 2 * N), ("eM", N), ("eMs", N), ("gamma", N),
+                         ("gM", N), ("y1", N), ("g1", N), ("g2", N), ("Slin", 36), ("Ke", N)])
+        cd, nd_ = layout([("J1d", 9), ("Ped", 3), ("hed", 3), ("ed2", 2 * N), ("gdot", N), ("Cd", N)])
+        BLe, BLd = np.zeros((N, ne)), np.zeros((N, nd_))
+        BLe[:, ce["c1"]] = inv.P.T
+        BLe[:, ce["J1e"]] = J1r
+        BLe[:, ce["eta2"]] = np.hstack([np.eye(N), swap])           # [eta, eta swapped]
+        BLe[:, ce["eM"]] = Mee
+        BLe[:, ce["eMs"]] = Mee @ swap
+        BLe[:, ce["gamma"]] = Gam
+        BLe[:, ce["gM"]] = Gam @ Mi
+        BLe[:, ce["y1"]] = Y1
+        BLe[:, ce["g1"]] = inv.G1
+        BLe[:, ce["g2"]] = inv.G2
+        Slin = inv.P.T @ SKP + J1r @ PJ - Gam @ T1.reshape(N, 36)
+        if stiff:
+            Slin = Slin + Y1 @ T3.reshape(N, 36)
+        BLe[:, ce["Slin"]] = Slin
+        BLe[:, ce["Ke"]] = -inv.K.T
+        BLd[:, cd["J1d"]] = J1r
+        BLd[:, cd["Ped"]] = inv.P.T
+        BLd[:, cd["hed"]] = inv.h.T
+        BLd[:, cd["ed2"]] = np.hstack([np.eye(N), swap])            # [eta_dot, eta_dot swapped]
+        BLd[:, cd["gdot"]] = Gam
+        BLd[:, cd["Cd"]] = -inv.C.T
+        self._BLe, self._BLd, self._ce, self._cd = BLe, BLd, ce, cd
+        # [eta, eta_s, eta_dot, eta_dot_s] * eM (4N) @ _QA -> [J2 part (9) | J_dot part (9) | J2 part
+        # placed in rows 3..5 of S (18)];  [gM, y1] * gamma (2N) @ _QB -> S rows 3..5 (18)
+        PJl = PJ[:, 18:36]
+        QA = np.zeros((4 * N, 36))
+        QA[0:N, 0:9], QA[N:2 * N, 0:9] = Ja, Jb
+        QA[2 * N:3 * N, 9:18], QA[3 * N:4 * N, 9:18] = 2.0 * Ja, 2.0 * Jb
+        QA[0:N, 18:36], QA[N:2 * N, 18:36] = Ja @ PJl, Jb @ PJl
+        QB = np.zeros((2 * N, 18))
+        QB[0:N] = -Tk.reshape(N, 36)[:, 18:36]
+        if stiff:
+            QB[N:2 * N] = T4.reshape(N, 36)[:, 18:36]
+        self._QA, self._QB = QA, QB
+        self._J0f2 = np.concatenate([inv.J0.ravel(), np.zeros(9)])
+        # centrifugal / stiffening coefficients from omega (x) omega
+        self._WW = np.hstack([0.5 * J1r.T, Ja.T, Jb.T, A1w, A0w])          # (9, 5N)
+        self._VP = np.hstack([inv.P, -E1c])                                # (V x omega) @ _VP
+        # cross products: u = [V, omega, c] -> (u (x) u) @ _CR1 = [omega x c, c x V, V x omega]
+        CR1 = np.zeros((81, 9))
+        CR2 = np.zeros((54, 6))    # z = [V, omega], s = [s1, s2, H]: -> [-omega x s1, V x s2 - omega x H]
+        for i in range(3):
+            for j in range(3):
+                for k in range(3):
+                    e = _LC[k, i, j]
+                    if e == 0.0:
+                        continue
+                    CR1[(3 + i) * 9 + 6 + j, k] += e
+                    CR1[(6 + i) * 9 + j, 3 + k] += e
+                    CR1[i * 9 + 3 + j, 6 + k] += e
+                    CR2[(3 + i) * 9 + j, k] -= e
+                    CR2[i * 9 + 3 + j, 3 + k] += e
+                    CR2[(3 + i) * 9 + 6 + j, 3 + k] -= e
+        self._CR1, self._CR2 = CR1, CR2
         self._R0T = R0.T.copy()
         self._E1cT = E1c.T.copy()
+        self._RA = np.hstack([R0, np.vstack([np.zeros((3, N)), E1c]), A0c.T])   # a_r @ _RA
+        self._stiff = stiff
+        self._E1c, self._Ja, self._Jb = E1c, Ja, Jb
 
     def _mass_terms(self, eta):
-        """c(eta) (Eq. 14a), J(eta) (Eq. 14b, second order kept) and G(eta) = h + sum_i w_i eta_i,
-        for a batch ``(B, N)`` (diagnostics; the hot path uses the same structured forms)."""
+        """c(eta) (Eq. 14a), J(eta) (Eq. 14b, second order kept) and G(eta) = h + sum_i w_i eta_i
+        for a batch ``(B, N)``, from the same matrices as the hot path."""
         B, N = eta.shape
-        el = eta @ self._eta_lin
-        c = self._c0 + el[:, 0:3]
-        eM, eMs = el[:, 12:12 + N], el[:, 12 + N:12 + 2 * N]
-        es = el[:, 12 + 4 * N:12 + 5 * N]
-        J = (self._J0f + el[:, 3:12] + (eta * eM) @ self._Ja + (es * eM) @ self._Jb).reshape(B, 3, 3)
-        gamma = self._sgn * eMs
-        G = self.inv.h[None] + self._E1c[None] * gamma[:, None, :]
+        ce = self._ce
+        le = eta @ self._BLe
+        c = self._c0 + le[:, ce["c1"]]
+        pe = le[:, ce["eta2"]].reshape(B, 2, N) * le[:, None, ce["eM"]]
+        J2 = pe.reshape(B, 2 * N) @ self._QA[:2 * N, 0:9]
+        J = (self._J0f2[:9] + le[:, ce["J1e"]] + J2).reshape(B, 3, 3)
+        G = self.inv.h[None] + self._E1c[None] * le[:, None, ce["gamma"]]
         return c, G, J
 
-    def accelerations(self, V, omega, eta, eta_dot, F, M, Q):
-        """Solve Eqs. (15a–c) for (V_dot, omega_dot, eta_ddot); every argument is (B, ·).
+    def accelerations(self, X, F, M, Q):
+        """Solve Eqs. (15a–c) for ``[V_dot, omega_dot] (B, 6)`` and ``eta_ddot (B, N)``.
 
-        Hot path: every product is a 2-D matmul with a constant matrix or an elementwise
-        operation on (B, ·) arrays, so the cost per state falls with the batch size; the only
-        per-state linear algebra is one batched 6x6 solve (the Schur complement)."""
-        B, N = eta.shape
+        ``X``: states (B, nx) (only the dynamic part [V, omega, eta, eta_dot] is read);
+        ``F``/``M`` body-axis force [N] / torque [N m] at O (B, 3); ``Q`` modal forces (B, N).
+        Every product is a 2-D matmul with a constant matrix or an elementwise operation on
+        (B, .) arrays; the only per-state linear algebra is one batched 6x6 solve (the Schur
+        complement onto the rigid accelerations; Mee is constant)."""
+        B = X.shape[0]
+        N = self.n_elastic
+        ce, cd = self._ce, self._cd
         m = self._m
-        # ---- linear functions of the state (three matmuls) ----
-        el = eta @ self._eta_lin
-        dl = eta_dot @ self._ed_lin
-        wl = omega @ self._w_lin
-        c = self._c0 + el[:, 0:3]                                    # Eq. (14a): c0 + P eta
-        eM, eMs = el[:, 12:12 + N], el[:, 12 + N:12 + 2 * N]         # M eta, (M eta) swapped
-        g1, g2 = el[:, 12 + 2 * N:12 + 3 * N], el[:, 12 + 3 * N:12 + 4 * N]
-        es = el[:, 12 + 4 * N:12 + 5 * N]
-        Ped, hed = dl[:, 0:3], dl[:, 3:6]                            # P eta_dot, h eta_dot
-        edMs, eds = dl[:, 15:15 + N], dl[:, 15 + N:15 + 2 * N]
-        we1c = wl[:, :N]                                             # omega . e1 per coordinate
-        gamma = self._sgn * eMs                                      # G(eta) = h + e1 (x) gamma
-        gdot = self._sgn * edMs
-        # J(eta), Eq. (14b) with the second-order terms; J_dot
-        Jf = self._J0f + el[:, 3:12] + (eta * eM) @ self._Ja + (es * eM) @ self._Jb
-        Jdf = dl[:, 6:15] + 2.0 * ((eta_dot * eM) @ self._Ja + (eds * eM) @ self._Jb)
-        Jw = _matvec3(Jf, omega)
-        Jdw = _matvec3(Jdf, omega)
-        Ged = hed + (gamma * eta_dot) @ self._E1cT                   # G(eta) eta_dot
-        w_x_c = _cross(omega, c)
-        c_x_V = _cross(c, V)
-        V_x_w = _cross(V, omega)
-        p = m * V + w_x_c + Ped                                      # dT/dV
-        H = c_x_V + Jw + Ged                                         # dT/domega (about O)
-        # (15a): m V_dot - c~ omega_dot + P eta_ddot = F - omega x (P eta_dot) - omega x p
-        fV = F - _cross(omega, Ped + p)
-        # (15b): c~ V_dot + J omega_dot + G eta_ddot = M - (P eta_dot) x V - J_dot omega
-        #                                              - omega x H - V x p
-        fw = M + _cross(V, Ped - p) - Jdw - _cross(omega, H)
+        V, omega = X[:, self.sl_V], X[:, self.sl_omega]
+        le = X[:, self.sl_eta] @ self._BLe                               # linear in eta
+        ld = X[:, self.sl_eta_dot] @ self._BLd                           # linear in eta_dot
+        eM, gamma = le[:, ce["eM"]], le[:, ce["gamma"]]
+        # quadratic terms: J(eta) (Eq. 14b, second order kept), J_dot, and S's quadratic part
+        pe = le[:, ce["eta2"]].reshape(B, 2, N) * eM[:, None, :]
+        pd = ld[:, cd["ed2"]].reshape(B, 2, N) * eM[:, None, :]
+        qa = pe.reshape(B, 2 * N) @ self._QA[:2 * N] + pd.reshape(B, 2 * N) @ self._QA[2 * N:]
+        gy = le[:, ce["gM"].start:ce["y1"].stop].reshape(B, 2, N) * gamma[:, None, :]
+        qb = gy.reshape(B, 2 * N) @ self._QB
+        c = self._c0 + le[:, ce["c1"]]                                   # Eq. (14a): c0 + P eta
+        Ped = ld[:, cd["Ped"]]                                           # P eta_dot
+        JJ = self._J0f2 + np.concatenate([le[:, ce["J1e"]], ld[:, cd["J1d"]]], 1) + qa[:, 0:18]
+        JwJdw = (JJ.reshape(B, 2, 3, 3) * omega[:, None, None, :]).sum(-1)
+        u = np.concatenate([V, omega, c], axis=1)
+        x_1 = (u[:, :, None] * u[:, None, :]).reshape(B, 81) @ self._CR1
+        w_x_c, c_x_V, V_x_w = x_1[:, 0:3], x_1[:, 3:6], x_1[:, 6:9]
+        mV = m * V
+        p = mV + w_x_c + Ped                                             # dT/dV
+        # dT/domega = c x V + J omega + G(eta) eta_dot  (angular momentum about O)
+        H = (c_x_V + JwJdw[:, 0] + ld[:, cd["hed"]]
+             + (gamma * X[:, self.sl_eta_dot]) @ self._E1cT)
+        s3 = np.concatenate([Ped + p, -mV - w_x_c, H], axis=1)           # P eta_dot +- p, H
+        # (15a): m V_dot - c~ omega_dot + P eta_ddot = F - omega x (P eta_dot + p)
+        # (15b): c~ V_dot + J omega_dot + G eta_ddot = M + V x (P eta_dot - p) - J_dot omega - omega x H
+        fr = (X[:, self.sl_V.start:self.sl_omega.stop, None] * s3[:, None, :]).reshape(B, 54) @ self._CR2
+        fr[:, 0:3] += F
+        fr[:, 3:6] += M - JwJdw[:, 1]
         # (15c): P^T V_dot + G^T omega_dot + Mee eta_ddot = Q - 2 (sum_i w_ij eta_dot_i).omega
-        #        + p_j.(V x omega) + dT/deta_j(centrifugal: 1/2 omega^T dJ/deta_j omega)
-        #        - K eta - C eta_dot - K_g eta
-        # (dT/deta carries the softening -rho w~^2 (r + u) of Eq. 15c; the Coriolis term
-        #  -2 rho v~^T omega of Eq. 15c is the w-term)
-        ww = (omega[:, :, None] * omega[:, None, :]).reshape(B, 9) @ self._ww_lin
-        cen = ww[:, :N] + ww[:, N:2 * N] * eM + ww[:, 2 * N:] * eMs
-        fe = (Q - 2.0 * we1c * gdot + V_x_w @ self._P + cen
-              - np.concatenate([eta, eta_dot], 1) @ self._KC)
-        # Schur complement S = Mrr - Mre Mee^-1 Mer' (flattened 6x6), Mre = [P; G(eta)]
-        cf = (c @ _SKEW)                                              # c~ flattened
-        gM = gamma @ self._MeeInv
-        Sf = (self._S0f - gamma @ self._T1 - (gM * gamma) @ self._Tk
-              + np.concatenate([np.zeros((B, 3), dtype=cf.dtype), -cf[:, 0:3], np.zeros((B, 3), dtype=cf.dtype),
-                                -cf[:, 3:6], np.zeros((B, 3), dtype=cf.dtype), -cf[:, 6:9],
-                                cf[:, 0:3], Jf[:, 0:3], cf[:, 3:6], Jf[:, 3:6], cf[:, 6:9], Jf[:, 6:9]], 1))
-        if self.geometric_stiffening and N:
+        #        + p_j.(V x omega) + 1/2 omega^T dJ/deta_j omega - K eta - C eta_dot - K_g eta.
+        # The omega-terms are dT/deta: the centrifugal softening -rho w~^2 (r + u) of Eq. (15c);
+        # the w-term is its Coriolis term -2 rho v~^T omega.
+        ww = (omega[:, :, None] * omega[:, None, :]).reshape(B, 9) @ self._WW
+        vp = V_x_w @ self._VP
+        fe = (Q + le[:, ce["Ke"]] + ld[:, cd["Cd"]]
+              - 2.0 * (omega @ self._E1c) * ld[:, cd["gdot"]]
+              + vp[:, 0:N] + ww[:, 0:N] + ww[:, N:2 * N] * eM + ww[:, 2 * N:3 * N] * le[:, ce["eMs"]])
+        Sf = self._S0f + le[:, ce["Slin"]]
+        Sf[:, 18:36] += qa[:, 18:36] + qb
+        if self._stiff:
             # Eq. (28)-(29), (34) generalised (DESIGN §1.2): K_g = -alpha0 G1 - alpha1 G2 per
             # appendage, alpha0 = e1.(V_dot + omega x V + omega_dot x r_k + omega x (omega x r_k)),
-            # alpha1 = (omega.e1)^2 - |omega|^2.  The V_dot, omega_dot part of alpha0 belongs to
-            # the (now non-symmetric) mass matrix: Mer' = Mer - (G1 eta) (x) A0.
-            na = len(self._e1r)
-            we1 = wl[:, N:N + na]
-            wr = wl[:, N + na:]
-            wsq = omega[:, 0:1] ** 2 + omega[:, 1:2] ** 2 + omega[:, 2:3] ** 2
-            alpha1 = we1 * we1 - wsq
-            alpha0 = -(V_x_w @ self.inv.axes.T) + we1 * wr - wsq * self._e1r
-            idx = self._idx
-            fe = fe + alpha0[:, idx] * g1 + alpha1[:, idx] * g2
-            y1 = g1 @ self._MeeInvT
-            Sf = Sf + y1 @ self._T3 + (gamma * y1) @ self._T4
-        y = fe @ self._MeeInvT                                        # Mee^-1 f_e
-        fr = np.concatenate([fV, fw], 1) - y @ self._R0T
-        fr[:, 3:] -= (gamma * y) @ self._E1cT
+            # alpha1 = (omega.e1)^2 - |omega|^2.  The V_dot, omega_dot part of alpha0 sits in the
+            # (non-symmetric) mass matrix: Mer' = Mer - (G1 eta) (x) A0 (in _S0f, Slin, _QB, _RA).
+            alpha0 = ww[:, 4 * N:5 * N] + vp[:, N:2 * N]
+            fe = fe + alpha0 * le[:, ce["g1"]] + ww[:, 3 * N:4 * N] * le[:, ce["g2"]]
+        y = fe @ self._MeeInvT                                           # Mee^-1 f_e
+        fr -= y @ self._R0T
+        fr[:, 3:6] -= (gamma * y) @ self._E1cT
         ar = _solve(Sf.reshape(B, 6, 6), fr)
         # eta_ddot = Mee^-1 (f_e - Mer' a_r)
-        Mer_a = ar @ self._R0T.T + gamma * (ar[:, 3:] @ self._E1c)
-        edd = y - Mer_a @ self._MeeInvT
-        if self.geometric_stiffening and N:
-            edd = edd + y1 * (ar @ self._A0cT)
-        return ar[:, :3], ar[:, 3:], edd
+        ma = ar @ self._RA
+        edd = y - (ma[:, 0:N] + gamma * ma[:, N:2 * N]) @ self._MeeInvT
+        if self._stiff:
+            edd = edd + le[:, ce["y1"]] * ma[:, 2 * N:]
+        return ar, edd
 
     def _kinematics(self, att, V, omega):
         """Eq. (17a–b): R_dot = C_bi V and the attitude rate."""
@@ -414,36 +471,36 @@ class HybridModel:
         B = X.shape[0]
         tq = self._check_input("torque", torque, B)
         F = self._check_input("force", force, B)
-        V, w = X[:, self.sl_V], X[:, self.sl_omega]
-        eta, ed = X[:, self.sl_eta], X[:, self.sl_eta_dot]
         if point_forces is not None:
-            F, tq, Q = self._point_force_terms(eta, F, tq, point_forces, B)
+            F, tq, Q = self._point_force_terms(X[:, self.sl_eta], F, tq, point_forces, B)
         else:
-            Q = np.zeros_like(eta)
-        Vd, wd, edd = self.accelerations(V, w, eta, ed, F, tq, Q)
-        Rd, attd = self._kinematics(X[:, self.sl_att], V, w)
-        out = np.concatenate([Rd, attd, Vd, wd, ed, edd], axis=1)
+            Q = np.zeros((B, self.n_elastic), dtype=X.dtype)
+        ar, edd = self.accelerations(X, F, tq, Q)
+        Rd, attd = self._kinematics(X[:, self.sl_att], X[:, self.sl_V], X[:, self.sl_omega])
+        out = np.concatenate([Rd, attd, ar, X[:, self.sl_eta_dot], edd], axis=1)
         return out[0] if single else out
 
     # ------------------------------------------------------------------ integration
-    def integrator(self, dt: float | None = None):
-        """The cached fixed-step exponential RK4 integrator for step ``dt`` [s] (see
-        :mod:`flexsat_gym.dynamics.integrators`)."""
-        from .integrators import ExponentialRK4
+    def integrator(self, dt: float | None = None, method: str = "rk4"):
+        """The cached fixed-step exponential integrator (``"rk4"``: ETDRK4, ``"etd2"``: ETD2RK)
+        for step ``dt`` [s]; see :mod:`flexsat_gym.dynamics.integrators`."""
+        from .integrators import make_integrator
 
-        h = self.dt if dt is None else float(dt)
-        key = ("etdrk4", h)
+        h = self.dt if dt is None else dt
+        if not (isinstance(h, (int, float, np.floating)) and np.isfinite(h) and h > 0):
+            raise ValueError(f"HybridModel.step dt: expected a positive time step [s], found {dt!r}")
+        key = (method, float(h))
         if key not in self._linear_cache:
-            if not (np.isfinite(h) and h > 0):
-                raise ValueError(f"HybridModel.step dt: expected a positive time step [s], found {dt!r}")
-            self._linear_cache[key] = ExponentialRK4(self, h)
+            self._linear_cache[key] = make_integrator(self, float(h), method)
         return self._linear_cache[key]
 
-    def step(self, x, torque=None, dt: float | None = None, force=None) -> np.ndarray:
+    def step(self, x, torque=None, dt: float | None = None, force=None,
+             method: str = "rk4") -> np.ndarray:
         """Advance ``(nx,)`` or ``(B, nx)`` states by one control step ``dt`` (default
-        ``self.dt``) with the inputs held: one ETDRK4 step ("rk4").  No finiteness check here:
-        callers on the hot path test ``np.isfinite`` themselves (see ``check_finite``)."""
-        return self.integrator(dt).step(x, torque, force)
+        ``self.dt``) with the inputs held: one ETDRK4 step (``method="rk4"``, the default) or
+        one ETD2RK step (``"etd2"``).  No finiteness check here: callers on the hot path test
+        ``np.isfinite`` themselves (see ``integrators.check_finite``)."""
+        return self.integrator(dt, method).step(x, torque, force)
 
     def simulate(self, x0, t, torque=None, method: str = "rk4", dt: float | None = None, **kw):
         """Integrate and sample at times ``t``; see :func:`integrators.simulate`."""
@@ -472,7 +529,7 @@ class HybridModel:
             rs.append(a.root + s * a.axis)
             phis.append(ph)
         self._fs_r = np.array(rs).reshape(-1, 3)
-        self._fs_phi = np.array(phis).reshape(-1, 3, self.n_elastic)
+        self._fs_phi = np.array(phis).reshape(len(phis), 3, self.n_elastic)
 
     def _point_force_terms(self, eta, F, tq, pf, B):
         n = len(self._force_stations)
@@ -514,9 +571,9 @@ class HybridModel:
         V, w = X[:, self.sl_V], X[:, self.sl_omega]
         eta, ed = X[:, self.sl_eta], X[:, self.sl_eta_dot]
         c, G, J = self._mass_terms(eta)
-        p = self._m * V + _cross(w, c) + ed @ self._P.T
+        p = self._m * V + _cross(w, c) + ed @ self.inv.P.T
         H = _cross(c, V) + (J @ w[:, :, None])[:, :, 0] + (G @ ed[:, :, None])[:, :, 0]
-        pi = V @ self._P + (w[:, None, :] @ G)[:, 0, :] + ed @ self.inv.Mee
+        pi = V @ self.inv.P + (w[:, None, :] @ G)[:, 0, :] + ed @ self.inv.Mee
         lead = x.shape[:-1]
         return p.reshape(lead + (3,)), H.reshape(lead + (3,)), pi.reshape(lead + (self.n_elastic,))
 
@@ -630,11 +687,11 @@ class HybridModel:
     def _dyn_rhs(self, dyn, torque):
         """d/dt of [V, omega, eta, eta_dot] for a batch of dynamic parts (complex-safe)."""
         N = self.n_elastic
-        V, w = dyn[:, 0:3], dyn[:, 3:6]
-        eta, ed = dyn[:, 6:6 + N], dyn[:, 6 + N:]
-        F = np.zeros_like(V)
-        Vd, wd, edd = self.accelerations(V, w, eta, ed, F, torque, np.zeros_like(eta))
-        return np.concatenate([Vd, wd, ed, edd], axis=1)
+        X = np.zeros((dyn.shape[0], self.nx), dtype=dyn.dtype)
+        X[:, self.sl_dyn] = dyn
+        F = np.zeros_like(dyn[:, 0:3])
+        ar, edd = self.accelerations(X, F, torque, np.zeros_like(dyn[:, 6:6 + N]))
+        return np.concatenate([ar, dyn[:, 6 + N:], edd], axis=1)
 
     def linear_part(self) -> np.ndarray:
         """The constant linear part L (nx x nx) at rest: Jacobian of the dynamic rows w.r.t. the
@@ -657,7 +714,6 @@ class HybridModel:
         x = self.state() if x is None else x
         A, _ = self.linearize(x, torque)
         if elastic_only:
-            N = self.n_elastic
             A = A[12:, 12:]
         ev = np.linalg.eigvals(A)
         f = np.sort(np.abs(ev.imag[ev.imag > 1e-9]))

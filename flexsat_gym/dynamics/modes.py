@@ -19,7 +19,7 @@ deflection contributed by that mode, in metres.
 from __future__ import annotations
 
 import math
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 from scipy.optimize import brentq
@@ -27,7 +27,7 @@ from scipy.optimize import brentq
 __all__ = ["cantilever_roots", "cantilever_shapes", "cantilever_frequency"]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _root(i: int) -> float:
     """beta_i L, the i-th (1-based) root of cos x cosh x + 1 = 0."""
     f = lambda x: math.cos(x) + 1.0 / math.cosh(x)  # noqa: E731  (same roots, no overflow)

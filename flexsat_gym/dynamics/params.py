@@ -30,7 +30,7 @@ from typing import Union
 
 import numpy as np
 
-Profile = Union[float, Callable[[np.ndarray], np.ndarray]]
+Profile = Union[float, Callable[[np.ndarray], np.ndarray]]  # noqa: UP007 (runtime alias, py3.10)
 
 __all__ = ["Hub", "Appendage", "Spacecraft", "Profile"]
 

@@ -172,6 +172,8 @@ def test_recorder_validation_and_closed(model, tmp_path):
     with pytest.raises(ValueError, match="exaggeration"):
         RerunRecorder(model, path=tmp_path / "a.rrd", exaggeration=-1.0)
     rec = RerunRecorder(model, path=tmp_path / "b.rrd")
+    with pytest.raises(ValueError, match="expected a state of 45 numbers"):
+        rec.log_step(0.0, np.zeros(7), None)
     rec.close()
     rec.close()   # idempotent
     with pytest.raises(RuntimeError, match="closed"):

@@ -222,7 +222,6 @@ class RerunRecorder:
         self._last_time = None         # last sim_time logged
         self._step = 0                 # global step counter (the ``step`` timeline)
         self._episode_steps = 0
-        self._episode_return = 0.0
 
         self.recording = rr.RecordingStream(
             application_id, recording_id=recording_id or uuid.uuid4().hex)
@@ -335,7 +334,6 @@ class RerunRecorder:
         self.episode += 1
         self._in_episode = True
         self._episode_steps = 0
-        self._episode_return = 0.0
         self._episode_seed = seed
         self._rr_time(self._offset)
         extra = "".join(f", {k}={v}" for k, v in info.items())
@@ -362,6 +360,11 @@ class RerunRecorder:
             self.start_episode()
         rr, rec, model = self._rr, self.recording, self.model
         x = np.asarray(x, dtype=float).reshape(-1)
+        if x.shape != (model.nx,):
+            raise ValueError(f"RerunRecorder.log_step x: expected a state of {model.nx} numbers, "
+                             f"found shape {np.shape(x)}")
+        if not np.isfinite(t):
+            raise ValueError(f"RerunRecorder.log_step t: expected a finite time [s], found {t!r}")
         self._rr_time(self._offset + float(t))
         self._step += 1
         self._episode_steps += 1

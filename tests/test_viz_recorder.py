@@ -183,8 +183,18 @@ def test_recorder_validation_and_closed(model, tmp_path):
 
 def test_default_path_is_a_file_in_cwd(model, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    with RerunRecorder(model, env_id="FlexSat-Vibration-v0") as rec:   # no step: no file
+        rec.log_static()
+        rec.start_episode(seed=1)
+    assert list(tmp_path.iterdir()) == []
     with RerunRecorder(model, env_id="FlexSat-Vibration-v0") as rec:
+        rec.log_static()                          # buffered until the file opens
+        rec.start_episode(seed=2)
+        assert list(tmp_path.iterdir()) == []
         rec.log_step(0.0, model.state(), np.zeros(3))
     assert rec.path.parent == type(rec.path)(".")
     assert rec.path.name.startswith("flexsat_FlexSat-Vibration-v0_")
     assert (tmp_path / rec.path).stat().st_size > 0
+    data = read_rrd(tmp_path / rec.path)          # the static part logged before the file opened
+    assert ("/world/spacecraft/hub", "Cylinders3D:radii") in data.static
+    assert data.n_blueprints == 1 and len(data.column("/events", "TextLog:text")[0]) == 2

@@ -128,7 +128,8 @@ class RerunRecorder:
             every episode, finalised by :meth:`close`.
         spawn: start a rerun viewer and stream to it live (needs a display).
             With neither ``path`` nor ``spawn``, a file ``flexsat_<env>_<UTC time>.rrd`` is written
-            in the current folder (headless default); :attr:`path` says where.
+            in the current folder (headless default), opened at the first :meth:`log_step` (no
+            step, no file); :attr:`path` says where.
         exaggeration: factor on elastic deflections in the 3-D view (shown in the view).
         application_id: rerun application id (recordings with the same id share a blueprint).
         n_stations: points sampled along each appendage.
@@ -227,11 +228,19 @@ class RerunRecorder:
             application_id, recording_id=recording_id or uuid.uuid4().hex)
         self.recording.set_log_time_enabled(False)   # deterministic files: sim_time, step
         self.blueprint = self._blueprint()
-        if path is None and not spawn:
+        # the default file is opened at the first step only (a recorder that never logs a step,
+        # e.g. gymnasium's render-mode check, leaves no file behind)
+        self._deferred_file = path is None and not spawn
+        if self._deferred_file:
             stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
             path = f"flexsat_{entity_name(env_id or sc.name or 'model', 'model')}_{stamp}.rrd"
         #: the ``.rrd`` file written (None when only streaming to a viewer)
         self.path = None if path is None else Path(path)
+        if not self._deferred_file:
+            self._open_sinks(spawn)
+
+    def _open_sinks(self, spawn: bool = False) -> None:
+        rr = self._rr
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         if spawn and self.path is not None:
@@ -356,6 +365,9 @@ class RerunRecorder:
             extras: more numbers (scalars or arrays) for ``plots/extras/<key>``.
         """
         self._check_open()
+        if self._deferred_file:
+            self._deferred_file = False
+            self._open_sinks()          # what was logged so far is buffered, and goes there too
         if not self._in_episode:
             self.start_episode()
         rr, rec, model = self._rr, self.recording, self.model
@@ -490,7 +502,8 @@ class RerunRecorder:
             f"{last - self._offset:.3f} s{extra}", level="INFO"))
         self._in_episode = False
         self._offset = last + float(self.model.dt)
-        self.recording.flush()
+        if not self._deferred_file:
+            self.recording.flush()
 
     def close(self) -> None:
         """End a running episode, flush and close the sinks (writes the file's footer).
@@ -499,8 +512,9 @@ class RerunRecorder:
             return
         if self._in_episode:
             self.end_episode()
-        self.log_static()   # an empty recording still opens with its layout
-        self.recording.flush()
+        if not self._deferred_file:
+            self.log_static()   # an empty recording still opens with its layout
+            self.recording.flush()
         self.recording.disconnect()
         self._closed = True
 

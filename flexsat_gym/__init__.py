@@ -1,3 +1,11 @@
-"""flexsat_gym: Gymnasium environments for flexible spacecraft control."""
+"""flexsat_gym: Gymnasium environments for flexible spacecraft control.
+
+Importing the package registers ``FlexSat-Vibration-v0``, ``FlexSat-Slew-v0`` and
+``FlexSat-Disturbance-v0`` (see :mod:`flexsat_gym.envs`).
+"""
 
 __version__ = "0.1.0"
+
+from flexsat_gym.envs import register_envs as _register_envs  # noqa: E402
+
+_register_envs()

@@ -1,0 +1,53 @@
+"""Gymnasium environments of flexsat_gym (see :class:`FlexSatEnv` for the full description).
+
+Registered on ``import flexsat_gym``::
+
+    FlexSat-Vibration-v0   FlexSat-Slew-v0   FlexSat-Disturbance-v0
+
+each with a ``vector_entry_point`` (:class:`FlexSatVectorEnv`); the stable-baselines3 adapter is
+:class:`flexsat_gym.envs.sb3.FlexSatSB3VecEnv` (imported on demand: it needs the ``train``
+extra).  The names below are imported lazily, so that registering the ids stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__all__ = [
+    "FlexSatEnv", "FlexSatVectorEnv", "register_envs", "ENV_IDS", "REWARD_TERMS",
+    "EnvConfig", "SpacecraftConfig", "HubConfig", "AppendageConfig", "VibrationTaskConfig",
+    "SlewTaskConfig", "DisturbanceTaskConfig", "SensorConfig", "ActuatorConfig", "RewardConfig",
+    "RandomizationConfig", "ConfigError", "load_config", "default_config", "load_spacecraft",
+    "spacecraft_presets", "env_presets",
+]
+
+#: id -> (task, max_episode_steps)
+ENV_IDS = {
+    "FlexSat-Vibration-v0": ("vibration", 600),
+    "FlexSat-Slew-v0": ("slew", 1000),
+    "FlexSat-Disturbance-v0": ("disturbance", 600),
+}
+
+_LAZY = {"FlexSatEnv": "env", "FlexSatVectorEnv": "vector", "REWARD_TERMS": "rewards"}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        return getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+    if name in __all__:
+        return getattr(importlib.import_module(".config", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def register_envs() -> None:
+    """Register the FlexSat ids with gymnasium (idempotent).  ``reward_threshold`` is left
+    unset: what counts as solved depends on the sensor/actuator settings; the classical
+    baselines' returns in the README are the yardstick."""
+    from gymnasium.envs.registration import register, registry
+
+    for env_id, (task, steps) in ENV_IDS.items():
+        if env_id in registry:
+            continue
+        register(id=env_id, entry_point="flexsat_gym.envs.env:FlexSatEnv",
+                 vector_entry_point="flexsat_gym.envs.vector:FlexSatVectorEnv",
+                 max_episode_steps=steps, kwargs={"task": task})

@@ -1,0 +1,59 @@
+"""The torque actuator (batched): action validation, delay, first-order lag, rate limit,
+saturation.  See :class:`ActuatorConfig` for the order of the stages."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import ActuatorConfig
+
+__all__ = ["Actuator", "validate_action"]
+
+
+def validate_action(action, shape: tuple[int, ...]) -> np.ndarray:
+    """Float64 copy of ``action`` clipped to [-1, 1]; ``ValueError`` for a wrong shape or a
+    NaN/inf entry (documented: out-of-range values are clipped, non-finite ones are errors)."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action: expected an array of shape {shape} in [-1, 1], found "
+                         f"{action!r}") from None
+    if a.shape != shape:
+        raise ValueError(f"action: expected shape {shape} in [-1, 1], found shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0].tolist()
+        raise ValueError(f"action: expected finite values in [-1, 1], found {a[tuple(bad)]!r} "
+                         f"at index {bad}")
+    return np.clip(a, -1.0, 1.0)
+
+
+class Actuator:
+    """Maps actions (B, 3) in [-1, 1] to the applied body torque (B, 3) [N m], with state."""
+
+    def __init__(self, cfg: ActuatorConfig, dt: float, num_envs: int) -> None:
+        self.cfg = cfg
+        self.max_torque = np.asarray(cfg.max_torque, dtype=np.float64)
+        self.sat = self.max_torque if cfg.saturation is None else np.asarray(cfg.saturation, float)
+        tc = cfg.lag_time_constant
+        self.alpha = 1.0 - np.exp(-dt / tc) if tc > 0 else 1.0
+        self.max_delta = None if cfg.rate_limit is None else cfg.rate_limit * dt
+        self.torque = np.zeros((num_envs, 3))               # applied torque (held) [N m]
+        self.buffer = np.zeros((num_envs, cfg.delay_steps, 3))
+
+    def reset(self, idx) -> None:
+        self.torque[idx] = 0.0
+        self.buffer[idx] = 0.0
+
+    def apply(self, action: np.ndarray) -> np.ndarray:
+        cmd = action * self.max_torque
+        if self.cfg.delay_steps:
+            out = self.buffer[:, 0].copy()
+            self.buffer[:, :-1] = self.buffer[:, 1:]
+            self.buffer[:, -1] = cmd
+            cmd = out
+        prev = self.torque
+        tq = cmd if self.alpha == 1.0 else prev + self.alpha * (cmd - prev)
+        if self.max_delta is not None:
+            tq = prev + np.clip(tq - prev, -self.max_delta, self.max_delta)
+        self.torque = np.clip(tq, -self.sat, self.sat)
+        return self.torque

@@ -1,0 +1,43 @@
+"""``flexsat`` sub-commands contributed by the envs (see :mod:`flexsat_gym.cli`).
+
+* ``flexsat envs [ID] [--config PATH_OR_PRESET] [--yaml]``: the registered ids, and for one id
+  its observation layout table (and, with ``--yaml``, its full configuration as YAML).
+
+The env speed benchmark is :func:`flexsat_gym.envs.bench.main` (``python -m
+flexsat_gym.envs.bench``); ``flexsat bench`` runs it next to the physics benchmark.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _cmd_envs(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+    import yaml
+
+    from flexsat_gym.envs import ENV_IDS, env_presets, spacecraft_presets
+
+    if args.id is None:
+        for env_id, (task, steps) in ENV_IDS.items():
+            print(f"{env_id:<24} task={task:<12} max_episode_steps={steps}")
+        print(f"spacecraft presets: {', '.join(spacecraft_presets())}")
+        print(f"env presets:        {', '.join(env_presets())}")
+        return 0
+    kw = {"config": args.config} if args.config else {}
+    env = gym.make(args.id, **kw)
+    u = env.unwrapped
+    print(f"{args.id}: observation {env.observation_space.shape}, action {env.action_space}")
+    print(u.core.layout.describe())
+    if args.yaml:
+        print(yaml.safe_dump(u.config.to_dict(), sort_keys=False))
+    return 0
+
+
+def add_commands(sub) -> None:
+    p = sub.add_parser("envs", help="list the FlexSat env ids, or show one env's observation "
+                                    "layout and configuration")
+    p.add_argument("id", nargs="?", default=None, help="an env id, e.g. FlexSat-Slew-v0")
+    p.add_argument("--config", default=None, help="env preset name or YAML path")
+    p.add_argument("--yaml", action="store_true", help="print the full configuration as YAML")
+    p.set_defaults(func=_cmd_envs)

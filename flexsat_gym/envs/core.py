@@ -1,0 +1,373 @@
+"""The batched simulation core shared by :class:`FlexSatEnv` (a batch of one) and
+:class:`FlexSatVectorEnv` (a batch of N): tasks, actuator, physics, sensors, reward, termination.
+
+There is one implementation of every step: the single env calls it with ``B = 1``.  Physics is
+``model.step`` on the whole ``(B, nx)`` state array.
+
+**Models and domain randomisation.**  One :class:`HybridModel` cannot hold per-env parameters, so
+the core keeps a list of models: index 0 is nominal; with randomisation on, a pool of
+``pool_size`` parameter draws (from ``pool_seed``, built lazily on first use); exact values given
+through ``reset(options={"physics": ...})`` add (cached) models.  Each env carries a model index,
+and a step loops over the *distinct* indices in use (at most ``pool_size`` groups, one batched
+``model.step`` each), never over envs.
+
+**Randomness.**  Every env owns a ``np.random.Generator`` (``np_random`` of the single env;
+seeds ``seed + i`` in the vector env).  At reset an env draws, in this order: the pool index
+(randomisation on), the task's initial condition, the gyro bias, then a block of
+``NOISE_BLOCK`` rows of per-step random numbers (sensor noise, bias random walk, disturbances).
+Each observation consumes one row; a fresh block is drawn from the env's generator when one is
+used up.  So the single env and env ``i`` of a vector env consume identical streams and give the
+same trajectories, and the hot path draws no random numbers per env.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from flexsat_gym.dynamics import HybridModel
+from flexsat_gym.dynamics.integrators import describe_component
+from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
+
+from .actuator import Actuator
+from .config import PHYSICS_KEYS, EnvConfig
+from .rewards import REWARD_TERMS, elastic_energy, reward_terms
+from .sensors import ObservationLayout, strain_map
+from .tasks import make_task
+
+__all__ = ["FlexSatCore", "NOISE_BLOCK", "RESET_OPTIONS", "attitude_error"]
+
+#: steps of random numbers drawn per env and block (see the module docstring)
+NOISE_BLOCK = 64
+#: keys accepted in ``reset(options=...)``
+RESET_OPTIONS = ("physics", "state", "target")
+
+_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def attitude_error(q: np.ndarray, q_target: np.ndarray) -> np.ndarray:
+    """Body-axis attitude error [rad]: rotation vector of ``q_target* ⊗ q`` (so that
+    ``q = q_target ⊗ [1, e/2]`` to first order, the convention of ``model.linearize``)."""
+    return quat_to_rotvec(quat_multiply(q_target * _CONJ, q))
+
+
+class _ModelEntry:
+    """A model and what the hot path needs from it (computed once)."""
+
+    def __init__(self, model: HybridModel, stations, params: dict) -> None:
+        self.model = model
+        self.strain_map, self.gauge_labels = strain_map(model, stations)
+        self.Mee = model.inv.Mee
+        self.K = model.inv.K
+        self.params = params
+        model.integrator()   # build the step's matrix exponentials now, not on the first step
+
+
+class FlexSatCore:
+    """``B`` independent FlexSat environments with one configuration, stepped as one batch."""
+
+    def __init__(self, config: EnvConfig, num_envs: int) -> None:
+        self.cfg = cfg = config
+        self.B = B = int(num_envs)
+        self.dt = cfg.dt
+        self.task = make_task(cfg.task)
+        self._entries: list[_ModelEntry] = []
+        self._keys: dict[tuple, int] = {}
+        self.nominal = self._model_for({})
+        m = self.model
+        self.nx, self.N = m.nx, m.n_elastic
+        rc = cfg.randomization
+        if rc.enabled:
+            r = np.random.default_rng(rc.pool_seed)
+            self._pool_params = [
+                {k: float(r.uniform(*getattr(rc, k))) for k in PHYSICS_KEYS}
+                for _ in range(rc.pool_size)]
+        else:
+            self._pool_params = []
+        self._pool_index: dict[int, int] = {}
+        self.layout = ObservationLayout(cfg.sensors, m)
+        sc = cfg.sensors
+        self._use = {n: (n in self.layout) for n in ("gyro", "attitude", "strain",
+                                                     "previous_action", "true_state")}
+        # per-step random numbers: [gyro noise (3), bias walk (3), attitude noise (3),
+        # strain noise (n_strain), task normals] and [task uniforms]
+        o = 0
+        self._rn: dict[str, slice] = {}
+        if sc.noise:
+            for name, n, used in (("gyro", 3, self._use["gyro"]), ("bias", 3, self._use["gyro"]),
+                                  ("attitude", 3, self._use["attitude"]),
+                                  ("strain", self.layout.n_strain, self._use["strain"])):
+                if used:
+                    self._rn[name] = slice(o, o + n)
+                    o += n
+        self._rn["task"] = slice(o, o + self.task.n_normal)
+        self.n_normal = o + self.task.n_normal
+        self.n_uniform = self.task.n_uniform
+        # batch state
+        self.x = np.tile(m.state(), (B, 1))
+        self.model_idx = np.zeros(B, dtype=np.intp)
+        self.q_target = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (B, 1))
+        self.gyro_bias = np.zeros((B, 3))
+        self.prev_action = np.zeros((B, 3))
+        self.dist_bias = np.zeros((B, 3))
+        self.steps = np.zeros(B, dtype=np.int64)
+        self.actuator = Actuator(cfg.actuator, cfg.dt, B)
+        self._blockN = np.zeros((B, NOISE_BLOCK, self.n_normal))
+        self._blockU = np.zeros((B, NOISE_BLOCK, self.n_uniform))
+        self._ptr = np.full(B, NOISE_BLOCK, dtype=np.intp)
+        self._groups: list | None = None
+        self._all = np.arange(B)
+
+    # ----------------------------------------------------------------- models
+    @property
+    def model(self) -> HybridModel:
+        """The nominal model (the one used without randomisation)."""
+        return self._entries[self.nominal].model
+
+    def model_of(self, i: int) -> HybridModel:
+        """The model env ``i`` currently runs on."""
+        return self._entries[int(self.model_idx[i])].model
+
+    def params_of(self, i: int) -> dict:
+        """Physical parameters of env ``i``'s model (the four randomised quantities)."""
+        return dict(self._entries[int(self.model_idx[i])].params)
+
+    def _model_for(self, params: Mapping) -> int:
+        bad = [k for k in params if k not in PHYSICS_KEYS]
+        if bad:
+            raise ValueError(f"reset options['physics']: unknown key {bad[0]!r}; expected any of "
+                             f"{', '.join(PHYSICS_KEYS)}")
+        full = {"bending_stiffness_scale": 1.0, "mass_per_length_scale": 1.0,
+                "hub_inertia_scale": 1.0, "damping_ratio": None}
+        for k, v in params.items():
+            ok = isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and (
+                0 <= v < 1 if k == "damping_ratio" else v > 0)
+            if not ok:
+                exp = "a number in [0, 1)" if k == "damping_ratio" else "a positive number"
+                raise ValueError(f"reset options['physics'][{k!r}]: expected {exp}, found {v!r}")
+            full[k] = float(v)
+        key = tuple(full[k] for k in PHYSICS_KEYS)
+        if key not in self._keys:
+            sc = self.cfg.spacecraft.to_spacecraft(
+                stiffness_scale=full["bending_stiffness_scale"],
+                mass_scale=full["mass_per_length_scale"], inertia_scale=full["hub_inertia_scale"],
+                damping_ratio=full["damping_ratio"])
+            model = HybridModel(sc, geometric_stiffening=self.cfg.geometric_stiffening,
+                                dt=self.cfg.dt)
+            if full["damping_ratio"] is None:
+                full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
+            self._entries.append(_ModelEntry(model, self.cfg.sensors.strain_stations, full))
+            self._keys[key] = len(self._entries) - 1
+        return self._keys[key]
+
+    def _pool_model(self, j: int) -> int:
+        if j not in self._pool_index:
+            self._pool_index[j] = self._model_for(self._pool_params[j])
+        return self._pool_index[j]
+
+    def groups(self):
+        """[(model index, env indices or slice(None))]: envs that share a model."""
+        if self._groups is None:
+            u = np.unique(self.model_idx)
+            if len(u) == 1:
+                self._groups = [(int(u[0]), slice(None))]
+            else:
+                self._groups = [(int(k), np.flatnonzero(self.model_idx == k)) for k in u]
+        return self._groups
+
+    # ----------------------------------------------------------------- reset
+    def reset(self, idx: Sequence[int], rngs: Sequence[np.random.Generator],
+              options: Mapping | None = None):
+        """Reset envs ``idx`` (env ``idx[j]`` draws from ``rngs[j]``); returns their (obs, info)."""
+        options = dict(options or {})
+        bad = [k for k in options if k not in RESET_OPTIONS]
+        if bad:
+            raise ValueError(f"reset options: unknown key {bad[0]!r}; expected any of "
+                             f"{', '.join(RESET_OPTIONS)}")
+        fixed = self._model_for(options["physics"]) if "physics" in options else None
+        state = self._option_vector(options, "state", self.nx)
+        target = self._option_vector(options, "target", 4)
+        sc = self.cfg.sensors
+        idx = np.asarray(idx, dtype=np.intp)
+        for i, rng in zip(idx, rngs, strict=True):
+            if fixed is not None:
+                k = fixed
+            elif self._pool_params:
+                k = self._pool_model(int(rng.integers(len(self._pool_params))))
+            else:
+                k = self.nominal
+            self.model_idx[i] = k
+            x0, qt, db = self.task.initial(rng, self._entries[k].model)
+            self.x[i] = x0 if state is None else state
+            if state is not None:   # normalise the given quaternion
+                q = self.x[i, self.model.sl_att]
+                self.x[i, self.model.sl_att] = q / np.linalg.norm(q)
+            self.q_target[i] = qt if target is None else target / np.linalg.norm(target)
+            self.dist_bias[i] = db
+            self.gyro_bias[i] = (rng.normal(0.0, 1.0, 3) * sc.gyro_bias_std
+                                 if sc.noise and self._use["gyro"] else 0.0)
+            self._refill(i, rng)
+        self._groups = None
+        self.prev_action[idx] = 0.0
+        self.steps[idx] = 0
+        self.actuator.reset(idx)
+        rn, _ = self._rows(idx)
+        meas = self._measure(idx, self.x[idx], rn)
+        info = self._info(idx, meas, np.zeros((len(idx), 3)),
+                          {k: np.zeros(len(idx)) for k in REWARD_TERMS},
+                          np.full(len(idx), "", dtype=object))
+        return meas["obs"], info
+
+    @staticmethod
+    def _option_vector(options, key, n):
+        if key not in options or options[key] is None:
+            return None
+        try:
+            v = np.asarray(options[key], dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            v = np.zeros(0)
+        if v.shape != (n,) or not np.all(np.isfinite(v)) or (key == "target" and not v.any()):
+            raise ValueError(f"reset options[{key!r}]: expected {n} finite numbers"
+                             f"{' (a non-zero quaternion)' if key == 'target' else ''}, "
+                             f"found {options[key]!r}")
+        return v
+
+    def _refill(self, i: int, rng: np.random.Generator) -> None:
+        if self.n_normal:
+            self._blockN[i] = rng.standard_normal((NOISE_BLOCK, self.n_normal))
+        if self.n_uniform:
+            self._blockU[i] = rng.random((NOISE_BLOCK, self.n_uniform))
+        self._ptr[i] = 0
+
+    def _rows(self, idx, rngs=None):
+        """Consume one row of random numbers for envs ``idx`` (refilling used-up blocks)."""
+        p = self._ptr[idx]
+        if rngs is not None:
+            empty = np.flatnonzero(p >= NOISE_BLOCK)
+            for j in empty:   # once per NOISE_BLOCK steps per env
+                self._refill(int(idx[j]), rngs[int(idx[j])])
+            if len(empty):
+                p = self._ptr[idx]
+        self._ptr[idx] = p + 1
+        return self._blockN[idx, p], self._blockU[idx, p]
+
+    # ----------------------------------------------------------------- step
+    def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator],
+             active: np.ndarray | None = None):
+        """Advance all envs by one control step with validated actions (B, 3) in [-1, 1].
+
+        ``active``: envs that really step (the others are about to be reset by the vector env's
+        next-step autoreset: their random streams are left untouched).  Returns
+        ``(obs, reward, terminated, info)`` for the whole batch."""
+        idx = self._all if active is None else np.flatnonzero(active)
+        rn, ru = self._rows(idx, rngs)
+        if active is not None:          # rows for the whole batch, zeros where inactive
+            full_n = np.zeros((self.B, self.n_normal))
+            full_u = np.zeros((self.B, self.n_uniform))
+            full_n[idx], full_u[idx] = rn, ru
+            rn, ru = full_n, full_u
+        tq = self.actuator.apply(action)
+        dist = self.task.disturbance(rn[:, self._rn["task"]], ru, self.dist_bias, self.dt)
+        total = tq if dist is None else tq + dist
+        x = self.x
+        xn = np.empty_like(x)
+        for k, g in self.groups():
+            xn[g] = self._entries[k].model.step(x[g], total[g])
+        finite = np.isfinite(xn).all(axis=1)
+        reason = np.full(self.B, "", dtype=object)
+        detail = {}
+        if not finite.all():
+            for i in np.flatnonzero(~finite):
+                j = int(np.flatnonzero(~np.isfinite(xn[i]))[0])
+                reason[i] = "non_finite"
+                t = (self.steps[i] + 1) * self.dt
+                what = describe_component(self.model_of(i), j)
+                detail[i] = f"the state became non-finite at t = {t:.6g} s: {what} diverged"
+            xn[~finite] = x[~finite]   # keep the last finite state (observation stays valid)
+        if active is not None:
+            xn[~active] = x[~active]
+        self.x = xn
+        self.steps += 1
+        prev, self.prev_action = self.prev_action, action.copy()
+        meas = self._measure(self._all, xn, rn)
+        over = np.max(np.abs(meas["strain"]), axis=1) > self.cfg.reward.max_strain
+        over &= finite
+        if over.any():
+            labels = self._entries[self.nominal].gauge_labels
+            for i in np.flatnonzero(over):
+                j = int(np.argmax(np.abs(meas["strain"][i])))
+                reason[i] = "structural_limit"
+                detail[i] = (f"strain {meas['strain'][i, j] * 1e6:.4g} microstrain at gauge "
+                             f"{labels[j]} exceeds the allowable "
+                             f"{self.cfg.reward.max_strain * 1e6:.4g} microstrain")
+        terminated = ~finite | over
+        terms = reward_terms(self.cfg.reward, meas["err_norm"], meas["rate_norm"], meas["energy"],
+                             meas["strain"], tq / self.actuator.max_torque, action, prev,
+                             terminated)
+        reward = sum(terms.values())
+        info = self._info(self._all, meas, dist if dist is not None else np.zeros((self.B, 3)),
+                          terms, reason)
+        if detail:
+            info["reason_detail"] = detail
+        return meas["obs"], reward, terminated, info
+
+    # ----------------------------------------------------------------- sensing
+    def _measure(self, idx, x: np.ndarray, rn: np.ndarray) -> dict:
+        """True quantities and the observation for envs ``idx`` (states ``x`` (n, nx))."""
+        m = self.model
+        n = len(x)
+        omega = x[:, m.sl_omega]
+        err = attitude_error(x[:, m.sl_att], self.q_target[idx])
+        eta, ed = x[:, m.sl_eta], x[:, m.sl_eta_dot]
+        strain = np.empty((n, self.layout.n_strain))
+        energy = np.empty(n)
+        if len(idx) == self.B:
+            groups = self.groups()
+        else:
+            mi = self.model_idx[idx]
+            groups = [(int(k), np.flatnonzero(mi == k)) for k in np.unique(mi)]
+        for k, g in groups:
+            e = self._entries[k]
+            strain[g] = eta[g] @ e.strain_map
+            energy[g] = elastic_energy(e.Mee, e.K, eta[g], ed[g])
+        sc = self.cfg.sensors
+        parts = []
+        rs = self._rn
+        if self._use["gyro"]:
+            if "bias" in rs:
+                self.gyro_bias[idx] += (sc.gyro_bias_walk * np.sqrt(self.dt)) * rn[:, rs["bias"]]
+                parts.append((omega + self.gyro_bias[idx] + sc.gyro_noise_std * rn[:, rs["gyro"]])
+                             / sc.rate_scale)
+            else:
+                parts.append(omega / sc.rate_scale)
+        if self._use["attitude"]:
+            a = err + sc.attitude_noise_std * rn[:, rs["attitude"]] if "attitude" in rs else err
+            parts.append(a / sc.attitude_scale)
+        if self._use["strain"]:
+            s = strain + sc.strain_noise_std * rn[:, rs["strain"]] if "strain" in rs else strain
+            parts.append(s / sc.strain_scale)
+        if self._use["previous_action"]:
+            parts.append(self.prev_action[idx])
+        lim = sc.obs_clip
+        obs = np.clip(np.concatenate(parts, axis=1), -lim, lim) if parts else np.zeros((n, 0))
+        if self._use["true_state"]:
+            ts = np.concatenate([x[:, m.sl_R], err, x[:, m.sl_V], omega, eta, ed], axis=1)
+            obs = np.concatenate([obs, np.clip(ts, -1e6, 1e6)], axis=1)
+        return {"obs": obs.astype(np.float32), "err": err, "err_norm": np.linalg.norm(err, axis=1),
+                "rate_norm": np.linalg.norm(omega, axis=1), "strain": strain, "energy": energy}
+
+    def _info(self, idx, meas, dist, terms, reason) -> dict:
+        return {
+            "state": self.x[idx].copy(),
+            "reward_terms": terms,
+            "reason": reason,
+            "attitude_error": meas["err"],
+            "target_attitude": self.q_target[idx].copy(),
+            "torque": self.actuator.torque[idx].copy(),
+            "disturbance_torque": dist,
+            "elastic_energy": meas["energy"],
+            "strain": meas["strain"],
+            "time": self.steps[idx] * self.dt,
+            "model_index": self.model_idx[idx].copy(),
+        }

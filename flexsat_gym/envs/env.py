@@ -1,0 +1,265 @@
+"""The single FlexSat environment (a batch of one of :class:`FlexSatCore`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from .actuator import validate_action
+from .config import EnvConfig, load_config
+from .core import FlexSatCore
+from .render import render_rgb
+from .sensors import Channel
+
+__all__ = ["FlexSatEnv", "unbatch_info"]
+
+
+class FlexSatEnv(gym.Env):
+    r"""
+    ## Description
+
+    A rigid hub carrying flexible appendages (Euler–Bernoulli beams bending in two directions,
+    with geometric stiffening) floats free in space, simulated with the hybrid equations of
+    motion in body-axis quasi-coordinates of L. Meirovitch (:mod:`flexsat_gym.dynamics`). The
+    agent applies a body-axis torque to the hub (reaction wheels) and observes gyro rates, a star
+    tracker and strain gauges on the appendages.  Three tasks share this class:
+
+    * ``FlexSat-Vibration-v0`` — the appendages start excited (random modal amplitudes and
+      velocities, as after a thruster firing or a docking), the hub at the target attitude: damp
+      the vibration and hold pointing.
+    * ``FlexSat-Slew-v0`` — rest-to-rest reorientation to a random target attitude (angle in
+      ``task.angle_range_deg``, about ``task.axis``), arriving with small residual vibration.
+    * ``FlexSat-Disturbance-v0`` — hold the attitude against a random bias torque, white torque
+      noise and random impulses.
+
+    The default spacecraft is a 400 kg hub (inertia 200 kg m², radius 1 m) with two 10 m
+    Kane–Ryan–Banerjee beams as wings along ±x (yaw inertia ≈ 1270 kg m², first free-free modes
+    0.6 Hz and 1.3 Hz, 16 elastic coordinates); presets ``kane`` and ``two_arrays_antenna`` and
+    any YAML file can replace it.  Control step ``dt`` = 0.05 s (20 Hz), fourth-order
+    exponential integrator.
+
+    ## Action Space
+
+    ``Box(-1, 1, (3,), float32)``: the commanded torque as a fraction of ``actuator.max_torque``
+    (default 1 N m per axis).  Values outside [-1, 1] are clipped; a NaN/inf entry or a wrong
+    shape raises ``ValueError``.  Optional actuator stages, in this order: delay
+    (``delay_steps``), first-order lag (``lag_time_constant`` [s]), rate limit
+    (``rate_limit`` [N m/s]), saturation (``saturation`` [N m]).
+
+    | Num | Action                   | Min | Max | Unit (after scaling)      |
+    |-----|--------------------------|-----|-----|---------------------------|
+    | 0   | torque about body x      | -1  | 1   | N m (× max_torque[0])     |
+    | 1   | torque about body y      | -1  | 1   | N m (× max_torque[1])     |
+    | 2   | torque about body z      | -1  | 1   | N m (× max_torque[2])     |
+
+    ## Observation Space
+
+    ``Box(float32)``, the configured channels concatenated, each ``value / scale`` and clipped
+    to ±``sensors.obs_clip`` (100).  Default (all three tasks, default spacecraft, gauges at the
+    root and mid-span of each wing): 17 elements.  ``env.observation_layout()`` returns the
+    slices, units, scales and noise levels of the actual configuration.
+
+    | Slice  | Channel            | Unit  | Scale   | Noise (default std)                     |
+    |--------|--------------------|-------|---------|-----------------------------------------|
+    | 0:3    | gyro               | rad/s | 0.02    | 2e-5 white + bias N(0, 2e-5), walk 1e-6/√s |
+    | 3:6    | attitude (error)   | rad   | 0.1     | 5e-5 (star tracker, ≈10 arcsec)         |
+    | 6:14   | strain gauges      | m/m   | 1e-5    | 2e-8 (0.02 microstrain)                 |
+    | 14:17  | previous action    | -     | 1       | none                                    |
+
+    Strain gauge order: appendage, station (fraction of length), bending direction (e2, e3).
+    With ``sensors={"include_true_state": True}`` the true state in the ``model.linearize``
+    layout ``[R (m), e (rad), V (m/s), omega (rad/s), eta (m), eta_dot (m/s)]`` (12 + 2N values,
+    unscaled) is appended (for full-state control); it is never observed otherwise, but is
+    always in ``info["state"]``.  ``sensors={"noise": False}`` switches all noise off.
+
+    ## Rewards
+
+    ``reward = pointing + vibration + effort + action_rate + settle + termination``, each term in
+    ``info["reward_terms"]`` (defaults in brackets):
+
+    * ``pointing = -w_p |e| / e_ref`` [w_p = 0.1, e_ref = 1 deg]; e = rotvec(q_target* ⊗ q);
+    * ``vibration = -w_v E_el / E_ref`` [w_v = 0.1, E_ref = 0.01 J], E_el = ½ η̇ᵀM η̇ + ½ ηᵀK η
+      (``reward.vibration: strain`` uses the mean squared gauge strain / (1e-5)² instead);
+    * ``effort = -w_u mean((τ / τ_max)²)`` [w_u = 0.01], τ the applied torque;
+    * ``action_rate = -w_r mean((a - a_prev)²)`` [w_r = 0, off];
+    * ``settle = +b`` while |e| < 0.1°, |ω| < 1e-3 rad/s and E_el < 1e-4 J [b = 0, off];
+    * ``termination = -100`` on a terminating step.
+
+    ## Starting State
+
+    Vibration: hub at rest at the target (identity) attitude, elastic coordinates random with
+    amplitude ∝ 1/ω_j² per clamped mode, scaled to an elastic energy uniform in
+    [0.005, 0.05] J (tip deflections of a few cm).  Slew: rest, undeformed, at the identity;
+    target = rotation by U(2°, 10°) (random sign) about body z.  Disturbance: rest, undeformed,
+    at the (identity) target; bias torque N(0, 0.02²) N m per axis.  The gyro bias is drawn at
+    every reset.  ``reset(options=...)`` accepts ``"state"`` (an exact initial state, (nx,)),
+    ``"target"`` (target quaternion, scalar first) and ``"physics"`` (exact physical
+    parameters: ``bending_stiffness_scale``, ``mass_per_length_scale``, ``hub_inertia_scale``,
+    ``damping_ratio``).
+
+    ## Episode End
+
+    * Termination: the true strain at any gauge station exceeds ``reward.max_strain``
+      (200 microstrain; ``info["reason"] == "structural_limit"``), or the physics turned
+      non-finite (``"non_finite"``; the last finite state is kept).  ``info["reason_detail"]``
+      explains.  ``info["reason"]`` is ``""`` otherwise.
+    * Truncation: by the ``TimeLimit`` wrapper: Vibration 600 steps (30 s), Slew 1000 steps
+      (50 s), Disturbance 600 steps (30 s).
+
+    ## Info
+
+    ``state`` (true state, (nx,)), ``reward_terms``, ``reason``, ``attitude_error`` [rad],
+    ``target_attitude`` (quaternion), ``torque`` (applied, [N m]), ``disturbance_torque``
+    [N m], ``elastic_energy`` [J], ``strain`` (true gauge strains [m/m]), ``time`` [s],
+    ``model_index``; after reset also ``physics`` (the parameters of this episode's model).
+
+    ## Arguments
+
+    ``gym.make("FlexSat-Slew-v0", **kwargs)``:
+
+    | Argument          | Default          | Meaning                                           |
+    |-------------------|------------------|---------------------------------------------------|
+    | ``config``        | None             | EnvConfig, mapping, preset name or YAML path      |
+    | ``spacecraft``    | ``"default"``    | preset name, YAML path or mapping                 |
+    | ``task``          | the id's task    | task name or mapping (``kind`` + task settings)   |
+    | ``sensors``       | see above        | mapping of :class:`SensorConfig` fields           |
+    | ``actuator``      | 1 N m, ideal     | mapping of :class:`ActuatorConfig` fields         |
+    | ``reward``        | see above        | mapping of :class:`RewardConfig` fields           |
+    | ``randomization`` | off              | mapping of :class:`RandomizationConfig` fields    |
+    | ``dt``            | 0.05             | control step [s]                                  |
+    | ``geometric_stiffening`` | True      | axial-load stiffening of the beams                |
+    | ``render_mode``   | None             | ``"rgb_array"`` or ``"rerun"``                    |
+
+    For designing classical controllers: ``env.unwrapped.model`` (the model of the current
+    episode; ``nominal_model`` without randomisation), ``env.unwrapped.config``,
+    ``env.unwrapped.state`` (true state), ``env.unwrapped.target_attitude``,
+    ``env.unwrapped.observation_layout()``.
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "rerun"], "render_fps": 20}
+
+    def __init__(self, task: Any = "vibration", config: Any = None, render_mode: str | None = None,
+                 rerun_path: str | None = None, rerun_spawn: bool = False, **kwargs) -> None:
+        self.config: EnvConfig = load_config(config, task=task, **kwargs)
+        self.core = FlexSatCore(self.config, 1)
+        high = self.core.layout.high
+        self.observation_space = spaces.Box(-high, high, dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+        self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt))}
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: expected None or one of "
+                             f"{self.metadata['render_modes']}, found {render_mode!r}")
+        self.render_mode = render_mode
+        self._recorder = None
+        self._rerun_args = (rerun_path, rerun_spawn)
+        self._seed: int | None = None
+        if render_mode == "rerun":
+            _rerun_recorder_class()   # fail now, with the install hint
+
+    # --------------------------------------------------------------- controller-design API
+    @property
+    def model(self):
+        """The :class:`HybridModel` of the current episode (differs from the nominal one only
+        with domain randomisation or ``options["physics"]``)."""
+        return self.core.model_of(0)
+
+    @property
+    def nominal_model(self):
+        return self.core.model
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the true state (nx,) (layout: ``flexsat_gym.dynamics.model``)."""
+        return self.core.x[0].copy()
+
+    @property
+    def target_attitude(self) -> np.ndarray:
+        """Target quaternion (scalar first, body -> inertial) of the episode."""
+        return self.core.q_target[0].copy()
+
+    @property
+    def max_torque(self) -> np.ndarray:
+        """Per-axis torque [N m] of action +1."""
+        return self.core.actuator.max_torque.copy()
+
+    def observation_layout(self) -> dict[str, Channel]:
+        """{channel name: Channel(slice, unit, scale, noise_std, labels, description)};
+        ``obs[ch.slice] * ch.scale`` is the sensed value in ``ch.unit``."""
+        return dict(self.core.layout.channels)
+
+    # --------------------------------------------------------------- gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self._seed = seed
+        obs, info = self.core.reset([0], [self.np_random], options)
+        info = unbatch_info(info)
+        info["physics"] = self.core.params_of(0)
+        if self.render_mode == "rerun":
+            self._rerun_reset()
+        return obs[0], info
+
+    def step(self, action):
+        a = validate_action(action, (3,))
+        obs, reward, terminated, info = self.core.step(a[None], [self.np_random])
+        info = unbatch_info(info)
+        if self._recorder is not None:
+            self._recorder.log_step(float(info["time"]), info["state"], info["torque"],
+                                    observation=obs[0], reward_terms=info["reward_terms"])
+        return obs[0], float(reward[0]), bool(terminated[0]), False, info
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return render_rgb(self.model, self.core.x[0], self.core.q_target[0])
+        return None
+
+    def close(self) -> None:
+        if self._recorder is not None:
+            self._recorder.close()
+            self._recorder = None
+
+    def _rerun_reset(self) -> None:
+        if self._recorder is None:
+            cls = _rerun_recorder_class()
+            path, spawn = self._rerun_args
+            self._recorder = cls(self.model, env_id=self.spec.id if self.spec else "FlexSat",
+                                 task=self.config.task.kind, seed=self._seed, policy=None,
+                                 path=path, spawn=spawn)
+            self._recorder.log_static()
+        else:
+            self._recorder.end_episode()
+
+
+def _rerun_recorder_class():
+    try:
+        from flexsat_gym.viz import RerunRecorder
+    except ImportError as exc:
+        raise gym.error.DependencyNotInstalled(
+            'render_mode="rerun" needs the visualisation extra: pip install "flexsat-gym[viz]" '
+            f"(flexsat_gym.viz.RerunRecorder could not be imported: {exc})") from exc
+    return RerunRecorder
+
+
+def unbatch_info(info: dict, i: int = 0) -> dict:
+    """Member ``i`` of a batched info dict (arrays -> rows / Python scalars)."""
+    out = {}
+    for k, v in info.items():
+        if k == "reward_terms":
+            out[k] = {n: float(t[i]) for n, t in v.items()}
+        elif k == "reason":
+            out[k] = str(v[i])
+        elif k == "reason_detail":
+            if i in v:
+                out[k] = v[i]
+        elif isinstance(v, np.ndarray):
+            out[k] = v[i].item() if v.ndim == 1 else v[i]
+        else:
+            out[k] = v
+    return out

@@ -1,0 +1,121 @@
+"""The three FlexSat tasks: initial conditions, targets and disturbance torques.
+
+A task draws its episode start per env (``initial``, at reset, from that env's ``np_random``)
+and, batched over envs, the disturbance torque of each step from pre-drawn standard normal and
+uniform numbers (``disturbance``; the core hands it its slice of each env's noise row, see
+:mod:`flexsat_gym.envs.core`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flexsat_gym.dynamics import HybridModel
+from flexsat_gym.dynamics.rotations import quat_from_rotvec
+
+from .config import DisturbanceTaskConfig, SlewTaskConfig, VibrationTaskConfig
+from .rewards import elastic_energy
+
+__all__ = ["Task", "VibrationTask", "SlewTask", "DisturbanceTask", "make_task"]
+
+IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+class Task:
+    """Base class.  ``n_normal`` / ``n_uniform``: random numbers per env and step it consumes."""
+
+    n_normal = 0
+    n_uniform = 0
+
+    def __init__(self, cfg) -> None:
+        self.cfg = cfg
+
+    def initial(self, rng: np.random.Generator, model: HybridModel):
+        """``(x0 (nx,), target quaternion (4,), disturbance bias torque (3,) [N m])``."""
+        raise NotImplementedError
+
+    def disturbance(self, normal: np.ndarray, uniform: np.ndarray, bias: np.ndarray,
+                    dt: float) -> np.ndarray | None:
+        """Body-axis disturbance torque (B, 3) [N m] for one step, or None (no disturbance)."""
+        return None
+
+
+class VibrationTask(Task):
+    """Excited appendages, hub at the target (identity) attitude."""
+
+    cfg: VibrationTaskConfig
+
+    def initial(self, rng, model):
+        inv = model.inv
+        N = model.n_elastic
+        w2 = np.diag(inv.K) / np.diag(inv.Mee)          # clamped modal frequencies² [rad²/s²]
+        sig = 1.0 / w2                                   # amplitude ~ 1/omega²: low modes dominate
+        eta = rng.standard_normal(N) * sig
+        ed = rng.standard_normal(N) * sig * np.sqrt(w2)
+        e_target = rng.uniform(*self.cfg.initial_elastic_energy)
+        e_now = float(elastic_energy(inv.Mee, inv.K, eta[None], ed[None])[0])
+        k = np.sqrt(e_target / e_now) if e_now > 0 else 0.0
+        x = model.state(eta=k * eta, eta_dot=k * ed)
+        x[model.sl_V.start:model.sl_omega.stop] = zero_momentum_velocities(model, x)
+        if self.cfg.initial_rate_std > 0:
+            x[model.sl_omega] += rng.normal(0.0, self.cfg.initial_rate_std, 3)
+        return x, IDENTITY.copy(), np.zeros(3)
+
+
+def zero_momentum_velocities(model: HybridModel, x: np.ndarray) -> np.ndarray:
+    """Hub velocity and rate [V, omega] (6,) that make the total momentum of state ``x`` zero.
+
+    The body momenta ``(p, H)`` of ``model.momenta`` are affine in ``(V, omega)`` at fixed
+    ``eta``, ``eta_dot``; evaluated at zero and at the 6 unit velocities they give the map."""
+    X = np.tile(x, (7, 1))
+    sl = slice(model.sl_V.start, model.sl_omega.stop)
+    X[:, sl] = np.vstack([np.zeros(6), np.eye(6)])
+    p, H, _ = model.momenta(X)
+    ph = np.concatenate([p, H], axis=1)
+    return np.linalg.solve((ph[1:] - ph[0]).T, -ph[0])
+
+
+class SlewTask(Task):
+    """Rest at the identity; target = rotation by a random angle about the configured axis."""
+
+    cfg: SlewTaskConfig
+
+    def initial(self, rng, model):
+        lo, hi = self.cfg.angle_range_deg
+        angle = np.radians(rng.uniform(lo, hi)) * (1.0 if rng.random() < 0.5 else -1.0)
+        ax = self.cfg.axis
+        if ax == "random":
+            v = rng.standard_normal(3)
+            axis = v / np.linalg.norm(v)
+        elif isinstance(ax, str):
+            axis = np.eye(3)["xyz".index(ax)]
+        else:
+            axis = np.asarray(ax, dtype=float)
+        return model.state(), quat_from_rotvec(angle * axis), np.zeros(3)
+
+
+class DisturbanceTask(Task):
+    """Hold the identity attitude against bias + white + impulsive disturbance torques."""
+
+    cfg: DisturbanceTaskConfig
+    n_normal = 6     # white torque (3), impulse direction (3)
+    n_uniform = 2    # impulse occurrence, impulse magnitude
+
+    def initial(self, rng, model):
+        bias = rng.normal(0.0, 1.0, 3) * self.cfg.bias_torque_std
+        return model.state(), IDENTITY.copy(), bias
+
+    def disturbance(self, normal, uniform, bias, dt):
+        c = self.cfg
+        tau = bias + c.noise_torque_std * normal[:, 0:3]
+        lo, hi = c.impulse_range
+        hit = uniform[:, 0] < c.impulse_rate * dt
+        mag = np.where(hit, (lo + (hi - lo) * uniform[:, 1]) / dt, 0.0)       # [N m] over dt
+        d = normal[:, 3:6]
+        d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+        return tau + mag[:, None] * d
+
+
+def make_task(cfg) -> Task:
+    return {"vibration": VibrationTask, "slew": SlewTask, "disturbance": DisturbanceTask}[
+        cfg.kind](cfg)

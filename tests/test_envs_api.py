@@ -199,3 +199,24 @@ def test_rerun_render_mode_without_viz_gives_install_hint(monkeypatch):
     monkeypatch.setitem(sys.modules, "flexsat_gym.viz", None)
     with pytest.raises(gym.error.DependencyNotInstalled, match=r"flexsat-gym\[viz\]"):
         FlexSatEnv(task="slew", render_mode="rerun")
+
+
+def test_docstring_observation_table_matches_default_layout():
+    import re
+
+    rows = re.findall(r"^\s*\| (\d+):(\d+)\s+\| (\w[\w ()]*?)\s+\| ([\w/-]+)\s+\| ([\d.e-]+)",
+                      FlexSatEnv.__doc__, flags=re.M)
+    lay = FlexSatEnv(task="slew").observation_layout()
+    assert len(rows) == len(lay) == 4
+    for (a, b, _, unit, scale), ch in zip(rows, lay.values(), strict=True):
+        assert (int(a), int(b)) == (ch.slice.start, ch.slice.stop)
+        assert unit == ch.unit
+        assert float(scale) == pytest.approx(ch.scale[0], rel=1e-12)
+
+
+def test_bench_table_prints(capsys):
+    from flexsat_gym.envs import bench
+
+    assert bench.main(["--seconds", "0.01", "--sizes", "2", "--threads", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "Pendulum-v1" in out and "CartPoleVectorEnv" in out and "ratio" in out

@@ -10,11 +10,15 @@ Measured in one run, with presampled random actions:
 Usage::
 
     python -m flexsat_gym.envs.bench [--task slew] [--seconds 1.0] [--sizes 1 64 1024]
-                                     [--threads N]
+                                     [--threads 1]
 
-``--threads N`` re-runs the benchmark in a subprocess with ``OPENBLAS_NUM_THREADS`` /
-``OMP_NUM_THREADS`` / ``MKL_NUM_THREADS`` set to N (the BLAS thread pool can only be sized
-before numpy is imported).  No torch import.
+``--threads N`` (default 1; 0 = leave the BLAS default) runs the benchmark in a subprocess with
+``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` / ``MKL_NUM_THREADS`` set to N (the BLAS thread
+pool can only be sized before numpy is imported).  Single-threaded BLAS is the default because
+it is faster here: the batched physics is many small matrix products, for which OpenBLAS'
+threads cost more than they bring (measured on the 2-core machine at N = 1024: about 45 000
+env-steps/s with 1 thread against about 4 000 with 2, when the other core is busy).
+Training scripts should set ``OPENBLAS_NUM_THREADS=1`` likewise.  No torch import.
 """
 
 from __future__ import annotations
@@ -115,10 +119,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="minimum wall time per measurement [s] (default 1)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024],
                     help="vector env sizes N (default 1 64 1024)")
-    ap.add_argument("--threads", type=int, default=None,
-                    help="BLAS threads (re-runs in a subprocess with the thread variables set)")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="BLAS threads, 0 = library default (default 1; runs in a subprocess "
+                         "with the thread variables set)")
     a = ap.parse_args(argv)
-    if a.threads is not None and os.environ.get("OPENBLAS_NUM_THREADS") != str(a.threads):
+    if a.threads > 0 and os.environ.get("OPENBLAS_NUM_THREADS") != str(a.threads):
         env = {**os.environ, **{v: str(a.threads) for v in _THREAD_VARS}}
         args = list(argv if argv is not None else sys.argv[1:])
         return subprocess.call([sys.executable, "-m", "flexsat_gym.envs.bench", *args], env=env)

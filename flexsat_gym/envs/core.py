@@ -52,6 +52,19 @@ def attitude_error(q: np.ndarray, q_target: np.ndarray) -> np.ndarray:
     return quat_to_rotvec(quat_multiply(q_target * _CONJ, q))
 
 
+def left_product_matrix(p: np.ndarray) -> np.ndarray:
+    """(B, 4, 4) matrices L with ``L @ q = p ⊗ q`` (the product is linear in q), from
+    ``quat_multiply`` on the unit quaternions.  The core keeps ``L(q_target*)`` per env, so the
+    attitude error of a step costs one small matmul."""
+    B = p.shape[0]
+    E = np.eye(4)
+    return np.stack([quat_multiply(p, np.broadcast_to(E[j], (B, 4))) for j in range(4)], axis=2)
+
+
+def _norm(v: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
 class _ModelEntry:
     """A model and what the hot path needs from it (computed once)."""
 
@@ -108,6 +121,7 @@ class FlexSatCore:
         self.x = np.tile(m.state(), (B, 1))
         self.model_idx = np.zeros(B, dtype=np.intp)
         self.q_target = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (B, 1))
+        self._Lt = np.tile(np.eye(4), (B, 1, 1))       # left product by q_target*
         self.gyro_bias = np.zeros((B, 3))
         self.prev_action = np.zeros((B, 3))
         self.dist_bias = np.zeros((B, 3))
@@ -209,6 +223,7 @@ class FlexSatCore:
                                  if sc.noise and self._use["gyro"] else 0.0)
             self._refill(i, rng)
         self._groups = None
+        self._Lt[idx] = left_product_matrix(self.q_target[idx] * _CONJ)
         self.prev_action[idx] = 0.0
         self.steps[idx] = 0
         self.actuator.reset(idx)
@@ -318,7 +333,7 @@ class FlexSatCore:
         m = self.model
         n = len(x)
         omega = x[:, m.sl_omega]
-        err = attitude_error(x[:, m.sl_att], self.q_target[idx])
+        err = quat_to_rotvec((self._Lt[idx] @ x[:, m.sl_att, None])[:, :, 0])
         eta, ed = x[:, m.sl_eta], x[:, m.sl_eta_dot]
         strain = np.empty((n, self.layout.n_strain))
         energy = np.empty(n)
@@ -354,8 +369,8 @@ class FlexSatCore:
         if self._use["true_state"]:
             ts = np.concatenate([x[:, m.sl_R], err, x[:, m.sl_V], omega, eta, ed], axis=1)
             obs = np.concatenate([obs, np.clip(ts, -1e6, 1e6)], axis=1)
-        return {"obs": obs.astype(np.float32), "err": err, "err_norm": np.linalg.norm(err, axis=1),
-                "rate_norm": np.linalg.norm(omega, axis=1), "strain": strain, "energy": energy}
+        return {"obs": obs.astype(np.float32), "err": err, "err_norm": _norm(err),
+                "rate_norm": _norm(omega), "strain": strain, "energy": energy}
 
     def _info(self, idx, meas, dist, terms, reason) -> dict:
         return {

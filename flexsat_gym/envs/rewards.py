@@ -14,7 +14,8 @@ REWARD_TERMS = ("pointing", "vibration", "effort", "action_rate", "settle", "ter
 
 def elastic_energy(Mee: np.ndarray, K: np.ndarray, eta: np.ndarray, eta_dot: np.ndarray):
     """Modal elastic energy 1/2 eta_dot^T Mee eta_dot + 1/2 eta^T K eta [J] per row (B,)."""
-    return 0.5 * (np.sum(eta_dot * (eta_dot @ Mee), axis=1) + np.sum(eta * (eta @ K), axis=1))
+    return 0.5 * (np.einsum("ij,ij->i", eta_dot, eta_dot @ Mee)
+                  + np.einsum("ij,ij->i", eta, eta @ K))
 
 
 def reward_terms(cfg: RewardConfig, err: np.ndarray, rate: np.ndarray, energy: np.ndarray,
@@ -28,14 +29,15 @@ def reward_terms(cfg: RewardConfig, err: np.ndarray, rate: np.ndarray, energy: n
     if cfg.vibration == "modal_energy":
         vib = -cfg.vibration_weight * energy / cfg.energy_scale
     else:
-        vib = -cfg.vibration_weight * np.mean(strain * strain, axis=1) / cfg.strain_scale ** 2
+        vib = (-cfg.vibration_weight / cfg.strain_scale ** 2 / strain.shape[1]) * np.einsum(
+            "ij,ij->i", strain, strain)
     settled = (err < cfg.settle_angle) & (rate < cfg.settle_rate) & (energy < cfg.settle_energy)
     da = action - prev_action
     return {
         "pointing": -cfg.pointing_weight * err / cfg.pointing_scale,
         "vibration": vib,
-        "effort": -cfg.effort_weight * np.mean(torque_frac * torque_frac, axis=1),
-        "action_rate": -cfg.action_rate_weight * np.mean(da * da, axis=1),
+        "effort": (-cfg.effort_weight / 3.0) * np.einsum("ij,ij->i", torque_frac, torque_frac),
+        "action_rate": (-cfg.action_rate_weight / 3.0) * np.einsum("ij,ij->i", da, da),
         "settle": cfg.settle_bonus * settled,
         "termination": -cfg.termination_penalty * terminated,
     }

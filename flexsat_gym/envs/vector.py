@@ -173,4 +173,5 @@ def _scatter(info: dict, part: dict, idx: np.ndarray) -> None:
                 info[k][n][idx] = t
         elif isinstance(v, np.ndarray) and k in info:
             info[k][idx] = v
-    info.get("reason_detail", {}).update({})
+    for i in idx:
+        info.get("reason_detail", {}).pop(int(i), None)

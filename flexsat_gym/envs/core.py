@@ -36,7 +36,7 @@ from .rewards import REWARD_TERMS, elastic_energy, reward_terms
 from .sensors import ObservationLayout, strain_map
 from .tasks import make_task
 
-__all__ = ["FlexSatCore", "NOISE_BLOCK", "RESET_OPTIONS", "attitude_error"]
+__all__ = ["FlexSatCore", "NOISE_BLOCK", "RESET_OPTIONS", "left_product_matrix"]
 
 #: steps of random numbers drawn per env and block (see the module docstring)
 NOISE_BLOCK = 64
@@ -44,12 +44,6 @@ NOISE_BLOCK = 64
 RESET_OPTIONS = ("physics", "state", "target")
 
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def attitude_error(q: np.ndarray, q_target: np.ndarray) -> np.ndarray:
-    """Body-axis attitude error [rad]: rotation vector of ``q_target* ⊗ q`` (so that
-    ``q = q_target ⊗ [1, e/2]`` to first order, the convention of ``model.linearize``)."""
-    return quat_to_rotvec(quat_multiply(q_target * _CONJ, q))
 
 
 def left_product_matrix(p: np.ndarray) -> np.ndarray:
@@ -333,6 +327,8 @@ class FlexSatCore:
         m = self.model
         n = len(x)
         omega = x[:, m.sl_omega]
+        # attitude error: rotvec(q_target* ⊗ q), so that q = q_target ⊗ [1, e/2] to first
+        # order (the convention of model.linearize)
         err = quat_to_rotvec((self._Lt[idx] @ x[:, m.sl_att, None])[:, :, 0])
         eta, ed = x[:, m.sl_eta], x[:, m.sl_eta_dot]
         strain = np.empty((n, self.layout.n_strain))

@@ -204,6 +204,7 @@ class FlexSatEnv(gym.Env):
         info["physics"] = self.core.params_of(0)
         if self.render_mode == "rerun":
             self._rerun_reset()
+            self._rerun_log(obs[0], info, None)
         return obs[0], info
 
     def step(self, action):
@@ -211,8 +212,7 @@ class FlexSatEnv(gym.Env):
         obs, reward, terminated, info = self.core.step(a[None], [self.np_random])
         info = unbatch_info(info)
         if self._recorder is not None:
-            self._recorder.log_step(float(info["time"]), info["state"], info["torque"],
-                                    observation=obs[0], reward_terms=info["reward_terms"])
+            self._rerun_log(obs[0], info, a)
         return obs[0], float(reward[0]), bool(terminated[0]), False, info
 
     def render(self):
@@ -231,10 +231,16 @@ class FlexSatEnv(gym.Env):
             path, spawn = self._rerun_args
             self._recorder = cls(self.model, env_id=self.spec.id if self.spec else "FlexSat",
                                  task=self.config.task.kind, seed=self._seed, policy=None,
-                                 path=path, spawn=spawn)
+                                 path=path, spawn=spawn,
+                                 observation_layout=self.observation_layout())
             self._recorder.log_static()
         else:
             self._recorder.end_episode()
+
+    def _rerun_log(self, obs, info, action) -> None:
+        from flexsat_gym.viz.rollout import sample_from_info
+
+        self._recorder.log_step(**sample_from_info(obs, info, action, unwrapped=self))
 
 
 def _rerun_recorder_class():

@@ -103,8 +103,8 @@ class FlexSatVectorEnv(VectorEnv):
 
     # --------------------------------------------------------------- VectorEnv API
     @property
-    def np_random(self) -> list[np.random.Generator]:
-        """The per-env generators."""
+    def sub_env_rngs(self) -> list[np.random.Generator]:
+        """The per-env generators (env ``i`` draws only from ``sub_env_rngs[i]``)."""
         if self._rngs is None:
             self._rngs = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         return self._rngs
@@ -118,7 +118,7 @@ class FlexSatVectorEnv(VectorEnv):
                                  f"{len(seeds)}")
             self._rngs = [seeding.np_random(s)[0] for s in seeds]
         idx = np.arange(self.num_envs)
-        obs, info = self.core.reset(idx, self.np_random, options)
+        obs, info = self.core.reset(idx, self.sub_env_rngs, options)
         info["physics"] = [self.core.params_of(i) for i in idx]
         self._needs_reset[:] = False
         self._elapsed[:] = 0
@@ -126,7 +126,7 @@ class FlexSatVectorEnv(VectorEnv):
 
     def step(self, actions):
         a = validate_action(actions, (self.num_envs, 3))
-        rngs = self.np_random
+        rngs = self.sub_env_rngs
         mode = self.metadata["autoreset_mode"]
         todo = self._needs_reset
         if mode == AutoresetMode.NEXT_STEP and todo.any():

@@ -64,6 +64,16 @@ def test_batch_equals_one_by_one(rng):
         np.testing.assert_allclose(batch, single, rtol=1e-12, atol=1e-14)
     # shared torque broadcasts
     np.testing.assert_allclose(model.step(X, T[0]), model.step(X, np.tile(T[0], (B, 1))), rtol=1e-14)
+    # a batch large enough for the blocked hot path (HOT_PATH_CHUNK rows per block)
+    from flexsat_gym.dynamics.model import HOT_PATH_CHUNK
+
+    big = 2 * HOT_PATH_CHUNK + 37
+    XB = np.repeat(X, big // B + 1, axis=0)[:big] * (1 + 1e-3 * rng.normal(size=(big, model.nx)))
+    TB = rng.normal(size=(big, 3))
+    for fn in (model.rhs, model.step):
+        whole = fn(XB, TB)
+        parts = np.concatenate([fn(XB[a:a + 50], TB[a:a + 50]) for a in range(0, big, 50)])
+        np.testing.assert_allclose(whole, parts, rtol=1e-12, atol=1e-14)
     xs = model.simulate(X, np.arange(0, 1.0 + 1e-9, 0.05), torque=T)
     xs1 = model.simulate(X[3], np.arange(0, 1.0 + 1e-9, 0.05), torque=T[3])
     np.testing.assert_allclose(xs[:, 3], xs1, rtol=1e-12, atol=1e-14)

@@ -34,6 +34,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
+from .model import HOT_PATH_CHUNK
+
 __all__ = ["ExponentialRK4", "ExponentialRK2", "make_integrator", "FIXED_STEP_METHODS",
            "SimulationDivergedError", "simulate", "classic_rk4_step",
            "describe_component", "check_finite"]
@@ -121,12 +123,26 @@ class ExponentialRK4:
         return self.model.rhs(y, tq, force) - y @ self.LT
 
     def step(self, x: np.ndarray, torque=None, force=None) -> np.ndarray:
-        """One step of length h from ``x`` (``(nx,)`` or ``(B, nx)``), inputs held over it."""
+        """One step of length h from ``x`` (``(nx,)`` or ``(B, nx)``), inputs held over it.
+
+        Large batches are advanced in blocks of ``HOT_PATH_CHUNK`` rows (all stages of one block,
+        then the next) so that the stage arrays stay in cache."""
         model = self.model
         X = np.atleast_2d(x)
         B = X.shape[0]
         tq = model._check_input("torque", torque, B)
         F = model._check_input("force", force, B)
+        if B > 2 * HOT_PATH_CHUNK:
+            out = np.empty(X.shape, dtype=np.result_type(X, tq, F))
+            for a in range(0, B, HOT_PATH_CHUNK):
+                b = slice(a, a + HOT_PATH_CHUNK)
+                out[b] = self._block(X[b], tq[b], F[b])
+        else:
+            out = self._block(X, tq, F)
+        return out[0] if x.ndim == 1 else out
+
+    def _block(self, X: np.ndarray, tq: np.ndarray, F: np.ndarray) -> np.ndarray:
+        model = self.model
         Nu = self._N(X, tq, F)
         uE2 = X @ self.E2T
         a = uE2 + Nu @ self.P2T
@@ -137,7 +153,7 @@ class ExponentialRK4:
         Nc = self._N(c, tq, F)
         out = np.concatenate([X, Nu, Na + Nb, Nc], axis=1) @ self.FT
         _renormalise(model, out)
-        return out[0] if x.ndim == 1 else out
+        return out
 
 
 class ExponentialRK2(ExponentialRK4):
@@ -153,18 +169,13 @@ class ExponentialRK2(ExponentialRK4):
         self.P1T = (h * p1).T.copy()
         self.P2T = (h * p2).T.copy()
 
-    def step(self, x: np.ndarray, torque=None, force=None) -> np.ndarray:
-        model = self.model
-        X = np.atleast_2d(x)
-        B = X.shape[0]
-        tq = model._check_input("torque", torque, B)
-        F = model._check_input("force", force, B)
+    def _block(self, X: np.ndarray, tq: np.ndarray, F: np.ndarray) -> np.ndarray:
         Nu = self._N(X, tq, F)
         a = X @ self.ET + Nu @ self.P1T
         Na = self._N(a, tq, F)
         out = a + (Na - Nu) @ self.P2T
-        _renormalise(model, out)
-        return out[0] if x.ndim == 1 else out
+        _renormalise(self.model, out)
+        return out
 
 
 #: fixed-step integrators by name: the env's "rk4" (ETDRK4) and the cheaper "etd2"

@@ -16,9 +16,10 @@ IDS = list(ENV_IDS)
 
 
 @pytest.mark.parametrize("env_id", IDS)
-def test_gymnasium_check_env_no_warnings(env_id):
+def test_gymnasium_check_env_no_warnings(env_id, tmp_path, monkeypatch):
     from gymnasium.utils.env_checker import check_env
 
+    monkeypatch.chdir(tmp_path)       # the render check's "rerun" mode writes its default file
     env = gym.make(env_id)
     with warnings.catch_warnings():
         warnings.simplefilter("error")

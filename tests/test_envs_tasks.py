@@ -71,7 +71,16 @@ def test_noise_off_gives_exact_sensors_and_gyro_bias_when_on():
 
 
 def test_cli_envs_lists_ids_and_layout(capsys):
-    from flexsat_gym.cli import main
+    import argparse
+
+    from flexsat_gym.envs.cli import add_commands
+
+    parser = argparse.ArgumentParser()
+    add_commands(parser.add_subparsers(dest="command"))
+
+    def main(argv):
+        args = parser.parse_args(argv)
+        return args.func(args)
 
     assert main(["envs"]) == 0
     assert "FlexSat-Disturbance-v0" in capsys.readouterr().out

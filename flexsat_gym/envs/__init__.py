@@ -21,11 +21,14 @@ __all__ = [
     "spacecraft_presets", "env_presets",
 ]
 
-#: id -> (task, max_episode_steps)
+#: id -> (task, max_episode_steps, reward_threshold).  The thresholds sit at the mean return of
+#: the classical full-state LQR baseline (flexsat_gym.control, default settings, measured
+#: 2026-12-13 over 16 episodes: Vibration -6.2, Slew -98, Disturbance -4.2; zero torque: -33,
+#: -435, -107), rounded towards easier: an agent above them matches classical control.
 ENV_IDS = {
-    "FlexSat-Vibration-v0": ("vibration", 600),
-    "FlexSat-Slew-v0": ("slew", 1000),
-    "FlexSat-Disturbance-v0": ("disturbance", 600),
+    "FlexSat-Vibration-v0": ("vibration", 600, -10.0),
+    "FlexSat-Slew-v0": ("slew", 1000, -120.0),
+    "FlexSat-Disturbance-v0": ("disturbance", 600, -5.0),
 }
 
 _LAZY = {"FlexSatEnv": "env", "FlexSatVectorEnv": "vector", "REWARD_TERMS": "rewards"}
@@ -40,14 +43,13 @@ def __getattr__(name: str):
 
 
 def register_envs() -> None:
-    """Register the FlexSat ids with gymnasium (idempotent).  ``reward_threshold`` is left
-    unset: what counts as solved depends on the sensor/actuator settings; the classical
-    baselines' returns in the README are the yardstick."""
+    """Register the FlexSat ids with gymnasium (idempotent); see :data:`ENV_IDS`.  The
+    ``reward_threshold`` holds for the default settings only."""
     from gymnasium.envs.registration import register, registry
 
-    for env_id, (task, steps) in ENV_IDS.items():
+    for env_id, (task, steps, threshold) in ENV_IDS.items():
         if env_id in registry:
             continue
         register(id=env_id, entry_point="flexsat_gym.envs.env:FlexSatEnv",
                  vector_entry_point="flexsat_gym.envs.vector:FlexSatVectorEnv",
-                 max_episode_steps=steps, kwargs={"task": task})
+                 max_episode_steps=steps, reward_threshold=threshold, kwargs={"task": task})

@@ -19,8 +19,9 @@ def _cmd_envs(args: argparse.Namespace) -> int:
     from flexsat_gym.envs import ENV_IDS, env_presets, spacecraft_presets
 
     if args.id is None:
-        for env_id, (task, steps) in ENV_IDS.items():
-            print(f"{env_id:<24} task={task:<12} max_episode_steps={steps}")
+        for env_id, (task, steps, threshold) in ENV_IDS.items():
+            print(f"{env_id:<24} task={task:<12} max_episode_steps={steps:<5} "
+                  f"reward_threshold={threshold}")
         print(f"spacecraft presets: {', '.join(spacecraft_presets())}")
         print(f"env presets:        {', '.join(env_presets())}")
         return 0

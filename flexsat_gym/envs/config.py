@@ -247,9 +247,12 @@ class SpacecraftConfig:
 class VibrationTaskConfig:
     """Appendages start excited, hub at the target attitude: damp the vibration, hold pointing.
 
-    The elastic state is drawn with amplitude per clamped mode proportional to 1/omega_j² (the
-    first modes dominate, as after a thruster firing) and scaled so that its elastic energy
-    (modal kinetic + strain, [J]) is uniform in ``initial_elastic_energy``."""
+    The elastic state is a random combination of the states left by hub-torque bursts (as
+    after a thruster firing: every torque-excitable mode gets a random amplitude and phase;
+    see :class:`flexsat_gym.envs.tasks.VibrationTask`), scaled so that its elastic energy
+    (modal kinetic + strain, [J]) is uniform in ``initial_elastic_energy``; the hub velocity
+    and rate then make the total linear and angular momentum zero (the spacecraft as a whole
+    at rest), plus N(0, initial_rate_std²) per axis on the rate."""
 
     kind: str = "vibration"
     initial_elastic_energy: tuple = (0.005, 0.05)      # [J]

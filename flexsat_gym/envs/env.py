@@ -90,9 +90,11 @@ class FlexSatEnv(gym.Env):
 
     ## Starting State
 
-    Vibration: hub at rest at the target (identity) attitude, elastic coordinates random with
-    amplitude ∝ 1/ω_j² per clamped mode, scaled to an elastic energy uniform in
-    [0.005, 0.05] J (tip deflections of a few cm).  Slew: rest, undeformed, at the identity;
+    Vibration: the target is the identity; the elastic coordinates are a random combination of
+    the states left by hub-torque bursts (every mode the torque can excite gets a random
+    amplitude and phase; the symmetric modes it cannot reach start at rest), scaled to an
+    elastic energy uniform in [0.005, 0.05] J (tip deflections of a few cm); hub velocity and
+    rate make the total momentum zero.  Slew: rest, undeformed, at the identity;
     target = rotation by U(2°, 10°) (random sign) about body z.  Disturbance: rest, undeformed,
     at the (identity) target; bias torque N(0, 0.02²) N m per axis.  The gyro bias is drawn at
     every reset.  ``reset(options=...)`` accepts ``"state"`` (an exact initial state, (nx,)),
@@ -108,6 +110,9 @@ class FlexSatEnv(gym.Env):
       explains.  ``info["reason"]`` is ``""`` otherwise.
     * Truncation: by the ``TimeLimit`` wrapper: Vibration 600 steps (30 s), Slew 1000 steps
       (50 s), Disturbance 600 steps (30 s).
+    * ``reward_threshold`` (default settings): Vibration -10, Slew -120, Disturbance -5, about
+      the mean return of the classical full-state LQR baseline (-6.2, -98, -4.2; zero torque
+      -33, -435, -107).
 
     ## Info
 

@@ -41,17 +41,42 @@ class Task:
 
 
 class VibrationTask(Task):
-    """Excited appendages, hub at the target (identity) attitude."""
+    """Excited appendages, hub at the target (identity) attitude.
+
+    The elastic state is a random combination (standard normal weights) of the elastic states
+    that constant unit torques about each body axis, held for 1..``BURST_STEPS`` steps, leave
+    in the spacecraft from rest (computed once per model with the batched ``model.step``), as
+    after a thruster firing.  So every mode the hub torque can excite is excited, with random
+    amplitude and phase, while modes it can neither excite nor damp (e.g. the symmetric
+    bending of two opposite wings) start at rest: the vibration is controllable.  It is scaled
+    to an elastic energy uniform in ``initial_elastic_energy``."""
 
     cfg: VibrationTaskConfig
+    BURST_STEPS = 40
+
+    def __init__(self, cfg) -> None:
+        super().__init__(cfg)
+        self._basis: dict[int, np.ndarray] = {}
+
+    def basis(self, model: HybridModel) -> np.ndarray:
+        """(3 BURST_STEPS, 2N) elastic states [eta, eta_dot] after unit torque bursts."""
+        key = id(model)
+        if key not in self._basis:
+            X = np.tile(model.state(), (3, 1))
+            tq = np.eye(3)                                  # 1 N m about x, y, z
+            out = []
+            for _ in range(self.BURST_STEPS):
+                X = model.step(X, tq)
+                out.append(np.concatenate([X[:, model.sl_eta], X[:, model.sl_eta_dot]], axis=1))
+            self._basis[key] = np.concatenate(out, axis=0)
+        return self._basis[key]
 
     def initial(self, rng, model):
         inv = model.inv
         N = model.n_elastic
-        w2 = np.diag(inv.K) / np.diag(inv.Mee)          # clamped modal frequencies² [rad²/s²]
-        sig = 1.0 / w2                                   # amplitude ~ 1/omega²: low modes dominate
-        eta = rng.standard_normal(N) * sig
-        ed = rng.standard_normal(N) * sig * np.sqrt(w2)
+        basis = self.basis(model)
+        z = rng.standard_normal(basis.shape[0]) @ basis
+        eta, ed = z[:N], z[N:]
         e_target = rng.uniform(*self.cfg.initial_elastic_energy)
         e_now = float(elastic_energy(inv.Mee, inv.K, eta[None], ed[None])[0])
         k = np.sqrt(e_target / e_now) if e_now > 0 else 0.0

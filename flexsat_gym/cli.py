@@ -45,9 +45,18 @@ def _cmd_physics(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
+    """The physics table (flexsat_gym.dynamics.bench), then the env table (flexsat_gym.envs.bench)."""
     from flexsat_gym.dynamics import bench
 
-    return bench.main(args.rest)
+    rc = 0
+    if args.part in ("all", "physics"):
+        rc |= bench.main(args.physics_args.split() if args.physics_args else [])
+        print()
+    if args.part in ("all", "envs"):
+        from flexsat_gym.envs import bench as env_bench
+
+        rc |= env_bench.main(args.env_args.split() if args.env_args else [])
+    return rc
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -61,8 +70,16 @@ def build_parser() -> argparse.ArgumentParser:
         q.add_argument("--torque", type=float, default=1.0, help="yaw torque magnitude [N m] (default 1)")
         q.add_argument("--modes", type=int, default=4, help="assumed modes per bending direction (default 4)")
         q.set_defaults(func=_cmd_physics)
-    b = sub.add_parser("bench", help="physics speed/accuracy benchmark (python -m flexsat_gym.dynamics.bench)")
-    b.add_argument("rest", nargs=argparse.REMAINDER, help="arguments passed to the benchmark")
+    b = sub.add_parser(
+        "bench", help="speed benchmark: physics core, then environments vs gymnasium peers",
+        description="Prints the physics table (python -m flexsat_gym.dynamics.bench: RHS evaluations and "
+                    "control steps per second for one state and a batch, integrator error against the "
+                    "reference) and the env table (python -m flexsat_gym.envs.bench: single env vs "
+                    "Pendulum-v1, vector env vs CartPoleVectorEnv at N = 1, 64, 1024), measured in the same "
+                    "run on this machine.")
+    b.add_argument("--part", choices=("all", "physics", "envs"), default="all", help="which tables (default all)")
+    b.add_argument("--physics-args", default="", help="arguments for the physics benchmark, e.g. '--repeat 3'")
+    b.add_argument("--env-args", default="", help="arguments for the env benchmark, e.g. '--seconds 2'")
     b.set_defaults(func=_cmd_bench)
     import importlib
 

@@ -12,13 +12,12 @@ Usage::
     python -m flexsat_gym.envs.bench [--task slew] [--seconds 1.0] [--sizes 1 64 1024]
                                      [--threads 1]
 
-``--threads N`` (default 1; 0 = leave the BLAS default) runs the benchmark in a subprocess with
-``OPENBLAS_NUM_THREADS`` / ``OMP_NUM_THREADS`` / ``MKL_NUM_THREADS`` set to N (the BLAS thread
-pool can only be sized before numpy is imported).  Single-threaded BLAS is the default because
-it is faster here: the batched physics is many small matrix products, for which OpenBLAS'
-threads cost more than they bring (measured on the 2-core machine at N = 1024: about 45 000
-env-steps/s with 1 thread against about 4 000 with 2, when the other core is busy).
-Training scripts should set ``OPENBLAS_NUM_THREADS=1`` likewise.  No torch import.
+``--threads N`` runs the benchmark in a subprocess with ``FLEXSAT_BLAS_THREADS=N`` (0: the
+library default, ``keep``); without it the package's policy applies (one BLAS thread, see
+``flexsat_gym/_threads.py``).  Single-threaded BLAS is faster here: the batched physics is many
+small matrix products, for which OpenBLAS' threads cost more than they bring (measured on the
+2-core machine at N = 1024 with the other core busy: about 45 000 env-steps/s with 1 thread
+against about 4 000 with 2).  No torch import.
 """
 
 from __future__ import annotations
@@ -28,8 +27,6 @@ import os
 import subprocess
 import sys
 import time
-
-_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def _timed(step, reset, seconds: float, min_steps: int) -> float:
@@ -102,8 +99,8 @@ def run(task: str = "slew", seconds: float = 1.0, sizes=(1, 64, 1024)) -> list[t
 
 
 def format_table(rows) -> str:
-    threads = next((os.environ[v] for v in _THREAD_VARS if v in os.environ), "default")
-    out = [f"flexsat env benchmark (BLAS threads: {threads}; steps/s are total env-steps/s)",
+    threads = os.environ.get("FLEXSAT_BLAS_THREADS", "1")
+    out = [f"flexsat env benchmark (FLEXSAT_BLAS_THREADS={threads}; total env-steps/s)",
            f"{'benchmark':<52} {'N':>5} {'flexsat':>12} {'reference':>12} {'ratio':>8}"]
     for what, n, f, r, q in rows:
         out.append(f"{what:<52} {n:>5} {f:>12,.0f} {r:>12,.0f} {q:>8.3f}")
@@ -119,12 +116,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="minimum wall time per measurement [s] (default 1)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024],
                     help="vector env sizes N (default 1 64 1024)")
-    ap.add_argument("--threads", type=int, default=1,
-                    help="BLAS threads, 0 = library default (default 1; runs in a subprocess "
-                         "with the thread variables set)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="BLAS threads, 0 = library default (runs in a subprocess with "
+                         "FLEXSAT_BLAS_THREADS set; default: the package policy, 1)")
     a = ap.parse_args(argv)
-    if a.threads > 0 and os.environ.get("OPENBLAS_NUM_THREADS") != str(a.threads):
-        env = {**os.environ, **{v: str(a.threads) for v in _THREAD_VARS}}
+    want = None if a.threads is None else (str(a.threads) if a.threads > 0 else "keep")
+    if want is not None and os.environ.get("FLEXSAT_BLAS_THREADS") != want:
+        env = {**os.environ, "FLEXSAT_BLAS_THREADS": want}
         args = list(argv if argv is not None else sys.argv[1:])
         return subprocess.call([sys.executable, "-m", "flexsat_gym.envs.bench", *args], env=env)
     print(format_table(run(a.task, a.seconds, tuple(a.sizes))))

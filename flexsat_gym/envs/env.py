@@ -96,7 +96,8 @@ class FlexSatEnv(gym.Env):
     elastic energy uniform in [0.005, 0.05] J (tip deflections of a few cm); hub velocity and
     rate make the total momentum zero.  Slew: rest, undeformed, at the identity;
     target = rotation by U(2°, 10°) (random sign) about body z.  Disturbance: rest, undeformed,
-    at the (identity) target; bias torque N(0, 0.02²) N m per axis.  The gyro bias is drawn at
+    at the (identity) target; bias torque N(0, 0.05²) N m per axis, white torque noise
+    N(0, 0.05²) N m, impulses of 0.05–0.3 N m s at 0.1 per second.  The gyro bias is drawn at
     every reset.  ``reset(options=...)`` accepts ``"state"`` (an exact initial state, (nx,)),
     ``"target"`` (target quaternion, scalar first) and ``"physics"`` (exact physical
     parameters: ``bending_stiffness_scale``, ``mass_per_length_scale``, ``hub_inertia_scale``,

@@ -36,7 +36,7 @@ from .rewards import REWARD_TERMS, elastic_energy, reward_terms
 from .sensors import ObservationLayout, strain_map
 from .tasks import make_task
 
-__all__ = ["FlexSatCore", "NOISE_BLOCK", "RESET_OPTIONS", "left_product_matrix"]
+__all__ = ["FlexSatCore", "DesignAPI", "NOISE_BLOCK", "RESET_OPTIONS", "left_product_matrix"]
 
 #: steps of random numbers drawn per env and block (see the module docstring)
 NOISE_BLOCK = 64
@@ -382,3 +382,38 @@ class FlexSatCore:
             "time": self.steps[idx] * self.dt,
             "model_index": self.model_idx[idx].copy(),
         }
+
+
+class DesignAPI:
+    """What classical-controller design needs from an env, shared by the single env (one
+    member, ``_members = 0``) and the vector env (all members, ``_members = slice(None)``).
+    Needs ``self.core``."""
+
+    core: FlexSatCore
+    _members: int | slice
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the true state(s): (nx,) for the single env, (N, nx) for the vector env
+        (layout: ``flexsat_gym.dynamics.model``)."""
+        return self.core.x[self._members].copy()
+
+    @property
+    def target_attitude(self) -> np.ndarray:
+        """Target quaternion(s) of the episode(s), scalar first, body -> inertial."""
+        return self.core.q_target[self._members].copy()
+
+    @property
+    def max_torque(self) -> np.ndarray:
+        """Per-axis torque [N m] of action +1."""
+        return self.core.actuator.max_torque.copy()
+
+    @property
+    def nominal_model(self) -> HybridModel:
+        """The model without randomisation (built from ``config.spacecraft``)."""
+        return self.core.model
+
+    def observation_layout(self) -> dict:
+        """{channel name: Channel(slice, unit, scale, noise_std, labels, description)};
+        ``obs[..., ch.slice] * ch.scale`` is the sensed value in ``ch.unit``."""
+        return dict(self.core.layout.channels)

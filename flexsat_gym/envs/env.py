@@ -10,14 +10,13 @@ from gymnasium import spaces
 
 from .actuator import validate_action
 from .config import EnvConfig, load_config
-from .core import FlexSatCore
+from .core import DesignAPI, FlexSatCore
 from .render import render_rgb
-from .sensors import Channel
 
 __all__ = ["FlexSatEnv", "unbatch_info"]
 
 
-class FlexSatEnv(gym.Env):
+class FlexSatEnv(DesignAPI, gym.Env):
     r"""
     ## Description
 
@@ -150,6 +149,7 @@ class FlexSatEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array", "rerun"], "render_fps": 20}
+    _members = 0
 
     def __init__(self, task: Any = "vibration", config: Any = None, render_mode: str | None = None,
                  rerun_path: str | None = None, rerun_spawn: bool = False, **kwargs) -> None:
@@ -175,30 +175,6 @@ class FlexSatEnv(gym.Env):
         """The :class:`HybridModel` of the current episode (differs from the nominal one only
         with domain randomisation or ``options["physics"]``)."""
         return self.core.model_of(0)
-
-    @property
-    def nominal_model(self):
-        return self.core.model
-
-    @property
-    def state(self) -> np.ndarray:
-        """Copy of the true state (nx,) (layout: ``flexsat_gym.dynamics.model``)."""
-        return self.core.x[0].copy()
-
-    @property
-    def target_attitude(self) -> np.ndarray:
-        """Target quaternion (scalar first, body -> inertial) of the episode."""
-        return self.core.q_target[0].copy()
-
-    @property
-    def max_torque(self) -> np.ndarray:
-        """Per-axis torque [N m] of action +1."""
-        return self.core.actuator.max_torque.copy()
-
-    def observation_layout(self) -> dict[str, Channel]:
-        """{channel name: Channel(slice, unit, scale, noise_std, labels, description)};
-        ``obs[ch.slice] * ch.scale`` is the sensed value in ``ch.unit``."""
-        return dict(self.core.layout.channels)
 
     # --------------------------------------------------------------- gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):

@@ -30,16 +30,15 @@ from gymnasium.vector.utils import batch_space
 
 from .actuator import validate_action
 from .config import EnvConfig, load_config
-from .core import FlexSatCore
+from .core import DesignAPI, FlexSatCore
 from .env import unbatch_info
-from .sensors import Channel
 
 __all__ = ["FlexSatVectorEnv"]
 
 _MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
 
 
-class FlexSatVectorEnv(VectorEnv):
+class FlexSatVectorEnv(DesignAPI, VectorEnv):
     """N FlexSat envs stepped as one batch (see the module docstring and :class:`FlexSatEnv`).
 
     Args:
@@ -50,6 +49,7 @@ class FlexSatVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    _members = slice(None)
 
     def __init__(self, num_envs: int = 1, task: Any = "vibration", config: Any = None,
                  max_episode_steps: int | None = None,
@@ -84,22 +84,6 @@ class FlexSatVectorEnv(VectorEnv):
     def model(self):
         """The nominal :class:`HybridModel` (env ``i``'s own: ``core.model_of(i)``)."""
         return self.core.model
-
-    @property
-    def state(self) -> np.ndarray:
-        """Copy of the true states (N, nx)."""
-        return self.core.x.copy()
-
-    @property
-    def target_attitude(self) -> np.ndarray:
-        return self.core.q_target.copy()
-
-    @property
-    def max_torque(self) -> np.ndarray:
-        return self.core.actuator.max_torque.copy()
-
-    def observation_layout(self) -> dict[str, Channel]:
-        return dict(self.core.layout.channels)
 
     # --------------------------------------------------------------- VectorEnv API
     @property

@@ -158,3 +158,12 @@ def test_sb3_adapter_trains_ppo():
         model.learn(128)
     act, _ = model.predict(venv.reset(), deterministic=True)
     assert act.shape == (4, 3)
+
+
+def test_direct_vector_env_truncates_at_the_registered_length():
+    venv = FlexSatVectorEnv(num_envs=2, task="vibration")
+    assert venv.max_episode_steps == 600
+    assert FlexSatVectorEnv(num_envs=1, task="slew", max_episode_steps=None).max_episode_steps \
+        is None
+    with pytest.raises(ValueError, match="max_episode_steps"):
+        FlexSatVectorEnv(num_envs=1, task="slew", max_episode_steps=0)

@@ -100,7 +100,8 @@ class FlexSatEnv(DesignAPI, gym.Env):
     every reset.  ``reset(options=...)`` accepts ``"state"`` (an exact initial state, (nx,)),
     ``"target"`` (target quaternion, scalar first) and ``"physics"`` (exact physical
     parameters: ``bending_stiffness_scale``, ``mass_per_length_scale``, ``hub_inertia_scale``,
-    ``damping_ratio``).
+    ``damping_ratio``); options hold for that reset only (the vector env applies them to all
+    its envs, and its autoresets use none).
 
     ## Episode End
 

@@ -44,7 +44,8 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
     Args:
         num_envs: number of envs N.
         task, config, **kwargs: as for :class:`FlexSatEnv`.
-        max_episode_steps: truncation length [steps] (None: never truncate).
+        max_episode_steps: truncation length [steps]; ``"default"``: the registered value of
+            the task (Vibration 600, Slew 1000, Disturbance 600); None: never truncate.
         autoreset_mode: ``"next_step"`` or ``"same_step"`` (or the ``AutoresetMode`` values).
     """
 
@@ -52,7 +53,7 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
     _members = slice(None)
 
     def __init__(self, num_envs: int = 1, task: Any = "vibration", config: Any = None,
-                 max_episode_steps: int | None = None,
+                 max_episode_steps: int | str | None = "default",
                  autoreset_mode: str | AutoresetMode = "next_step", render_mode: None = None,
                  **kwargs) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or \
@@ -73,6 +74,15 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
         self.single_action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
+        if max_episode_steps == "default":
+            from . import ENV_IDS
+
+            max_episode_steps = {t: s for t, s, _ in ENV_IDS.values()}[self.config.task.kind]
+        if max_episode_steps is not None and (
+                isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)
+                or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps: expected a positive integer, 'default' or "
+                             f"None, found {max_episode_steps!r}")
         self.max_episode_steps = max_episode_steps
         self.render_mode = None
         self._rngs: list[np.random.Generator] | None = None

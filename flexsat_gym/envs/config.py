@@ -29,7 +29,7 @@ import copy
 import math
 import os
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
 from importlib import resources
 from typing import Any, get_args, get_origin, get_type_hints
 
@@ -598,11 +598,10 @@ def _build(cls, data, path: tuple, where: _Where):
         kwargs[k] = v
     try:
         return cls(**kwargs)
-    except _FieldError as exc:
-        raise ConfigError(f"{_dotted(path + (exc.field.split('[')[0],))}"
-                          f"{exc.field[len(exc.field.split('[')[0]):]}"
-                          f"{str(exc)[len(exc.field):]}"
-                          f"{where(path + (exc.field.split('[')[0],))}") from None
+    except _FieldError as exc:   # exc.field is e.g. "max_torque[0]"; prefix the section path
+        head = exc.field.split("[")[0]
+        raise ConfigError(f"{_dotted(path + (head,))}{str(exc)[len(head):]}"
+                          f"{where(path + (head,))}") from None
 
 
 def _build_task(data, path, where):
@@ -708,7 +707,7 @@ def load_config(config: Any = None, task: str | Mapping | None = None, **overrid
     where = _Where()
     base: dict = {}
     if isinstance(config, EnvConfig):
-        base = _config_as_input(config)
+        base = asdict(config)
     elif isinstance(config, str):
         data, where = _resolve("env", config)
         if not isinstance(data, Mapping):
@@ -719,8 +718,6 @@ def load_config(config: Any = None, task: str | Mapping | None = None, **overrid
     elif config is not None:
         raise ConfigError(f"config: expected an EnvConfig, mapping, preset name or YAML path, "
                           f"found {config!r}")
-    # spacecraft given by name / path inside a file or as an override: resolve to a mapping
-    merged: dict = {}
     kind = None
     if task is not None:
         kind = task if isinstance(task, str) else (task.get("kind") if isinstance(task, Mapping)
@@ -737,8 +734,9 @@ def load_config(config: Any = None, task: str | Mapping | None = None, **overrid
                           f"mapping to override){where(('task',))}")
     kind = kind or base_kind
     dflt = default_config(kind or "vibration")
-    merged = _config_as_input(dflt)
-    # the preset / file wins over the task defaults, explicit arguments over both
+    merged = asdict(dflt)
+    # the preset / file wins over the task defaults, explicit arguments over both; a spacecraft
+    # given by preset name or path is resolved to a mapping that replaces the default one
     for layer, w in ((base, where), ({"task": task} if task is not None else {}, _Where()),
                      (overrides, _Where())):
         layer = dict(layer)
@@ -759,12 +757,3 @@ def load_config(config: Any = None, task: str | Mapping | None = None, **overrid
             merged = _merge(merged, layer)
             _build(EnvConfig, merged, (), w)   # validate here: errors name this layer's file
     return _build(EnvConfig, merged, (), _Where())
-
-
-def _config_as_input(cfg: EnvConfig) -> dict:
-    return asdict(cfg)
-
-
-def with_overrides(cfg: EnvConfig, **sections) -> EnvConfig:
-    """A copy of ``cfg`` with whole sections replaced (dataclass instances)."""
-    return replace(cfg, **sections)

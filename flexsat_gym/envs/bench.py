@@ -45,11 +45,11 @@ def _timed(step, reset, seconds: float, min_steps: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def bench_single(env_id: str, seconds: float, seed: int = 0) -> float:
+def bench_single(env_id: str, seconds: float, seed: int = 0, **make_kwargs) -> float:
     """Steps/s of one env made with ``gym.make`` under presampled random actions."""
     import gymnasium as gym
 
-    env = gym.make(env_id)
+    env = gym.make(env_id, **make_kwargs)
     env.action_space.seed(seed)
     acts = [env.action_space.sample() for _ in range(4096)]
 
@@ -77,8 +77,10 @@ def bench_vector(make, n: int, seconds: float, seed: int = 0) -> float:
     return rate
 
 
-def run(task: str = "slew", seconds: float = 1.0, sizes=(1, 64, 1024)) -> list[tuple]:
-    """The benchmark rows ``(what, N, flexsat steps/s, reference steps/s, ratio)``."""
+def run(task: str = "slew", seconds: float = 1.0, sizes=(1, 64, 1024),
+        integrators=("rk4",)) -> list[tuple]:
+    """The benchmark rows ``(what, N, flexsat steps/s, reference steps/s, ratio)``, for each
+    physics integrator (``EnvConfig.integrator``) asked for."""
     import gymnasium as gym
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
@@ -86,15 +88,17 @@ def run(task: str = "slew", seconds: float = 1.0, sizes=(1, 64, 1024)) -> list[t
 
     env_id = f"FlexSat-{task.capitalize()}-v0"
     rows = []
-    f = bench_single(env_id, seconds)
-    p = bench_single("Pendulum-v1", seconds)
-    rows.append((f"single {env_id} vs Pendulum-v1", 1, f, p, f / p))
-    for n in sizes:
-        f = bench_vector(lambda k: gym.make_vec(env_id, num_envs=k,
-                                                vectorization_mode="vector_entry_point"),
-                         n, seconds)
-        c = bench_vector(lambda k: CartPoleVectorEnv(num_envs=k), n, seconds)
-        rows.append((f"vector {env_id} vs CartPoleVectorEnv", n, f, c, f / c))
+    for integ in integrators:
+        tag = f" [{integ}]"
+        f = bench_single(env_id, seconds, integrator=integ)
+        p = bench_single("Pendulum-v1", seconds)
+        rows.append((f"single {env_id}{tag} vs Pendulum-v1", 1, f, p, f / p))
+        for n in sizes:
+            f = bench_vector(lambda k, integ=integ: gym.make_vec(env_id, num_envs=k, integrator=integ,
+                                                                 vectorization_mode="vector_entry_point"),
+                             n, seconds)
+            c = bench_vector(lambda k: CartPoleVectorEnv(num_envs=k), n, seconds)
+            rows.append((f"vector {env_id}{tag} vs CartPoleVectorEnv", n, f, c, f / c))
     return rows
 
 
@@ -116,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="minimum wall time per measurement [s] (default 1)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024],
                     help="vector env sizes N (default 1 64 1024)")
+    ap.add_argument("--integrators", nargs="+", default=["rk4", "etd2"], choices=("rk4", "etd2"),
+                    help="physics integrators to time (EnvConfig.integrator; default both)")
     ap.add_argument("--threads", type=int, default=None,
                     help="BLAS threads, 0 = library default (runs in a subprocess with "
                          "FLEXSAT_BLAS_THREADS set; default: the package policy, 1)")
@@ -125,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         env = {**os.environ, "FLEXSAT_BLAS_THREADS": want}
         args = list(argv if argv is not None else sys.argv[1:])
         return subprocess.call([sys.executable, "-m", "flexsat_gym.envs.bench", *args], env=env)
-    print(format_table(run(a.task, a.seconds, tuple(a.sizes))))
+    print(format_table(run(a.task, a.seconds, tuple(a.sizes), tuple(a.integrators))))
     return 0
 
 

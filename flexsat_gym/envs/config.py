@@ -499,6 +499,9 @@ class EnvConfig:
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     dt: float = 0.05                       # [s]
     geometric_stiffening: bool = True
+    #: fixed-step integrator of the physics: "rk4" (ETDRK4, default) or "etd2" (ETD2RK: half the
+    #: cost, measured 2.4e-6 rad / 0.13 % tip error on a 20 s slew; see flexsat_gym.dynamics)
+    integrator: str = "rk4"
 
     def __post_init__(self) -> None:
         if not isinstance(self.task, tuple(_TASK_CLASSES.values())):
@@ -506,6 +509,7 @@ class EnvConfig:
         _set(self, "dt", _num("dt", self.dt, "s", lo=0.0, lo_open=True, hi=1.0))
         _set(self, "geometric_stiffening", _bool("geometric_stiffening",
                                                  self.geometric_stiffening))
+        _set(self, "integrator", _choice("integrator", self.integrator, ("rk4", "etd2")))
 
     def to_dict(self) -> dict:
         """Plain-data form (what a YAML file would hold)."""
@@ -702,7 +706,7 @@ def load_config(config: Any = None, task: str | Mapping | None = None, **overrid
         config: None, an :class:`EnvConfig`, a mapping, an env preset name or a YAML path.
         task: a task name or a task mapping (``{"kind": "slew", "angle_range_deg": [5, 20]}``).
         overrides: section mappings (``sensors={"noise": False}``), ``spacecraft`` as a preset
-            name / path / mapping, ``dt``, ``geometric_stiffening``.
+            name / path / mapping, ``dt``, ``geometric_stiffening``, ``integrator``.
     """
     where = _Where()
     base: dict = {}

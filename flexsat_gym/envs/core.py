@@ -282,7 +282,7 @@ class FlexSatCore:
         x = self.x
         xn = np.empty_like(x)
         for k, g in self.groups():
-            xn[g] = self._entries[k].model.step(x[g], total[g])
+            xn[g] = self._entries[k].model.step(x[g], total[g], method=self.cfg.integrator)
         finite = np.isfinite(xn).all(axis=1)
         reason = np.full(self.B, "", dtype=object)
         detail = {}

@@ -134,3 +134,20 @@ def test_unknown_baseline_suggests():
     env = gym.make("FlexSat-Slew-v0")
     with pytest.raises(ValueError, match="did you mean 'lqr'"):
         make_baseline("lqe", env)
+
+
+def test_lqg_start_up_gains_converge_to_the_steady_state_gain():
+    env = gym.make("FlexSat-Vibration-v0")
+    ctl = make_baseline("lqg", env)
+    g = ctl.gains
+    assert 1 < len(g) < 2000
+    np.testing.assert_allclose(g[-2], g[-1], atol=1e-3 * np.abs(g[-1]).max())
+    # the start-up gains differ from the steady ones (the broad initial covariance)
+    assert np.abs(g[0] - g[-1]).max() > 0.1 * np.abs(g[-1]).max()
+
+
+def test_lqg_tracks_lqr_on_vibration():
+    env = gym.make("FlexSat-Vibration-v0")
+    r_lqr = np.mean([run_episode(env, make_baseline("lqr", env), s, 300)[0] for s in (5, 6)])
+    r_lqg = np.mean([run_episode(env, make_baseline("lqg", env), s, 300)[0] for s in (5, 6)])
+    assert abs(r_lqg - r_lqr) < 0.25 * abs(r_lqr)

@@ -19,10 +19,12 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
   (cost: pointing, rate, modal energy, torque).  It needs the true state: taken from the
   observation's ``true_state`` channel when the env includes it, else read from the env
   (a privileged yardstick, as full-state LQR is).
-* ``lqg`` — the same LQR gain on the estimate of a steady-state Kalman filter built on the env's
-  actual sensor model: gyro (with the bias as an estimated random-walk state), star tracker,
-  strain gauges (the env's own strain map), their noise levels, and the task's disturbance
-  torque as process noise.
+* ``lqg`` — the same LQR gain on the estimate of a Kalman filter built on the env's actual sensor
+  model: gyro (with the bias as an estimated random-walk state), star tracker, strain gauges
+  (the env's own strain map), their noise levels, and the task's disturbance torque as process
+  noise.  Each episode starts from a zero estimate with a broad covariance and uses the
+  time-varying gains of that start (computed once: all envs share them) until they reach the
+  steady-state gain.
 * ``shaped`` — rest-to-rest slew: a bang–bang rigid feed-forward about the eigen-axis of the
   initial error, convolved with a ZV or ZVD shaper on the first flexible mode that the axis
   excites, plus PD tracking of the shaped reference.
@@ -30,7 +32,7 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -172,7 +174,7 @@ class LQRController(Controller):
 class _LQGState:
     z: np.ndarray                      # (B, nz + 3) estimate [e, omega, eta, eta_dot, gyro bias]
     u: np.ndarray                      # (B, 3) last applied torque [N m]
-    steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    steps: np.ndarray                  # (B,) measurements since the episode started
 
 
 class LQGController(LQRController):
@@ -181,7 +183,7 @@ class LQGController(LQRController):
     name = "lqg"
 
     def __init__(self, env, Q=None, R=None, rho: float = 1.0, torque_noise: float | None = None,
-                 modal_noise: float = 1e-6) -> None:
+                 modal_noise: float = 1e-6, max_startup_steps: int = 2000) -> None:
         super().__init__(env, Q, R, rho)
         self._need("gyro", "attitude")
         base = _base(env)
@@ -230,10 +232,24 @@ class LQGController(LQRController):
         Wn_full[nz:, nz:] = np.eye(3) * max(walk**2 * self.dt, 1e-16)
         self.Af, self.Bf = A, Bu
         self.L = kalman_gain(A, self.C, Wn_full, self.Vn)
-        Cpos = self.C.copy()
-        Cpos[:, nz:] = 0.0                              # bias and modal velocities start at 0
-        Cpos[:, 6 + N:nz] = 0.0
-        self._C_pinv = np.linalg.pinv(Cpos, rcond=1e-10)
+        # Time-varying gains for the start of an episode: every env shares the model and the
+        # measurement schedule, so the Riccati recursion from the initial uncertainty P0 is the
+        # same for all of them; it is run once here and indexed by each env's step count.
+        # P0: attitude (0.2 rad)², rate (0.02 rad/s)², modal amplitudes (5 cm)², velocities
+        # (0.3 m/s)², gyro bias as configured.
+        bias0 = cfg.sensors.gyro_bias_std if cfg.sensors.noise else 1e-9
+        P = np.diag(np.concatenate([np.full(3, 0.2**2), np.full(3, 0.02**2), np.full(N, 0.05**2),
+                                    np.full(N, 0.3**2), np.full(3, max(bias0, 1e-9) ** 2)]))
+        gains = []
+        for _ in range(max_startup_steps):
+            Lk = P @ self.C.T @ np.linalg.inv(self.C @ P @ self.C.T + self.Vn)
+            gains.append(Lk)
+            if np.abs(Lk - self.L).max() <= 1e-3 * np.abs(self.L).max():
+                break
+            Pp = P - Lk @ self.C @ P                        # a-posteriori
+            P = A @ Pp @ A.T + Wn_full                      # next a-priori
+        gains.append(self.L)
+        self.gains = np.stack(gains)                        # (K, na, ny); the last is steady
         self._slices = slices
 
     def _measure(self, obs):
@@ -243,17 +259,20 @@ class LQGController(LQRController):
         B = obs.shape[0]
         y = self._measure(obs)
         if state is None or state.z.shape[0] != B:
-            state = _LQGState(np.zeros((B, self.Af.shape[0])), np.zeros((B, 3)))
+            state = _LQGState(np.zeros((B, self.Af.shape[0])), np.zeros((B, 3)), np.zeros(B, dtype=int))
         z_prior = state.z @ self.Af.T + state.u @ self.Bf.T
-        z = z_prior + (y - z_prior @ self.C.T) @ self.L.T
-        if np.any(episode_start):
-            # new episode: start from the measurements themselves (minimum-norm least squares:
-            # attitude and rate directly, modal amplitudes from the gauges, zero bias), not from
-            # the origin — a slew starts with its whole angle as error
-            z[episode_start] = y[episode_start] @ self._C_pinv.T
+        steps = state.steps.copy()
+        z_prior[episode_start] = 0.0                     # new episode: prior mean 0, covariance P0
+        steps[episode_start] = 0
+        k = np.minimum(steps, len(self.gains) - 1)
+        innov = y - z_prior @ self.C.T
+        if np.all(k == k[0]):
+            z = z_prior + innov @ self.gains[k[0]].T
+        else:
+            z = z_prior + np.einsum("bij,bj->bi", self.gains[k], innov)
         tau = -z[:, :self.dm.nz] @ self.K.T
         applied = np.clip(tau, -self.max_torque, self.max_torque)
-        return tau, _LQGState(z, applied)
+        return tau, _LQGState(z, applied, steps + 1)
 
 
 @dataclass

@@ -164,3 +164,13 @@ def test_body_to_inertial_and_tip_deflection_interfaces(kind, rng):
     np.testing.assert_allclose(model.tip_deflection(x, 0), [0.0 + 0.01 + 0.02, 0.03 + 0.04 + 0.05], atol=1e-12)
     p = model.unpack(np.stack([x, x]))
     assert p.eta.shape == (2, model.n_elastic) and p.attitude.shape == (2, 4 if kind == "quaternion" else 3)
+
+
+def test_modal_energy_is_the_elastic_part_of_the_energy(craft, rng):
+    """With the hub at rest and undeformed-frame velocities only from eta_dot, modal_energy equals
+    the strain energy plus the kinetic energy of the elastic velocities alone."""
+    model = HybridModel(craft)
+    N = model.n_elastic
+    eta, ed = rng.normal(size=(4, N)) * 0.1, rng.normal(size=(4, N)) * 0.1
+    xs = np.stack([model.state(eta=eta[i], eta_dot=ed[i]) for i in range(4)])
+    np.testing.assert_allclose(model.modal_energy(eta, ed), model.energy(xs), rtol=1e-12)

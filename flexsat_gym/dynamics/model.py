@@ -615,6 +615,12 @@ class HybridModel:
         eta = self._check_x(x, any_batch=True)[..., self.sl_eta]
         return 0.5 * np.sum(eta * (eta @ self.inv.K), -1)
 
+    def modal_energy(self, eta, eta_dot) -> np.ndarray:
+        """Energy of the elastic coordinates alone [J]: 1/2 eta_dot^T Mee eta_dot + 1/2 eta^T K eta
+        (vibration measured relative to the hub); ``eta``, ``eta_dot`` of shape (..., N)."""
+        eta, ed = np.asarray(eta), np.asarray(eta_dot)
+        return 0.5 * (np.sum(ed * (ed @ self.inv.Mee), -1) + np.sum(eta * (eta @ self.inv.K), -1))
+
     def energy(self, x) -> np.ndarray:
         """Kinetic + bending strain energy [J]; conserved in torque-free motion without damping
         and without geometric stiffening."""

@@ -65,8 +65,6 @@ class _ModelEntry:
     def __init__(self, model: HybridModel, stations, params: dict) -> None:
         self.model = model
         self.strain_map, self.gauge_labels = strain_map(model, stations)
-        self.Mee = model.inv.Mee
-        self.K = model.inv.K
         self.params = params
         model.integrator()   # build the step's matrix exponentials now, not on the first step
 
@@ -341,7 +339,7 @@ class FlexSatCore:
         for k, g in groups:
             e = self._entries[k]
             strain[g] = eta[g] @ e.strain_map
-            energy[g] = elastic_energy(e.Mee, e.K, eta[g], ed[g])
+            energy[g] = elastic_energy(e.model, eta[g], ed[g])
         sc = self.cfg.sensors
         parts = []
         rs = self._rn

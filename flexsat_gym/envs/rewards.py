@@ -12,10 +12,9 @@ __all__ = ["REWARD_TERMS", "elastic_energy", "reward_terms"]
 REWARD_TERMS = ("pointing", "vibration", "effort", "action_rate", "settle", "termination")
 
 
-def elastic_energy(Mee: np.ndarray, K: np.ndarray, eta: np.ndarray, eta_dot: np.ndarray):
-    """Modal elastic energy 1/2 eta_dot^T Mee eta_dot + 1/2 eta^T K eta [J] per row (B,)."""
-    return 0.5 * (np.einsum("ij,ij->i", eta_dot, eta_dot @ Mee)
-                  + np.einsum("ij,ij->i", eta, eta @ K))
+def elastic_energy(model, eta: np.ndarray, eta_dot: np.ndarray):
+    """Modal elastic energy [J] per row (B,): :meth:`HybridModel.modal_energy`."""
+    return model.modal_energy(eta, eta_dot)
 
 
 def reward_terms(cfg: RewardConfig, err: np.ndarray, rate: np.ndarray, energy: np.ndarray,

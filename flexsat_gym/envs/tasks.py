@@ -72,13 +72,12 @@ class VibrationTask(Task):
         return self._basis[key]
 
     def initial(self, rng, model):
-        inv = model.inv
         N = model.n_elastic
         basis = self.basis(model)
         z = rng.standard_normal(basis.shape[0]) @ basis
         eta, ed = z[:N], z[N:]
         e_target = rng.uniform(*self.cfg.initial_elastic_energy)
-        e_now = float(elastic_energy(inv.Mee, inv.K, eta[None], ed[None])[0])
+        e_now = float(elastic_energy(model, eta[None], ed[None])[0])
         k = np.sqrt(e_target / e_now) if e_now > 0 else 0.0
         x = model.state(eta=k * eta, eta_dot=k * ed)
         x[model.sl_V.start:model.sl_omega.stop] = zero_momentum_velocities(model, x)

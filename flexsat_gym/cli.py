@@ -59,12 +59,42 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return rc
 
 
+_RUN_DESCRIPTION = """\
+The main job, with embedded defaults: train PPO on FlexSat-Vibration-v0 (two seeds in parallel,
+a budget that takes about ten minutes on two CPU cores), evaluate the policies and the classical
+baselines (zero, pd, lqr, lqg) on the same seeded episodes, and write a report (markdown table,
+learning curves, time histories, rerun recording) into --out; prints where the report is.
+Needs the train extra (pip install -e ".[all]")."""
+
+
+def _add_run_arguments(p: argparse.ArgumentParser) -> None:
+    try:
+        from flexsat_gym.agents.report import add_arguments
+    except ImportError:
+        return
+    add_arguments(p)
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    try:
+        from flexsat_gym.agents.report import cmd_run
+    except ImportError as exc:
+        print(f"flexsat run: error: the main job needs the agents package and the train extra ({exc}); "
+              f"pip install -e '.[all]'", file=sys.stderr)
+        return 2
+    return cmd_run(args)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="flexsat", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
-    for name, help_ in (("run", "the main job with embedded defaults"),
-                        ("physics", "simulate a bang-bang yaw slew of the default spacecraft")):
+    r = sub.add_parser("run", help="the main job: train PPO on Vibration (~10 min), compare with the baselines, "
+                       "write a report", description=_RUN_DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    _add_run_arguments(r)
+    r.set_defaults(func=_cmd_run)
+    for name, help_ in (("physics", "simulate a bang-bang yaw slew of the default spacecraft"),):
         q = sub.add_parser(name, help=help_, description=help_)
         q.add_argument("--duration", type=float, default=20.0, help="slew duration [s] (default 20)")
         q.add_argument("--torque", type=float, default=1.0, help="yaw torque magnitude [N m] (default 1)")

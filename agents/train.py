@@ -1,0 +1,8 @@
+"""`flexsat train` as a script: python agents/train.py --help"""
+
+import sys
+
+from flexsat_gym.agents.train import main
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,365 @@
+"""``flexsat benchmark``: algorithms x seeds x tasks, each with a step budget, plus every baseline;
+a markdown table and learning-curve plots (what the README's results section shows)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .common import (
+    ALGOS,
+    BASELINE_POLICIES,
+    AgentsError,
+    YamlFile,
+    check_algo,
+    check_env_id,
+    git_state,
+    hardware,
+    suggest,
+    to_plain,
+    write_json,
+)
+
+DESCRIPTION = """\
+Run the benchmark described by a YAML file (configs/benchmark.yaml):
+
+  tasks:                         # env id -> settings
+    FlexSat-Vibration-v0:
+      timesteps: {ppo: 400000, sac: 30000}    # step budget per algorithm (or one number)
+      baselines: [zero, pd, lqr, lqg]
+  algos: [ppo, sac, td3]
+  seeds: [0, 1]
+  eval: {episodes: 10, seed: 1000}             # final evaluation of every policy
+  train: {eval_every: 25000, eval_episodes: 8, checkpoint_every: 0}
+  hyperparams: {ppo: {n_envs: 16}}             # overrides per algorithm (optional)
+  jobs: 1                                      # training runs in parallel (processes)
+
+Into --out: runs/<task>_<algo>_s<seed>/ (train run folders; an existing complete run is reused,
+so an interrupted benchmark continues where it stopped), eval/<task>_<policy>[_s<seed>]/
+(evaluate folders), results.md (the table: mean ± std over seeds for trained policies, over
+episodes for the deterministic baselines; budget, training wall time and hardware stated),
+results.json, and learning_curves_<task>.png (deterministic evaluation return vs. steps, mean
+and range over seeds, with the baselines on the same evaluation episodes as lines).
+"""
+
+_TOP = {"tasks", "algos", "agents", "seeds", "eval", "train", "hyperparams", "jobs", "settling"}
+_TASK = {"timesteps", "baselines"}
+_EVAL = {"episodes", "seed"}
+_TRAIN = {"eval_every", "eval_episodes", "checkpoint_every"}
+_SETTLING = {"pointing_tol_deg", "energy_tol_j"}
+
+
+def load_config(path: str | os.PathLike) -> dict:
+    """Read and check a benchmark file: unknown keys and bad values name the file and line."""
+    f = YamlFile(path)
+    d = f.data
+
+    def unknown(keys, allowed, *where):
+        for k in keys:
+            if k not in allowed:
+                raise AgentsError(f"{f.where(*where, k)}: {suggest(str(k), sorted(allowed), 'key')}")
+
+    def need(cond, msg, *where):
+        if not cond:
+            raise AgentsError(f"{f.where(*where)}: {msg}")
+
+    unknown(d, _TOP)
+    need(isinstance(d.get("tasks"), dict) and d["tasks"], "tasks: expected a mapping of env ids", "tasks")
+    agents_ = d.get("agents", d.get("algos", list(ALGOS)))
+    key = "agents" if "agents" in d else "algos"
+    need(isinstance(agents_, (list, dict)), f"{key}: expected a list of algorithms or a mapping name -> "
+         f"{{algo, hyperparams, eval_every}}", key)
+    if isinstance(agents_, list):
+        agents_ = {str(a): {"algo": str(a)} for a in agents_}
+    agents = {}
+    for name, spec in agents_.items():
+        spec = dict(spec or {})
+        unknown(spec, {"algo", "hyperparams", "eval_every"}, key, name)
+        try:
+            algo = check_algo(str(spec.get("algo", name)))
+        except AgentsError as exc:
+            raise AgentsError(f"{f.where(key, name)}: {exc}") from None
+        hpx = spec.get("hyperparams") or {}
+        need(isinstance(hpx, dict), "hyperparams: expected a mapping", key, name, "hyperparams")
+        agents[str(name)] = {"algo": algo, "hyperparams": dict(hpx), "eval_every": spec.get("eval_every")}
+    algos = list(agents)
+    seeds = d.get("seeds", [0])
+    need(isinstance(seeds, list) and all(isinstance(s, int) for s in seeds) and seeds,
+         "seeds: expected a list of integers", "seeds")
+    tasks = {}
+    for env_id, body in d["tasks"].items():
+        try:
+            check_env_id(str(env_id))
+        except AgentsError as exc:
+            raise AgentsError(f"{f.where('tasks', env_id)}: {exc}") from None
+        body = body or {}
+        need(isinstance(body, dict), "expected a mapping (timesteps, baselines)", "tasks", env_id)
+        unknown(body, _TASK, "tasks", env_id)
+        ts = body.get("timesteps", 100_000)
+        if not isinstance(ts, dict):
+            ts = {a: ts for a in algos}
+        unknown(ts, set(algos), "tasks", env_id, "timesteps")
+        for a, v in ts.items():
+            need(isinstance(v, int) and v >= 0, f"timesteps.{a}: expected an integer >= 0, found {v!r}",
+                 "tasks", env_id, "timesteps", a)
+        bl = body.get("baselines", list(BASELINE_POLICIES))
+        need(isinstance(bl, list), "baselines: expected a list", "tasks", env_id, "baselines")
+        for b in bl:
+            need(b in BASELINE_POLICIES, suggest(str(b), BASELINE_POLICIES, "baseline"), "tasks", env_id, "baselines")
+        tasks[str(env_id)] = {"timesteps": {a: int(ts.get(a, 0)) for a in algos}, "baselines": list(bl)}
+    ev = d.get("eval") or {}
+    need(isinstance(ev, dict), "eval: expected a mapping", "eval")
+    unknown(ev, _EVAL, "eval")
+    tr = d.get("train") or {}
+    need(isinstance(tr, dict), "train: expected a mapping", "train")
+    unknown(tr, _TRAIN, "train")
+    st = d.get("settling") or {}
+    unknown(st, _SETTLING, "settling")
+    hp = d.get("hyperparams") or {}
+    need(isinstance(hp, dict), "hyperparams: expected a mapping algo -> overrides", "hyperparams")
+    unknown(hp, set(ALGOS), "hyperparams")
+    jobs = d.get("jobs", 1)
+    need(isinstance(jobs, int) and jobs >= 1, "jobs: expected an integer >= 1", "jobs")
+    return {"tasks": tasks, "algos": algos, "agents": agents, "seeds": seeds,
+            "eval": {"episodes": int(ev.get("episodes", 10)), "seed": int(ev.get("seed", 1000))},
+            "train": {"eval_every": int(tr.get("eval_every", 25_000)), "eval_episodes": int(tr.get("eval_episodes", 8)),
+                      "checkpoint_every": int(tr.get("checkpoint_every", 0))},
+            "settling": {"pointing_tol_rad": float(np.radians(st.get("pointing_tol_deg", 0.01))),
+                         "energy_tol_j": float(st.get("energy_tol_j", 1e-2))},
+            "hyperparams": {k: dict(v or {}) for k, v in hp.items()}, "jobs": jobs, "source": str(f.path)}
+
+
+def _short(env_id: str) -> str:
+    return env_id.replace("FlexSat-", "").replace("-v0", "").lower()
+
+
+def _train_job(job: dict) -> dict:
+    from .train import train
+
+    run_dir = Path(job["out"])
+    if (run_dir / "run.json").exists():
+        import json
+
+        r = json.loads((run_dir / "run.json").read_text())
+        if r.get("status") == "completed" and r.get("timesteps") == job["timesteps"]:
+            return r
+    if job.get("embedded"):   # the main job: hyperparameters given in full, no YAML files
+        return train(job["env_id"], job["algo"], job["timesteps"], job["seed"], run_dir, hp_resolved=job["hyperparams"],
+                     progress=False, force=True, quiet=True, **job["train"])
+    return train(job["env_id"], job["algo"], job["timesteps"], job["seed"], run_dir,
+                 hyperparams=job["hyperparams"], progress=False, force=True, quiet=True, **job["train"])
+
+
+def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
+    from .evaluate import evaluate
+    from .train import EVAL_SEED
+
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    (out / "eval").mkdir(parents=True, exist_ok=True)
+    jobs = []
+    for env_id, t in cfg["tasks"].items():
+        for name in cfg["algos"]:
+            ag = cfg["agents"][name]
+            if t["timesteps"].get(name, 0) <= 0:
+                continue
+            tr = dict(cfg["train"])
+            if ag.get("eval_every"):
+                tr["eval_every"] = int(ag["eval_every"])
+            for seed in cfg["seeds"]:
+                jobs.append({"env_id": env_id, "agent": name, "algo": ag["algo"], "seed": seed,
+                             "timesteps": t["timesteps"][name],
+                             "out": str(out / "runs" / f"{_short(env_id)}_{name}_s{seed}"),
+                             "hyperparams": {**cfg["hyperparams"].get(ag["algo"], {}), **ag["hyperparams"]},
+                             "train": tr, "embedded": bool(cfg.get("hp_resolved"))})
+    t0 = time.perf_counter()
+    log(f"benchmark: {len(jobs)} training runs, {cfg['jobs']} at a time; hardware: {hardware()}")
+    runs = []
+    if cfg["jobs"] > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(cfg["jobs"], mp_context=mp.get_context("spawn")) as ex:
+            for job, r in zip(jobs, ex.map(_train_job, jobs), strict=True):
+                log(f"  trained {Path(job['out']).name}: {r['wall_time_s']:.0f} s")
+                runs.append(r)
+    else:
+        for job in jobs:
+            r = _train_job(job)
+            log(f"  trained {Path(job['out']).name}: {r['wall_time_s']:.0f} s")
+            runs.append(r)
+    ev, st = cfg["eval"], cfg["settling"]
+    results = []
+    for job, r in zip(jobs, runs, strict=True):
+        name = Path(job["out"]).name
+        m = evaluate(job["env_id"], str(Path(job["out"]) / "model.zip"), ev["episodes"], ev["seed"],
+                     out / "eval" / name, pointing_tol=st["pointing_tol_rad"], energy_tol=st["energy_tol_j"],
+                     force=True)
+        results.append({"env_id": job["env_id"], "policy": job["agent"], "algo": job["algo"], "seed": job["seed"],
+                        "timesteps": job["timesteps"], "wall_time_s": r["wall_time_s"], "metrics": _summary(m),
+                        "run": job["out"]})
+        log(f"  evaluated {name}: return {m['mean_return']:.2f}")
+    curve_baselines: dict = {}
+    for env_id, t in cfg["tasks"].items():
+        for b in t["baselines"]:
+            m = evaluate(env_id, b, ev["episodes"], ev["seed"], out / "eval" / f"{_short(env_id)}_{b}",
+                         pointing_tol=st["pointing_tol_rad"], energy_tol=st["energy_tol_j"], force=True)
+            results.append({"env_id": env_id, "policy": b, "seed": None, "timesteps": 0,
+                            "wall_time_s": 0.0, "metrics": _summary(m)})
+            mc = evaluate(env_id, b, cfg["train"]["eval_episodes"], EVAL_SEED)
+            curve_baselines.setdefault(env_id, {})[b] = mc["mean_return"]
+            log(f"  evaluated {env_id} {b}: return {m['mean_return']:.2f}")
+    summary = {"config": cfg, "hardware": hardware(), "code": git_state(), "wall_time_s": time.perf_counter() - t0,
+               "results": results, "curve_baselines": curve_baselines}
+    plots = {env_id: learning_curves(out, env_id, cfg, curve_baselines.get(env_id, {})) for env_id in cfg["tasks"]}
+    summary["plots"] = {k: str(v) for k, v in plots.items() if v}
+    write_json(out / "results.json", summary)
+    tmp = out / ".results.md.partial"
+    tmp.write_text(markdown_table(summary, out), encoding="utf-8")
+    os.replace(tmp, out / "results.md")
+    return summary
+
+
+def _summary(m: dict) -> dict:
+    return {k: m[k] for k in ("mean_return", "std_return", "episodes", "mean_settling_time_s", "settled_fraction",
+                              "rms_pointing_error_rad", "final_pointing_error_rad", "peak_root_strain",
+                              "rms_torque_nm", "final_elastic_energy_j", "terminated_fraction")}
+
+
+def group(results: list[dict]) -> list[dict]:
+    """Rows per (task, policy): trained policies aggregated over seeds."""
+    rows: dict = {}
+    for r in results:
+        rows.setdefault((r["env_id"], r["policy"]), []).append(r)
+    order = {e: i for i, e in enumerate(dict.fromkeys(r["env_id"] for r in results))}
+    out = []
+    for (env_id, pol), rs in sorted(rows.items(), key=lambda kv: order[kv[0][0]]):
+        ms = [r["metrics"] for r in rs]
+        rets = np.array([m["mean_return"] for m in ms])
+        trained = rs[0]["seed"] is not None
+        settle = [m["mean_settling_time_s"] for m in ms]
+        settled = [s for s in settle if s is not None]
+        out.append({
+            "env_id": env_id, "policy": pol, "trained": trained, "seeds": [r["seed"] for r in rs] if trained else [],
+            "mean_return": float(rets.mean()),
+            "std_return": float(rets.std()) if trained else float(ms[0]["std_return"]),
+            "per_seed_return": rets.tolist() if trained else [],
+            "mean_settling_time_s": float(np.mean(settled)) if settled else None,
+            "settled_fraction": float(np.mean([m["settled_fraction"] for m in ms])),
+            "rms_pointing_error_rad": float(np.mean([m["rms_pointing_error_rad"] for m in ms])),
+            "peak_root_strain": float(np.max([m["peak_root_strain"] for m in ms])),
+            "rms_torque_nm": float(np.mean([m["rms_torque_nm"] for m in ms])),
+            "timesteps": rs[0]["timesteps"], "wall_time_s": float(np.mean([r["wall_time_s"] for r in rs])),
+        })
+    return out
+
+
+def markdown_table(summary: dict, out: Path) -> str:
+    cfg = summary["config"]
+    ev, st = cfg["eval"], cfg["settling"]
+    lines = [
+        "# FlexSat benchmark", "",
+        f"Hardware: {summary['hardware']}; torch single-threaded per training process; "
+        f"{cfg['jobs']} training process(es) at a time; total benchmark wall time "
+        f"{summary['wall_time_s'] / 60:.1f} min. Config: `{cfg['source']}`. Code: {summary.get('code') or '?'}.", "",
+        f"Evaluation: {ev['episodes']} deterministic episodes per policy, seeds {ev['seed']}…"
+        f"{ev['seed'] + ev['episodes'] - 1}, randomisation off. Trained policies: mean ± std over training seeds "
+        f"{cfg['seeds']} of each seed's mean return; baselines (deterministic controllers): mean ± std over the "
+        f"episodes. Settling: pointing error < {np.degrees(st['pointing_tol_rad']):g}° and elastic energy < "
+        f"{st['energy_tol_j']:g} J for the rest of the episode; the mean is over the episodes that settle "
+        f"('settled' is the fraction that does; '—' none does).", "",
+        "| task | policy | return | settling [s] | settled | RMS pointing [deg] | peak root strain [µε] | "
+        "RMS torque [N m] | budget [steps] | train wall [min] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in group(summary["results"]):
+        s = r["mean_settling_time_s"]
+        lines.append(
+            f"| {_short(r['env_id'])} | {r['policy']} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
+            f"{'—' if s is None else f'{s:.2f}'} | {r['settled_fraction']:.0%} | "
+            f"{np.degrees(r['rms_pointing_error_rad']):.4f} | {r['peak_root_strain'] * 1e6:.2f} | "
+            f"{r['rms_torque_nm']:.3f} | {r['timesteps'] if r['trained'] else '—'} | "
+            f"{r['wall_time_s'] / 60:.1f} |" if r["trained"] else
+            f"| {_short(r['env_id'])} | {r['policy']} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
+            f"{'—' if s is None else f'{s:.2f}'} | {r['settled_fraction']:.0%} | "
+            f"{np.degrees(r['rms_pointing_error_rad']):.4f} | {r['peak_root_strain'] * 1e6:.2f} | "
+            f"{r['rms_torque_nm']:.3f} | — | — |")
+    lines.append("")
+    for env_id, p in summary.get("plots", {}).items():
+        lines += [f"![learning curves {env_id}]({Path(p).relative_to(out)})", ""]
+    return "\n".join(lines)
+
+
+def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path | None:
+    import csv
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    any_curve = False
+    for i, algo in enumerate(cfg["algos"]):
+        curves = []
+        for seed in cfg["seeds"]:
+            f = out / "runs" / f"{_short(env_id)}_{algo}_s{seed}" / "eval_log.csv"
+            if not f.exists():
+                continue
+            with open(f) as fh:
+                rows = list(csv.DictReader(fh))
+            if rows:
+                curves.append((np.array([float(r["timesteps"]) for r in rows]),
+                               np.array([float(r["mean_return"]) for r in rows])))
+        if not curves:
+            continue
+        any_curve = True
+        n = min(len(c[0]) for c in curves)
+        x = curves[0][0][:n]
+        y = np.stack([c[1][:n] for c in curves])
+        ax.plot(x, y.mean(0), color=f"C{i}", label=f"{algo} (mean of {len(curves)} seeds)")
+        ax.fill_between(x, y.min(0), y.max(0), color=f"C{i}", alpha=0.2)
+    for j, (b, v) in enumerate(baselines.items()):
+        ax.axhline(v, color=f"C{j + 3}", ls="--", lw=1, label=f"{b} baseline")
+    if not any_curve and not baselines:
+        plt.close(fig)
+        return None
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("evaluation return (deterministic)")
+    ax.set_title(f"{env_id}: learning curves", fontsize=10)
+    lo = min([*baselines.values(), 0.0]) if baselines else None
+    if lo is not None and lo < 0:
+        ax.set_ylim(bottom=1.5 * lo)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path = out / f"learning_curves_{_short(env_id)}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", default="configs/benchmark.yaml", metavar="YAML",
+                   help="the benchmark file (default configs/benchmark.yaml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (existing complete runs are reused)")
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config)
+    s = run_benchmark(cfg, args.out)
+    print(f"benchmark done in {s['wall_time_s'] / 60:.1f} min: {Path(args.out) / 'results.md'}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .cli import run_main
+
+    return run_main("benchmark", argv)
+
+
+__all__ = ["load_config", "run_benchmark", "markdown_table", "group", "to_plain"]

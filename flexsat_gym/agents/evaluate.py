@@ -1,0 +1,395 @@
+"""``flexsat evaluate``: run a saved model or a baseline controller for N seeded episodes and
+write metrics (JSON, CSV), time-history plots and optionally a rerun recording."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import pickle
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .common import BASELINE_POLICIES, AgentsError, atomic_dir, check_env_id, hardware, write_json
+from .metrics import ENERGY_TOL_J, POINTING_TOL_RAD, Trajectory, aggregate, episode_metrics, root_strain_columns
+
+DESCRIPTION = """\
+Evaluate a policy on a FlexSat environment: a saved Stable-Baselines3 model (the model.zip of a
+`flexsat train` run, whose VecNormalize statistics are picked up from the same folder) or a
+classical baseline (zero, pd, lqr, lqg, shaped), over N seeded episodes (episode i is reset with
+seed S+i; domain randomisation off unless --randomize).
+
+Writes into --out (created atomically; nothing is left on error):
+  metrics.json    mean_return, std_return, episodes, mean_settling_time_s (null where no episode
+                  settles), settled_fraction, final/rms/max pointing error [rad], peak and RMS
+                  root strain [m/m], rms_torque_nm, control effort [N m s], and "per_episode" rows
+  episodes.csv    the per-episode rows
+  timeseries.npz  time, attitude error, elastic energy, strain, torque of every episode
+  timeseries.png  pointing error, root strain and torque time histories of all episodes
+
+Settling time: the first time after which the pointing error stays below --pointing-tol-deg AND
+the elastic energy stays below --energy-tol-j for the rest of the episode (null if the episode
+ends outside them).
+
+examples:
+  flexsat evaluate FlexSat-Vibration-v0 --policy lqr --episodes 10 --seed 0 --out runs/eval_lqr
+  flexsat evaluate FlexSat-Vibration-v0 --policy runs/ppo_vib/model.zip --episodes 10 --seed 0 \\
+      --out runs/eval_ppo --rerun runs/eval_ppo.rrd
+"""
+
+
+# --------------------------------------------------------------------------- policies
+class TrainedPolicy:
+    """A saved SB3 model with its VecNormalize observation statistics (if any)."""
+
+    def __init__(self, model, normalizer=None, algo: str = "", env_id: str | None = None,
+                 transform: tuple = (1.0, None)) -> None:
+        self.model, self.normalizer, self.algo, self.env_id = model, normalizer, algo, env_id
+        self.observation_space = model.observation_space
+        self.transform_spec = (float(transform[0]), transform[1] or None)
+        self._transform = None
+
+    def bind(self, env) -> TrainedPolicy:
+        """Attach the env (single or vector): needed by a residual policy's base controller."""
+        from .wrappers import ActionTransform
+
+        scale, residual = self.transform_spec
+        self._transform = None if (scale == 1.0 and not residual) else ActionTransform(scale, residual, env)
+        return self
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        raw = np.asarray(obs, dtype=np.float32)
+        obs = raw
+        if self.normalizer is not None:
+            obs = self.normalizer.normalize_obs(raw).astype(np.float32)
+        action, state = self.model.predict(obs, state=state, episode_start=episode_start,
+                                           deterministic=deterministic)
+        if self._transform is None and self.transform_spec != (1.0, None):
+            raise RuntimeError("TrainedPolicy: call bind(env) first (the policy transforms its actions)")
+        if self._transform is not None:
+            start = np.asarray(self._transform.state is None if episode_start is None else episode_start, dtype=bool)
+            action = self._transform(raw, action, start)
+        return action, state
+
+
+def _normalizer_for(model_path: Path) -> Path | None:
+    """The VecNormalize file belonging to a model: ``vecnormalize.pkl`` beside ``model.zip`` or
+    ``vecnormalize_<N>_steps.pkl`` beside a checkpoint ``rl_model_<N>_steps.zip``."""
+    stem = model_path.stem
+    if stem.startswith("rl_model_"):
+        cand = model_path.with_name("rl_model_vecnormalize_" + stem[len("rl_model_"):] + ".pkl")
+    else:
+        cand = model_path.with_name("vecnormalize.pkl")
+    return cand if cand.exists() else None
+
+
+def load_trained(path: str | os.PathLike, algo: str | None = None) -> TrainedPolicy:
+    from .common import algo_class
+
+    p = Path(path)
+    if p.is_dir():
+        p = p / "model.zip"
+    if not p.exists() and p.with_suffix(".zip").exists():
+        p = p.with_suffix(".zip")
+    if not p.exists():
+        raise AgentsError(f"policy {str(path)!r}: no such model file; expected a model.zip of a "
+                          f"`flexsat train` run or one of {', '.join(BASELINE_POLICIES)}")
+    run = {}
+    for cand in (p.parent / "config.yaml", p.parent.parent / "config.yaml"):
+        if cand.exists():
+            try:
+                run = yaml.safe_load(cand.read_text()) or {}
+            except yaml.YAMLError:
+                run = {}
+            break
+    name = (algo or run.get("algo") or "").lower()
+    if not name:
+        from flexsat_gym.viz.rollout import _sb3_algo_name
+
+        name = (_sb3_algo_name(p) or "").lower()
+    if name not in ("ppo", "sac", "td3"):
+        raise AgentsError(f"policy {str(p)!r}: cannot tell which algorithm saved it; pass --algo ppo|sac|td3")
+    try:
+        model = algo_class(name).load(str(p), device="cpu")
+    except Exception as exc:  # noqa: BLE001  (corrupt zip, wrong algorithm, ...)
+        raise AgentsError(f"policy {str(p)!r}: cannot be loaded as a {name.upper()} model ({exc})") from None
+    norm = None
+    npath = _normalizer_for(p)
+    if npath is not None:
+        with open(npath, "rb") as f:
+            norm = pickle.load(f)
+        norm.training = False
+    hp = run.get("hyperparams") or {}
+    return TrainedPolicy(model, norm, name, run.get("env_id"),
+                         transform=(float(hp.get("action_scale", 1.0)), hp.get("residual")))
+
+
+def check_spaces(policy: TrainedPolicy, env_id: str, obs_space, act_space) -> None:
+    ms, ma = policy.model.observation_space, policy.model.action_space
+    if tuple(ms.shape) != tuple(obs_space.shape):
+        other = f" (trained on {policy.env_id})" if policy.env_id else ""
+        raise AgentsError(f"the model{other} expects observations of shape {tuple(ms.shape)}, but {env_id} "
+                          f"with these settings gives {tuple(obs_space.shape)}: observation-space mismatch; "
+                          f"evaluate it on the env (and sensor settings) it was trained on")
+    if tuple(ma.shape) != tuple(act_space.shape):
+        raise AgentsError(f"the model's actions have shape {tuple(ma.shape)}, {env_id} expects "
+                          f"{tuple(act_space.shape)}")
+
+
+def make_vec(env_id: str, n: int, env_kwargs: dict | None = None):
+    import gymnasium as gym
+
+    from flexsat_gym.envs.vector import FlexSatVectorEnv
+
+    spec = gym.spec(env_id)
+    kw = {**spec.kwargs, **(env_kwargs or {})}
+    kw.setdefault("max_episode_steps", spec.max_episode_steps)
+    try:
+        return FlexSatVectorEnv(num_envs=n, **kw)
+    except ValueError as exc:
+        raise AgentsError(f"{env_id}: invalid env settings: {exc}") from None
+
+
+def resolve(policy: Any, venv, env_id: str, algo: str | None = None):
+    """(policy object, name): a baseline name, a model path, or an object with ``predict``."""
+    if hasattr(policy, "predict"):
+        if isinstance(policy, TrainedPolicy):
+            check_spaces(policy, env_id, venv.single_observation_space, venv.single_action_space)
+            policy.bind(venv)
+        return policy, getattr(policy, "algo", type(policy).__name__)
+    s = str(policy)
+    if s in BASELINE_POLICIES:
+        from flexsat_gym.control import make_baseline
+
+        try:
+            return make_baseline(s, venv), s
+        except ValueError as exc:
+            raise AgentsError(f"baseline {s!r} on {env_id}: {exc}") from None
+    if s.endswith(".zip") or Path(s).exists() or Path(s + ".zip").exists():
+        pol = load_trained(s, algo)
+        check_spaces(pol, env_id, venv.single_observation_space, venv.single_action_space)
+        pol.bind(venv)
+        if pol.env_id and pol.env_id != env_id:
+            print(f"flexsat evaluate: note: the model was trained on {pol.env_id}, evaluating on {env_id}",
+                  file=sys.stderr)
+        return pol, pol.algo
+    from .common import suggest
+
+    raise AgentsError(suggest(s, [*BASELINE_POLICIES, "PATH/model.zip"], "policy") +
+                      " (no such model file)")
+
+
+# --------------------------------------------------------------------------- rollouts
+def rollout(env_id: str, policy: Any, episodes: int, seed: int = 0, env_kwargs: dict | None = None,
+            deterministic: bool = True, batch: int = 32, algo: str | None = None):
+    """Run ``episodes`` episodes (episode i reset with ``seed + i``) on the native vector env, in
+    batches; returns ``(trajectories, policy name, strain labels)``."""
+    trajs: list[Trajectory] = []
+    name, labels = str(policy), []
+    pol = None
+    for start in range(0, episodes, batch):
+        n = min(batch, episodes - start)
+        venv = make_vec(env_id, n, env_kwargs)
+        try:
+            if pol is None or not isinstance(pol, TrainedPolicy):
+                pol, name = resolve(policy, venv, env_id, algo)
+            else:
+                pol.bind(venv)
+            labels = list(venv.observation_layout()["strain"].labels) if "strain" in venv.observation_layout() else []
+            trajs.extend(_run_batch(venv, pol, seed + start, deterministic))
+        finally:
+            venv.close()
+    return trajs, name, labels
+
+
+def _run_batch(venv, pol, seed: int, deterministic: bool) -> list[Trajectory]:
+    n = venv.num_envs
+    obs, info = venv.reset(seed=seed)
+    keys = ("time", "attitude_error", "elastic_energy", "strain", "torque")
+    rec = {k: [] for k in (*keys, "reward")}
+    alive = np.ones(n, dtype=bool)
+    length = np.zeros(n, dtype=int)
+    term = np.zeros(n, dtype=bool)
+    reasons = [""] * n
+    state, first = None, np.ones(n, dtype=bool)
+    while alive.any():
+        action, state = pol.predict(obs, state=state, episode_start=first, deterministic=deterministic)
+        first = np.zeros(n, dtype=bool)
+        obs, reward, te, tr, info = venv.step(np.asarray(action, dtype=np.float32).reshape(n, -1))
+        for k in keys:
+            rec[k].append(np.array(info[k], dtype=float))
+        rec["reward"].append(np.asarray(reward, dtype=float))
+        length[alive] += 1
+        done = (te | tr) & alive
+        for i in np.flatnonzero(done):
+            term[i] = bool(te[i])
+            reasons[i] = str(info["reason"][i])
+        alive &= ~done
+    arr = {k: np.stack(v, axis=1) for k, v in rec.items()}   # (n, T, ...)
+    out = []
+    for i in range(n):
+        L = length[i]
+        out.append(Trajectory(time=arr["time"][i, :L], attitude_error=arr["attitude_error"][i, :L],
+                              elastic_energy=arr["elastic_energy"][i, :L], strain=arr["strain"][i, :L],
+                              torque=arr["torque"][i, :L], reward=arr["reward"][i, :L],
+                              terminated=bool(term[i]), reason=reasons[i]))
+    return out
+
+
+# --------------------------------------------------------------------------- outputs
+def plot_timeseries(trajs: list[Trajectory], root_cols, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for i, tr in enumerate(trajs):
+        c = f"C{i % 10}"
+        err = np.degrees(np.linalg.norm(tr.attitude_error, axis=1))
+        ax[0].semilogy(tr.time, np.maximum(err, 1e-6), color=c, lw=0.8)
+        if tr.strain.size:
+            ax[1].plot(tr.time, 1e6 * np.abs(tr.strain[:, root_cols]).max(axis=1), color=c, lw=0.8)
+        ax[2].plot(tr.time, np.linalg.norm(tr.torque, axis=1), color=c, lw=0.8)
+    ax[0].set_ylabel("pointing error [deg]")
+    ax[1].set_ylabel("max |root strain| [µε]")
+    ax[2].set_ylabel("|torque| [N m]")
+    ax[2].set_xlabel("time [s]")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def evaluate(env_id: str, policy: Any, episodes: int = 10, seed: int = 0, out: str | os.PathLike | None = None,
+             env_kwargs: dict | None = None, pointing_tol: float = POINTING_TOL_RAD,
+             energy_tol: float = ENERGY_TOL_J, deterministic: bool = True, rerun: str | None = None,
+             rerun_episodes: int = 1, algo: str | None = None, force: bool = False, plots: bool = True) -> dict:
+    """Evaluate and (with ``out``) write the files listed in ``flexsat evaluate --help``;
+    returns the metrics dict."""
+    env_id = check_env_id(env_id)
+    if episodes < 1:
+        raise AgentsError(f"--episodes: expected >= 1, found {episodes}")
+    t0 = time.perf_counter()
+    trajs, name, labels = rollout(env_id, policy, episodes, seed, env_kwargs, deterministic, algo=algo)
+    wall = time.perf_counter() - t0
+    cols = root_strain_columns(labels)
+    rows = [{"episode": i, "seed": seed + i, **episode_metrics(tr, cols, pointing_tol, energy_tol)}
+            for i, tr in enumerate(trajs)]
+    metrics = {"env_id": env_id, "policy": name, "policy_spec": str(policy) if not hasattr(policy, "predict") else name,
+               "seed": seed, **aggregate(rows),
+               "settling": {"pointing_tol_rad": pointing_tol, "energy_tol_j": energy_tol},
+               "deterministic": deterministic, "env_kwargs": env_kwargs or {},
+               "wall_time_s": wall, "hardware": hardware(), "per_episode": rows}
+    if out is None:
+        return metrics
+    rerun_final = Path(rerun) if rerun else None
+    with atomic_dir(out, force=force) as tmp:
+        write_json(tmp / "metrics.json", metrics)
+        with open(tmp / "episodes.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+        np.savez_compressed(tmp / "timeseries.npz", **{
+            f"{k}_{i}": getattr(tr, k) for i, tr in enumerate(trajs)
+            for k in ("time", "attitude_error", "elastic_energy", "strain", "torque", "reward")},
+            strain_labels=np.array(labels))
+        if plots:
+            plot_timeseries(trajs, cols, tmp / "timeseries.png",
+                            f"{env_id} — {name}, {episodes} episodes from seed {seed}")
+        if rerun_final is not None:
+            rerun_tmp = tmp / "recording.rrd"
+            record(env_id, policy, min(rerun_episodes, episodes), seed, rerun_tmp, env_kwargs, algo)
+    if rerun_final is not None:
+        rerun_final.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(Path(out) / "recording.rrd", rerun_final)
+        metrics["rerun"] = str(rerun_final)
+        write_json(Path(out) / "metrics.json", metrics)
+    return metrics
+
+
+def record(env_id: str, policy: Any, episodes: int, seed: int, path: Path, env_kwargs=None, algo=None) -> Path:
+    """A rerun recording of ``episodes`` episodes (needs the viz extra)."""
+    try:
+        from flexsat_gym.viz.rollout import make_env, record_rollouts
+    except ImportError as exc:
+        raise AgentsError(f"--rerun needs the viz extra (rerun-sdk): {exc}") from None
+    env = make_env(env_id, **(env_kwargs or {}))
+    try:
+        pol = policy
+        if isinstance(policy, TrainedPolicy):
+            pol = policy.bind(env)
+        elif not hasattr(policy, "predict") and str(policy) not in BASELINE_POLICIES:
+            pol = load_trained(policy, algo).bind(env)
+        elif str(policy) in BASELINE_POLICIES:
+            from flexsat_gym.control import make_baseline
+
+            pol = make_baseline(str(policy), env)
+        record_rollouts(env, pol, episodes=episodes, seed=seed, out=str(path))
+    finally:
+        env.close()
+    return path
+
+
+# --------------------------------------------------------------------------- CLI
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("env_id", metavar="ENV_ID", help="FlexSat env id, e.g. FlexSat-Vibration-v0")
+    p.add_argument("--policy", required=True, metavar="DIR/model.zip|zero|pd|lqr|lqg|shaped",
+                   help="a saved model (.zip of `flexsat train`, or its run folder) or a baseline")
+    p.add_argument("--episodes", type=int, default=10, metavar="N", help="episodes (default 10)")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="episode i is reset with seed S+i (default 0)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output folder (must not exist unless --force)")
+    p.add_argument("--algo", default=None, choices=("ppo", "sac", "td3"),
+                   help="algorithm of a saved model (default: from its run.json or the file)")
+    p.add_argument("--pointing-tol-deg", type=float, default=float(np.degrees(POINTING_TOL_RAD)), metavar="DEG",
+                   help=f"settling: pointing tolerance [deg] (default {np.degrees(POINTING_TOL_RAD):g})")
+    p.add_argument("--energy-tol-j", type=float, default=ENERGY_TOL_J, metavar="J",
+                   help=f"settling: elastic-energy threshold [J] (default {ENERGY_TOL_J:g}, the reward's "
+                        f"energy scale)")
+    p.add_argument("--randomize", action="store_true", help="domain randomisation on (default off)")
+    p.add_argument("--env-config", default=None, metavar="YAML",
+                   help="env config file or preset (gym.make config=...), e.g. configs/env/...yaml")
+    p.add_argument("--stochastic", action="store_true", help="sample actions (default: deterministic)")
+    p.add_argument("--rerun", default=None, metavar="FILE.rrd", help="also record the first episode(s) with rerun")
+    p.add_argument("--rerun-episodes", type=int, default=1, metavar="N", help="episodes in the recording (default 1)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--force", action="store_true", help="replace an existing --out folder")
+
+
+def env_kwargs_from(args) -> dict:
+    kw: dict = {}
+    if getattr(args, "env_config", None):
+        kw["config"] = args.env_config
+    if getattr(args, "randomize", False):
+        kw["randomization"] = {"enabled": True}
+    return kw
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.episodes < 1:
+        raise AgentsError(f"--episodes: expected >= 1, found {args.episodes}")
+    if args.pointing_tol_deg <= 0 or args.energy_tol_j <= 0:
+        raise AgentsError("--pointing-tol-deg and --energy-tol-j: expected > 0")
+    m = evaluate(args.env_id, args.policy, args.episodes, args.seed, args.out, env_kwargs_from(args),
+                 float(np.radians(args.pointing_tol_deg)), args.energy_tol_j, not args.stochastic,
+                 args.rerun, args.rerun_episodes, args.algo, args.force, not args.no_plots)
+    st = m["mean_settling_time_s"]
+    print(f"{m['env_id']} {m['policy']}: return {m['mean_return']:.2f} ± {m['std_return']:.2f} over "
+          f"{m['episodes']} episodes; settling {'never' if st is None else f'{st:.2f} s'} "
+          f"({m['settled_fraction']:.0%} settle); RMS pointing {np.degrees(m['rms_pointing_error_rad']):.4f} deg; "
+          f"peak root strain {m['peak_root_strain'] * 1e6:.2f} µε; RMS torque {m['rms_torque_nm']:.3f} N m")
+    print(f"wrote {Path(args.out) / 'metrics.json'}" + (f" and {args.rerun}" if args.rerun else ""))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .cli import run_main
+
+    return run_main("evaluate", argv)

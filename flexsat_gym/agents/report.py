@@ -1,0 +1,162 @@
+"""The main job (``flexsat run``): train PPO on FlexSat-Vibration-v0 with embedded defaults for a
+budget that takes about ten minutes on two CPU cores (two seeds, one per core), evaluate the
+policies against the classical baselines, and write a short report (markdown table, learning
+curves, time histories, a rerun recording); prints where the report is."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+#: embedded defaults of the main job (measured: see README "Results")
+ENV_ID = "FlexSat-Vibration-v0"
+TIMESTEPS = 1_000_000
+SEEDS = (0, 1)
+EPISODES = 10
+EVAL_SEED = 1000
+#: PPO hyperparameters of the main job (the same as configs/hyperparams/ppo.yml's default)
+PPO = {
+    "n_envs": 16, "policy": "MlpPolicy", "normalize": {"norm_obs": True, "norm_reward": True},
+    "n_steps": 256, "batch_size": 512, "n_epochs": 10, "gamma": 0.99, "gae_lambda": 0.95,
+    "learning_rate": 3.0e-4, "clip_range": 0.2, "ent_coef": 0.0, "max_grad_norm": 0.5,
+    "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0},
+}
+BASELINES = ("zero", "pd", "lqr", "lqg")
+
+
+def config(timesteps: int = TIMESTEPS, seeds=SEEDS, episodes: int = EPISODES, residual: bool = False,
+           jobs: int | None = None) -> dict:
+    """The benchmark config of the main job (see :func:`flexsat_gym.agents.benchmark.load_config`)."""
+    import numpy as np
+
+    name = "ppo_residual_pd" if residual else "ppo"
+    hp = {"residual": "pd", "action_scale": 0.2} if residual else {}
+    if jobs is None:
+        try:
+            jobs = max(1, min(len(os.sched_getaffinity(0)), len(seeds)))
+        except AttributeError:
+            jobs = 1
+    return {"tasks": {ENV_ID: {"timesteps": {name: int(timesteps)}, "baselines": list(BASELINES)}},
+            "algos": [name], "agents": {name: {"algo": "ppo", "hyperparams": hp, "eval_every": None}},
+            "seeds": list(seeds), "eval": {"episodes": int(episodes), "seed": EVAL_SEED},
+            "train": {"eval_every": max(int(timesteps) // 20, 1), "eval_episodes": 8, "checkpoint_every": 0},
+            "settling": {"pointing_tol_rad": float(np.radians(0.01)), "energy_tol_j": 1e-2},
+            "hyperparams": {"ppo": dict(PPO)}, "jobs": int(jobs),
+            "source": "embedded defaults (flexsat_gym.agents.report)",
+            "hp_resolved": True}
+
+
+def main_job(out: str | os.PathLike = "runs/main", timesteps: int = TIMESTEPS, seeds=SEEDS,
+             episodes: int = EPISODES, residual: bool = False, rerun: bool = True, force: bool = False,
+             log=print) -> Path:
+    from .benchmark import group, run_benchmark
+    from .common import AgentsError, atomic_dir
+    from .evaluate import record
+
+    out = Path(out)
+    if out.exists() and not force:
+        raise AgentsError(f"output folder {str(out)!r} exists; choose another --out or pass --force")
+    cfg = config(timesteps, seeds, episodes, residual)
+    t0 = time.perf_counter()
+    with atomic_dir(out, force=force) as tmp:
+        summary = run_benchmark(cfg, tmp, log=log)
+        name = cfg["algos"][0]
+        best = min(summary["results"], key=lambda r: -r["metrics"]["mean_return"] if r["seed"] is not None
+                   else float("inf"))
+        rec = None
+        if rerun:
+            try:
+                rec = record(ENV_ID, str(Path(best["run"]) / "model.zip"), 1, EVAL_SEED, tmp / "recording.rrd")
+            except Exception as exc:  # noqa: BLE001  (rerun missing: the report still stands)
+                log(f"main job: no rerun recording ({exc})")
+        report = _report(summary, group(summary["results"]), name, tmp, best, rec, time.perf_counter() - t0)
+        (tmp / "report.md").write_text(report, encoding="utf-8")
+        _relocate(tmp, out)
+    return out / "report.md"
+
+
+def _relocate(tmp: Path, out: Path) -> None:
+    """Run folders mention their temporary path; rewrite it to the final one."""
+    for f in list(tmp.rglob("*.json")) + list(tmp.rglob("*.md")) + list(tmp.rglob("*.yaml")):
+        s = f.read_text(encoding="utf-8")
+        if str(tmp) in s:
+            f.write_text(s.replace(str(tmp), str(out)), encoding="utf-8")
+
+
+def _report(summary, rows, name, tmp: Path, best, rec, wall) -> str:
+    from .benchmark import markdown_table
+
+    by = {r["policy"]: r for r in rows}
+    rl, pd_, lqr, lqg = by.get(name), by.get("pd"), by.get("lqr"), by.get("lqg")
+
+    def fmt_settle(r):
+        s = r["mean_settling_time_s"]
+        return "never settles" if s is None else f"{s:.2f} s ({r['settled_fraction']:.0%} of episodes settle)"
+
+    lines = ["# FlexSat main job: PPO on the Vibration task", "",
+             f"Total wall time {wall / 60:.1f} min on {summary['hardware']}.", ""]
+    if rl and pd_:
+        verdict_r = "beats" if rl["mean_return"] > pd_["mean_return"] else "does not beat"
+        rs, ps = rl["mean_settling_time_s"], pd_["mean_settling_time_s"]
+        if rs is not None and (ps is None or rs < ps):
+            verdict_s = "settles faster than"
+        elif rs is None:
+            verdict_s = "does not settle, unlike" if ps is not None else "does not settle, like"
+        else:
+            verdict_s = "settles slower than"
+        lines += [f"**Result.** `{name}` ({rl['timesteps']} steps per seed, seeds {rl['seeds']}) returns "
+                  f"{rl['mean_return']:.2f} ± {rl['std_return']:.2f} (mean ± std over seeds) and {verdict_r} the "
+                  f"rigid-body PD baseline ({pd_['mean_return']:.2f}) on return; it {verdict_s} PD "
+                  f"(policy: {fmt_settle(rl)}; PD: {fmt_settle(pd_)})."]
+        for b in (lqr, lqg):
+            if b:
+                rel = "above" if rl["mean_return"] > b["mean_return"] else "below"
+                lines[-1] += f" It is {rel} {b['policy'].upper()} ({b['mean_return']:.2f}, {fmt_settle(b)})."
+        lines.append("")
+    lines += [markdown_table(summary, tmp).split("\n", 2)[2], ""]
+    lines += ["## Time histories", "",
+              f"Best seed (`{Path(best['run']).name}`) and the PD baseline on the evaluation episodes "
+              f"(pointing error, root strain, torque):", "",
+              f"![policy](eval/{Path(best['run']).name}/timeseries.png)", "",
+              "![pd](eval/vibration_pd/timeseries.png)", ""]
+    if rec:
+        lines += [f"Rerun recording of the best seed's policy (episode seed {EVAL_SEED}): `recording.rrd` "
+                  f"(`flexsat replay {{this folder}}/recording.rrd`).", ""]
+    lines += ["Per-run folders: `runs/` (model.zip, vecnormalize.pkl, config.yaml, eval_log.csv, TensorBoard logs), "
+              "`eval/` (metrics.json, episodes.csv, plots). Reproduce: `flexsat run`; a longer benchmark: "
+              "`flexsat benchmark --config configs/benchmark.yaml --out runs/benchmark`.", ""]
+    return "\n".join(lines)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default="runs/main", metavar="DIR", help="report folder (default runs/main)")
+    p.add_argument("--timesteps", type=int, default=TIMESTEPS, metavar="N",
+                   help=f"training budget per seed (default {TIMESTEPS}: about ten minutes on two cores)")
+    p.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS), metavar="S",
+                   help=f"training seeds, trained in parallel, one per core (default {' '.join(map(str, SEEDS))})")
+    p.add_argument("--episodes", type=int, default=EPISODES, metavar="N",
+                   help=f"evaluation episodes (default {EPISODES})")
+    p.add_argument("--residual", action="store_true", help="train a residual policy on the PD baseline instead")
+    p.add_argument("--no-rerun", action="store_true", help="skip the rerun recording")
+    p.add_argument("--force", action="store_true", help="replace an existing --out folder")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .common import AgentsError
+
+    if args.timesteps < 1 or args.episodes < 1:
+        raise AgentsError("--timesteps and --episodes: expected >= 1")
+    path = main_job(args.out, args.timesteps, args.seeds, args.episodes, args.residual, not args.no_rerun,
+                    args.force)
+    print(f"report: {path}")
+    return 0
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """``flexsat run`` (wired in flexsat_gym/cli.py)."""
+    from .cli import _guarded_call
+
+    return _guarded_call("run", run, args)
+

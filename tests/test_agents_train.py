@@ -125,3 +125,17 @@ def test_tiny_benchmark(tmp_path, capsys):
     assert {r["policy"] for r in res["results"]} == {"ppo", "zero", "pd"}
     # a second call reuses the completed run
     assert main(["benchmark", "--config", str(cfg), "--out", str(out)]) == 0
+
+
+def test_main_job_small_budget(tmp_path, capsys):
+    """`flexsat run` (the README's first command) end to end with a tiny budget."""
+    out = tmp_path / "main"
+    assert main(["run", "--timesteps", "64", "--seeds", "0", "--episodes", "1", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert f"report: {out / 'report.md'}" in printed
+    md = (out / "report.md").read_text()
+    assert "PPO on the Vibration task" in md and "| vibration | pd |" in md and "| vibration | lqg |" in md
+    assert "rigid-body PD baseline" in md and str(tmp_path / ".main") not in md
+    assert (out / "learning_curves_vibration.png").exists()
+    assert (out / "eval" / "vibration_ppo_s0" / "timeseries.png").exists()
+    assert not list(tmp_path.glob(".*partial*"))

@@ -264,8 +264,10 @@ def markdown_table(summary: dict, out: Path) -> str:
     lines = [
         "# FlexSat benchmark", "",
         f"Hardware: {summary['hardware']}; torch single-threaded per training process; "
-        f"{cfg['jobs']} training process(es) at a time; total benchmark wall time "
-        f"{summary['wall_time_s'] / 60:.1f} min. Config: `{cfg['source']}`. Code: {summary.get('code') or '?'}.", "",
+        f"{cfg['jobs']} training process(es) at a time; training wall time summed over runs "
+        f"{sum(r['wall_time_s'] for r in summary['results']) / 60:.1f} min; this call's wall time "
+        f"{summary['wall_time_s'] / 60:.1f} min (completed runs are reused). Config: `{cfg['source']}`. "
+        f"Code: {summary.get('code') or '?'}.", "",
         f"Evaluation: {ev['episodes']} deterministic episodes per policy, seeds {ev['seed']}…"
         f"{ev['seed'] + ev['episodes'] - 1}, randomisation off. Trained policies: mean ± std over training seeds "
         f"{cfg['seeds']} of each seed's mean return; baselines (deterministic controllers): mean ± std over the "
@@ -302,9 +304,10 @@ def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    any_curve = False
-    for i, algo in enumerate(cfg["algos"]):
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    any_curve, top, bottom = False, -np.inf, np.inf
+    colors = iter(f"C{i}" for i in range(10))
+    for algo in cfg["algos"]:
         curves = []
         for seed in cfg["seeds"]:
             f = out / "runs" / f"{_short(env_id)}_{algo}_s{seed}" / "eval_log.csv"
@@ -318,24 +321,32 @@ def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path 
         if not curves:
             continue
         any_curve = True
-        n = min(len(c[0]) for c in curves)
+        c = next(colors)
+        n = min(len(cv[0]) for cv in curves)
         x = curves[0][0][:n]
-        y = np.stack([c[1][:n] for c in curves])
-        ax.plot(x, y.mean(0), color=f"C{i}", label=f"{algo} (mean of {len(curves)} seeds)")
-        ax.fill_between(x, y.min(0), y.max(0), color=f"C{i}", alpha=0.2)
-    for j, (b, v) in enumerate(baselines.items()):
-        ax.axhline(v, color=f"C{j + 3}", ls="--", lw=1, label=f"{b} baseline")
+        y = np.stack([cv[1][:n] for cv in curves])
+        ax.plot(x, y.mean(0), color=c, marker=".", ms=3, label=f"{algo} (mean of {len(curves)} seeds, range shaded)")
+        ax.fill_between(x, y.min(0), y.max(0), color=c, alpha=0.2)
+        top = max(top, float(y.max()))
+        bottom = min(bottom, float(y.mean(0).min()))
+    styles = iter([(0, (4, 2)), (0, (1, 1)), (0, (6, 2, 1, 2)), (0, (2, 3)), (0, (8, 3))])
+    for b, v in baselines.items():
+        ax.axhline(v, color="0.35" if b != "zero" else "0.7", ls=next(styles), lw=1.2, label=f"{b} baseline ({v:.1f})")
+        top = max(top, v)
     if not any_curve and not baselines:
         plt.close(fig)
         return None
-    ax.set_xlabel("environment steps")
+    ax.set_xscale("log")
+    ax.set_xlabel("environment steps (log scale)")
     ax.set_ylabel("evaluation return (deterministic)")
-    ax.set_title(f"{env_id}: learning curves", fontsize=10)
-    lo = min([*baselines.values(), 0.0]) if baselines else None
+    ax.set_title(f"{env_id}: learning curves ({cfg['train']['eval_episodes']} fixed evaluation episodes)",
+                 fontsize=10)
+    lo = min(baselines.values()) if baselines else None
     if lo is not None and lo < 0:
-        ax.set_ylim(bottom=1.5 * lo)
+        span = max(top, lo) - lo
+        ax.set_ylim(max(min(bottom, 1.5 * lo), 3.0 * lo), max(top, lo) + 0.1 * span + 1e-9)
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     path = out / f"learning_curves_{_short(env_id)}.png"
     fig.savefig(path, dpi=110)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 #: embedded defaults of the main job (measured: see README "Results")
 ENV_ID = "FlexSat-Vibration-v0"
-TIMESTEPS = 1_000_000
+TIMESTEPS = 2_500_000
 SEEDS = (0, 1)
 EPISODES = 10
 EVAL_SEED = 1000
@@ -41,7 +41,7 @@ def config(timesteps: int = TIMESTEPS, seeds=SEEDS, episodes: int = EPISODES, re
     return {"tasks": {ENV_ID: {"timesteps": {name: int(timesteps)}, "baselines": list(BASELINES)}},
             "algos": [name], "agents": {name: {"algo": "ppo", "hyperparams": hp, "eval_every": None}},
             "seeds": list(seeds), "eval": {"episodes": int(episodes), "seed": EVAL_SEED},
-            "train": {"eval_every": max(int(timesteps) // 20, 1), "eval_episodes": 8, "checkpoint_every": 0},
+            "train": {"eval_every": max(int(timesteps) // 20, 10_000), "eval_episodes": 8, "checkpoint_every": 0},
             "settling": {"pointing_tol_rad": float(np.radians(0.01)), "energy_tol_j": 1e-2},
             "hyperparams": {"ppo": dict(PPO)}, "jobs": int(jobs),
             "source": "embedded defaults (flexsat_gym.agents.report)",
@@ -131,7 +131,8 @@ def _report(summary, rows, name, tmp: Path, best, rec, wall) -> str:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", default="runs/main", metavar="DIR", help="report folder (default runs/main)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="report folder (default runs/main, or runs/main-2, -3, ... if that exists)")
     p.add_argument("--timesteps", type=int, default=TIMESTEPS, metavar="N",
                    help=f"training budget per seed (default {TIMESTEPS}: about ten minutes on two cores)")
     p.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS), metavar="S",
@@ -148,7 +149,13 @@ def run(args: argparse.Namespace) -> int:
 
     if args.timesteps < 1 or args.episodes < 1:
         raise AgentsError("--timesteps and --episodes: expected >= 1")
-    path = main_job(args.out, args.timesteps, args.seeds, args.episodes, args.residual, not args.no_rerun,
+    out = args.out
+    if out is None:
+        out, k = Path("runs/main"), 1
+        while out.exists():
+            k += 1
+            out = Path(f"runs/main-{k}")
+    path = main_job(out, args.timesteps, args.seeds, args.episodes, args.residual, not args.no_rerun,
                     args.force)
     print(f"report: {path}")
     return 0

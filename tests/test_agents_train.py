@@ -65,6 +65,7 @@ def test_resume_residual_and_observation_mismatch(tmp_path, capsys):
     ev = tmp_path / "ev"
     assert main(["evaluate", "FlexSat-Vibration-v0", "--policy", str(out2), "--episodes", "2", "--out", str(ev),
                  "--no-plots"]) == 0
+    assert json.loads((ev / "metrics.json").read_text())["policy"] == "ppo+residual_pd(x0.2)"
     zero = tmp_path / "zero"
     assert main(["evaluate", "FlexSat-Vibration-v0", "--policy", "zero", "--episodes", "2", "--out", str(zero),
                  "--no-plots"]) == 0

@@ -54,6 +54,14 @@ class TrainedPolicy:
         self.transform_spec = (float(transform[0]), transform[1] or None)
         self._transform = None
 
+    @property
+    def label(self) -> str:
+        """``ppo``, or ``ppo+residual_pd(x0.05)`` for a residual policy."""
+        scale, residual = self.transform_spec
+        if residual:
+            return f"{self.algo}+residual_{residual}(x{scale:g})"
+        return self.algo if scale == 1.0 else f"{self.algo}(x{scale:g})"
+
     def bind(self, env) -> TrainedPolicy:
         """Attach the env (single or vector): needed by a residual policy's base controller."""
         from .wrappers import ActionTransform
@@ -161,7 +169,7 @@ def resolve(policy: Any, venv, env_id: str, algo: str | None = None):
         if isinstance(policy, TrainedPolicy):
             check_spaces(policy, env_id, venv.single_observation_space, venv.single_action_space)
             policy.bind(venv)
-        return policy, getattr(policy, "algo", type(policy).__name__)
+        return policy, getattr(policy, "label", type(policy).__name__)
     s = str(policy)
     if s in BASELINE_POLICIES:
         from flexsat_gym.control import make_baseline
@@ -177,7 +185,7 @@ def resolve(policy: Any, venv, env_id: str, algo: str | None = None):
         if pol.env_id and pol.env_id != env_id:
             print(f"flexsat evaluate: note: the model was trained on {pol.env_id}, evaluating on {env_id}",
                   file=sys.stderr)
-        return pol, pol.algo
+        return pol, pol.label
     from .common import suggest
 
     raise AgentsError(suggest(s, [*BASELINE_POLICIES, "PATH/model.zip"], "policy") +

@@ -223,7 +223,7 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
 
     n_envs = int(hp.get("n_envs", 8))
     env_kwargs = dict(hp.get("env_kwargs") or {})
-    eval_env_kwargs = dict(hp.get("eval_env_kwargs") or env_kwargs)
+    eval_env_kwargs = dict(hp["eval_env_kwargs"] or {}) if "eval_env_kwargs" in hp else dict(env_kwargs)
     resume_path = _resume_path(resume) if resume else None
     out = Path(out)
     with atomic_dir(out, force=force) as tmp:

@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from flexsat_gym._yaml import key_lines
+
 ALGOS = ("ppo", "sac", "td3")
 BASELINE_POLICIES = ("zero", "pd", "lqr", "lqg", "shaped")
 
@@ -83,25 +85,6 @@ def check_algo(algo: str) -> str:
 
 
 # --------------------------------------------------------------------------- YAML with lines
-def _key_lines(text: str) -> dict:
-    out: dict = {}
-
-    def walk(node, path):
-        if isinstance(node, yaml.MappingNode):
-            for k, v in node.value:
-                p = path + (str(k.value),)
-                out[p] = k.start_mark.line + 1
-                walk(v, p)
-
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
-        return out
-    if root is not None:
-        walk(root, ())
-    return out
-
-
 class YamlFile:
     """A loaded YAML mapping with ``where(*keys)`` -> ``'file:line'`` for error messages."""
 
@@ -124,7 +107,7 @@ class YamlFile:
             raise AgentsError(f"{self.path}:1: expected a mapping at the top level, found "
                               f"{type(data).__name__}")
         self.data = data
-        self.lines = _key_lines(text)
+        self.lines = key_lines(text)
 
     def where(self, *keys) -> str:
         path = tuple(str(k) for k in keys)

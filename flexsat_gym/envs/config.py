@@ -36,6 +36,7 @@ from typing import Any, get_args, get_origin, get_type_hints
 import numpy as np
 import yaml
 
+from flexsat_gym._yaml import key_lines
 from flexsat_gym.dynamics import Appendage, Hub, Spacecraft
 
 __all__ = [
@@ -540,31 +541,6 @@ class _Where:
         return f" ({self.source}:{line})" if line else f" ({self.source})"
 
 
-def _key_lines(text: str) -> dict:
-    """{key path tuple: 1-based line} for every mapping key and sequence item of a YAML text."""
-    out: dict = {}
-
-    def walk(node, path):
-        if isinstance(node, yaml.MappingNode):
-            for k, v in node.value:
-                p = path + (k.value,)
-                out[p] = k.start_mark.line + 1
-                walk(v, p)
-        elif isinstance(node, yaml.SequenceNode):
-            for i, v in enumerate(node.value):
-                p = path + (i,)
-                out[p] = v.start_mark.line + 1
-                walk(v, p)
-
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
-        return out
-    if root is not None:
-        walk(root, ())
-    return out
-
-
 def _dotted(path: tuple) -> str:
     s = ""
     for p in path:
@@ -652,7 +628,7 @@ def read_yaml(path: str | os.PathLike, text: str | None = None) -> tuple[Any, _W
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"config file {name!r}: invalid YAML: {exc}") from None
-    return data, _Where(os.path.basename(name), _key_lines(text))
+    return data, _Where(os.path.basename(name), key_lines(text))
 
 
 def _preset_dir(kind: str):

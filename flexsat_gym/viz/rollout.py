@@ -74,9 +74,11 @@ def load_sb3(path: str | Path, algo: str | None = None, env=None):
 
 def resolve_policy(spec, env, *, algo: str | None = None) -> tuple[Any, str]:
     """``(policy, name)`` for a policy spec: ``"zero"``, a baseline name, a saved SB3 model path,
-    or an object with ``predict`` (returned as is)."""
+    or an object with ``predict`` (returned as is, named by its ``label`` or ``name`` attribute
+    when it has one, else by its type)."""
     if hasattr(spec, "predict"):
-        return spec, type(spec).__name__
+        label = getattr(spec, "label", None) or getattr(spec, "name", None)
+        return spec, str(label) if isinstance(label, str) and label else type(spec).__name__
     s = str(spec)
     if s == "zero":
         return ZeroPolicy(env.action_space), "zero"

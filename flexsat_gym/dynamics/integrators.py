@@ -98,26 +98,23 @@ def _phi_functions(A: np.ndarray) -> tuple[np.ndarray, ...]:
     return E[:n, :n], E[:n, n:2 * n], E[:n, 2 * n:3 * n], E[:n, 3 * n:]
 
 
-class ExponentialRK4:
-    """ETDRK4 (Cox–Matthews) for one model and one step size ``h`` [s]; batched over states."""
+class _ExponentialIntegrator:
+    """Shared machinery of the exponential integrators: the split ``f = L x + N(x)`` with the
+    model's constant linear part ``L``, batching in blocks; subclasses build their matrices in
+    ``_setup(h, L)`` and advance one block in ``_block``."""
 
     def __init__(self, model, h: float) -> None:
         self.model = model
         self.h = float(h)
         L = model.linear_part()
         self.LT = L.T.copy()
-        e, p1, p2, p3 = _phi_functions(h * L)
-        e2, q1, _, _ = _phi_functions(0.5 * h * L)
-        # row-vector form: y_new = y @ M.T
-        self.ET = e.T.copy()
-        self.E2T = e2.T.copy()
-        self.P2T = (0.5 * h * q1).T.copy()
-        self.FT = np.vstack([
-            e.T,
-            (h * (p1 - 3 * p2 + 4 * p3)).T,
-            (2 * h * (p2 - 2 * p3)).T,
-            (h * (4 * p3 - p2)).T,
-        ])  # [u, Nu, Na + Nb, Nc] @ FT
+        self._setup(self.h, L)
+
+    def _setup(self, h: float, L: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _block(self, X: np.ndarray, tq: np.ndarray, F: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
 
     def _N(self, y, tq, force):
         return self.model.rhs(y, tq, force) - y @ self.LT
@@ -141,6 +138,24 @@ class ExponentialRK4:
             out = self._block(X, tq, F)
         return out[0] if x.ndim == 1 else out
 
+
+class ExponentialRK4(_ExponentialIntegrator):
+    """ETDRK4 (Cox–Matthews) for one model and one step size ``h`` [s]; batched over states."""
+
+    def _setup(self, h: float, L: np.ndarray) -> None:
+        e, p1, p2, p3 = _phi_functions(h * L)
+        e2, q1, _, _ = _phi_functions(0.5 * h * L)
+        # row-vector form: y_new = y @ M.T
+        self.ET = e.T.copy()
+        self.E2T = e2.T.copy()
+        self.P2T = (0.5 * h * q1).T.copy()
+        self.FT = np.vstack([
+            e.T,
+            (h * (p1 - 3 * p2 + 4 * p3)).T,
+            (2 * h * (p2 - 2 * p3)).T,
+            (h * (4 * p3 - p2)).T,
+        ])  # [u, Nu, Na + Nb, Nc] @ FT
+
     def _block(self, X: np.ndarray, tq: np.ndarray, F: np.ndarray) -> np.ndarray:
         model = self.model
         Nu = self._N(X, tq, F)
@@ -156,14 +171,10 @@ class ExponentialRK4:
         return out
 
 
-class ExponentialRK2(ExponentialRK4):
+class ExponentialRK2(_ExponentialIntegrator):
     """ETD2RK (Cox–Matthews): ``a = e^{hL} u + h phi1 N(u)``, ``u+ = a + h phi2 (N(a) - N(u))``."""
 
-    def __init__(self, model, h: float) -> None:
-        self.model = model
-        self.h = float(h)
-        L = model.linear_part()
-        self.LT = L.T.copy()
+    def _setup(self, h: float, L: np.ndarray) -> None:
         e, p1, p2, _ = _phi_functions(h * L)
         self.ET = e.T.copy()
         self.P1T = (h * p1).T.copy()

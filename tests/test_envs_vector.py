@@ -85,7 +85,7 @@ def test_same_step_autoreset_final_obs():
     np.testing.assert_allclose(info["final_obs"][1], sobs, rtol=1e-5, atol=1e-6)
     sobs, _ = single.reset()
     np.testing.assert_allclose(obs[1], sobs, rtol=1e-5, atol=1e-6)   # already the new episode
-    assert info["final_info"][1]["reason"] == ""
+    assert info["final_info"]["reason"][1] == "" and info["final_info"]["_reason"].all()
 
 
 def test_vector_bad_actions_raise():
@@ -167,3 +167,48 @@ def test_direct_vector_env_truncates_at_the_registered_length():
         is None
     with pytest.raises(ValueError, match="max_episode_steps"):
         FlexSatVectorEnv(num_envs=1, task="slew", max_episode_steps=0)
+
+
+def test_sb3_adapter_honours_indices():
+    pytest.importorskip("stable_baselines3")
+    from flexsat_gym.envs.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("FlexSat-Slew-v0", n_envs=3, seed=0)
+    venv.reset()
+    for _ in range(3):
+        venv.step(np.full((3, 3), 0.8, np.float32))
+    x = np.array(venv.get_attr("state"))
+    assert np.abs(x[:, venv.unwrapped.model.sl_omega]).max() > 0
+    (obs0, info0), = venv.env_method("reset", indices=[0])
+    after = np.array(venv.get_attr("state"))
+    np.testing.assert_array_equal(after[1:], x[1:])              # envs 1, 2 untouched
+    assert np.abs(after[0, venv.unwrapped.model.sl_omega]).max() == 0.0   # env 0 at rest
+    assert obs0.shape == (17,) and "physics" in info0
+    np.testing.assert_array_equal(venv.get_attr("state", indices=[2])[0], x[2])
+    with pytest.raises(ValueError, match="share one configuration"):
+        venv.set_attr("max_episode_steps", 5, indices=[1])
+    assert venv.get_attr("max_episode_steps") == [1000] * 3
+    venv.set_attr("max_episode_steps", 7)
+    assert venv.get_attr("max_episode_steps", indices=1) == [7]
+    with pytest.raises(IndexError, match="indices"):
+        venv.get_attr("state", indices=[3])
+
+
+def test_sb3_adapter_renders_for_vec_video_recorder(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    pytest.importorskip("moviepy")
+    from stable_baselines3.common.vec_env import VecVideoRecorder
+
+    from flexsat_gym.envs.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("FlexSat-Slew-v0", n_envs=2, seed=0, render_mode="rgb_array")
+    frames = venv.get_images()
+    assert len(frames) == 2 and frames[0].ndim == 3 and frames[0].dtype == np.uint8
+    rec = VecVideoRecorder(venv, str(tmp_path), record_video_trigger=lambda s: s == 0,
+                           video_length=5, name_prefix="flexsat")
+    rec.reset()
+    for _ in range(6):
+        rec.step(np.zeros((2, 3), np.float32))
+    rec.close()
+    videos = list(tmp_path.glob("flexsat*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000

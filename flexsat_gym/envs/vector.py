@@ -9,13 +9,19 @@
   seeds is used as given.  Env ``i`` then produces exactly the trajectory of a single
   ``FlexSatEnv`` reset with seed ``s + i`` and fed the same actions.
 * Truncation: after ``max_episode_steps`` steps (the registered value), as ``TimeLimit`` does.
-* Autoreset (``metadata["autoreset_mode"]``): ``"next_step"`` (default, gymnasium's default:
-  the step after an episode ended resets that env and returns its first observation with
-  reward 0) or ``"same_step"`` (reset inside the ending step; the last observation and info are
-  in ``info["final_obs"]`` / ``info["final_info"]``, masked by ``info["_final_obs"]``); the
-  SB3 adapter uses the latter.
-* ``infos``: the single env's keys, batched (arrays with a leading N; ``reward_terms`` a dict of
-  (N,) arrays; ``reason`` an (N,) object array of strings).
+* Autoreset (``autoreset_mode``, also ``metadata["autoreset_mode"]``), exactly as
+  ``SyncVectorEnv`` over the single env: ``"next_step"`` (default, gymnasium's default: the
+  step after an episode ended resets that env and returns its first observation with reward 0
+  and its reset info), ``"same_step"`` (reset inside the ending step; the last observation in
+  ``info["final_obs"]`` (an object array), the last info in ``info["final_info"]`` (one batched
+  dict), both masked by ``info["_final_obs"]``/``info["_final_info"]``; the SB3 adapter uses
+  it) or ``"disabled"`` (no autoreset: reset ended envs with
+  ``reset(options={"reset_mask": mask})``, TorchRL's mode; stepping an ended env raises).
+* ``infos``: gymnasium's batched layout, as ``SyncVectorEnv`` builds it from the single env's
+  infos: every key an array with a leading N and a ``_key`` bool mask (True where that env has
+  the key); ``reward_terms`` and ``physics`` (after a reset) nested dicts of (N,) arrays with
+  their own masks; ``reason`` and ``reason_detail`` object arrays.  ``DictInfoToList`` turns it
+  into the single env's dicts.
 """
 
 from __future__ import annotations
@@ -31,11 +37,11 @@ from gymnasium.vector.utils import batch_space
 from .actuator import validate_action
 from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
-from .env import unbatch_info
 
 __all__ = ["FlexSatVectorEnv"]
 
-_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP}
+_MODES = {"next_step": AutoresetMode.NEXT_STEP, "same_step": AutoresetMode.SAME_STEP,
+          "disabled": AutoresetMode.DISABLED}
 
 
 class FlexSatVectorEnv(DesignAPI, VectorEnv):
@@ -61,10 +67,15 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
             raise ValueError(f"num_envs: expected an integer >= 1, found {num_envs!r}")
         if render_mode is not None:
             raise ValueError("render_mode: the vector env does not render; use FlexSatEnv")
-        mode = _MODES.get(autoreset_mode, autoreset_mode)
-        if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP):
-            raise ValueError(f"autoreset_mode: expected 'next_step' or 'same_step', found "
-                             f"{autoreset_mode!r}")
+        mode = _MODES.get(autoreset_mode, autoreset_mode) if isinstance(autoreset_mode, str) \
+            else autoreset_mode
+        if mode not in tuple(AutoresetMode):
+            try:
+                mode = AutoresetMode(mode)
+            except ValueError:
+                raise ValueError(f"autoreset_mode: expected 'next_step', 'same_step', "
+                                 f"'disabled' or an AutoresetMode, found {autoreset_mode!r}") \
+                    from None
         self.metadata = {**self.metadata, "autoreset_mode": mode}
         self.config: EnvConfig = load_config(config, task=task, **kwargs)
         self.num_envs = int(num_envs)
@@ -88,6 +99,8 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
         self._rngs: list[np.random.Generator] | None = None
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
+        self._obs: np.ndarray | None = None
+        self._all = np.ones(self.num_envs, dtype=bool)
 
     # --------------------------------------------------------------- controller-design API
     @property
@@ -97,6 +110,11 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
 
     # --------------------------------------------------------------- VectorEnv API
     @property
+    def autoreset_mode(self) -> AutoresetMode:
+        """The autoreset mode (as ``SyncVectorEnv.autoreset_mode``; also in ``metadata``)."""
+        return self.metadata["autoreset_mode"]
+
+    @property
     def sub_env_rngs(self) -> list[np.random.Generator]:
         """The per-env generators (env ``i`` draws only from ``sub_env_rngs[i]``)."""
         if self._rngs is None:
@@ -104,68 +122,169 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
         return self._rngs
 
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        """Reset all envs, or with ``options={"reset_mask": m}`` (a (N,) bool array) only the
+        envs where ``m`` is True (the others keep their state and observation), exactly as
+        ``SyncVectorEnv`` does; the other options are the single env's."""
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is not None:
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or \
+                    mask.shape != (self.num_envs,) or not mask.any():
+                raise ValueError(f"reset options['reset_mask']: expected a bool numpy array of "
+                                 f"shape ({self.num_envs},) with at least one True, found "
+                                 f"{mask!r}")
+        else:
+            mask = np.ones(self.num_envs, dtype=bool)
         if seed is not None:
             seeds = ([seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer))
                      else list(seed))
             if len(seeds) != self.num_envs:
                 raise ValueError(f"reset seed: expected an int or {self.num_envs} seeds, found "
                                  f"{len(seeds)}")
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
-        idx = np.arange(self.num_envs)
-        obs, info = self.core.reset(idx, self.sub_env_rngs, options)
-        info["physics"] = [self.core.params_of(i) for i in idx]
-        self._needs_reset[:] = False
-        self._elapsed[:] = 0
-        return obs, info
+            rngs = self.sub_env_rngs
+            for i in np.flatnonzero(mask):
+                if seeds[i] is not None:
+                    rngs[i] = seeding.np_random(seeds[i])[0]
+        idx = np.flatnonzero(mask)
+        obs, info = self.core.reset(idx, [self.sub_env_rngs[i] for i in idx], options or None)
+        self._obs = np.zeros(self.observation_space.shape, np.float32) if self._obs is None \
+            else self._obs
+        self._obs[idx] = obs
+        self._needs_reset[idx] = False
+        self._elapsed[idx] = 0
+        return self._obs.copy(), self._reset_info(idx, info)
 
     def step(self, actions):
         a = validate_action(actions, (self.num_envs, 3))
         rngs = self.sub_env_rngs
         mode = self.metadata["autoreset_mode"]
         todo = self._needs_reset
+        if todo.any() and mode == AutoresetMode.DISABLED:
+            raise RuntimeError(
+                f"step: envs {np.flatnonzero(todo).tolist()} ended and autoreset_mode is "
+                f"DISABLED: reset them first with reset(options={{'reset_mask': mask}})")
         if mode == AutoresetMode.NEXT_STEP and todo.any():
             active = ~todo
-            obs, reward, terminated, info = self.core.step(a, rngs, active=active)
+            obs, reward, terminated, step_info = self.core.step(a, rngs, active=active)
+            info = gym_info(step_info, active)
             ridx = np.flatnonzero(todo)
             robs, rinfo = self.core.reset(ridx, [rngs[i] for i in ridx])
             obs[ridx] = robs
             reward[ridx] = 0.0
             terminated[ridx] = False
-            _scatter(info, rinfo, ridx)
-            self._elapsed[ridx] = 0
+            merge_info(info, self._reset_info(ridx, rinfo))
+            self._elapsed[ridx] = -1
         else:
-            obs, reward, terminated, info = self.core.step(a, rngs)
+            obs, reward, terminated, step_info = self.core.step(a, rngs)
+            info = gym_info(step_info, self._all)
         self._elapsed += 1
-        if mode == AutoresetMode.NEXT_STEP:
-            self._elapsed[todo] = 0
         truncated = (np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None
                      else self._elapsed >= self.max_episode_steps)
         done = terminated | truncated
-        if mode == AutoresetMode.NEXT_STEP:
-            self._needs_reset = done
-        elif done.any():
+        if mode == AutoresetMode.SAME_STEP and done.any():
             ridx = np.flatnonzero(done)
-            final_obs = np.empty(self.num_envs, dtype=object)
-            final_info = np.empty(self.num_envs, dtype=object)
+            final_obs = np.full(self.num_envs, None, dtype=object)
             for i in ridx:
                 final_obs[i] = obs[i].copy()
-                final_info[i] = unbatch_info(info, int(i))
+            final_info = gym_info(step_info, done)
+            info = gym_info(step_info, ~done)
             robs, rinfo = self.core.reset(ridx, [rngs[i] for i in ridx])
             obs[ridx] = robs
-            _scatter(info, rinfo, ridx)
+            merge_info(info, self._reset_info(ridx, rinfo))
             self._elapsed[ridx] = 0
             info["final_obs"], info["_final_obs"] = final_obs, done.copy()
             info["final_info"], info["_final_info"] = final_info, done.copy()
-        return obs, reward, terminated, truncated, info
+        else:
+            self._needs_reset = done
+        self._obs = obs
+        return obs.copy(), reward, terminated, truncated, info
+
+    def _reset_info(self, idx: np.ndarray, info: dict) -> dict:
+        """gymnasium layout of the reset info of envs ``idx`` (with their ``physics``)."""
+        full = _rows_to_batch(info, idx, self.num_envs)
+        full["physics"] = _dicts_to_batch([self.core.params_of(i) for i in idx], idx,
+                                          self.num_envs)
+        mask = np.zeros(self.num_envs, dtype=bool)
+        mask[idx] = True
+        return gym_info(full, mask)
 
 
-def _scatter(info: dict, part: dict, idx: np.ndarray) -> None:
-    """Overwrite rows ``idx`` of a batched info with those of ``part`` (for envs just reset)."""
+def _rows_to_batch(info: dict, idx: np.ndarray, n: int) -> dict:
+    """Spread an info of ``len(idx)`` rows over a batch of ``n`` (zeros elsewhere)."""
+    out = {}
+    for k, v in info.items():
+        if isinstance(v, dict):
+            out[k] = _rows_to_batch(v, idx, n) if k == "reward_terms" else \
+                {int(idx[j]): t for j, t in v.items()}
+        else:
+            b = np.zeros((n, *v.shape[1:]), dtype=v.dtype)
+            b[idx] = v
+            out[k] = b
+    return out
+
+
+def _dicts_to_batch(dicts: list[dict], idx: np.ndarray, n: int) -> dict:
+    out = {}
+    for k in dicts[0]:
+        b = np.zeros(n)
+        b[idx] = [d[k] for d in dicts]
+        out[k] = b
+    return out
+
+
+def _scalar_dtype(v: np.ndarray) -> np.dtype:
+    """The dtype ``SyncVectorEnv`` gives a 1-d info entry (built from the Python scalars the
+    single env returns: float -> float64, int -> int64, bool -> bool)."""
+    if v.dtype == object:
+        return v.dtype
+    return np.zeros(1, dtype=type(np.zeros(1, v.dtype)[0].item())).dtype
+
+
+def gym_info(info: dict, mask: np.ndarray) -> dict:
+    """The core's batched info in the layout ``SyncVectorEnv`` gives over single envs: the
+    rows where ``mask`` is True, zeros/None elsewhere, with ``_key`` masks;
+    ``reward_terms`` and ``physics`` nested dicts of arrays; ``reason_detail`` an object array
+    (present only where some env has one).  An all-False mask gives ``{}``."""
+    n = len(mask)
+    if not mask.any():
+        return {}
+    out: dict = {}
+    for k, v in info.items():
+        if k == "reason_detail":
+            d = np.full(n, None, dtype=object)
+            m = np.zeros(n, dtype=bool)
+            for i, text in v.items():
+                if mask[i]:
+                    d[i], m[i] = text, True
+            if m.any():
+                out[k], out[f"_{k}"] = d, m
+            continue
+        if isinstance(v, dict):
+            out[k] = gym_info(v, mask)
+        else:
+            dtype = _scalar_dtype(v) if v.ndim == 1 else v.dtype
+            if mask.all():
+                a = v if v.dtype == dtype else v.astype(dtype)
+            else:
+                a = (np.full(n, None, dtype=object) if dtype == object
+                     else np.zeros(v.shape, dtype=dtype))
+                a[mask] = v[mask]
+            out[k] = a
+        out[f"_{k}"] = mask.copy()
+    return out
+
+
+def merge_info(info: dict, part: dict) -> None:
+    """Add ``part`` (a gymnasium-layout info) to ``info`` where ``part``'s masks are True."""
     for k, v in part.items():
-        if k == "reward_terms":
-            for n, t in v.items():
-                info[k][n][idx] = t
-        elif isinstance(v, np.ndarray) and k in info:
-            info[k][idx] = v
-    for i in idx:
-        info.get("reason_detail", {}).pop(int(i), None)
+        if k.startswith("_"):
+            continue
+        m = part[f"_{k}"]
+        if k not in info:
+            info[k], info[f"_{k}"] = v, m.copy()
+        elif isinstance(v, dict):
+            merge_info(info[k], v)
+            info[f"_{k}"] |= m
+        else:
+            info[k][m] = v[m]
+            info[f"_{k}"] |= m

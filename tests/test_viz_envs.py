@@ -76,7 +76,7 @@ def test_sub_env_of_the_native_vector_env(tmp_path, mode):
     for _ in range(STEPS):
         _, _, term, trunc, info = venv.step(np.tile(ACTION, (3, 1)))
         if mode == "same_step" and trunc[2]:
-            states.append(info["final_info"][2]["state"])
+            states.append(info["final_info"]["state"][2])
         else:
             states.append(info["state"][2])
     venv.step(np.tile(ACTION, (3, 1)))

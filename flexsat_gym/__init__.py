@@ -4,7 +4,9 @@ Importing the package registers ``FlexSat-Vibration-v0``, ``FlexSat-Slew-v0`` an
 ``FlexSat-Disturbance-v0`` (see :mod:`flexsat_gym.envs`).
 """
 
-__version__ = "0.1.0"
+#: the package version (semantic versioning; what changed: CHANGELOG.md). The single source:
+#: pyproject.toml reads it from here. Env ids carry their own version (``-v0``).
+__version__ = "0.2.0"
 
 from flexsat_gym._threads import apply_blas_thread_policy as _apply_blas_thread_policy  # noqa: E402
 

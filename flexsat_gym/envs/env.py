@@ -24,7 +24,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
     with geometric stiffening) floats free in space, simulated with the hybrid equations of
     motion in body-axis quasi-coordinates of L. Meirovitch (:mod:`flexsat_gym.dynamics`). The
     agent applies a body-axis torque to the hub (reaction wheels) and observes gyro rates, a star
-    tracker and strain gauges on the appendages.  Three tasks share this class:
+    tracker and strain gauges on the appendages.  The tasks that share this class:
 
     * ``FlexSat-Vibration-v0`` — the appendages start excited (random modal amplitudes and
       velocities, as after a thruster firing or a docking), the hub at the target attitude: damp
@@ -89,14 +89,18 @@ class FlexSatEnv(DesignAPI, gym.Env):
 
     ## Starting State
 
-    Vibration: the target is the identity; the elastic coordinates are a random combination of
-    the states left by hub-torque bursts (every mode the torque can excite gets a random
-    amplitude and phase; the symmetric modes it cannot reach start at rest), scaled to an
-    elastic energy uniform in [0.005, 0.05] J (tip deflections of a few cm); hub velocity and
-    rate make the total momentum zero.  Slew: rest, undeformed, at the identity;
-    target = rotation by U(2°, 10°) (random sign) about body z.  Disturbance: rest, undeformed,
-    at the (identity) target; bias torque N(0, 0.05²) N m per axis, white torque noise
-    N(0, 0.05²) N m, impulses of 0.05–0.3 N m s at 0.1 per second.  The gyro bias is drawn at
+    * ``FlexSat-Vibration-v0`` — the target is the identity; the elastic coordinates are a
+      random combination of the states left by hub-torque bursts (every mode the torque can
+      excite gets a random amplitude and phase; the symmetric modes it cannot reach start at
+      rest), scaled to an elastic energy uniform in [0.005, 0.05] J (tip deflections of a few
+      cm); hub velocity and rate make the total momentum zero.
+    * ``FlexSat-Slew-v0`` — rest, undeformed, at the identity; target = rotation by U(2°, 10°)
+      (random sign) about body z.
+    * ``FlexSat-Disturbance-v0`` — rest, undeformed, at the (identity) target; bias torque
+      N(0, 0.05²) N m per axis, white torque noise N(0, 0.05²) N m, impulses of 0.05–0.3 N m s
+      at 0.1 per second.
+
+    The gyro bias is drawn at
     every reset.  ``reset(options=...)`` accepts ``"state"`` (an exact initial state, (nx,)),
     ``"target"`` (target quaternion, scalar first) and ``"physics"`` (exact physical
     parameters: ``bending_stiffness_scale``, ``mass_per_length_scale``, ``hub_inertia_scale``,
@@ -109,11 +113,15 @@ class FlexSatEnv(DesignAPI, gym.Env):
       (200 microstrain; ``info["reason"] == "structural_limit"``), or the physics turned
       non-finite (``"non_finite"``; the last finite state is kept).  ``info["reason_detail"]``
       explains.  ``info["reason"]`` is ``""`` otherwise.
-    * Truncation: by the ``TimeLimit`` wrapper: Vibration 600 steps (30 s), Slew 1000 steps
-      (50 s), Disturbance 600 steps (30 s).
-    * ``reward_threshold`` (default settings): Vibration -10, Slew -120, Disturbance -5, about
-      the mean return of the classical full-state LQR baseline (-6.2, -98, -4.2; zero torque
-      -33, -435, -107).
+    * Truncation: by the ``TimeLimit`` wrapper, at the id's ``max_episode_steps``.
+    * ``reward_threshold`` (default settings): about the mean return of the classical
+      full-state LQR baseline, rounded towards easier.
+    * ``FlexSat-Vibration-v0`` — 600 steps (30 s); ``reward_threshold`` -10 (LQR -6.2, zero
+      torque -33).
+    * ``FlexSat-Slew-v0`` — 1000 steps (50 s); ``reward_threshold`` -120 (LQR -98, zero torque
+      -435).
+    * ``FlexSat-Disturbance-v0`` — 600 steps (30 s); ``reward_threshold`` -5 (LQR -4.2, zero
+      torque -107).
 
     ## Info
 
@@ -146,7 +154,10 @@ class FlexSatEnv(DesignAPI, gym.Env):
 
     ## Version History
 
-    * v0: initial release.
+    Gymnasium's rule: a change that alters results (dynamics, reward, observation, episode end)
+    bumps the id's version; each entry says what changed (see ``CHANGELOG.md``).
+
+    * v0: initial release (flexsat_gym 0.1.0).
     """
 
     metadata = {"render_modes": ["rgb_array", "rerun"], "render_fps": 20}

@@ -22,7 +22,7 @@ def reward_terms(cfg: RewardConfig, err: np.ndarray, rate: np.ndarray, energy: n
                  prev_action: np.ndarray, terminated: np.ndarray) -> dict[str, np.ndarray]:
     """Named terms (each (B,)).
 
-    err: |attitude error| [rad]; rate: |omega| [rad/s]; energy: elastic energy [J];
+    err: norm of the attitude error [rad]; rate: norm of omega [rad/s]; energy: elastic energy [J];
     strain: true gauge strains (B, n) [m/m]; torque_frac: applied torque / max_torque (B, 3);
     action, prev_action: (B, 3) in [-1, 1]; terminated: (B,) bool."""
     if cfg.vibration == "modal_energy":

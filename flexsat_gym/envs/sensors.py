@@ -3,18 +3,18 @@
 The observation is the concatenation of the configured channels, each ``value / scale`` (so
 ``physical value = obs * scale``) clipped to ``+-obs_clip``, as float32:
 
-============================  ======  ==========  =============================================
-channel                       size    unit        value
-============================  ======  ==========  =============================================
-``gyro``                      3       rad/s       omega + bias + white noise (body axes)
-``attitude``                  3       rad         star tracker: rotation vector of
+=============================  =========  ======  =============================================
+channel                        size       unit    value
+=============================  =========  ======  =============================================
+``gyro``                       3          rad/s   omega + bias + white noise (body axes)
+``attitude``                   3          rad     star tracker: rotation vector of
                                                   q_target* ⊗ q (body axes) + white noise
-``strain``                    2 n_g   m/m         gauge strain at each (appendage, station,
-                              per app             bending direction e2 / e3) + white noise
-``previous_action``           3       -           last clipped action
-``true_state`` (optional)     12+2N   SI          [R, e, V, omega, eta, eta_dot] (the
+``strain``                     2 n_g      m/m     gauge strain at each (appendage, station,
+                               per app            bending direction e2 / e3) + white noise
+``previous_action``            3          none    last clipped action
+``true_state`` (optional)      12+2N      SI      [R, e, V, omega, eta, eta_dot] (the
                                                   ``model.linearize`` layout), unscaled
-============================  ======  ==========  =============================================
+=============================  =========  ======  =============================================
 
 :meth:`ObservationLayout.describe` prints this table for a concrete configuration (slices and
 scales), and the envs expose it as ``observation_layout()``.

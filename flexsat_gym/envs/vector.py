@@ -49,7 +49,7 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
 
     Args:
         num_envs: number of envs N.
-        task, config, **kwargs: as for :class:`FlexSatEnv`.
+        task, config, kwargs: as for :class:`FlexSatEnv` (the keyword arguments likewise).
         max_episode_steps: truncation length [steps]; ``"default"``: the registered value of
             the task (Vibration 600, Slew 1000, Disturbance 600); None: never truncate.
         autoreset_mode: ``"next_step"`` or ``"same_step"`` (or the ``AutoresetMode`` values).

@@ -134,7 +134,7 @@ class RerunRecorder:
         application_id: rerun application id (recordings with the same id share a blueprint).
         n_stations: points sampled along each appendage.
         boresight: the body-axis boresight direction drawn against the target.
-        strain_scale: |strain| [m/m] drawn full red; ``None``: the peak seen so far.
+        strain_scale: the strain magnitude [m/m] drawn full red; ``None``: the peak seen so far.
         recording_id: rerun recording id (a fresh UUID by default).
         observation_layout: ``{name: channel}`` with ``.slice``, ``.scale``, ``.unit``,
             ``.labels`` (a FlexSat env's ``observation_layout()``): the observation is then

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+from dataclasses import fields
 from typing import Any
 
 import gymnasium as gym
@@ -13,7 +15,27 @@ from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
 from .render import render_rgb
 
-__all__ = ["FlexSatEnv", "unbatch_info"]
+__all__ = ["FlexSatEnv", "unbatch_info", "check_keywords", "render_modes"]
+
+#: the keyword arguments the envs take besides their own: the sections of :class:`EnvConfig`
+CONFIG_KEYWORDS = tuple(f.name for f in fields(EnvConfig))
+
+
+def check_keywords(owner: str, kwargs: dict) -> None:
+    """Python's ``TypeError`` for a keyword that is no config section (what a caller probing
+    for an optional argument, such as TorchRL's ``frameskip``, expects); bad values inside a
+    known section stay :class:`ConfigError`."""
+    for k in kwargs:
+        if k not in CONFIG_KEYWORDS:
+            raise TypeError(f"{owner}.__init__() got an unexpected keyword argument {k!r} "
+                            f"(expected config, render_mode or one of "
+                            f"{', '.join(CONFIG_KEYWORDS)})")
+
+
+def render_modes() -> list[str]:
+    """The render modes this installation supports: ``"rgb_array"``, and ``"rerun"`` where
+    rerun-sdk (the ``viz`` extra) is installed."""
+    return ["rgb_array"] + (["rerun"] if importlib.util.find_spec("rerun") is not None else [])
 
 
 class FlexSatEnv(DesignAPI, gym.Env):
@@ -145,7 +167,12 @@ class FlexSatEnv(DesignAPI, gym.Env):
     | ``randomization`` | off              | mapping of :class:`RandomizationConfig` fields    |
     | ``dt``            | 0.05             | control step [s]                                  |
     | ``geometric_stiffening`` | True      | axial-load stiffening of the beams                |
-    | ``render_mode``   | None             | ``"rgb_array"`` or ``"rerun"``                    |
+    | ``render_mode``   | None             | ``"rgb_array"`` or ``"rerun"`` (``viz`` extra)    |
+
+    Any other keyword raises ``TypeError`` ("got an unexpected keyword argument"); a bad value
+    inside a known section raises :class:`ConfigError` naming the field.
+    ``metadata["render_modes"]`` of an instance lists ``"rerun"`` only where rerun-sdk is
+    installed (so ``check_env`` passes without the ``viz`` extra).
 
     For designing classical controllers: ``env.unwrapped.model`` (the model of the current
     episode; ``nominal_model`` without randomisation), ``env.unwrapped.config``,
@@ -160,11 +187,14 @@ class FlexSatEnv(DesignAPI, gym.Env):
     * v0: initial release (flexsat_gym 0.1.0).
     """
 
+    #: "rerun" stays listed here so that gym.make passes render_mode="rerun" on (the env then
+    #: raises the install hint without the viz extra); an instance lists the modes installed
     metadata = {"render_modes": ["rgb_array", "rerun"], "render_fps": 20}
     _members = 0
 
     def __init__(self, task: Any = "vibration", config: Any = None, render_mode: str | None = None,
                  rerun_path: str | None = None, rerun_spawn: bool = False, **kwargs) -> None:
+        check_keywords(type(self).__name__, kwargs)
         self.config: EnvConfig = load_config(config, task=task, **kwargs)
         self.core = FlexSatCore(self.config, 1)
         high = self.core.layout.high
@@ -174,6 +204,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: expected None or one of "
                              f"{self.metadata['render_modes']}, found {render_mode!r}")
+        self.metadata["render_modes"] = render_modes()
         self.render_mode = render_mode
         self._recorder = None
         self._rerun_args = (rerun_path, rerun_spawn)

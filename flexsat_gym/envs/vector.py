@@ -37,6 +37,7 @@ from gymnasium.vector.utils import batch_space
 from .actuator import validate_action
 from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
+from .env import check_keywords
 
 __all__ = ["FlexSatVectorEnv"]
 
@@ -77,6 +78,7 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
                                  f"'disabled' or an AutoresetMode, found {autoreset_mode!r}") \
                     from None
         self.metadata = {**self.metadata, "autoreset_mode": mode}
+        check_keywords(type(self).__name__, kwargs)
         self.config: EnvConfig = load_config(config, task=task, **kwargs)
         self.num_envs = int(num_envs)
         self.core = FlexSatCore(self.config, self.num_envs)

@@ -1,32 +1,104 @@
-"""YAML helpers shared by the env configs and the agents' configs."""
+"""YAML helpers shared by the env configs and the agents' configs.
+
+:func:`load` is the one way the package reads a YAML text a user gave it: ``yaml.safe_load``
+(no tags that build Python objects) after three checks on the composed node graph, each a
+:class:`YamlError` (a ``ValueError``) with the line(s):
+
+* the text is at most :data:`MAX_BYTES` long;
+* a mapping repeats no key (PyYAML silently keeps the last one);
+* the document, aliases expanded, has at most :data:`MAX_NODES` nodes (a "billion laughs"
+  file of a few hundred bytes otherwise expands to millions of nodes).
+"""
 
 from __future__ import annotations
 
+from typing import Any
+
 import yaml
 
-__all__ = ["key_lines"]
+__all__ = ["MAX_BYTES", "MAX_NODES", "YamlError", "key_lines", "load"]
+
+#: largest YAML text accepted [characters] (configs are a few kB)
+MAX_BYTES = 1_000_000
+#: most nodes of a document with its aliases expanded
+MAX_NODES = 100_000
 
 
-def key_lines(text: str) -> dict:
-    """{key path tuple: 1-based line} for every mapping key and sequence item of a YAML text."""
-    out: dict = {}
+class YamlError(ValueError):
+    """A YAML text that is malformed, too large, expands too far or repeats a key.
+    ``line``: the 1-based line (None when not one line); ``detail``: the message without it."""
 
-    def walk(node, path):
+    def __init__(self, detail: str, line: int | None = None, syntax: bool = False) -> None:
+        super().__init__(f"line {line}: {detail}" if line else detail)
+        self.detail, self.line, self.syntax = detail, line, syntax
+
+
+def _syntax_error(exc: yaml.YAMLError) -> YamlError:
+    """PyYAML's parse error as a YamlError (``syntax=True``: the text is not YAML)."""
+    mark = getattr(exc, "problem_mark", None)
+    return YamlError(str(getattr(exc, "problem", None) or exc),
+                     mark.line + 1 if mark is not None else None, syntax=True)
+
+
+def _compose(text: str):
+    if len(text) > MAX_BYTES:
+        raise YamlError(f"the file is {len(text)} characters long; YAML configs are limited to "
+                        f"{MAX_BYTES}")
+    try:
+        return yaml.compose(text, Loader=yaml.SafeLoader)
+    except yaml.YAMLError as exc:
+        raise _syntax_error(exc) from None
+
+
+def _walk(root, visit=None) -> None:
+    """Visit every (key path, node) of the composed graph, aliases expanded, counting nodes
+    (:data:`MAX_NODES`) and rejecting repeated mapping keys."""
+    count = 0
+    stack = [((), root)]
+    while stack:
+        path, node = stack.pop()
+        count += 1
+        if count > MAX_NODES:
+            raise YamlError(f"the document expands (aliases included) to more than {MAX_NODES} "
+                            f"nodes; anchors and aliases (&a / *a) may not multiply it like this")
         if isinstance(node, yaml.MappingNode):
+            seen: dict = {}
             for k, v in node.value:
+                if isinstance(k, yaml.ScalarNode) and k.tag != "tag:yaml.org,2002:merge":
+                    key = (k.tag, k.value)
+                    if key in seen:
+                        raise YamlError(f"duplicate key {k.value!r} at lines {seen[key]} and "
+                                        f"{k.start_mark.line + 1}", k.start_mark.line + 1)
+                    seen[key] = k.start_mark.line + 1
                 p = path + (k.value,)
-                out[p] = k.start_mark.line + 1
-                walk(v, p)
+                if visit is not None:
+                    visit(p, k.start_mark.line + 1)
+                stack.append((p, v))
         elif isinstance(node, yaml.SequenceNode):
             for i, v in enumerate(node.value):
                 p = path + (i,)
-                out[p] = v.start_mark.line + 1
-                walk(v, p)
+                if visit is not None:
+                    visit(p, v.start_mark.line + 1)
+                stack.append((p, v))
 
-    try:
-        root = yaml.compose(text, Loader=yaml.SafeLoader)
-    except yaml.YAMLError:
-        return out
+
+def load(text: str) -> tuple[Any, dict]:
+    """``(data, key_lines)`` of a YAML text, checked as the module docstring says."""
+    root = _compose(text)
+    lines: dict = {}
     if root is not None:
-        walk(root, ())
-    return out
+        _walk(root, lines.setdefault)
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:   # composed fine, but a value cannot be constructed
+        raise _syntax_error(exc) from None
+    return data, lines
+
+
+def key_lines(text: str) -> dict:
+    """{key path tuple: 1-based line} for every mapping key and sequence item of a YAML text
+    ({} for a text :func:`load` rejects)."""
+    try:
+        return load(text)[1]
+    except YamlError:
+        return {}

@@ -22,6 +22,12 @@ def _cmd_physics(args: argparse.Namespace) -> int:
 
     from flexsat_gym.dynamics import HybridModel, default_spacecraft
 
+    if not (np.isfinite(args.duration) and 0 < args.duration <= 3600):
+        raise ValueError(f"--duration: expected a number in (0, 3600] [s], found {args.duration}")
+    if not np.isfinite(args.torque):
+        raise ValueError(f"--torque: expected a finite number [N m], found {args.torque}")
+    if not 1 <= args.modes <= 12:
+        raise ValueError(f"--modes: expected an integer in [1, 12], found {args.modes}")
     model = HybridModel(default_spacecraft(n_modes=args.modes), geometric_stiffening=True)
     dt, T = model.dt, args.duration
     t = np.arange(0.0, T + 0.5 * dt, dt)
@@ -133,9 +139,37 @@ _PLUGINS = (
 )
 
 
+def user_error_line(exc: BaseException) -> str | None:
+    """The one-line message of a user error (a bad file, path, value or env id), or None for
+    anything else (a bug, which keeps its traceback).  ``FLEXSAT_TRACEBACK=1`` shows tracebacks
+    of user errors too."""
+    import os
+
+    if os.environ.get("FLEXSAT_TRACEBACK"):
+        return None
+    user = [ValueError, OSError]
+    for mod, name in (("gymnasium.error", "Error"), ("yaml", "YAMLError"), ("pickle", "UnpicklingError"),
+                      ("zipfile", "BadZipFile"), ("flexsat_gym.agents.common", "AgentsError")):
+        m = sys.modules.get(mod)
+        if m is not None:
+            user.append(getattr(m, name))
+    if not isinstance(exc, tuple(user)):
+        return None
+    msg = " ".join(str(exc).split()) or type(exc).__name__
+    return msg if isinstance(exc, (ValueError, OSError)) or "Agents" in type(exc).__name__ \
+        else f"{type(exc).__name__}: {msg}"
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except Exception as exc:
+        line = user_error_line(exc)
+        if line is None:
+            raise
+        print(f"flexsat {args.command}: error: {line}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

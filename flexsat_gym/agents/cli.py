@@ -33,6 +33,14 @@ def _guarded_call(name: str, fn, args: argparse.Namespace) -> int:
         print(f"flexsat {name}: error: {exc}; install the train extra: pip install 'flexsat-gym[train]'",
               file=sys.stderr)
         return 2
+    except Exception as exc:
+        from flexsat_gym.cli import user_error_line
+
+        line = user_error_line(exc)
+        if line is None:
+            raise
+        print(f"flexsat {name}: error: {line}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"flexsat {name}: interrupted", file=sys.stderr)
         return 130

@@ -18,7 +18,9 @@ from typing import Any
 import numpy as np
 import yaml
 
-from flexsat_gym._yaml import key_lines
+from flexsat_gym._files import check_writable  # noqa: F401  (re-exported for the scripts)
+from flexsat_gym._yaml import MAX_BYTES, YamlError
+from flexsat_gym._yaml import load as load_yaml
 
 ALGOS = ("ppo", "sac", "td3")
 BASELINE_POLICIES = ("zero", "pd", "lqr", "lqg", "shaped")
@@ -91,23 +93,27 @@ class YamlFile:
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
         try:
+            if self.path.stat().st_size > MAX_BYTES:
+                raise AgentsError(f"config file {str(self.path)!r}: {self.path.stat().st_size} bytes; YAML "
+                                  f"configs are limited to {MAX_BYTES}")
             text = self.path.read_text(encoding="utf-8")
         except OSError as exc:
             raise AgentsError(f"config file {str(self.path)!r}: cannot be read ({exc.strerror})") from None
+        except UnicodeDecodeError as exc:
+            raise AgentsError(f"config file {str(self.path)!r}: not a UTF-8 text file (byte {exc.start}: "
+                              f"{exc.reason}); expected YAML") from None
         try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            line = f":{mark.line + 1}" if mark is not None else ""
-            problem = getattr(exc, "problem", None) or str(exc)
-            raise AgentsError(f"{self.path}{line}: malformed YAML: {problem}") from None
+            data, lines = load_yaml(text)
+        except YamlError as exc:
+            raise AgentsError(f"{self.path}{f':{exc.line}' if exc.line else ''}: "
+                              f"{'malformed YAML: ' if exc.syntax else ''}{exc.detail}") from None
         if data is None:
             data = {}
         if not isinstance(data, dict):
             raise AgentsError(f"{self.path}:1: expected a mapping at the top level, found "
                               f"{type(data).__name__}")
         self.data = data
-        self.lines = key_lines(text)
+        self.lines = lines
 
     def where(self, *keys) -> str:
         path = tuple(str(k) for k in keys)
@@ -199,8 +205,11 @@ def atomic_dir(out: str | os.PathLike, force: bool = False) -> Iterator[Path]:
     """Yield a temporary folder beside ``out``; on success it replaces ``out``, on error it is
     removed (nothing half-written is left)."""
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise AgentsError(f"--out {str(out)!r} is a file, not a folder; choose another --out")
     if out.exists() and not force:
         raise AgentsError(f"output folder {str(out)!r} exists; choose another --out or pass --force")
+    check_writable(out, "--out")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
     umask = os.umask(0)

@@ -7,6 +7,7 @@ import argparse
 import csv
 import os
 import pickle
+import shutil
 import sys
 import time
 from pathlib import Path
@@ -15,7 +16,15 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .common import BASELINE_POLICIES, AgentsError, atomic_dir, check_env_id, hardware, write_json
+from .common import (
+    BASELINE_POLICIES,
+    AgentsError,
+    atomic_dir,
+    check_env_id,
+    check_writable,
+    hardware,
+    write_json,
+)
 from .metrics import ENERGY_TOL_J, POINTING_TOL_RAD, Trajectory, aggregate, episode_metrics, root_strain_columns
 
 DESCRIPTION = """\
@@ -285,6 +294,8 @@ def evaluate(env_id: str, policy: Any, episodes: int = 10, seed: int = 0, out: s
     env_id = check_env_id(env_id)
     if episodes < 1:
         raise AgentsError(f"--episodes: expected >= 1, found {episodes}")
+    if rerun:   # fail now, not after the rollouts
+        check_writable(rerun, "--rerun", directory_ok=False)
     t0 = time.perf_counter()
     trajs, name, labels = rollout(env_id, policy, episodes, seed, env_kwargs, deterministic, algo=algo)
     wall = time.perf_counter() - t0
@@ -315,11 +326,14 @@ def evaluate(env_id: str, policy: Any, episodes: int = 10, seed: int = 0, out: s
         if rerun_final is not None:
             rerun_tmp = tmp / "recording.rrd"
             record(env_id, policy, min(rerun_episodes, episodes), seed, rerun_tmp, env_kwargs, algo)
-    if rerun_final is not None:
-        rerun_final.parent.mkdir(parents=True, exist_ok=True)
-        os.replace(Path(out) / "recording.rrd", rerun_final)
-        metrics["rerun"] = str(rerun_final)
-        write_json(Path(out) / "metrics.json", metrics)
+            try:   # inside the folder's transaction: a failed move leaves no --out folder
+                rerun_final.parent.mkdir(parents=True, exist_ok=True)
+                shutil.move(rerun_tmp, rerun_final)
+            except OSError as exc:
+                raise AgentsError(f"--rerun {str(rerun_final)!r}: cannot be written "
+                                  f"({exc.strerror or exc})") from None
+            metrics["rerun"] = str(rerun_final)
+            write_json(tmp / "metrics.json", metrics)
     return metrics
 
 
@@ -383,8 +397,11 @@ def env_kwargs_from(args) -> dict:
 def run(args: argparse.Namespace) -> int:
     if args.episodes < 1:
         raise AgentsError(f"--episodes: expected >= 1, found {args.episodes}")
-    if args.pointing_tol_deg <= 0 or args.energy_tol_j <= 0:
-        raise AgentsError("--pointing-tol-deg and --energy-tol-j: expected > 0")
+    for flag, v in (("--pointing-tol-deg", args.pointing_tol_deg), ("--energy-tol-j", args.energy_tol_j)):
+        if not (np.isfinite(v) and v > 0):   # NaN compares false: every episode would "settle"
+            raise AgentsError(f"{flag}: expected a finite number > 0, found {v}")
+    if args.rerun_episodes < 1:
+        raise AgentsError(f"--rerun-episodes: expected >= 1, found {args.rerun_episodes}")
     m = evaluate(args.env_id, args.policy, args.episodes, args.seed, args.out, env_kwargs_from(args),
                  float(np.radians(args.pointing_tol_deg)), args.energy_tol_j, not args.stochastic,
                  args.rerun, args.rerun_episodes, args.algo, args.force, not args.no_plots)

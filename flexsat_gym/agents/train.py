@@ -224,7 +224,11 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
     n_envs = int(hp.get("n_envs", 8))
     env_kwargs = dict(hp.get("env_kwargs") or {})
     eval_env_kwargs = dict(hp["eval_env_kwargs"] or {}) if "eval_env_kwargs" in hp else dict(env_kwargs)
+    if checkpoint_every < 0:
+        raise AgentsError(f"--checkpoint-every: expected >= 0 (0: no checkpoints), found {checkpoint_every}")
     resume_path = _resume_path(resume) if resume else None
+    if resume_path is not None:
+        _check_resume_env(resume, resume_path, env_id)
     out = Path(out)
     with atomic_dir(out, force=force) as tmp:
         try:
@@ -363,6 +367,26 @@ def _resume_path(resume: str) -> Path:
     return p
 
 
+def _check_resume_env(resume: str, path: Path, env_id: str) -> None:
+    """The checkpoint's run folder (its own or the one above ``checkpoints/``) names the env it
+    was trained on (run.json or config.yaml); another env is an error naming both."""
+    for folder in (path.parent, path.parent.parent):
+        for name in ("run.json", "config.yaml"):
+            f = folder / name
+            if not f.is_file():
+                continue
+            try:
+                data = yaml.safe_load(f.read_text(encoding="utf-8"))   # JSON is YAML
+            except (OSError, UnicodeDecodeError, yaml.YAMLError):
+                continue
+            trained = data.get("env_id") if isinstance(data, dict) else None
+            if isinstance(trained, str) and trained != env_id:
+                raise AgentsError(f"--resume {resume}: the checkpoint was trained on {trained}, this run is on "
+                                  f"{env_id}; resume on {trained} or train a new model")
+            if trained:
+                return
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("env_id", metavar="ENV_ID", help="FlexSat env id, e.g. FlexSat-Vibration-v0")
     p.add_argument("--algo", required=True, metavar="ppo|sac|td3", help="the SB3 algorithm")
@@ -397,8 +421,12 @@ def run(args: argparse.Namespace) -> int:
                   hyperparams=parse_overrides(args.hyperparams), hyperparams_file=args.hyperparams_file,
                   resume=args.resume, checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
                   eval_episodes=args.eval_episodes, progress=not args.no_progress, force=args.force)
-    except KeyboardInterrupt:
-        print(f"flexsat train: saved the interrupted run in {args.out}", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        if exc.args == (str(Path(args.out)),):   # raised by train() after the folder was written
+            print(f"flexsat train: saved the interrupted run in {args.out}", file=sys.stderr)
+        else:
+            print(f"flexsat train: interrupted before anything was saved; {args.out} was not written",
+                  file=sys.stderr)
         return 130
     fe = r.get("final_eval") or {}
     print(f"{r['env_id']} {r['algo']} seed {r['seed']}: {r['trained_timesteps']} steps in {r['wall_time_s']:.1f} s "

@@ -20,7 +20,8 @@ and what was found, plus the file and line when it came from YAML::
     actuator.max_torque: expected a positive finite number [N m], found -1.0 (slew.yaml:7)
 
 Unknown keys are rejected the same way (with the list of known ones).  YAML is read with
-``yaml.safe_load``; line numbers come from ``yaml.compose`` of the same text.
+``yaml.safe_load`` after the checks of :func:`flexsat_gym._yaml.load` (size, alias expansion,
+duplicate keys); line numbers come from ``yaml.compose`` of the same text.
 """
 
 from __future__ import annotations
@@ -34,9 +35,9 @@ from importlib import resources
 from typing import Any, get_args, get_origin, get_type_hints
 
 import numpy as np
-import yaml
 
-from flexsat_gym._yaml import key_lines
+from flexsat_gym._yaml import MAX_BYTES, YamlError
+from flexsat_gym._yaml import load as load_yaml
 from flexsat_gym.dynamics import Appendage, Hub, Spacecraft
 
 __all__ = [
@@ -616,19 +617,26 @@ def _merge(base: dict, over: Mapping) -> dict:
 
 # --------------------------------------------------------------------------- YAML and presets
 def read_yaml(path: str | os.PathLike, text: str | None = None) -> tuple[Any, _Where]:
-    """``yaml.safe_load`` a file (or its ``text``), with the key -> line map for errors."""
+    """Load a YAML file (or its ``text``) with :func:`flexsat_gym._yaml.load`, with the key ->
+    line map for errors."""
     name = os.fspath(path)
     if text is None:
         try:
+            if os.path.getsize(name) > MAX_BYTES:
+                raise ConfigError(f"config file {name!r}: {os.path.getsize(name)} bytes; YAML configs "
+                                  f"are limited to {MAX_BYTES}")
             with open(name, encoding="utf-8") as f:
                 text = f.read()
         except OSError as exc:
             raise ConfigError(f"config file {name!r}: cannot be read ({exc.strerror})") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"config file {name!r}: not a UTF-8 text file (byte {exc.start}: "
+                              f"{exc.reason}); expected YAML") from None
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"config file {name!r}: invalid YAML: {exc}") from None
-    return data, _Where(os.path.basename(name), key_lines(text))
+        data, lines = load_yaml(text)
+    except YamlError as exc:
+        raise ConfigError(f"config file {name!r}: {'invalid YAML: ' if exc.syntax else ''}{exc}") from None
+    return data, _Where(os.path.basename(name), lines)
 
 
 def _preset_dir(kind: str):

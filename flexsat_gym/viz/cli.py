@@ -110,13 +110,22 @@ def _cmd_viz(args: argparse.Namespace) -> int:
                                                             "shaped") else args.policy
         out = f"flexsat_{entity_name(args.env_id, 'env')}_{entity_name(pol, 'policy')}" \
               f"_seed{args.seed}.rrd"
+    from pathlib import Path
+
+    from flexsat_gym._files import check_writable
+
+    existed = out is not None and Path(out).exists()
     try:
+        if out is not None:
+            check_writable(out, "--out", directory_ok=False)
         res = record_rollouts(args.env_id, args.policy, episodes=args.episodes, seed=args.seed,
                               out=out, spawn=args.spawn, exaggeration=args.exaggeration,
                               algo=args.algo, max_steps=args.max_steps,
                               deterministic=not args.stochastic)
-    except (ValueError, ImportError) as exc:
-        print(f"flexsat viz: {exc}", file=sys.stderr)
+    except (ValueError, ImportError, RuntimeError, OSError) as exc:   # rerun raises RuntimeError
+        if out is not None and not existed and Path(out).is_file():
+            Path(out).unlink()   # no half-written recording
+        print(f"flexsat viz: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     rets = ", ".join(f"{r:.4g}" for r in res["returns"])
     print(f"flexsat viz: {args.env_id}, policy {res['policy']}, {len(res['returns'])} "
@@ -136,6 +145,16 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(f"flexsat replay: no such file: {path}", file=sys.stderr)
         return 2
     try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as exc:
+        print(f"flexsat replay: error: {path}: cannot be read ({exc.strerror})", file=sys.stderr)
+        return 2
+    if not head.startswith(b"RRF"):   # rerun's file header (FourCC "RRF2")
+        what = "empty" if not head else f"not a rerun recording (header {head!r}, expected b'RRF2')"
+        print(f"flexsat replay: error: {path}: {what}", file=sys.stderr)
+        return 2
+    try:
         rr, _ = require_rerun()
     except RerunNotInstalledError as exc:
         print(f"flexsat replay: {exc}", file=sys.stderr)
@@ -147,7 +166,12 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            data = read_rrd(path)
+            try:
+                data = read_rrd(path)
+            except (RuntimeError, ValueError, OSError) as exc:   # truncated or corrupt
+                print(f"flexsat replay: error: {path}: cannot be read as a recording "
+                      f"({' '.join(str(exc).split())})", file=sys.stderr)
+                return 2
         t, _ = data.column("/plots/body_rates", "Scalars:scalars")
         print(f"{path}: application {data.application_id}, recording {data.recording_id}")
         print(f"  name: {data.recording_name}")
@@ -160,7 +184,27 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     import subprocess
 
     if args.verify:
-        return subprocess.call([sys.executable, "-m", "rerun_cli", "rrd", "verify", str(path)])
+        return _verify(path, rr.__version__)
     cmd = [sys.executable, "-m", "rerun_cli", str(path)]
     print(f"flexsat replay: opening {path} with rerun {rr.__version__}", file=sys.stderr)
     return subprocess.call(cmd)
+
+
+def _verify(path, version: str) -> int:
+    """``rerun rrd verify`` (which exits 0 even when verification fails): 0 only when it says
+    at least one file verified and reports no error; else one line and exit status 2."""
+    import re
+    import subprocess
+
+    r = subprocess.run([sys.executable, "-m", "rerun_cli", "rrd", "verify", str(path)],
+                       capture_output=True, text=True)
+    text = re.sub(r"\x1b\[[0-9;]*m", "", r.stdout + "\n" + r.stderr)
+    ok = r.returncode == 0 and re.search(r"Error|ERROR", text) is None and \
+        re.search(r"\b[1-9]\d* files? verified without error", text) is not None
+    if ok:
+        print(f"flexsat replay: {path}: verified with rerun {version}")
+        return 0
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    why = next((ln for ln in lines if re.search(r"Error|ERROR", ln)), lines[-1] if lines else "no output")
+    print(f"flexsat replay: error: {path}: verification failed ({why[:300]})", file=sys.stderr)
+    return 2

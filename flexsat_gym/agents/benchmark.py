@@ -138,6 +138,7 @@ def _short(env_id: str) -> str:
 
 
 def _train_job(job: dict) -> dict:
+    from .progress import stop_requested
     from .train import train
 
     run_dir = Path(job["out"])
@@ -146,12 +147,107 @@ def _train_job(job: dict) -> dict:
 
         r = json.loads((run_dir / "run.json").read_text())
         if r.get("status") == "completed" and r.get("timesteps") == job["timesteps"]:
-            return r
-    if job.get("embedded"):   # the main job: hyperparameters given in full, no YAML files
-        return train(job["env_id"], job["algo"], job["timesteps"], job["seed"], run_dir, hp_resolved=job["hyperparams"],
-                     progress=False, force=True, quiet=True, **job["train"])
-    return train(job["env_id"], job["algo"], job["timesteps"], job["seed"], run_dir,
-                 hyperparams=job["hyperparams"], progress=False, force=True, quiet=True, **job["train"])
+            return {**r, "reused": True}
+    pf = job.get("progress_file")
+    if stop_requested(pf):    # Ctrl-C came before this run started
+        return {"status": "not started", "out": str(run_dir)}
+    try:
+        if job.get("embedded"):   # the main job: hyperparameters given in full, no YAML files
+            return train(job["env_id"], job["algo"], job["timesteps"], job["seed"], run_dir,
+                         hp_resolved=job["hyperparams"], progress=False, force=True, quiet=True,
+                         progress_file=pf, **job["train"])
+        return train(job["env_id"], job["algo"], job["timesteps"], job["seed"], run_dir,
+                     hyperparams=job["hyperparams"], progress=False, force=True, quiet=True, progress_file=pf,
+                     **job["train"])
+    except KeyboardInterrupt:   # stopped: train() saved the run folder with status "interrupted"
+        return _interrupted_run(run_dir)
+
+
+def _interrupted_run(run_dir: Path) -> dict:
+    import json
+
+    try:
+        r = json.loads((run_dir / "run.json").read_text())
+    except (OSError, ValueError):
+        return {"status": "not started", "out": str(run_dir)}
+    return r if r.get("status") == "interrupted" else {"status": "not started", "out": str(run_dir)}
+
+
+def _kept(jobs: list[dict], runs: dict, folder: str | None = None) -> str:
+    """What an interrupted benchmark leaves behind, for the user (``folder``: where the run
+    folders are, default: where the jobs wrote them)."""
+    status = {j["out"]: runs.get(j["out"], {}).get("status", "not started") for j in jobs}
+    done = [Path(o).name for o, st in status.items() if st == "completed"]
+    part = [(Path(o).name, runs[o]) for o, st in status.items() if st == "interrupted"]
+    folder = folder or (str(Path(jobs[0]["out"]).parent) if jobs else "runs")
+    lines = [f"interrupted before the evaluations; kept in {folder}:",
+             f"  {len(done)} completed run(s)" + (f": {', '.join(done)} (reused when the same command runs again)"
+                                                  if done else "")]
+    if part:
+        lines.append(f"  {len(part)} interrupted run(s), model saved: " + ", ".join(
+            f"{n} at {r.get('trained_timesteps', 0):,} of {r.get('timesteps', 0):,} steps" for n, r in part)
+            + " (trained again from the start next time; `flexsat train ... --resume DIR` continues one)")
+    rest = len(jobs) - len(done) - len(part)
+    if rest:
+        lines.append(f"  {rest} run(s) not started")
+    return "\n".join(lines)
+
+
+def _train_all(jobs: list[dict], n_jobs: int, progress_dir: Path, log) -> list[dict]:
+    """Train every job (``n_jobs`` worker processes at a time, or in this process), showing the
+    live progress of each (:class:`~flexsat_gym.agents.progress.Board`). Ctrl-C stops the
+    workers, each saving its run, and raises :class:`~flexsat_gym.agents.progress.Interrupted`
+    saying what was kept."""
+    from .progress import Board, Interrupted, ignore_sigint
+
+    board = Board(progress_dir, [(Path(j["out"]).name, j["timesteps"]) for j in jobs])
+    jobs = [{**j, "progress_file": board.path(Path(j["out"]).name)} for j in jobs]
+    runs: dict[str, dict] = {}
+
+    def done(job: dict, r: dict) -> None:
+        runs[job["out"]] = r
+        name = Path(job["out"]).name
+        if r.get("status") == "completed":
+            board.finish(name, "reused" if r.get("reused") else "trained")
+            board.log(f"  trained {name}: {r['wall_time_s']:.0f} s" + (" (reused)" if r.get("reused") else ""))
+        else:
+            board.finish(name, r.get("status", "?"))
+
+    with board:
+        try:
+            if n_jobs > 1 and len(jobs) > 1:
+                import multiprocessing as mp
+                from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+                ctx = mp.get_context("spawn")
+                with ProcessPoolExecutor(n_jobs, mp_context=ctx, initializer=ignore_sigint) as ex:
+                    futs = {ex.submit(_train_job, j): j for j in jobs}
+                    try:
+                        pending = set(futs)
+                        while pending:
+                            finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                            for f in finished:
+                                done(futs[f], f.result())
+                    except KeyboardInterrupt:
+                        board.log("stopping the training runs (each saves its model) ...")
+                        board.stop_workers()
+                        for f in futs:
+                            f.cancel()
+                        for f, j in futs.items():
+                            if not f.cancelled() and j["out"] not in runs:
+                                done(j, f.result())
+                        raise
+            else:
+                for j in jobs:          # in this process: Ctrl-C reaches train(), which saves the run
+                    r = _train_job(j)
+                    done(j, r)
+                    if r.get("status") != "completed":
+                        raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise Interrupted(_kept(jobs, runs)) from None
+    if any(r.get("status") != "completed" for r in runs.values()):
+        raise Interrupted(_kept(jobs, runs))
+    return [runs[j["out"]] for j in jobs]
 
 
 def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
@@ -178,27 +274,14 @@ def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
                              "train": tr, "embedded": bool(cfg.get("hp_resolved"))})
     t0 = time.perf_counter()
     log(f"benchmark: {len(jobs)} training runs, {cfg['jobs']} at a time; hardware: {hardware()}")
-    runs = []
-    if cfg["jobs"] > 1 and len(jobs) > 1:
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        with ProcessPoolExecutor(cfg["jobs"], mp_context=mp.get_context("spawn")) as ex:
-            for job, r in zip(jobs, ex.map(_train_job, jobs), strict=True):
-                log(f"  trained {Path(job['out']).name}: {r['wall_time_s']:.0f} s")
-                runs.append(r)
-    else:
-        for job in jobs:
-            r = _train_job(job)
-            log(f"  trained {Path(job['out']).name}: {r['wall_time_s']:.0f} s")
-            runs.append(r)
+    runs = _train_all(jobs, cfg["jobs"], out / ".progress", log)
     ev, st = cfg["eval"], cfg["settling"]
     results = []
     for job, r in zip(jobs, runs, strict=True):
         name = Path(job["out"]).name
         m = evaluate(job["env_id"], str(Path(job["out"]) / "model.zip"), ev["episodes"], ev["seed"],
                      out / "eval" / name, pointing_tol=st["pointing_tol_rad"], energy_tol=st["energy_tol_j"],
-                     force=True)
+                     force=True, progress=True)
         results.append({"env_id": job["env_id"], "policy": job["agent"], "algo": job["algo"], "seed": job["seed"],
                         "timesteps": job["timesteps"], "wall_time_s": r["wall_time_s"], "metrics": _summary(m),
                         "run": job["out"]})
@@ -207,7 +290,8 @@ def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
     for env_id, t in cfg["tasks"].items():
         for b in t["baselines"]:
             m = evaluate(env_id, b, ev["episodes"], ev["seed"], out / "eval" / f"{_short(env_id)}_{b}",
-                         pointing_tol=st["pointing_tol_rad"], energy_tol=st["energy_tol_j"], force=True)
+                         pointing_tol=st["pointing_tol_rad"], energy_tol=st["energy_tol_j"], force=True,
+                         progress=True)
             results.append({"env_id": env_id, "policy": b, "seed": None, "timesteps": 0,
                             "wall_time_s": 0.0, "metrics": _summary(m)})
             mc = evaluate(env_id, b, cfg["train"]["eval_episodes"], EVAL_SEED)

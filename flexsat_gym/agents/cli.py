@@ -41,8 +41,11 @@ def _guarded_call(name: str, fn, args: argparse.Namespace) -> int:
             raise
         print(f"flexsat {name}: error: {line}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"flexsat {name}: interrupted", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        from .progress import Interrupted
+
+        detail = f": {exc}" if isinstance(exc, Interrupted) and str(exc) else ""
+        print(f"\nflexsat {name}: interrupted{detail}", file=sys.stderr)
         return 130
 
 

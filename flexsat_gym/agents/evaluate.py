@@ -203,12 +203,20 @@ def resolve(policy: Any, venv, env_id: str, algo: str | None = None):
 
 # --------------------------------------------------------------------------- rollouts
 def rollout(env_id: str, policy: Any, episodes: int, seed: int = 0, env_kwargs: dict | None = None,
-            deterministic: bool = True, batch: int = 32, algo: str | None = None):
+            deterministic: bool = True, batch: int = 32, algo: str | None = None, progress: bool = False):
     """Run ``episodes`` episodes (episode i reset with ``seed + i``) on the native vector env, in
-    batches; returns ``(trajectories, policy name, strain labels)``."""
+    batches; returns ``(trajectories, policy name, strain labels)``. ``progress``: show the
+    episode-steps done (on stderr, for work longer than two seconds)."""
+    import gymnasium as gym
+
+    from flexsat_gym._progress import Meter
+
     trajs: list[Trajectory] = []
     name, labels = str(policy), []
     pol = None
+    steps = gym.spec(env_id).max_episode_steps or 1
+    meter = Meter(f"evaluating {env_id} ({episodes} episodes)", episodes * steps, "episode-steps",
+                  quiet_s=2.0 if progress else float("inf"))
     for start in range(0, episodes, batch):
         n = min(batch, episodes - start)
         venv = make_vec(env_id, n, env_kwargs)
@@ -218,13 +226,14 @@ def rollout(env_id: str, policy: Any, episodes: int, seed: int = 0, env_kwargs: 
             else:
                 pol.bind(venv)
             labels = list(venv.observation_layout()["strain"].labels) if "strain" in venv.observation_layout() else []
-            trajs.extend(_run_batch(venv, pol, seed + start, deterministic))
+            trajs.extend(_run_batch(venv, pol, seed + start, deterministic, meter))
         finally:
             venv.close()
+    meter.close()
     return trajs, name, labels
 
 
-def _run_batch(venv, pol, seed: int, deterministic: bool) -> list[Trajectory]:
+def _run_batch(venv, pol, seed: int, deterministic: bool, meter=None) -> list[Trajectory]:
     n = venv.num_envs
     obs, info = venv.reset(seed=seed)
     keys = ("time", "attitude_error", "elastic_energy", "strain", "torque")
@@ -242,6 +251,8 @@ def _run_batch(venv, pol, seed: int, deterministic: bool) -> list[Trajectory]:
             rec[k].append(np.array(info[k], dtype=float))
         rec["reward"].append(np.asarray(reward, dtype=float))
         length[alive] += 1
+        if meter is not None:
+            meter.update(int(alive.sum()))
         done = (te | tr) & alive
         for i in np.flatnonzero(done):
             term[i] = bool(te[i])
@@ -288,16 +299,18 @@ def plot_timeseries(trajs: list[Trajectory], root_cols, path: Path, title: str) 
 def evaluate(env_id: str, policy: Any, episodes: int = 10, seed: int = 0, out: str | os.PathLike | None = None,
              env_kwargs: dict | None = None, pointing_tol: float = POINTING_TOL_RAD,
              energy_tol: float = ENERGY_TOL_J, deterministic: bool = True, rerun: str | None = None,
-             rerun_episodes: int = 1, algo: str | None = None, force: bool = False, plots: bool = True) -> dict:
+             rerun_episodes: int = 1, algo: str | None = None, force: bool = False, plots: bool = True,
+             progress: bool = False) -> dict:
     """Evaluate and (with ``out``) write the files listed in ``flexsat evaluate --help``;
-    returns the metrics dict."""
+    returns the metrics dict. ``progress``: show the progress of long evaluations on stderr."""
     env_id = check_env_id(env_id)
     if episodes < 1:
         raise AgentsError(f"--episodes: expected >= 1, found {episodes}")
     if rerun:   # fail now, not after the rollouts
         check_writable(rerun, "--rerun", directory_ok=False)
     t0 = time.perf_counter()
-    trajs, name, labels = rollout(env_id, policy, episodes, seed, env_kwargs, deterministic, algo=algo)
+    trajs, name, labels = rollout(env_id, policy, episodes, seed, env_kwargs, deterministic, algo=algo,
+                                  progress=progress)
     wall = time.perf_counter() - t0
     cols = root_strain_columns(labels)
     rows = [{"episode": i, "seed": seed + i, **episode_metrics(tr, cols, pointing_tol, energy_tol)}
@@ -325,7 +338,8 @@ def evaluate(env_id: str, policy: Any, episodes: int = 10, seed: int = 0, out: s
                             f"{env_id} — {name}, {episodes} episodes from seed {seed}")
         if rerun_final is not None:
             rerun_tmp = tmp / "recording.rrd"
-            record(env_id, policy, min(rerun_episodes, episodes), seed, rerun_tmp, env_kwargs, algo)
+            record(env_id, policy, min(rerun_episodes, episodes), seed, rerun_tmp, env_kwargs, algo,
+                   progress=progress)
             try:   # inside the folder's transaction: a failed move leaves no --out folder
                 rerun_final.parent.mkdir(parents=True, exist_ok=True)
                 shutil.move(rerun_tmp, rerun_final)
@@ -337,8 +351,9 @@ def evaluate(env_id: str, policy: Any, episodes: int = 10, seed: int = 0, out: s
     return metrics
 
 
-def record(env_id: str, policy: Any, episodes: int, seed: int, path: Path, env_kwargs=None, algo=None) -> Path:
-    """A rerun recording of ``episodes`` episodes (needs the viz extra)."""
+def record(env_id: str, policy: Any, episodes: int, seed: int, path: Path, env_kwargs=None, algo=None,
+           progress: bool = True) -> Path:
+    """A rerun recording of ``episodes`` episodes (needs the viz extra); ``progress``: show it."""
     try:
         from flexsat_gym.viz.rollout import make_env, record_rollouts
     except ImportError as exc:
@@ -354,7 +369,7 @@ def record(env_id: str, policy: Any, episodes: int, seed: int, path: Path, env_k
             from flexsat_gym.control import make_baseline
 
             pol = make_baseline(str(policy), env)
-        record_rollouts(env, pol, episodes=episodes, seed=seed, out=str(path))
+        record_rollouts(env, pol, episodes=episodes, seed=seed, out=str(path), progress=progress)
     finally:
         env.close()
     return path
@@ -404,7 +419,7 @@ def run(args: argparse.Namespace) -> int:
         raise AgentsError(f"--rerun-episodes: expected >= 1, found {args.rerun_episodes}")
     m = evaluate(args.env_id, args.policy, args.episodes, args.seed, args.out, env_kwargs_from(args),
                  float(np.radians(args.pointing_tol_deg)), args.energy_tol_j, not args.stochastic,
-                 args.rerun, args.rerun_episodes, args.algo, args.force, not args.no_plots)
+                 args.rerun, args.rerun_episodes, args.algo, args.force, not args.no_plots, progress=True)
     st = m["mean_settling_time_s"]
     print(f"{m['env_id']} {m['policy']}: return {m['mean_return']:.2f} ± {m['std_return']:.2f} over "
           f"{m['episodes']} episodes; settling {'never' if st is None else f'{st:.2f} s'} "

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import time
 from pathlib import Path
 
@@ -54,6 +55,7 @@ def main_job(out: str | os.PathLike = "runs/main", timesteps: int = TIMESTEPS, s
     from .benchmark import group, run_benchmark
     from .common import AgentsError, atomic_dir
     from .evaluate import record
+    from .progress import Interrupted
 
     out = Path(out)
     if out.exists() and not force:
@@ -61,7 +63,10 @@ def main_job(out: str | os.PathLike = "runs/main", timesteps: int = TIMESTEPS, s
     cfg = config(timesteps, seeds, episodes, residual)
     t0 = time.perf_counter()
     with atomic_dir(out, force=force) as tmp:
-        summary = run_benchmark(cfg, tmp, log=log)
+        try:
+            summary = run_benchmark(cfg, tmp, log=log)
+        except Interrupted as exc:      # Ctrl-C: keep the trained runs, say where
+            raise Interrupted(_keep_interrupted(tmp, out, str(exc))) from None
         name = cfg["algos"][0]
         best = min(summary["results"], key=lambda r: -r["metrics"]["mean_return"] if r["seed"] is not None
                    else float("inf"))
@@ -75,6 +80,19 @@ def main_job(out: str | os.PathLike = "runs/main", timesteps: int = TIMESTEPS, s
         (tmp / "report.md").write_text(report, encoding="utf-8")
         _relocate(tmp, out)
     return out / "report.md"
+
+
+def _keep_interrupted(tmp: Path, out: Path, message: str) -> str:
+    """Move an interrupted main job's folder to ``<out>-interrupted`` (or -2, -3, ...); returns
+    the message with the new place."""
+    keep, k = out.with_name(f"{out.name}-interrupted"), 1
+    while keep.exists():
+        k += 1
+        keep = out.with_name(f"{out.name}-interrupted-{k}")
+    shutil.rmtree(tmp / ".progress", ignore_errors=True)
+    _relocate(tmp, keep)
+    os.replace(tmp, keep)
+    return message.replace(str(tmp), str(keep)) + "\n(`flexsat run` starts again from the beginning)"
 
 
 def _relocate(tmp: Path, out: Path) -> None:

@@ -199,9 +199,11 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
           hyperparams: dict | None = None, hyperparams_file: str | None = None, resume: str | None = None,
           checkpoint_every: int = 50_000, eval_every: int = 25_000, eval_episodes: int = 8,
           progress: bool = True, force: bool = False, quiet: bool = False,
-          hp_resolved: dict | None = None) -> dict:
+          hp_resolved: dict | None = None, progress_file: str | None = None) -> dict:
     """Train and write the run folder (see ``flexsat train --help``); returns run.json's dict.
-    ``hp_resolved`` bypasses the YAML files (used by the main job's embedded defaults)."""
+    ``hp_resolved`` bypasses the YAML files (used by the main job's embedded defaults);
+    ``progress_file``: report steps there for a :class:`~flexsat_gym.agents.progress.Board`
+    (and stop, saving the run as interrupted, when the board asks)."""
     import torch
 
     env_id = check_env_id(env_id)
@@ -296,6 +298,10 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
         t0 = time.perf_counter()
         cbs = make_callbacks(tmp, hp, n_envs, checkpoint_every, eval_every, eval_episodes, env_id, eval_env_kwargs,
                              t0, quiet)
+        if progress_file is not None:
+            from .progress import training_callback
+
+            cbs.insert(0, training_callback(progress_file, out.name, timesteps))
         bar = progress and _progress_bar_available()
         if progress and not bar and not quiet:
             print("flexsat train: no progress bar (install tqdm and rich)", file=sys.stderr)
@@ -308,8 +314,9 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
             model.learn(timesteps, callback=cbs, progress_bar=bar, reset_num_timesteps=resume_path is None)
         except KeyboardInterrupt:
             status = "interrupted"
-            print(f"\nflexsat train: interrupted at {model.num_timesteps} steps; saving the model",
-                  file=sys.stderr)
+            if not quiet:
+                print(f"\nflexsat train: interrupted at {model.num_timesteps} steps; saving the model",
+                      file=sys.stderr)
         wall = time.perf_counter() - t0
         if status == "completed":
             cbs[-1].evaluate()       # final point of the learning curve

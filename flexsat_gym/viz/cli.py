@@ -121,7 +121,7 @@ def _cmd_viz(args: argparse.Namespace) -> int:
         res = record_rollouts(args.env_id, args.policy, episodes=args.episodes, seed=args.seed,
                               out=out, spawn=args.spawn, exaggeration=args.exaggeration,
                               algo=args.algo, max_steps=args.max_steps,
-                              deterministic=not args.stochastic)
+                              deterministic=not args.stochastic, progress=True)
     except (ValueError, ImportError, RuntimeError, OSError) as exc:   # rerun raises RuntimeError
         if out is not None and not existed and Path(out).is_file():
             Path(out).unlink()   # no half-written recording

@@ -185,7 +185,7 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
                     out: str | Path | None = None, spawn: bool = False,
                     exaggeration: float = DEFAULT_EXAGGERATION, algo: str | None = None,
                     max_steps: int | None = None, deterministic: bool = True,
-                    env_kwargs: dict | None = None, recorder=None) -> dict:
+                    env_kwargs: dict | None = None, recorder=None, progress: bool = False) -> dict:
     """Run ``policy`` for ``episodes`` episodes and record them in one recording.
 
     Args:
@@ -194,10 +194,13 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
         seed: reset seed of the first episode (episode i uses ``seed + i``); None: unseeded.
         out: the ``.rrd`` file; spawn: stream to a new viewer (both allowed).
         recorder: an existing :class:`RerunRecorder` to log into (then out/spawn are ignored).
+        progress: show the steps recorded on stderr (for recordings longer than two seconds).
 
     Returns:
         ``{"path", "returns", "lengths", "policy"}``.
     """
+    from flexsat_gym._progress import Meter
+
     from .recorder import RerunRecorder
 
     if episodes < 1:
@@ -216,6 +219,9 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
                                 observation_layout=meta["observation_layout"])
             rec.series_names.update(meta["series_names"])
         returns, lengths = [], []
+        limit = max_steps or (env.spec.max_episode_steps if env.spec is not None else None) or 1
+        meter = Meter(f"recording {meta['env_id']} ({episodes} episode(s))", episodes * limit,
+                      quiet_s=2.0 if progress else float("inf"))
         try:
             for ep in range(episodes):
                 s = None if seed is None else int(seed) + ep
@@ -232,12 +238,14 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
                     n += 1
                     t = None if _has_time(info) else n * float(env.unwrapped.model.dt)
                     rec.log_step(**env_sample(env, obs, info, action, t=t))
+                    meter.update()
                     if term or trunc or (max_steps is not None and n >= max_steps):
                         break
                 rec.end_episode(reward=f"{ret:.4g}", terminated=bool(term))
                 returns.append(ret)
                 lengths.append(n)
         finally:
+            meter.close()
             if recorder is None:
                 rec.close()
         return {"path": rec.path, "returns": returns, "lengths": lengths, "policy": pname}

@@ -1,0 +1,93 @@
+"""One progress line for long loops (used by evaluations, recordings and the training board of
+:mod:`flexsat_gym.agents.progress`): steps done of the total, steps/s and ETA.
+
+In a terminal the line is redrawn in place; otherwise (a log file, CI) a line is printed at
+least every ``interval`` seconds. Standard library only, so every sub-package may use it."""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from typing import TextIO
+
+__all__ = ["Meter", "duration", "format_row"]
+
+
+def duration(s: float | None) -> str:
+    if s is None or s != s or s == float("inf"):
+        return "?"
+    s = int(round(s))
+    if s < 60:
+        return f"{s}s"
+    if s < 3600:
+        return f"{s // 60}m{s % 60:02d}s"
+    return f"{s // 3600}h{(s % 3600) // 60:02d}m"
+
+
+def format_row(label: str, done: int, total: int, rate: float | None, status: str = "running",
+               elapsed: float | None = None, width: int = 28, unit: str = "steps") -> str:
+    """One line: label, bar, done/total, percent, rate, ETA (or the final status)."""
+    frac = min(max(done / total, 0.0), 1.0) if total else 0.0
+    bar = "#" * int(round(20 * frac))
+    head = f"{label:<{width}} [{bar:<20}] {done:>10,}/{total:,} {unit} {100 * frac:3.0f}%"
+    if status == "waiting":
+        return f"{label:<{width}} waiting"
+    if status == "starting":
+        return f"{label:<{width}} starting ({duration(elapsed)})"
+    if status != "running":
+        return f"{head}  {status} in {duration(elapsed)}"
+    eta = (total - done) / rate if rate and rate > 0 else None
+    r = f"{rate:,.0f} {unit}/s" if rate else f"? {unit}/s"
+    return f"{head}  {r}  ETA {duration(eta)}"
+
+
+class Meter:
+    """Progress of one loop in this process (``update(n)`` after each unit of work).
+
+    In a terminal one line is redrawn at most twice a second; otherwise a line is printed every
+    ``interval`` seconds. Nothing is shown for work that ends within ``quiet_s`` seconds."""
+
+    def __init__(self, label: str, total: int, unit: str = "steps", stream: TextIO | None = None,
+                 interval: float = 25.0, quiet_s: float = 2.0, tty: bool | None = None,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.label, self.total, self.unit = label, int(total), unit
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)()) if tty is None else tty
+        self.interval, self.quiet_s, self.clock = float(interval), float(quiet_s), clock
+        self.done = 0
+        self.t0 = clock()
+        self.last = self.t0
+        self.shown = False
+
+    def __enter__(self) -> Meter:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def line(self) -> str:
+        el = self.clock() - self.t0
+        rate = self.done / el if el > 0 else None
+        return format_row(self.label, self.done, self.total, rate, "running", el, len(self.label), self.unit)
+
+    def update(self, n: int = 1) -> None:
+        self.done += n
+        now = self.clock()
+        if now - self.t0 < self.quiet_s:
+            return
+        if self.tty and (now - self.last >= 0.5 or not self.shown):
+            self.stream.write("\r\x1b[2K" + self.line())
+            self.stream.flush()
+            self.last, self.shown = now, True
+        elif not self.tty and (now - self.last >= self.interval or not self.shown):
+            print(self.line(), file=self.stream, flush=True)
+            self.last, self.shown = now, True
+
+    def close(self) -> None:
+        if self.shown:
+            el = self.clock() - self.t0
+            end = format_row(self.label, self.done, self.total, None, "done", el, len(self.label), self.unit)
+            self.stream.write(("\r\x1b[2K" if self.tty else "") + end + "\n")
+            self.stream.flush()
+            self.shown = False

@@ -63,3 +63,23 @@ def test_replay_info_and_verify(capsys, tmp_path):
     out = capsys.readouterr().out
     assert "policy: free" in out and f"sim_time: {len(t)} samples, 0.000 .. 0.500 s" in out
     assert main(["replay", str(path), "--verify"]) == 0   # the installed rerun loads it
+
+
+def test_spawn_without_a_display_exits_within_10_s(tmp_path):
+    """`flexsat viz --spawn` on a machine without a display: non-zero exit, quickly, saying what
+    to do instead (a fresh process: the real command line)."""
+    import os
+    import subprocess
+    import sys
+    import time
+
+    pytest.importorskip("rerun")
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-m", "flexsat_gym.cli", "viz", "FlexSat-Slew-v0",
+                          "--spawn"], capture_output=True, text=True, timeout=60, env=env,
+                         cwd=tmp_path)
+    assert time.monotonic() - t0 < 10.0
+    assert out.returncode == 2
+    assert "no display" in out.stderr and "--out FILE.rrd" in out.stderr and "--web" in out.stderr
+    assert list(tmp_path.iterdir()) == []

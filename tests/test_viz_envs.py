@@ -61,7 +61,7 @@ def test_wrapper_on_the_env(tmp_path):
     np.testing.assert_allclose(tau[1:], np.tile(ACTION * env.unwrapped.max_torque, (STEPS, 1)),
                                rtol=1e-6)
     assert {"/observation/gyro", "/observation/strain", "/plots/strain_gauges",
-            "/plots/reward/vibration", "/world/pointing/target"} <= data.entity_paths
+            "/plots/reward/vibration", "/world/target"} <= data.entity_paths
     names = data.static[("/plots/strain_gauges", "SeriesLines:names")]
     assert names[0] == "wing_+x@0L/e2"
 

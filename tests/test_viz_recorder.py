@@ -12,7 +12,7 @@ pytest.importorskip("rerun")
 import rerun as rr  # noqa: E402
 
 from flexsat_gym.dynamics import HybridModel, default_spacecraft  # noqa: E402
-from flexsat_gym.viz import RerunRecorder, appendage_centerline, read_rrd  # noqa: E402
+from flexsat_gym.viz import RerunRecorder, appendage_centerline, read_rrd, scene  # noqa: E402
 
 DURATION = 2.0
 SHORT = 6          # samples of the second episode
@@ -64,24 +64,35 @@ def recording(model, trajectory, tmp_path_factory):
 def test_entity_paths(recording):
     rec, path, _ = recording
     data = read_rrd(path)
-    apps = rec.appendage_names
-    assert apps == ["wing_px", "wing_-x"]
+    apps = rec.appendage_paths
+    assert apps == ["wing_px", "wing_-x"] and rec.appendage_names == ["wing_+x", "wing_-x"]
     expected = {
         "/world", "/world/inertial_axes", "/world/spacecraft", "/world/spacecraft/hub",
-        "/world/spacecraft/body_axes", "/world/spacecraft/torque", "/world/pointing/boresight",
-        "/world/pointing/target", "/plots/body_rates", "/plots/attitude_error",
+        "/world/spacecraft/body_axes", "/world/spacecraft/torque", "/world/target",
+        "/world/target/ghost/hub", "/world/target/ghost/panels", "/world/target/ghost/label",
+        "/world/strain_legend/bar", "/world/strain_legend/stops",
+        "/plots/body_rates", "/plots/attitude_error",
         "/plots/pointing_error", "/plots/torque", "/plots/reward/pointing", "/plots/reward/effort",
         "/plots/extras/yaw_rate2", "/observation", "/events", "/__properties/flexsat",
     }
     for n in apps:
-        expected |= {f"/world/spacecraft/appendages/{n}/{p}" for p in ("undeformed", "deformed",
-                                                                      "tip")}
+        expected |= {f"/world/spacecraft/appendages/{n}/{p}"
+                     for p in ("undeformed", "deformed", "panel", "tip")}
         expected |= {f"/plots/strain/{n}", f"/plots/tip_deflection/{n}"}
     assert expected <= data.entity_paths, expected - data.entity_paths
     assert ("/world/spacecraft/hub", "Cylinders3D:radii") in data.static
     assert data.static[("/world/spacecraft/hub", "Cylinders3D:radii")] == [1.0]
-    assert data.n_blueprints == 1
+    assert data.n_blueprints >= 1          # re-sent when plots were added
     assert data.application_id == "flexsat_gym"
+    # labels once: static, not on every frame
+    assert data.static[("/world/spacecraft/appendages/wing_px/tip", "Points3D:labels")] == \
+        ["wing_+x"]
+    assert data.static[("/world/target/ghost/label", "Points3D:labels")] == ["target"]
+    labelled = [e for (e, c) in data.temporal if c.endswith(":labels")]
+    assert labelled == [], labelled
+    # one naming helper: the root-strain series are the gauges at station 0
+    assert data.static[("/plots/strain/wing_px", "SeriesLines:names")] == \
+        ["wing_+x@0L/e2", "wing_+x@0L/e3"]
 
 
 def test_metadata(recording):
@@ -90,12 +101,14 @@ def test_metadata(recording):
     p = data.properties
     assert p["env_id"] == "FlexSat-Test-v0" and p["task"] == "slew"
     assert p["seed"] == 7 and p["policy"] == "bang-bang" and p["exaggeration"] == 250.0
+    assert p["exaggeration_mode"] == "fixed" and p["strain_limit_microstrain"] == 200.0
     assert data.recording_name == "FlexSat-Test-v0 · slew · seed 7 · policy bang-bang"
     t, text = data.column("/events", "TextLog:text")
     msgs = [m[0] for m in text]
     assert msgs[0] == "episode 0 start (seed 7)"
-    assert msgs[1].startswith("episode 0 end: 41 steps, 2.000 s")
-    assert msgs[2] == "episode 1 start" and msgs[3].startswith(f"episode 1 end: {SHORT} steps")
+    assert msgs[1].startswith("episode 0 end: 40 steps (41 samples), 2.000 s, deflection ×250")
+    assert msgs[2] == "episode 1 start"
+    assert msgs[3].startswith(f"episode 1 end: {SHORT - 1} steps ({SHORT} samples)")
 
 
 def test_time_samples_and_episode_layout(recording, trajectory, model):
@@ -113,7 +126,7 @@ def test_time_samples_and_episode_layout(recording, trajectory, model):
     # flushed at the end of episode 0, before close
     tb, _ = before.column("/plots/body_rates", "Scalars:scalars")
     assert len(tb) == n
-    for ent in ("/world/spacecraft", "/plots/torque", "/world/pointing/target",
+    for ent in ("/world/spacecraft", "/plots/torque", "/world/target",
                 "/plots/reward/pointing"):
         comp = sorted(data.components(ent) - {"SeriesLines:names", "SeriesLines:colors"})[0]
         assert len(data.column(ent, comp)[0]) in (n, n + SHORT), ent
@@ -132,7 +145,7 @@ def test_values_match_trajectory(recording, trajectory, model):
     np.testing.assert_allclose(q, qm[:, [1, 2, 3, 0]], atol=2e-7)
     _, tau = data.column("/plots/torque", "Scalars:scalars")
     np.testing.assert_allclose(tau[:n], [_torque(tk, x) for tk, x in zip(t, xs, strict=True)])
-    for k, name in enumerate(rec.appendage_names):
+    for k, name in enumerate(rec.appendage_paths):
         _, tip = data.column(f"/plots/tip_deflection/{name}", "Scalars:scalars")
         np.testing.assert_allclose(tip[:n], model.tip_deflection(xs, k) * 1e3, rtol=1e-10,
                                    atol=1e-12)
@@ -198,3 +211,54 @@ def test_default_path_is_a_file_in_cwd(model, tmp_path, monkeypatch):
     data = read_rrd(tmp_path / rec.path)          # the static part logged before the file opened
     assert ("/world/spacecraft/hub", "Cylinders3D:radii") in data.static
     assert data.n_blueprints == 1 and len(data.column("/events", "TextLog:text")[0]) == 2
+
+
+def test_auto_exaggeration_shows_the_peak_at_10_to_15_percent(model, trajectory, tmp_path):
+    """exaggeration='auto': per episode, from the episode's own peak tip deflection; stated in
+    the properties and the episode log; the logged panels use it."""
+    t, xs = trajectory
+    path = tmp_path / "auto.rrd"
+    with RerunRecorder(model, env_id="FlexSat-Test-v0", path=path) as rec:
+        for tk, x in zip(t, xs, strict=True):
+            rec.log_step(tk, x, _torque(tk, x))
+        rec.end_episode()
+        for tk, x in zip(t[:SHORT], xs[:SHORT] * 0.0 + xs[0], strict=True):   # no flex at all
+            rec.log_step(tk, x, None)
+    a0, a1 = rec.exaggerations
+    L = 10.0
+    peak = max(np.linalg.norm(model.tip_deflection(xs, k), axis=-1).max() for k in range(2))
+    assert 0.10 <= a0 * peak / L <= 0.15
+    assert a1 == 1.0                               # the rest state: nothing to exaggerate
+    data = read_rrd(path)
+    assert data.properties["exaggeration"] == [a0, a1]
+    assert data.properties["exaggeration_mode"] == "auto"
+    _, text = data.column("/events", "TextLog:text")
+    assert f"deflection ×{a0:g}" in text[1][0]
+    # the panel of the logged sample with the largest tip deflection: its tip at 10-15 % of L
+    _, verts = data.column("/world/spacecraft/appendages/wing_px/panel", "Mesh3D:vertex_positions")
+    a = model.spacecraft.appendages[0]
+    tip_end = a.root + a.length * a.axis
+    drawn = [np.linalg.norm(0.5 * (np.asarray(v[-2]) + np.asarray(v[-1])) - tip_end)
+             for v in verts[:len(t)]]
+    assert 0.10 * L * 0.9 <= max(drawn) <= 0.15 * L * 1.001
+    # colours from the fixed scale of the strain limit (no running peak)
+    _, cols = data.column("/world/spacecraft/appendages/wing_px/panel", "Mesh3D:vertex_colors")
+    i = len(t) - 1
+    _, _, mag = scene.panel_mesh(model, xs[i], 0, np.linspace(0, 10.0, 21), a0)
+    rgba = np.asarray(cols[i], dtype=np.uint32)
+    expect = scene.strain_colors(mag, 2e-4).astype(np.uint32)
+    packed = (expect[:, 0] << 24) | (expect[:, 1] << 16) | (expect[:, 2] << 8) | 255
+    np.testing.assert_array_equal(rgba.reshape(-1), packed)
+
+
+def test_spawn_without_a_display_fails_at_once(model, monkeypatch):
+    import time
+
+    from flexsat_gym.viz import NoDisplayError
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    t0 = time.monotonic()
+    with pytest.raises(NoDisplayError, match=r"--out FILE\.rrd.*--web"):
+        RerunRecorder(model, spawn=True)
+    assert time.monotonic() - t0 < 2.0

@@ -257,7 +257,8 @@ class FlexSatEnv(DesignAPI, gym.Env):
             self._recorder = cls(self.model, env_id=self.spec.id if self.spec else "FlexSat",
                                  task=self.config.task.kind, seed=self._seed, policy=None,
                                  path=path, spawn=spawn,
-                                 observation_layout=self.observation_layout())
+                                 observation_layout=self.observation_layout(),
+                                 strain_limit=self.config.reward.max_strain)
             self._recorder.log_static()
         else:
             self._recorder.end_episode()

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsat_gym.dynamics import HybridModel
+from flexsat_gym.naming import BENDING_DIRECTIONS, appendage_names, gauge_label
 
 from .config import SensorConfig
 
@@ -61,10 +62,11 @@ def strain_map(model: HybridModel, stations: tuple[float, ...]) -> tuple[np.ndar
     X = np.zeros((N, model.nx))
     X[:, model.sl_eta] = np.eye(N)
     cols, labels = [], []
+    names = appendage_names(model.spacecraft)
     for k, app in enumerate(model.spacecraft.appendages):
         s = [f * app.length for f in stations]
         cols.append(model.strain(X, k, s).reshape(N, -1))
-        labels += [f"{app.name}@{f:g}L/{d}" for f in stations for d in ("e2", "e3")]
+        labels += [gauge_label(names[k], f, d) for f in stations for d in BENDING_DIRECTIONS]
     return np.concatenate(cols, axis=1), labels
 
 

@@ -12,12 +12,19 @@ Importing this package needs no rerun; creating a recorder without rerun-sdk rai
 * :func:`read_rrd` — read a recording back with rerun's reader (tests, scripts).
 """
 
-from ._rerun import INSTALL_HINT, RerunNotInstalledError, require_rerun, rerun_available
+from ._rerun import (
+    INSTALL_HINT,
+    NoDisplayError,
+    RerunNotInstalledError,
+    display_problem,
+    require_rerun,
+    rerun_available,
+)
 from .recorder import DEFAULT_EXAGGERATION, RerunRecorder, appendage_centerline, strain_colors
 
 __all__ = [
     "RerunRecorder", "DEFAULT_EXAGGERATION", "RerunNotInstalledError", "INSTALL_HINT",
-    "require_rerun", "rerun_available", "appendage_centerline", "strain_colors",
+    "require_rerun", "rerun_available", "NoDisplayError", "display_problem", "appendage_centerline", "strain_colors",
     "RecordEpisodes", "RecordSubEnv", "record_sub_env", "record_rollouts", "resolve_policy",
     "read_rrd",
 ]

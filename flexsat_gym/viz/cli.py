@@ -26,8 +26,16 @@ examples:
 REPLAY_HELP = "open a recording (.rrd) in the rerun viewer"
 REPLAY_DESCRIPTION = """\
 Open a recording written by `flexsat viz` (or the recording wrapper, or render_mode="rerun") in
-the rerun viewer of the installed rerun-sdk. --info prints what the file holds instead (no
-viewer, works headless); --verify checks that the installed rerun loads it.
+a new rerun viewer of the installed rerun-sdk (its own window, even when another viewer runs).
+
+  --web     serve the bundled web viewer on 127.0.0.1 instead and print the URL to open in a
+            browser (works on a machine without a display; Ctrl-C stops it)
+  --info    print what the file holds (no viewer, works headless)
+  --verify  check that the installed rerun loads it
+
+examples:
+  flexsat replay slew.rrd
+  flexsat replay slew.rrd --web --web-port 9090
 """
 
 
@@ -38,10 +46,22 @@ def _positive_int(s: str) -> int:
     return v
 
 
-def _nonneg_float(s: str) -> float:
-    v = float(s)
-    if not v >= 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, found {s}")
+def _exaggeration(s: str) -> float | str:
+    if s.strip().lower() == "auto":
+        return "auto"
+    try:
+        v = float(s)
+    except ValueError:
+        v = float("nan")
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a number >= 0, found {s}")
+    return v
+
+
+def _port(s: str) -> int:
+    v = int(s)
+    if not 1 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"expected a TCP port 1..65535, found {s}")
     return v
 
 
@@ -67,12 +87,14 @@ def add_commands(subparsers) -> None:
                    help="write the recording here (default without --spawn: "
                         "flexsat_<ENV_ID>_<policy>_seed<S>.rrd)")
     v.add_argument("--spawn", action="store_true",
-                   help="start a rerun viewer and stream to it live (needs a display); with "
-                        "--out also writes the file")
-    v.add_argument("--exaggeration", type=_nonneg_float, default=DEFAULT_EXAGGERATION,
-                   metavar="X",
-                   help=f"factor on elastic deflections in the 3-D view (default "
-                        f"{DEFAULT_EXAGGERATION:g})")
+                   help="start a rerun viewer and stream to it live (needs a display: without "
+                        "one it stops at once and says what to do); with --out also writes the "
+                        "file")
+    v.add_argument("--exaggeration", type=_exaggeration, default=DEFAULT_EXAGGERATION,
+                   metavar="auto|X",
+                   help="factor on elastic deflections in the 3-D view; 'auto' (default) "
+                        "chooses it per episode so that the peak tip deflection shows at 10-15 %% "
+                        "of the wing length (stated in the view title)")
     v.add_argument("--max-steps", type=_positive_int, default=None, metavar="N",
                    help="stop an episode after N steps (default: the env's own limit)")
     v.add_argument("--stochastic", action="store_true",
@@ -87,24 +109,34 @@ def add_commands(subparsers) -> None:
     r.add_argument("--verify", action="store_true",
                    help="check that the installed rerun can load the file (rerun rrd verify); "
                         "no viewer")
+    r.add_argument("--web", action="store_true",
+                   help="serve the web viewer on 127.0.0.1 and print its URL (no display needed)")
+    r.add_argument("--web-port", type=_port, default=None, metavar="PORT",
+                   help="HTTP port of the web viewer with --web (default: a free port)")
     r.set_defaults(func=_cmd_replay)
 
 
 def _cmd_viz(args: argparse.Namespace) -> int:
-    from ._rerun import RerunNotInstalledError, require_rerun
+    from ._rerun import NoDisplayError, RerunNotInstalledError, check_display, require_rerun
 
     try:
         require_rerun()
     except RerunNotInstalledError as exc:
         print(f"flexsat viz: {exc}", file=sys.stderr)
         return 2
+    if args.spawn:
+        try:
+            check_display()     # before the env is made and the policy loaded
+        except NoDisplayError as exc:
+            print(f"flexsat viz: error: {exc}", file=sys.stderr)
+            return 2
     from .rollout import record_rollouts
 
     out = args.out
     if out is None and not args.spawn:
         from pathlib import Path
 
-        from .recorder import entity_name
+        from flexsat_gym.naming import entity_name
 
         pol = Path(args.policy).stem if args.policy not in ("zero", "pd", "lqr", "lqg",
                                                             "shaped") else args.policy
@@ -185,8 +217,31 @@ def _cmd_replay(args: argparse.Namespace) -> int:
 
     if args.verify:
         return _verify(path, rr.__version__)
-    cmd = [sys.executable, "-m", "rerun_cli", str(path)]
-    print(f"flexsat replay: opening {path} with rerun {rr.__version__}", file=sys.stderr)
+    if args.web:
+        from .web import WebViewer
+
+        web = WebViewer(path, web_port=args.web_port)
+        try:
+            web.start()
+        except RuntimeError as exc:
+            print(f"flexsat replay: error: {exc}", file=sys.stderr)
+            return 2
+        print(f"flexsat replay: serving {path} with the web viewer of rerun {rr.__version__}")
+        print(f"  open {web.url}")
+        print("  (listening on 127.0.0.1 only; Ctrl-C stops it)", flush=True)
+        return web.wait()
+    from ._rerun import NoDisplayError, check_display
+
+    try:
+        check_display()
+    except NoDisplayError as exc:
+        print(f"flexsat replay: error: {exc}", file=sys.stderr)
+        return 2
+    # --new: always a viewer of its own (without it, rerun hands the file to any viewer already
+    # listening on port 9876 and exits)
+    cmd = [sys.executable, "-m", "rerun_cli", "--new", str(path)]
+    print(f"flexsat replay: opening {path} in a new rerun {rr.__version__} viewer",
+          file=sys.stderr)
     return subprocess.call(cmd)
 
 

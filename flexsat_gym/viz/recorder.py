@@ -1,26 +1,29 @@
 """Log a flexible spacecraft's episodes to rerun: :class:`RerunRecorder`.
 
-What gets logged (entity paths are fixed; the tests read them back)::
+What gets logged (entity paths are fixed; the tests read them back; ``<a>`` is the appendage's
+:func:`~flexsat_gym.naming.entity_name`, e.g. ``wing_px`` for ``wing_+x``)::
 
     world                                   ViewCoordinates (right-handed, z up)      static
-    world/inertial_axes                     inertial x, y, z arrows                   static
+    world/inertial_axes                     inertial X, Y, Z arrows (labelled)        static
+    world/strain_legend                     colour bar of the strain scale [µε]       static
     world/spacecraft                        hub pose: Transform3D(R, q body->inertial) sim_time
     world/spacecraft/body_axes              body x, y, z arrows                       static
     world/spacecraft/hub                    Cylinders3D of the hub radius             static
-    world/spacecraft/appendages/<name>/undeformed   straight centre line              static
-    world/spacecraft/appendages/<name>/deformed     deformed centre line, one segment per
-                                            pair of stations, coloured by local strain sim_time
-    world/spacecraft/appendages/<name>/tip  tip point, labelled with the exaggeration sim_time
+    world/spacecraft/appendages/<a>/undeformed   straight centre line                 static
+    world/spacecraft/appendages/<a>/panel   Mesh3D: the panel (real width), deformed along
+                                            e2 and e3 (exaggerated), coloured by strain sim_time
+    world/spacecraft/appendages/<a>/deformed     deformed centre line, per segment     sim_time
+    world/spacecraft/appendages/<a>/tip     tip point (labelled once with the name)   sim_time
     world/spacecraft/torque                 commanded torque (body axes)              sim_time
-    world/pointing/boresight                actual boresight (inertial)               sim_time
-    world/pointing/target                   target pointing direction (inertial)      sim_time
+    world/target                            target pose: Transform3D(R, q_target)     sim_time
+    world/target/ghost                      wireframe hub + panel outlines (labelled) static
     plots/body_rates                        omega x, y, z [deg/s]                     sim_time
     plots/attitude_error                    rotation angle from the target [deg]      sim_time
     plots/pointing_error                    boresight-to-target angle [deg]           sim_time
-    plots/strain/<name>                     root surface strain along e2, e3 [µε]     sim_time
-    plots/tip_deflection/<name>             tip deflection along e2, e3 [mm]          sim_time
+    plots/strain/<a>                        root surface strain along e2, e3 [µε]     sim_time
+    plots/tip_deflection/<a>                tip deflection along e2, e3 [mm]          sim_time
     plots/torque                            torque x, y, z [N m]                      sim_time
-    plots/reward/<term>                     each reward term                          sim_time
+    plots/reward/<term>                     each reward term [-]                      sim_time
     plots/strain_gauges                     extras["strain_gauges"] (an env's gauges) [µε]
     plots/extras/<key>                      other caller-supplied numbers             sim_time
     observation                             the observation vector                    sim_time
@@ -30,18 +33,27 @@ What gets logged (entity paths are fixed; the tests read them back)::
 Timelines: ``sim_time`` (a duration in seconds) and ``step`` (a sequence over the whole
 recording). Episodes recorded by one recorder are laid end to end on ``sim_time``: episode
 ``k + 1`` starts one control step after episode ``k`` ended (so the time series do not overlap),
-and each boundary is marked in ``events``. Recording properties (``/__properties``) and the
-recording name carry the env id, task, seed and policy.
+and each boundary is marked in ``events``. An episode of ``n`` steps has ``n + 1`` samples (the
+reset state and one per step). Recording properties (``/__properties/flexsat``) and the recording
+name carry the env id, task, seed, policy, the exaggeration of each episode and the strain limit.
 
-The deformed centre line of appendage k in body axes is
-``r(s) = root + s e1 + a (d2(s) e2 + d3(s) e3)`` with the exaggeration factor ``a`` (deflections
-are millimetres on a 10 m beam); ``a`` is shown in the 3-D view's title and the tip labels.
+The deformed panel of appendage k in body axes is
+``r(s, w) = root + s e1 + a (d2(s) e2 + d3(s) e3) + w e2`` with the exaggeration factor ``a``
+(:mod:`flexsat_gym.viz.scene`). With ``exaggeration="auto"`` (the default) ``a`` is chosen per
+episode, once it has ended, so that the peak tip deflection shows at 10-15 % of the wing length:
+the 3-D geometry of an episode is then logged at its end (the plots stream live). ``a`` is stated
+in the 3-D view's title and in the properties. Strain colours use a fixed logarithmic scale from
+the env's structural limit (:func:`~flexsat_gym.viz.scene.strain_colors`), shown by the legend.
+
+The layout (blueprint): the 3-D view with the episode log beside tabs of at most three plots,
+each plot of one unit, legends in the top-right corner (episodes settle towards their end), the
+blueprint and selection panels collapsed. It is sent again at the end of an episode when it
+changed (new plots, a new exaggeration); the viewer shows the last one.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
-import re
 import uuid
 from collections.abc import Mapping
 from pathlib import Path
@@ -50,59 +62,35 @@ from typing import Any
 import numpy as np
 
 from flexsat_gym.dynamics.rotations import quat_to_matrix
+from flexsat_gym.naming import BENDING_DIRECTIONS, appendage_names, entity_name, gauge_label
 
-from ._rerun import require_rerun
+from . import scene
+from ._rerun import check_display, require_rerun
 
 __all__ = [
     "RerunRecorder", "DEFAULT_EXAGGERATION", "appendage_centerline", "strain_colors",
     "entity_name",
 ]
 
-#: Default exaggeration of elastic deflections in the 3-D view.
-DEFAULT_EXAGGERATION = 100.0
+#: Default exaggeration of elastic deflections in the 3-D view: chosen per episode.
+DEFAULT_EXAGGERATION = "auto"
 
 _AXIS_COLORS = np.array([[230, 60, 60], [60, 200, 60], [60, 110, 240]], dtype=np.uint8)
 _GREY = [150, 150, 150]
-# |strain| / scale -> colour: blue (unstrained) through yellow to red (peak)
-_CMAP_STOPS = np.array([0.0, 0.35, 0.7, 1.0])
-_CMAP_RGB = np.array([[40, 90, 220], [60, 200, 200], [250, 210, 50], [225, 40, 40]], float)
+_GHOST = [255, 150, 40]
+_FLUSH_TIMEOUT_S = 10.0     # a viewer that died must not hang the program
 
 
-def entity_name(name: str, fallback: str) -> str:
-    """A readable entity-path part for a user-supplied name (letters, digits, ``_ - .`` kept;
-    ``+`` becomes ``p``, anything else ``_``); ``fallback`` for an empty result."""
-    s = re.sub(r"[^A-Za-z0-9_.\-]", lambda m: "p" if m.group(0) == "+" else "_", str(name))
-    return s.strip("._") or fallback
+def appendage_centerline(model, x, k: int, stations, exaggeration: float = 1.0):
+    """Deformed centre line and surface strain of appendage ``k`` (see
+    :func:`flexsat_gym.viz.scene.centerline`): ``(points (n, 3) [m], strain (n, 2) [m/m])``."""
+    return scene.centerline(model, x, k, stations, exaggeration)
 
 
-def appendage_centerline(model, x, k: int, stations, exaggeration: float = DEFAULT_EXAGGERATION):
-    """Deformed centre line and surface strain of appendage ``k``.
-
-    Args:
-        model: the :class:`~flexsat_gym.dynamics.HybridModel`.
-        x: one state ``(nx,)``.
-        stations: arc lengths from the root [m], ``(n,)``.
-        exaggeration: factor on the elastic deflection.
-
-    Returns:
-        ``(points, strain)``: ``(n, 3)`` body-axis positions [m] and ``(n, 2)`` strain [m/m]
-        along (e2, e3).
-    """
-    a = model.spacecraft.appendages[k]
-    s = np.asarray(stations, dtype=float)
-    d = np.asarray(model.deflection(x, k, s)).reshape(len(s), 2)
-    eps = np.asarray(model.strain(x, k, s)).reshape(len(s), 2)
-    pts = (a.root[None, :] + s[:, None] * a.axis[None, :]
-           + exaggeration * (d[:, :1] * a.bending_axis[None, :]
-                             + d[:, 1:] * a.second_bending_axis[None, :]))
-    return pts, eps
-
-
-def strain_colors(magnitude, scale: float) -> np.ndarray:
-    """RGB ``uint8`` colours for strain magnitudes relative to ``scale`` (clipped to [0, 1])."""
-    u = np.clip(np.asarray(magnitude, dtype=float) / max(float(scale), 1e-300), 0.0, 1.0)
-    rgb = np.stack([np.interp(u, _CMAP_STOPS, _CMAP_RGB[:, c]) for c in range(3)], axis=-1)
-    return np.round(rgb).astype(np.uint8)
+def strain_colors(magnitude, limit: float = scene.DEFAULT_STRAIN_LIMIT) -> np.ndarray:
+    """RGB ``uint8`` colours of strain magnitudes [m/m] on the fixed log scale of an env whose
+    structural limit is ``limit`` [m/m] (:func:`flexsat_gym.viz.scene.strain_colors`)."""
+    return scene.strain_colors(magnitude, limit)
 
 
 def _quat_angle_deg(q, qt) -> float:
@@ -117,6 +105,17 @@ def _quat_to_matrix(q) -> np.ndarray:
     return quat_to_matrix(q / np.linalg.norm(q))
 
 
+def _parse_exaggeration(value) -> float | None:
+    """None for ``"auto"``/None, else a finite number >= 0."""
+    if value is None or (isinstance(value, str) and value.strip().lower() == "auto"):
+        return None
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    if not (ok and np.isfinite(value) and value >= 0):
+        raise ValueError(f"RerunRecorder.exaggeration: expected 'auto' or a number >= 0, "
+                         f"found {value!r}")
+    return float(value)
+
+
 class RerunRecorder:
     """Record episodes of a flexible spacecraft to rerun (a file, a spawned viewer, or both).
 
@@ -126,15 +125,19 @@ class RerunRecorder:
             recording properties (``/__properties/flexsat``).
         path: write an ``.rrd`` file there (parent folders are created). Flushed at the end of
             every episode, finalised by :meth:`close`.
-        spawn: start a rerun viewer and stream to it live (needs a display).
+        spawn: start a rerun viewer and stream to it live (needs a display: without one,
+            :class:`~flexsat_gym.viz.NoDisplayError` is raised at once).
             With neither ``path`` nor ``spawn``, a file ``flexsat_<env>_<UTC time>.rrd`` is written
             in the current folder (headless default), opened at the first :meth:`log_step` (no
             step, no file); :attr:`path` says where.
-        exaggeration: factor on elastic deflections in the 3-D view (shown in the view).
+        exaggeration: factor on elastic deflections in the 3-D view, or ``"auto"`` (default):
+            chosen per episode so that its peak tip deflection shows at 10-15 % of the wing
+            length (the 3-D geometry is then logged when the episode ends).
         application_id: rerun application id (recordings with the same id share a blueprint).
         n_stations: points sampled along each appendage.
-        boresight: the body-axis boresight direction drawn against the target.
-        strain_scale: the strain magnitude [m/m] drawn full red; ``None``: the peak seen so far.
+        boresight: the body-axis boresight direction of the pointing-error plot.
+        strain_limit: the env's structural limit [m/m] (``reward.max_strain``): the top (red) of
+            the fixed logarithmic strain colour scale, which spans three decades below it.
         recording_id: rerun recording id (a fresh UUID by default).
         observation_layout: ``{name: channel}`` with ``.slice``, ``.scale``, ``.unit``,
             ``.labels`` (a FlexSat env's ``observation_layout()``): the observation is then
@@ -152,6 +155,12 @@ class RerunRecorder:
 
     :meth:`log_static` (geometry, blueprint, properties) runs on the first :meth:`log_step` when
     it was not called; :meth:`start_episode` likewise. The recorder is a context manager.
+
+    Attributes:
+        appendage_names: display names of the appendages (``wing_+x``; see
+            :mod:`flexsat_gym.naming`).
+        appendage_paths: their entity-path parts (``wing_px``).
+        exaggerations: the factor used in each episode so far.
     """
 
     def __init__(
@@ -164,20 +173,17 @@ class RerunRecorder:
         policy: str | None = None,
         path: str | Path | None = None,
         spawn: bool = False,
-        exaggeration: float = DEFAULT_EXAGGERATION,
+        exaggeration: float | str | None = DEFAULT_EXAGGERATION,
         application_id: str = "flexsat_gym",
         n_stations: int = 21,
         boresight=(0.0, 0.0, 1.0),
-        strain_scale: float | None = None,
+        strain_limit: float = scene.DEFAULT_STRAIN_LIMIT,
         recording_id: str | None = None,
         observation_layout: Mapping | None = None,
     ) -> None:
         rr, rrb = require_rerun()
         self._rr, self._rrb = rr, rrb
-        if not (isinstance(exaggeration, (int, float)) and np.isfinite(exaggeration)
-                and exaggeration >= 0):
-            raise ValueError(f"RerunRecorder.exaggeration: expected a number >= 0, "
-                             f"found {exaggeration!r}")
+        fixed = _parse_exaggeration(exaggeration)
         if not (isinstance(n_stations, (int, np.integer)) and n_stations >= 2):
             raise ValueError(f"RerunRecorder.n_stations: expected an integer >= 2, "
                              f"found {n_stations!r}")
@@ -185,34 +191,42 @@ class RerunRecorder:
         if b.shape != (3,) or not np.all(np.isfinite(b)) or np.linalg.norm(b) == 0:
             raise ValueError(f"RerunRecorder.boresight: expected a non-zero 3-vector, "
                              f"found {boresight!r}")
-        if strain_scale is not None and not (np.isfinite(strain_scale) and strain_scale > 0):
-            raise ValueError(f"RerunRecorder.strain_scale: expected a positive number or None, "
-                             f"found {strain_scale!r}")
+        if not (isinstance(strain_limit, (int, float, np.floating)) and np.isfinite(strain_limit)
+                and strain_limit > 0):
+            raise ValueError(f"RerunRecorder.strain_limit: expected a positive number [m/m], "
+                             f"found {strain_limit!r}")
+        if spawn:
+            check_display()             # fail now, with what to do instead
         self.model = model
         self.env_id, self.task, self.seed, self.policy = env_id, task, seed, policy
-        self.exaggeration = float(exaggeration)
+        #: the fixed factor, or None for "auto" (per episode)
+        self.fixed_exaggeration = fixed
+        self.exaggerations: list[float] = []
         self.application_id = application_id
         self.boresight = b / np.linalg.norm(b)
-        self.strain_scale = None if strain_scale is None else float(strain_scale)
+        self.strain_limit = float(strain_limit)
         sc = model.spacecraft
         self._apps = list(sc.appendages)
-        names: list[str] = []
-        for k, a in enumerate(self._apps):
-            n = entity_name(getattr(a, "name", ""), f"appendage_{k}")
-            names.append(n if n not in names else f"{n}_{k}")
-        #: entity-path part of each appendage (``world/spacecraft/appendages/<name>``)
-        self.appendage_names = names
+        self.appendage_names = appendage_names(sc)
+        paths: list[str] = []
+        for k, n in enumerate(self.appendage_names):
+            e = entity_name(n, f"appendage_{k}")
+            paths.append(e if e not in paths else f"{e}_{k}")
+        self.appendage_paths = paths
         self._stations = [np.linspace(0.0, a.length, int(n_stations)) for a in self._apps]
-        L = max([a.length for a in self._apps], default=0.0)
+        self._L = max([a.length for a in self._apps], default=1.0)
+        self._span = scene.span(sc)
         self._r_hub = float(sc.hub.radius)
-        self._arrow_len = max(3.0 * self._r_hub, 0.6 * L, 1.0)
-        self._peak_strain = 0.0
+        self._arrow_len = max(3.0 * self._r_hub, 0.6 * self._L, 1.0)
         self._peak_torque = 0.0
         self._static_done = False
         self._closed = False
+        self._spawned = bool(spawn)
         self._reward_names: set[str] = set()
-        self._extra_names: set[str] = set()
+        self._extra_names: dict[str, str] = {}        # entity -> caller's key
+        self._obs_channels: list[tuple[str, str]] = []  # (entity, unit)
         self._obs_n: int | None = None
+        self._has_target = False
         self.observation_layout = None if observation_layout is None else dict(
             observation_layout)
         #: series names for array-valued extras, by key (default ``key[i]``)
@@ -221,13 +235,18 @@ class RerunRecorder:
         self._in_episode = False
         self._offset = 0.0             # sim_time of the current episode's t = 0
         self._last_time = None         # last sim_time logged
-        self._step = 0                 # global step counter (the ``step`` timeline)
-        self._episode_steps = 0
+        self._step = 0                 # global sample counter (the ``step`` timeline)
+        self._episode_samples = 0
+        self._buffer: list[tuple[float, int, np.ndarray]] = []   # auto: (sim_time, step, x)
+        self._blueprint_key = None
 
         self.recording = rr.RecordingStream(
             application_id, recording_id=recording_id or uuid.uuid4().hex)
         self.recording.set_log_time_enabled(False)   # deterministic files: sim_time, step
         self.blueprint = self._blueprint()
+        # a viewer gets the layout at once (and again when it changes); a file gets it when the
+        # first episode ends (or at close), so that it usually holds a single, final layout
+        self._blueprint_key = self._layout_key() if spawn else None
         # the default file is opened at the first step only (a recorder that never logs a step,
         # e.g. gymnasium's render-mode check, leaves no file behind)
         self._deferred_file = path is None and not spawn
@@ -250,80 +269,152 @@ class RerunRecorder:
         elif spawn:
             self.recording.spawn(default_blueprint=self.blueprint)
         else:
-            self.recording.save(str(self.path), default_blueprint=self.blueprint)
+            self.recording.save(str(self.path))
 
     # ------------------------------------------------------------------ layout
+    @property
+    def exaggeration(self) -> float | None:
+        """The factor of the current (or last) episode; None before an auto episode ended."""
+        if self.fixed_exaggeration is not None:
+            return self.fixed_exaggeration
+        return self.exaggerations[-1] if self.exaggerations else None
+
+    def _title(self) -> str:
+        if self.fixed_exaggeration is not None:
+            a = f"×{self.fixed_exaggeration:g}"
+        elif not self.exaggerations:
+            a = "×auto (set when the episode ends)"
+        elif len(set(self.exaggerations)) == 1:
+            a = f"×{self.exaggerations[0]:g}"
+        else:
+            a = ", ".join(f"×{v:g}" for v in self.exaggerations) + " (per episode)"
+        return f"spacecraft · deflection {a} · target: orange ghost"
+
+    def _layout_key(self):
+        return (self._title(), tuple(sorted(self._reward_names)), tuple(self._extra_names),
+                tuple(self._obs_channels), self._obs_n, self._has_target)
+
+    def _plot_views(self) -> list[tuple[str, list]]:
+        """``[(tab name, [TimeSeriesView, ...]), ...]``: every plot of one unit, <= 3 per tab."""
+        rrb = self._rrb
+        legend = rrb.PlotLegend(corner="RightTop")
+
+        def ts(origin, name, contents=None):
+            kw = {} if contents is None else {"contents": contents}
+            return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend, **kw)
+
+        tabs: list[tuple[str, list]] = [
+            ("motion", [ts("plots/body_rates", "body rates [deg/s]"),
+                        ts("plots", "attitude / pointing error [deg]",
+                           ["plots/attitude_error", "plots/pointing_error"]),
+                        ts("plots/torque", "commanded torque [N m]")]),
+            ("flex", [ts("plots/strain", "root strain [µε]"),
+                      ts("plots/tip_deflection", "tip deflection [mm]"),
+                      ts("plots/strain_gauges", "strain gauges (true) [µε]")]),
+        ]
+        known = {"action": "action [-]", "disturbance_torque": "disturbance torque [N m]",
+                 "elastic_energy": "elastic energy [J]"}
+        more = [ts("plots/reward", "reward terms [-]")] if self._reward_names else []
+        others = []
+        for ent, key in self._extra_names.items():
+            if ent == "plots/strain_gauges":
+                continue
+            (more if key in known else others).append(ts(ent, known.get(key, key)))
+        for i in range(0, len(more), 3):
+            tabs.append(("reward & inputs" if i == 0 else f"reward & inputs {i // 3 + 1}",
+                         more[i:i + 3]))
+        obs = []
+        if self._obs_channels:
+            obs = [ts(ent, f"{ent.split('/')[-1]} [{unit}]") for ent, unit in self._obs_channels]
+        elif self._obs_n:
+            obs = [ts("observation", "observation (raw vector)")]
+        for i in range(0, len(obs), 3):
+            tabs.append(("observation" if i == 0 else f"observation {i // 3 + 1}", obs[i:i + 3]))
+        for i in range(0, len(others), 3):
+            tabs.append(("extras" if i == 0 else f"extras {i // 3 + 1}", others[i:i + 3]))
+        return tabs
+
     def _blueprint(self):
         rrb = self._rrb
-        ts = rrb.TimeSeriesView
+        eye, look = scene.camera(self.model.spacecraft)
         view3d = rrb.Spatial3DView(
-            origin="world", name=f"spacecraft (deflection ×{self.exaggeration:g})")
-        signals = rrb.Vertical(
-            ts(origin="plots/body_rates", name="body rates [deg/s]"),
-            ts(origin="plots", contents=["plots/attitude_error", "plots/pointing_error"],
-               name="attitude / pointing error [deg]"),
-            ts(origin="plots/strain", name="root strain [µε]"),
-            ts(origin="plots/torque", name="torque [N m]"),
-            ts(origin="plots/reward", name="reward terms"),
-            name="signals",
-        )
-        more = rrb.Vertical(
-            ts(origin="plots/strain_gauges", name="strain gauges [µε]"),
-            ts(origin="plots/tip_deflection", name="tip deflection [mm]"),
-            ts(origin="observation", name="observation"),
-            ts(origin="plots/extras", name="extras"),
-            name="more",
-        )
+            origin="world", name=self._title(),
+            eye_controls=rrb.EyeControls3D(position=eye, look_target=look, eye_up=[0, 0, 1]))
+        tabs = [rrb.Vertical(*views, name=name) for name, views in self._plot_views()]
         return rrb.Blueprint(
             rrb.Horizontal(
                 rrb.Vertical(view3d, rrb.TextLogView(origin="events", name="episodes"),
-                             row_shares=[5, 1]),
-                rrb.Tabs(signals, more),
+                             row_shares=[6, 1]),
+                rrb.Tabs(*tabs),
                 column_shares=[3, 2],
             ),
-            rrb.TimePanel(timeline="sim_time"),
+            rrb.BlueprintPanel(state="collapsed"),
+            rrb.SelectionPanel(state="collapsed"),
+            rrb.TimePanel(timeline="sim_time", state="collapsed"),
         )
+
+    def _update_blueprint(self) -> None:
+        key = self._layout_key()
+        if key != self._blueprint_key:
+            self._blueprint_key = key
+            self.blueprint = self._blueprint()
+            self.recording.send_blueprint(self.blueprint, make_active=True, make_default=True)
+
+    def _send_properties(self) -> None:
+        rr = self._rr
+        from flexsat_gym import __version__
+
+        ex: Any = self.fixed_exaggeration
+        if ex is None:
+            ex = (self.exaggerations[0] if len(self.exaggerations) == 1
+                  else list(self.exaggerations) or None)
+        props = {"env_id": self.env_id, "task": self.task, "seed": self.seed,
+                 "policy": self.policy, "exaggeration": ex,
+                 "exaggeration_mode": "fixed" if self.fixed_exaggeration is not None else "auto",
+                 "strain_limit_microstrain": self.strain_limit * 1e6,
+                 "spacecraft": self.model.spacecraft.name, "dt": float(self.model.dt),
+                 "flexsat_gym_version": __version__}
+        self.recording.send_property("flexsat", rr.AnyValues(
+            **{k: v for k, v in props.items() if v is not None}))
 
     # ------------------------------------------------------------------ static
     def log_static(self) -> None:
-        """Log what does not change: properties, axes, hub, undeformed appendages, series
-        styles. Idempotent; called by the first :meth:`log_step` if needed."""
+        """Log what does not change: properties, axes, hub, undeformed appendages, the target
+        ghost, the strain legend, series styles, labels. Idempotent; called by the first
+        :meth:`log_step` if needed."""
         if self._static_done:
             return
         self._check_open()
         rr, rec = self._rr, self.recording
-        from flexsat_gym import __version__
-
         title = " · ".join(str(v) for v in (
             self.env_id or self.model.spacecraft.name, self.task,
             None if self.seed is None else f"seed {self.seed}",
             None if self.policy is None else f"policy {self.policy}") if v is not None)
         rec.send_recording_name(title)
-        props = {"env_id": self.env_id, "task": self.task, "seed": self.seed,
-                 "policy": self.policy, "exaggeration": self.exaggeration,
-                 "spacecraft": self.model.spacecraft.name, "dt": float(self.model.dt),
-                 "flexsat_gym_version": __version__}
-        rec.send_property("flexsat", rr.AnyValues(**{k: v for k, v in props.items()
-                                                     if v is not None}))
+        self._send_properties()
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log("world/inertial_axes", rr.Arrows3D(
             vectors=np.eye(3) * self._arrow_len, colors=_AXIS_COLORS, radii=0.02,
             labels=["X", "Y", "Z"]), static=True)
         rec.log("world/spacecraft/body_axes", rr.Arrows3D(
-            vectors=np.eye(3) * 2.0 * self._r_hub, colors=_AXIS_COLORS, radii=0.02,
-            labels=["x", "y", "z"]), static=True)
+            vectors=np.eye(3) * 2.0 * self._r_hub, colors=_AXIS_COLORS, radii=0.03),
+            static=True)
         r = self._r_hub
         rec.log("world/spacecraft/hub", rr.Cylinders3D(
             lengths=[2.0 * r], radii=[r], colors=[[200, 170, 90]], fill_mode="solid"),
             static=True)
-        for a, n in zip(self._apps, self.appendage_names, strict=True):
+        self._log_legend()
+        for a, n, p in zip(self._apps, self.appendage_names, self.appendage_paths, strict=True):
             ends = np.stack([a.root, a.root + a.length * a.axis])
-            rec.log(f"world/spacecraft/appendages/{n}/undeformed",
-                    rr.LineStrips3D([ends], colors=[_GREY], radii=0.01), static=True)
-            rec.log(f"plots/strain/{n}", rr.SeriesLines(names=[f"{n} e2", f"{n} e3"]),
+            base = f"world/spacecraft/appendages/{p}"
+            rec.log(f"{base}/undeformed", rr.LineStrips3D([ends], colors=[_GREY], radii=0.01),
                     static=True)
-            rec.log(f"plots/tip_deflection/{n}", rr.SeriesLines(names=[f"{n} e2", f"{n} e3"]),
+            rec.log(f"{base}/tip", rr.Points3D.from_fields(labels=[n], show_labels=True),
                     static=True)
+            rec.log(f"plots/strain/{p}", rr.SeriesLines(
+                names=[gauge_label(n, 0.0, d) for d in BENDING_DIRECTIONS]), static=True)
+            rec.log(f"plots/tip_deflection/{p}", rr.SeriesLines(
+                names=[f"{n}/{d}" for d in BENDING_DIRECTIONS]), static=True)
         rec.log("plots/body_rates", rr.SeriesLines(names=["x", "y", "z"],
                                                    colors=_AXIS_COLORS), static=True)
         rec.log("plots/torque", rr.SeriesLines(names=["x", "y", "z"], colors=_AXIS_COLORS),
@@ -331,6 +422,56 @@ class RerunRecorder:
         rec.log("plots/attitude_error", rr.SeriesLines(names=["attitude error"]), static=True)
         rec.log("plots/pointing_error", rr.SeriesLines(names=["pointing error"]), static=True)
         self._static_done = True
+
+    def _log_legend(self) -> None:
+        """The strain colour bar: a strip in world axes below the spacecraft, one labelled stop
+        per decade (µε)."""
+        rr, rec = self._rr, self.recording
+        stops = scene.strain_legend(self.strain_limit)
+        S = self._span
+        x = np.linspace(-0.5 * S, 0.5 * S, len(stops))
+        y0, z0, h = -0.35 * S, -0.45 * S, 0.05 * S
+        u = np.linspace(0.0, 1.0, 33)
+        xs = -0.5 * S + u * S
+        mag = self.strain_limit * 10.0 ** ((u - 1.0) * scene.STRAIN_DECADES)
+        cols = scene.strain_colors(mag, self.strain_limit)
+        verts = np.concatenate([np.stack([xs, np.full_like(xs, y0), np.full_like(xs, z0)], 1),
+                                np.stack([xs, np.full_like(xs, y0), np.full_like(xs, z0 + h)],
+                                         1)])
+        n = len(xs)
+        i = np.arange(n - 1)
+        tri = np.concatenate([np.stack([i, i + 1, n + i], 1), np.stack([i + 1, n + i + 1, n + i],
+                                                                        1)])
+        rec.log("world/strain_legend/bar", rr.Mesh3D(
+            vertex_positions=verts, triangle_indices=tri.astype(np.uint32),
+            vertex_colors=np.concatenate([cols, cols])), static=True)
+        rec.log("world/strain_legend/stops", rr.Points3D(
+            np.stack([x, np.full_like(x, y0), np.full_like(x, z0 - 0.6 * h)], 1),
+            colors=[c for _, c in stops], radii=0.06,
+            labels=[("strain " if j == 0 else "") + lab for j, (lab, _) in enumerate(stops)],
+            show_labels=True), static=True)
+
+    def _log_target_ghost(self) -> None:
+        """The spacecraft at the target attitude: wireframe hub and panel outlines (static, in
+        the ``world/target`` frame), labelled once."""
+        rr, rec = self._rr, self.recording
+        r = self._r_hub
+        rec.log("world/target/ghost/hub", rr.Cylinders3D(
+            lengths=[2.0 * r], radii=[r], colors=[_GHOST], fill_mode="majorwireframe",
+            line_radii=0.02), static=True)
+        outlines = []
+        for a in self._apps:
+            half = 0.5 * scene.panel_width(a) * a.bending_axis
+            p0, p1 = a.root, a.root + a.length * a.axis
+            outlines.append(np.stack([p0 - half, p1 - half, p1 + half, p0 + half, p0 - half]))
+        rec.log("world/target/ghost/panels", rr.LineStrips3D(outlines, colors=[_GHOST],
+                                                             radii=0.03), static=True)
+        if self._apps:
+            a = self._apps[0]
+            tip = a.root + a.length * a.axis + 0.5 * scene.panel_width(a) * a.bending_axis
+            rec.log("world/target/ghost/label", rr.Points3D(
+                [tip], colors=[_GHOST], radii=0.05, labels=["target"], show_labels=True),
+                static=True)
 
     # ------------------------------------------------------------------ episodes
     def start_episode(self, seed: int | None = None, **info: Any) -> None:
@@ -342,8 +483,8 @@ class RerunRecorder:
             self.end_episode()
         self.episode += 1
         self._in_episode = True
-        self._episode_steps = 0
-        self._episode_seed = seed
+        self._episode_samples = 0
+        self._buffer = []
         self._rr_time(self._offset)
         extra = "".join(f", {k}={v}" for k, v in info.items())
         sd = "" if seed is None else f" (seed {seed})"
@@ -379,7 +520,7 @@ class RerunRecorder:
             raise ValueError(f"RerunRecorder.log_step t: expected a finite time [s], found {t!r}")
         self._rr_time(self._offset + float(t))
         self._step += 1
-        self._episode_steps += 1
+        self._episode_samples += 1
 
         q = np.asarray(model.quaternion(x), dtype=float).reshape(4)
         R = x[model.sl_R]
@@ -387,39 +528,30 @@ class RerunRecorder:
             translation=R, quaternion=rr.Quaternion(xyzw=[q[1], q[2], q[3], q[0]])))
         C = _quat_to_matrix(q)
 
-        # appendages
-        for k, n in enumerate(self.appendage_names):
-            pts, eps = appendage_centerline(model, x, k, self._stations[k], self.exaggeration)
-            mag = np.hypot(eps[:, 0], eps[:, 1])
-            seg_mag = 0.5 * (mag[1:] + mag[:-1])
-            self._peak_strain = max(self._peak_strain, float(mag.max()))
-            scale = self.strain_scale or max(self._peak_strain, 1e-9)
-            segs = np.stack([pts[:-1], pts[1:]], axis=1)
-            base = f"world/spacecraft/appendages/{n}"
-            rec.log(f"{base}/deformed", rr.LineStrips3D(
-                segs, colors=strain_colors(seg_mag, scale), radii=0.04))
-            rec.log(f"{base}/tip", rr.Points3D(
-                pts[-1:], radii=0.08, colors=strain_colors(mag[-1:], scale),
-                labels=[f"{n} ×{self.exaggeration:g}"]))
+        if self.fixed_exaggeration is not None:
+            self._log_geometry(x, self.fixed_exaggeration)
+        else:
+            self._buffer.append((self._last_time, self._step - 1, x.copy()))
+        for k, p in enumerate(self.appendage_paths):
             root_eps = np.asarray(model.strain(x, k, [0.0])).reshape(2)
             tip = np.asarray(model.tip_deflection(x, k)).reshape(2)
-            rec.log(f"plots/strain/{n}", rr.Scalars(root_eps * 1e6))
-            rec.log(f"plots/tip_deflection/{n}", rr.Scalars(tip * 1e3))
+            rec.log(f"plots/strain/{p}", rr.Scalars(root_eps * 1e6))
+            rec.log(f"plots/tip_deflection/{p}", rr.Scalars(tip * 1e3))
 
         w = x[model.sl_omega]
         rec.log("plots/body_rates", rr.Scalars(np.degrees(w)))
 
-        # pointing
-        bore = C @ self.boresight
-        rec.log("world/pointing/boresight", rr.Arrows3D(
-            origins=[R], vectors=[bore * self._arrow_len], colors=[[255, 255, 255]], radii=0.03,
-            labels=["boresight"]))
+        # target: a ghost of the spacecraft at the target attitude
         if target_quaternion is not None:
             qt = np.asarray(target_quaternion, dtype=float).reshape(4)
+            qt = qt / np.linalg.norm(qt)
+            if not self._has_target:
+                self._has_target = True
+                self._log_target_ghost()
+            rec.log("world/target", rr.Transform3D(
+                translation=R, quaternion=rr.Quaternion(xyzw=[qt[1], qt[2], qt[3], qt[0]])))
+            bore = C @ self.boresight
             tgt = _quat_to_matrix(qt) @ self.boresight
-            rec.log("world/pointing/target", rr.Arrows3D(
-                origins=[R], vectors=[tgt * self._arrow_len], colors=[[255, 120, 0]],
-                radii=0.03, labels=["target"]))
             rec.log("plots/attitude_error", rr.Scalars(_quat_angle_deg(q, qt)))
             cosang = float(np.clip(bore @ tgt, -1.0, 1.0))
             rec.log("plots/pointing_error", rr.Scalars(np.degrees(np.arccos(cosang))))
@@ -431,8 +563,7 @@ class RerunRecorder:
             self._peak_torque = max(self._peak_torque, mag)
             scale = self._arrow_len / max(self._peak_torque, 1e-12)
             rec.log("world/spacecraft/torque", rr.Arrows3D(
-                vectors=[tau * scale], colors=[[255, 0, 255]], radii=0.04,
-                labels=[f"τ {mag:.3g} N m"]))
+                vectors=[tau * scale], colors=[[255, 0, 255]], radii=0.05))
             rec.log("plots/torque", rr.Scalars(tau))
 
         if observation is not None:
@@ -454,13 +585,32 @@ class RerunRecorder:
                 else:
                     ent = f"plots/extras/{entity_name(key, 'extra')}"
                 if ent not in self._extra_names:
-                    self._extra_names.add(ent)
+                    self._extra_names[ent] = str(key)
                     names = self.series_names.get(key)
                     if names is None or len(names) != arr.size:
                         names = [str(key)] if arr.size == 1 else [f"{key}[{i}]"
                                                                   for i in range(arr.size)]
                     rec.log(ent, rr.SeriesLines(names=list(names)), static=True)
                 rec.log(ent, rr.Scalars(arr))
+
+    def _log_geometry(self, x: np.ndarray, a: float) -> None:
+        """The deformed panels, centre lines and tips of one sample, exaggerated by ``a``
+        (at the recording's current time)."""
+        rr, rec, model = self._rr, self.recording, self.model
+        for k, p in enumerate(self.appendage_paths):
+            verts, tri, vmag = scene.panel_mesh(model, x, k, self._stations[k], a)
+            pts, eps = scene.centerline(model, x, k, self._stations[k], a)
+            mag = np.hypot(eps[:, 0], eps[:, 1])
+            base = f"world/spacecraft/appendages/{p}"
+            rec.log(f"{base}/panel", rr.Mesh3D(
+                vertex_positions=verts, triangle_indices=tri,
+                vertex_colors=scene.strain_colors(vmag, self.strain_limit)))
+            segs = np.stack([pts[:-1], pts[1:]], axis=1)
+            rec.log(f"{base}/deformed", rr.LineStrips3D(
+                segs, colors=scene.strain_colors(0.5 * (mag[1:] + mag[:-1]), self.strain_limit),
+                radii=0.03))
+            rec.log(f"{base}/tip", rr.Points3D(
+                pts[-1:], radii=0.1, colors=scene.strain_colors(mag[-1:], self.strain_limit)))
 
     def _log_observation(self, o: np.ndarray) -> None:
         rr, rec = self._rr, self.recording
@@ -472,8 +622,7 @@ class RerunRecorder:
                     names=[f"obs[{i}]" for i in range(o.size)]), static=True)
             rec.log("observation", rr.Scalars(o))
             return
-        first = self._obs_n is None
-        self._obs_n = o.size
+        first = not self._obs_channels
         for name, ch in layout.items():
             v = o[ch.slice] * np.asarray(getattr(ch, "scale", 1.0), dtype=float)
             unit = str(getattr(ch, "unit", ""))
@@ -481,29 +630,45 @@ class RerunRecorder:
                 v, unit = v * 1e6, "µε"
             ent = f"observation/{entity_name(name, 'channel')}"
             if first:
+                self._obs_channels.append((ent, unit))
                 labels = list(getattr(ch, "labels", ()) or ())
                 if len(labels) != v.size:
                     labels = [f"{name}[{i}]" for i in range(v.size)]
-                rec.log(ent, rr.SeriesLines(names=[f"{lab} [{unit}]" for lab in labels]),
-                        static=True)
+                rec.log(ent, rr.SeriesLines(names=[str(lab) for lab in labels]), static=True)
             rec.log(ent, rr.Scalars(v))
 
     def end_episode(self, **summary: Any) -> None:
-        """Mark the end of the episode (``summary`` items are added to the marker) and flush the
-        sinks, so that the file holds every episode ended so far. No-op outside an episode."""
+        """Mark the end of the episode (``summary`` items are added to the marker), log its 3-D
+        geometry when the exaggeration is chosen per episode, send the updated layout and
+        properties, and flush the sinks, so that the file holds every episode ended so far.
+        No-op outside an episode."""
         self._check_open()
         if not self._in_episode:
             return
+        a = self.fixed_exaggeration
+        if a is None:
+            peak = scene.peak_tip_deflection(self.model, [x for *_, x in self._buffer]) \
+                if self._buffer else 0.0
+            a = scene.exaggeration_for(peak, self._L)
+            for sim_time, step, x in self._buffer:
+                self.recording.set_time("sim_time", duration=sim_time)
+                self.recording.set_time("step", sequence=step)
+                self._log_geometry(x, a)
+            self._buffer = []
+        self.exaggerations.append(a)
         extra = "".join(f", {k}={v}" for k, v in summary.items())
         last = self._offset if self._last_time is None else self._last_time
         self._rr_time(last)
+        steps = max(self._episode_samples - 1, 0)
         self.recording.log("events", self._rr.TextLog(
-            f"episode {self.episode} end: {self._episode_steps} steps, "
-            f"{last - self._offset:.3f} s{extra}", level="INFO"))
+            f"episode {self.episode} end: {steps} steps ({self._episode_samples} samples), "
+            f"{last - self._offset:.3f} s, deflection ×{a:g}{extra}", level="INFO"))
         self._in_episode = False
         self._offset = last + float(self.model.dt)
         if not self._deferred_file:
-            self.recording.flush()
+            self._send_properties()
+            self._update_blueprint()
+            self._flush()
 
     def close(self) -> None:
         """End a running episode, flush and close the sinks (writes the file's footer).
@@ -514,7 +679,8 @@ class RerunRecorder:
             self.end_episode()
         if not self._deferred_file:
             self.log_static()   # an empty recording still opens with its layout
-            self.recording.flush()
+            self._update_blueprint()
+            self._flush()
         self.recording.disconnect()
         self._closed = True
 
@@ -525,6 +691,13 @@ class RerunRecorder:
         self.close()
 
     # ------------------------------------------------------------------ helpers
+    def _flush(self) -> None:
+        # a viewer that went away must not block the program (rerun would wait forever)
+        if self._spawned:
+            self.recording.flush(timeout_sec=_FLUSH_TIMEOUT_S)
+        else:
+            self.recording.flush()
+
     def _rr_time(self, sim_time: float) -> None:
         self._last_time = float(sim_time)
         self.recording.set_time("sim_time", duration=float(sim_time))

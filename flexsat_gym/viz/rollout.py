@@ -19,7 +19,7 @@ import numpy as np
 from .recorder import DEFAULT_EXAGGERATION
 
 __all__ = ["BASELINES", "ZeroPolicy", "resolve_policy", "load_sb3", "record_rollouts",
-           "env_sample", "sample_from_info", "env_meta", "make_env"]
+           "env_sample", "sample_from_info", "env_meta", "recorder_limits", "make_env"]
 
 #: Baseline controllers by name (implemented in ``flexsat_gym.control``).
 BASELINES = ("pd", "lqr", "lqg", "shaped")
@@ -166,7 +166,8 @@ def env_sample(env, obs, info: dict, action=None, t: float | None = None) -> dic
 
 def env_meta(env) -> dict:
     """Recorder arguments describing an env: ``env_id``, ``task``, ``observation_layout``,
-    ``series_names`` (strain-gauge labels)."""
+    ``series_names`` (strain-gauge labels), ``strain_limit`` (``reward.max_strain`` [m/m], None
+    when the env has none)."""
     u = env.unwrapped
     spec = getattr(env, "spec", None) or getattr(u, "spec", None)
     cfg = getattr(u, "config", None)
@@ -177,13 +178,20 @@ def env_meta(env) -> dict:
     names = {}
     if layout and "strain" in layout:
         names["strain_gauges"] = list(layout["strain"].labels)
+    limit = getattr(getattr(cfg, "reward", None), "max_strain", None)
     return {"env_id": getattr(spec, "id", None), "task": task, "observation_layout": layout,
-            "series_names": names}
+            "series_names": names, "strain_limit": limit}
+
+
+def recorder_limits(meta: dict) -> dict:
+    """``{"strain_limit": ...}`` for :class:`RerunRecorder` from :func:`env_meta` (empty when the
+    env names no structural limit: the recorder's default applies)."""
+    return {} if meta.get("strain_limit") is None else {"strain_limit": float(meta["strain_limit"])}
 
 
 def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None = 0,
                     out: str | Path | None = None, spawn: bool = False,
-                    exaggeration: float = DEFAULT_EXAGGERATION, algo: str | None = None,
+                    exaggeration: float | str = DEFAULT_EXAGGERATION, algo: str | None = None,
                     max_steps: int | None = None, deterministic: bool = True,
                     env_kwargs: dict | None = None, recorder=None, progress: bool = False) -> dict:
     """Run ``policy`` for ``episodes`` episodes and record them in one recording.
@@ -193,6 +201,7 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
         policy: see :func:`resolve_policy`.
         seed: reset seed of the first episode (episode i uses ``seed + i``); None: unseeded.
         out: the ``.rrd`` file; spawn: stream to a new viewer (both allowed).
+        exaggeration: ``"auto"`` (per episode, see :mod:`flexsat_gym.viz.scene`) or a number.
         recorder: an existing :class:`RerunRecorder` to log into (then out/spawn are ignored).
         progress: show the steps recorded on stderr (for recordings longer than two seconds).
 
@@ -216,7 +225,8 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
             rec = RerunRecorder(env.unwrapped.model, env_id=meta["env_id"], task=meta["task"],
                                 seed=seed, policy=pname, path=out, spawn=spawn,
                                 exaggeration=exaggeration,
-                                observation_layout=meta["observation_layout"])
+                                observation_layout=meta["observation_layout"],
+                                **recorder_limits(meta))
             rec.series_names.update(meta["series_names"])
         returns, lengths = [], []
         limit = max_steps or (env.spec.max_episode_steps if env.spec is not None else None) or 1

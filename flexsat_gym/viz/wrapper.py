@@ -27,7 +27,7 @@ import gymnasium as gym
 import numpy as np
 
 from .recorder import DEFAULT_EXAGGERATION, entity_name
-from .rollout import env_meta, env_sample, sample_from_info
+from .rollout import env_meta, env_sample, recorder_limits, sample_from_info
 
 __all__ = ["RecordEpisodes", "RecordSubEnv", "record_sub_env", "capped_cubic_schedule"]
 
@@ -52,7 +52,7 @@ class RecordEpisodes(gym.Wrapper):
             episode_trigger; none: :func:`capped_cubic_schedule`.
         name_prefix: file-name prefix (default: the env id).
         policy: a label stored in the recordings.
-        exaggeration: deflection factor in the 3-D view.
+        exaggeration: deflection factor in the 3-D view (``"auto"``: chosen per episode).
         spawn: also stream each recorded episode to a (spawned) viewer.
 
     Attributes:
@@ -64,7 +64,7 @@ class RecordEpisodes(gym.Wrapper):
                  every: int | None = None, episodes: Iterable[int] | None = None,
                  episode_trigger: Callable[[int], bool] | None = None,
                  name_prefix: str | None = None, policy: str | None = None,
-                 exaggeration: float = DEFAULT_EXAGGERATION, spawn: bool = False) -> None:
+                 exaggeration: float | str = DEFAULT_EXAGGERATION, spawn: bool = False) -> None:
         super().__init__(env)
         from ._rerun import require_rerun
 
@@ -130,10 +130,13 @@ class _EpisodeFiles:
         else:
             trigger = capped_cubic_schedule
         self.trigger = trigger
+        from .recorder import _parse_exaggeration
+
+        _parse_exaggeration(exaggeration)            # a bad value fails now, not at an episode
         self.folder = Path(folder)
         self.meta = env_meta(env)
         self.prefix = name_prefix or entity_name(self.meta["env_id"] or "flexsat", "flexsat")
-        self.policy, self.exaggeration, self.spawn = policy, float(exaggeration), bool(spawn)
+        self.policy, self.exaggeration, self.spawn = policy, exaggeration, bool(spawn)
         self.index = -1
         self.paths: list[Path] = []
         self.rec = None
@@ -151,7 +154,8 @@ class _EpisodeFiles:
         self.rec = RerunRecorder(model, env_id=m["env_id"], task=m["task"], seed=seed,
                                  policy=self.policy, path=path, spawn=self.spawn,
                                  exaggeration=self.exaggeration,
-                                 observation_layout=m["observation_layout"])
+                                 observation_layout=m["observation_layout"],
+                                 **recorder_limits(m))
         self.rec.series_names.update(m["series_names"])
         self.rec.start_episode(seed=seed, episode=self.index)
         self.paths.append(path)
@@ -179,7 +183,7 @@ class RecordSubEnv(gym.vector.VectorWrapper):
                  episodes: Iterable[int] | None = None,
                  episode_trigger: Callable[[int], bool] | None = None,
                  name_prefix: str | None = None, policy: str | None = None,
-                 exaggeration: float = DEFAULT_EXAGGERATION, spawn: bool = False) -> None:
+                 exaggeration: float | str = DEFAULT_EXAGGERATION, spawn: bool = False) -> None:
         super().__init__(env)
         n = env.num_envs
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or \

@@ -1,0 +1,109 @@
+"""Serve a recording to a browser with the web viewer bundled in rerun-sdk: :class:`WebViewer`.
+
+``rerun --serve-web FILE.rrd`` loads the file into a gRPC server and hosts the web viewer over
+HTTP; both listen on 127.0.0.1 only, on free ports unless given. The URL to open is
+``http://127.0.0.1:<web port>/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A<grpc port>%2Fproxy``::
+
+    with WebViewer("slew.rrd") as web:
+        print(web.url)          # open it in a browser; the server stops at the end of the block
+"""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.parse
+import urllib.request
+from pathlib import Path
+
+__all__ = ["WebViewer", "free_port"]
+
+HOST = "127.0.0.1"
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that nothing listens on right now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((HOST, 0))
+        return int(s.getsockname()[1])
+
+
+class WebViewer:
+    """``rerun --serve-web`` on one recording, bound to 127.0.0.1 (a child process).
+
+    Args:
+        path: the ``.rrd`` file.
+        web_port: HTTP port of the web viewer (default: a free one).
+        grpc_port: port of the gRPC server the viewer reads the recording from (default: free).
+        startup_timeout: seconds to wait for the web viewer to answer.
+    """
+
+    def __init__(self, path: str | Path, web_port: int | None = None,
+                 grpc_port: int | None = None, startup_timeout: float = 30.0) -> None:
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"WebViewer: no such file: {self.path}")
+        self.web_port = int(web_port) if web_port else free_port()
+        self.grpc_port = int(grpc_port) if grpc_port else free_port()
+        self.startup_timeout = float(startup_timeout)
+        self.proc: subprocess.Popen | None = None
+
+    @property
+    def url(self) -> str:
+        """The address to open in a browser."""
+        grpc = f"rerun+http://{HOST}:{self.grpc_port}/proxy"
+        return f"http://{HOST}:{self.web_port}/?url={urllib.parse.quote(grpc, safe='')}"
+
+    def command(self) -> list[str]:
+        return [sys.executable, "-m", "rerun_cli", "--serve-web", "--bind", HOST,
+                "--web-viewer-port", str(self.web_port), "--port", str(self.grpc_port),
+                str(self.path)]
+
+    def start(self) -> WebViewer:
+        """Start the server and wait until the web viewer answers (RuntimeError if it does not)."""
+        self.proc = subprocess.Popen(self.command(), stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.PIPE, text=True)
+        deadline = time.monotonic() + self.startup_timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                err = self.proc.stderr.read() if self.proc.stderr else ""
+                raise RuntimeError(f"rerun --serve-web exited with code {self.proc.returncode}: "
+                                   f"{err.strip()[-2000:]}")
+            try:
+                with urllib.request.urlopen(f"http://{HOST}:{self.web_port}/", timeout=2):
+                    return self
+            except (urllib.error.URLError, OSError):
+                time.sleep(0.2)
+        self.stop()
+        raise RuntimeError(f"rerun --serve-web did not answer on {HOST}:{self.web_port} within "
+                           f"{self.startup_timeout:g} s")
+
+    def stop(self) -> None:
+        """Stop the server (idempotent)."""
+        if self.proc is not None and self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.proc is not None and self.proc.stderr is not None:
+            self.proc.stderr.close()
+
+    def wait(self) -> int:
+        """Block until the server exits (Ctrl-C stops it); its exit code."""
+        assert self.proc is not None
+        try:
+            return self.proc.wait()
+        except KeyboardInterrupt:
+            self.stop()
+            return 0
+
+    def __enter__(self) -> WebViewer:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

@@ -119,17 +119,17 @@ def add_commands(subparsers) -> None:
 def _cmd_viz(args: argparse.Namespace) -> int:
     from ._rerun import NoDisplayError, RerunNotInstalledError, check_display, require_rerun
 
+    if args.spawn:
+        try:
+            check_display()     # first: before rerun is imported, the env made, a policy loaded
+        except NoDisplayError as exc:
+            print(f"flexsat viz: error: {exc}", file=sys.stderr)
+            return 2
     try:
         require_rerun()
     except RerunNotInstalledError as exc:
         print(f"flexsat viz: {exc}", file=sys.stderr)
         return 2
-    if args.spawn:
-        try:
-            check_display()     # before the env is made and the policy loaded
-        except NoDisplayError as exc:
-            print(f"flexsat viz: error: {exc}", file=sys.stderr)
-            return 2
     from .rollout import record_rollouts
 
     out = args.out

@@ -64,10 +64,10 @@ def test_batch_equals_one_by_one(rng):
         np.testing.assert_allclose(batch, single, rtol=1e-12, atol=1e-14)
     # shared torque broadcasts
     np.testing.assert_allclose(model.step(X, T[0]), model.step(X, np.tile(T[0], (B, 1))), rtol=1e-14)
-    # a batch large enough for the blocked hot path (HOT_PATH_CHUNK rows per block)
-    from flexsat_gym.dynamics.model import HOT_PATH_CHUNK
+    # a batch large enough for the parallel driver (blocks of kernels.BLOCK rows)
+    from flexsat_gym.dynamics import kernels
 
-    big = 2 * HOT_PATH_CHUNK + 37
+    big = kernels.PARALLEL_MIN_BATCH + 5 * kernels.BLOCK + 7
     XB = np.repeat(X, big // B + 1, axis=0)[:big] * (1 + 1e-3 * rng.normal(size=(big, model.nx)))
     TB = rng.normal(size=(big, 3))
     for fn in (model.rhs, model.step):

@@ -1,5 +1,6 @@
-"""Independent checks of the discretised equations: the hot path's structured forms against the
-generic invariants and against direct point-mass sums, linearisation, rotations."""
+"""Independent checks of the discretised equations: the model against direct point-mass sums,
+linearisation, rotations (the compiled kernels against the readable equations:
+test_dynamics_kernels.py)."""
 
 import numpy as np
 import pytest
@@ -8,18 +9,6 @@ from scipy.spatial.transform import Rotation
 
 from flexsat_gym.dynamics import Hub, HybridModel, Spacecraft
 from flexsat_gym.dynamics import rotations as rot
-
-
-def test_structured_inertia_matches_generic_invariants(craft, rng):
-    model = HybridModel(craft)
-    inv = model.inv
-    eta = rng.normal(size=(5, model.n_elastic)) * 0.3
-    c, G, J = model._mass_terms(eta)
-    Jg = inv.J0 + np.einsum("jab,xj->xab", inv.J1, eta) + np.einsum("ijab,xi,xj->xab", inv.J2, eta, eta)
-    Gg = inv.h[None] + np.einsum("aij,xi->xaj", inv.w, eta)
-    np.testing.assert_allclose(J, Jg, rtol=1e-12, atol=1e-12 * np.abs(Jg).max())
-    np.testing.assert_allclose(G, Gg, rtol=1e-12, atol=1e-13)
-    np.testing.assert_allclose(c, inv.c0 + eta @ inv.P.T, rtol=1e-13)
 
 
 def test_kinetic_energy_and_momenta_match_point_mass_sums(craft, rng):

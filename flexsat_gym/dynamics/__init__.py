@@ -1,11 +1,14 @@
-"""Pure physics of the hybrid flexible spacecraft (numpy/scipy only; no gymnasium import).
+"""Pure physics of the hybrid flexible spacecraft (numpy/scipy, and numba for the compiled hot
+path; no gymnasium import).
 
 Public interface::
 
     from flexsat_gym.dynamics import Hub, Appendage, Spacecraft, HybridModel
 
-See :mod:`.model` for the state layout and equations, :mod:`.invariants` for the assumed-modes
-discretisation, :mod:`.integrators` for the fixed-step and reference integrators.
+See :mod:`.model` for the state layout, :mod:`.equations` for the equations written out (the
+readable formulation and test oracle), :mod:`.kernels` for the compiled hot path (derivative and
+control steps), :mod:`.invariants` for the assumed-modes discretisation, :mod:`.integrators` for
+the fixed-step and reference integrators.
 """
 
 from .integrators import SimulationDivergedError, simulate

@@ -34,7 +34,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from .model import HOT_PATH_CHUNK
+from . import kernels
 
 __all__ = ["ExponentialRK4", "ExponentialRK2", "make_integrator", "FIXED_STEP_METHODS",
            "SimulationDivergedError", "simulate", "classic_rk4_step",
@@ -100,93 +100,62 @@ def _phi_functions(A: np.ndarray) -> tuple[np.ndarray, ...]:
 
 class _ExponentialIntegrator:
     """Shared machinery of the exponential integrators: the split ``f = L x + N(x)`` with the
-    model's constant linear part ``L``, batching in blocks; subclasses build their matrices in
-    ``_setup(h, L)`` and advance one block in ``_block``."""
+    model's constant linear part ``L``; subclasses name the compiled kernel (``KIND``) and build
+    its propagator matrices (``SLOTS`` of :mod:`.kernels`) in ``_matrices(h, L)``."""
+
+    KIND: int
+    SLOTS: tuple[str, ...]
 
     def __init__(self, model, h: float) -> None:
         self.model = model
         self.h = float(h)
         L = model.linear_part()
-        self.LT = L.T.copy()
-        self._setup(self.h, L)
+        self.matrices = self._matrices(self.h, L)
+        self.matrices["L"] = L
+        self.propagators = kernels.pack_propagators(model, self.matrices, self.SLOTS)
 
-    def _setup(self, h: float, L: np.ndarray) -> None:
+    def _matrices(self, h: float, L: np.ndarray) -> dict:
         raise NotImplementedError
-
-    def _block(self, X: np.ndarray, tq: np.ndarray, F: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
-
-    def _N(self, y, tq, force):
-        return self.model.rhs(y, tq, force) - y @ self.LT
 
     def step(self, x: np.ndarray, torque=None, force=None) -> np.ndarray:
-        """One step of length h from ``x`` (``(nx,)`` or ``(B, nx)``), inputs held over it.
-
-        Large batches are advanced in blocks of ``HOT_PATH_CHUNK`` rows (all stages of one block,
-        then the next) so that the stage arrays stay in cache."""
+        """One step of length h from ``x`` (``(nx,)`` or ``(B, nx)``), inputs held over it: one
+        call of the compiled kernel (:mod:`.kernels`), parallel over the cores for large
+        batches."""
         model = self.model
-        X = np.atleast_2d(x)
-        B = X.shape[0]
-        tq = model._check_input("torque", torque, B)
-        F = model._check_input("force", force, B)
-        if B > 2 * HOT_PATH_CHUNK:
-            out = np.empty(X.shape, dtype=np.result_type(X, tq, F))
-            for a in range(0, B, HOT_PATH_CHUNK):
-                b = slice(a, a + HOT_PATH_CHUNK)
-                out[b] = self._block(X[b], tq[b], F[b])
-        else:
-            out = self._block(X, tq, F)
+        x = model._check_x(x)
+        X = x[None] if x.ndim == 1 else x
+        out = model.run_kernel(self.KIND, X, torque, force, None, self.propagators)
         return out[0] if x.ndim == 1 else out
 
 
 class ExponentialRK4(_ExponentialIntegrator):
-    """ETDRK4 (Cox–Matthews) for one model and one step size ``h`` [s]; batched over states."""
+    """ETDRK4 (Cox–Matthews) for one model and one step size ``h`` [s]; batched over states::
 
-    def _setup(self, h: float, L: np.ndarray) -> None:
+        a = e^{hL/2} u + P2 N(u),  b = e^{hL/2} u + P2 N(a),
+        c = e^{hL/2} a + P2 (2 N(b) - N(u)),  P2 = h/2 phi1(hL/2),
+        u+ = e^{hL} u + F1 N(u) + F2 (N(a) + N(b)) + F3 N(c),
+        F1 = h (phi1 - 3 phi2 + 4 phi3),  F2 = 2h (phi2 - 2 phi3),  F3 = h (4 phi3 - phi2)
+    """
+
+    KIND = kernels.KIND_ETDRK4
+    SLOTS = kernels.ETDRK4_SLOTS
+
+    def _matrices(self, h: float, L: np.ndarray) -> dict:
         e, p1, p2, p3 = _phi_functions(h * L)
         e2, q1, _, _ = _phi_functions(0.5 * h * L)
-        # row-vector form: y_new = y @ M.T
-        self.ET = e.T.copy()
-        self.E2T = e2.T.copy()
-        self.P2T = (0.5 * h * q1).T.copy()
-        self.FT = np.vstack([
-            e.T,
-            (h * (p1 - 3 * p2 + 4 * p3)).T,
-            (2 * h * (p2 - 2 * p3)).T,
-            (h * (4 * p3 - p2)).T,
-        ])  # [u, Nu, Na + Nb, Nc] @ FT
-
-    def _block(self, X: np.ndarray, tq: np.ndarray, F: np.ndarray) -> np.ndarray:
-        model = self.model
-        Nu = self._N(X, tq, F)
-        uE2 = X @ self.E2T
-        a = uE2 + Nu @ self.P2T
-        Na = self._N(a, tq, F)
-        b = uE2 + Na @ self.P2T
-        Nb = self._N(b, tq, F)
-        c = a @ self.E2T + (2.0 * Nb - Nu) @ self.P2T
-        Nc = self._N(c, tq, F)
-        out = np.concatenate([X, Nu, Na + Nb, Nc], axis=1) @ self.FT
-        _renormalise(model, out)
-        return out
+        return {"E": e, "E2": e2, "P2": 0.5 * h * q1, "F1": h * (p1 - 3 * p2 + 4 * p3),
+                "F2": 2 * h * (p2 - 2 * p3), "F3": h * (4 * p3 - p2)}
 
 
 class ExponentialRK2(_ExponentialIntegrator):
     """ETD2RK (Cox–Matthews): ``a = e^{hL} u + h phi1 N(u)``, ``u+ = a + h phi2 (N(a) - N(u))``."""
 
-    def _setup(self, h: float, L: np.ndarray) -> None:
-        e, p1, p2, _ = _phi_functions(h * L)
-        self.ET = e.T.copy()
-        self.P1T = (h * p1).T.copy()
-        self.P2T = (h * p2).T.copy()
+    KIND = kernels.KIND_ETD2RK
+    SLOTS = kernels.ETD2RK_SLOTS
 
-    def _block(self, X: np.ndarray, tq: np.ndarray, F: np.ndarray) -> np.ndarray:
-        Nu = self._N(X, tq, F)
-        a = X @ self.ET + Nu @ self.P1T
-        Na = self._N(a, tq, F)
-        out = a + (Na - Nu) @ self.P2T
-        _renormalise(self.model, out)
-        return out
+    def _matrices(self, h: float, L: np.ndarray) -> dict:
+        e, p1, p2, _ = _phi_functions(h * L)
+        return {"E": e, "P1": h * p1, "P2": h * p2}
 
 
 #: fixed-step integrators by name: the env's "rk4" (ETDRK4) and the cheaper "etd2"

@@ -24,8 +24,11 @@ kinetic energy (Eq. 13)::
     R_dot = C_bi V,  attitude_dot = f(attitude, omega),  eta_dot  (17a–c)
 
 written as ``M(eta) nu_dot = f(state, inputs)``.  ``M`` is the kinetic-energy Hessian plus the
-acceleration part of the geometric stiffening (which makes it non-symmetric, DESIGN §1.2), and is
-solved through the 6x6 Schur complement onto the rigid accelerations (``Mee`` is constant).
+acceleration part of the geometric stiffening (which makes it non-symmetric, Eqs. 28–34).  The
+equations are written out plainly in :mod:`.equations` (the test oracle, also what the
+complex-step linearisation differentiates); the hot path (:meth:`HybridModel.rhs`, every
+integrator step) is the compiled kernel of :mod:`.kernels`, which solves them through the 6x6
+Schur complement onto the rigid accelerations (``Mee`` is constant).
 """
 
 from __future__ import annotations
@@ -34,67 +37,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import equations as eq
+from . import kernels
 from . import rotations as rot
 from .invariants import Invariants, compute_invariants
 from .params import Spacecraft
 
 __all__ = ["HybridModel", "State", "DEFAULT_DT"]
 
-try:  # the gufunc behind np.linalg.solve, without its ~3 µs Python wrapper (same LAPACK gesv)
-    from numpy.linalg import _umath_linalg as _ul
-
-    def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return _ul.solve1(a, b)
-except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
-    def _solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.linalg.solve(a, b[..., None])[..., 0]
-
-#: Rows per pass through the hot path for large batches: blocks of this size keep every
-#: temporary in the CPU cache (measured: ~30 % less CPU at batch 1024 than one pass).  A loop
-#: over a handful of blocks, never over states.
-HOT_PATH_CHUNK = 128
-
 #: The environments' control step [s].
 DEFAULT_DT = 0.05
-
-# (a (x) b).reshape(9) @ _EPS = a x b
-_LC = np.zeros((3, 3, 3))
-_LC[0, 1, 2] = _LC[1, 2, 0] = _LC[2, 0, 1] = 1.0
-_LC[0, 2, 1] = _LC[2, 1, 0] = _LC[1, 0, 2] = -1.0
-_EPS = np.einsum("kij->ijk", _LC).reshape(9, 3)
-# c @ _SKEW -> flattened skew matrix c~ with c~ b = c x b:  c~[i, j] = -eps_ijk c_k
-_SKEW = -np.einsum("ijk->kij", _LC).reshape(3, 9)
-
-
-def _quat_matrix_coefficients() -> np.ndarray:
-    """(q (x) q).reshape(16) @ _QQ = body-to-inertial matrix of a unit quaternion, flattened.
-
-    The entries of C_bi(q) are quadratic forms of q once the diagonal '1' is written as |q|^2."""
-    Q = np.zeros((4, 4, 9))
-    sq = {0: (1, 1, -1, -1), 4: (1, -1, 1, -1), 8: (1, -1, -1, 1)}   # diagonal entries
-    for e, signs in sq.items():
-        for a in range(4):
-            Q[a, a, e] = signs[a]
-    off = {1: [(1, 2, 2), (0, 3, -2)], 2: [(1, 3, 2), (0, 2, 2)],
-           3: [(1, 2, 2), (0, 3, 2)], 5: [(2, 3, 2), (0, 1, -2)],
-           6: [(1, 3, 2), (0, 2, -2)], 7: [(2, 3, 2), (0, 1, 2)]}
-    for e, terms in off.items():
-        for a, b, v in terms:
-            Q[a, b, e] = v
-    return Q.reshape(16, 9)
-
-
-_QQ = _quat_matrix_coefficients()
-
-
-def _matvec3(Mf: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Batched 3x3 matrix (flattened, (B, 9)) times vector (B, 3)."""
-    return (Mf.reshape(-1, 3, 3) * v[:, None, :]).sum(-1)
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Batched cross product a x b over the last axis (few numpy calls: one outer, one matmul)."""
-    return (a[..., :, None] * b[..., None, :]).reshape(a.shape[:-1] + (9,)) @ _EPS
 
 
 @dataclass
@@ -161,7 +113,10 @@ class HybridModel:
         self.sl_eta = slice(o + 6, o + 6 + N)
         self.sl_eta_dot = slice(o + 6 + N, o + 6 + 2 * N)
         self.sl_dyn = slice(o, self.nx)        # the dynamic part [V, omega, eta, eta_dot]
-        self._setup_hot_path()
+        self._packed = kernels.pack_model(self)       # constant arrays of the compiled kernels
+        self._work = kernels.work_size(self)
+        self._no_props = (np.zeros((1, self.nx - o, 2 * N)), np.zeros(1))
+        self._q0 = np.zeros((1, N))
         self._force_stations = tuple((int(k), float(s)) for k, s in force_stations)
         self._setup_force_stations()
         self._linear_cache: dict = {}
@@ -224,247 +179,33 @@ class HybridModel:
         return u
 
     # ------------------------------------------------------------------ equations of motion
-    def _setup_hot_path(self) -> None:
-        """Constant matrices that turn Eqs. (15a–c) into a handful of 2-D matmuls per batch.
-
-        The generic invariants w (3 x N x N) and J2 (N x N x 3 x 3) of :mod:`.invariants` have an
-        exact low-rank structure for beams whose two bending directions share the mode shapes
-        (here always): with [a; b] the e2/e3 coordinates of appendage k and M1 its 1-D modal mass,
-
-            sum_i w_i eta_i          = e1 (x) gamma,   gamma = [-M1 b; M1 a]
-            sum_ij J2_ij eta_i eta_j = (s_aa + s_bb) I - s_aa e2 e2^T - s_bb e3 e3^T
-                                       - s_ab (e2 e3^T + e3 e2^T),
-            s_aa = a^T M1 a,  s_bb = b^T M1 b,  s_ab = a^T M1 b.
-
-        The hot path uses these forms; the tests check them against the generic invariants.
-        Per evaluation: one matmul ``dyn @ _BL`` gives every quantity linear in the state, one
-        elementwise product of two of its column blocks followed by one matmul gives every
-        quadratic-in-eta quantity (J(eta), J_dot, the Schur complement's quadratic part, G eta_dot),
-        and two outer-product matmuls give all cross products.
-        """
-        inv = self.inv
-        N = inv.n_elastic
-        I3 = np.eye(3)
-        apps = self.spacecraft.appendages
-        self._m = inv.mass
-        self._c0 = inv.c0
-        Mi = np.linalg.inv(inv.Mee) if N else np.zeros((0, 0))
-        self._MeeInvT = Mi.T.copy()
-        # ---- per-coordinate geometry ----
-        swap = np.zeros((N, N))
-        sgn = np.zeros(N)
-        E1c = np.zeros((3, N))        # e1 of the coordinate's appendage
-        Ja = np.zeros((N, 9))
-        Jb = np.zeros((N, 9))
-        Ee = np.zeros((N, 9))
-        A1w = np.zeros((9, N))        # (omega (x) omega) @ A1w = alpha1 per coordinate
-        A0w = np.zeros((9, N))        # ... = (omega.e1)(omega.r_k) - |omega|^2 (e1.r_k)
-        A0c = np.zeros((N, 6))        # alpha0 acceleration part: A0c . [V_dot, omega_dot]
-        for k, ap in enumerate(apps):
-            o, n = int(inv.offsets[k]), ap.n_modes
-            ia, ib, iab = np.arange(o, o + n), np.arange(o + n, o + 2 * n), slice(o, o + 2 * n)
-            swap[ia, ib] = swap[ib, ia] = 1.0
-            sgn[ia], sgn[ib] = -1.0, 1.0
-            e1, e2, e3, rk = inv.axes[k], inv.bend2[k], inv.bend3[k], inv.roots[k]
-            E1c[:, iab] = e1[:, None]
-            Ja[ia] = (I3 - np.outer(e2, e2)).ravel()
-            Ja[ib] = (I3 - np.outer(e3, e3)).ravel()
-            Jb[iab] = (-0.5 * (np.outer(e2, e3) + np.outer(e3, e2))).ravel()
-            Ee[iab] = np.outer(e1, e1).ravel()
-            A1w[:, iab] = (np.outer(e1, e1) - I3).ravel()[:, None]
-            A0w[:, iab] = (np.outer(e1, rk) - (e1 @ rk) * I3).ravel()[:, None]
-            A0c[iab] = np.concatenate([e1, np.cross(rk, e1)])
-        Mee = inv.Mee
-        Gam = Mee @ swap * sgn[None, :]           # gamma = eta @ Gam
-        J1r = inv.J1.reshape(N, 9)
-        R0 = np.vstack([inv.P, inv.h])            # (6, N): Mre = R0 + [0; E1c diag(gamma)]
-        stiff = self.geometric_stiffening and N > 0
-        Y1 = inv.G1 @ Mi.T if stiff else np.zeros((N, N))     # y1 = Mee^-1 G1 eta = eta @ Y1
-        # ---- placement of 3x3 blocks into the flattened 6x6 Schur complement S ----
-        PJ = np.zeros((9, 36))                    # J -> S[3:, 3:]
-        PC = np.zeros((9, 36))                    # c~ -> S[:3, 3:] = -c~, S[3:, :3] = c~
-        for i in range(3):
-            for j in range(3):
-                PJ[3 * i + j, 6 * (3 + i) + 3 + j] = 1.0
-                PC[3 * i + j, 6 * i + 3 + j] = -1.0
-                PC[3 * i + j, 6 * (3 + i) + j] = 1.0
-        SKP = _SKEW @ PC                          # c @ SKP -> c~ placed
-        T1 = np.zeros((N, 6, 6))                  # gamma @ T1 = R0 Mi R1^T + R1 Mi R0^T
-        MiR0T = Mi @ R0.T
-        for j in range(N):
-            blk = np.outer(MiR0T[j], E1c[:, j])
-            T1[j, :, 3:] += blk
-            T1[j, 3:, :] += blk.T
-        Tk = np.zeros((N, 6, 6))                  # ((gamma Mi) * gamma) @ Tk = R1 Mi R1^T
-        Tk[:, 3:, 3:] = Ee.reshape(N, 3, 3)
-        T3 = R0.T[:, :, None] * A0c[:, None, :]   # y1 @ T3: stiffening, R0 part
-        T4 = np.zeros((N, 6, 6))                  # (gamma * y1) @ T4: stiffening, R1 part
-        T4[:, 3:, :] = E1c.T[:, :, None] * A0c[:, None, :]
-        S0 = np.zeros((6, 6))
-        S0[:3, :3] = inv.mass * I3
-        self._S0f = (S0 - R0 @ Mi @ R0.T).ravel() + inv.c0 @ SKP + inv.J0.ravel() @ PJ
-        # ---- the fused linear maps eta @ _BLe and eta_dot @ _BLd (unique columns only) ----
-        def layout(blocks):
-            cols, off = {}, 0
-            for name, width in blocks:
-                cols[name] = slice(off, off + width)
-                off += width
-            return cols, off
-
-        ce, ne = layout([("c1", 3), ("J1e", 9), ("eta2", 2 * N), ("eM", N), ("eMs", N), ("gamma", N),
-                         ("gM", N), ("y1", N), ("g1", N), ("g2", N), ("Slin", 36), ("Ke", N)])
-        cd, nd_ = layout([("J1d", 9), ("Ped", 3), ("hed", 3), ("ed2", 2 * N), ("gdot", N), ("Cd", N)])
-        BLe, BLd = np.zeros((N, ne)), np.zeros((N, nd_))
-        BLe[:, ce["c1"]] = inv.P.T
-        BLe[:, ce["J1e"]] = J1r
-        BLe[:, ce["eta2"]] = np.hstack([np.eye(N), swap])           # [eta, eta swapped]
-        BLe[:, ce["eM"]] = Mee
-        BLe[:, ce["eMs"]] = Mee @ swap
-        BLe[:, ce["gamma"]] = Gam
-        BLe[:, ce["gM"]] = Gam @ Mi
-        BLe[:, ce["y1"]] = Y1
-        BLe[:, ce["g1"]] = inv.G1
-        BLe[:, ce["g2"]] = inv.G2
-        Slin = inv.P.T @ SKP + J1r @ PJ - Gam @ T1.reshape(N, 36)
-        if stiff:
-            Slin = Slin + Y1 @ T3.reshape(N, 36)
-        BLe[:, ce["Slin"]] = Slin
-        BLe[:, ce["Ke"]] = -inv.K.T
-        BLd[:, cd["J1d"]] = J1r
-        BLd[:, cd["Ped"]] = inv.P.T
-        BLd[:, cd["hed"]] = inv.h.T
-        BLd[:, cd["ed2"]] = np.hstack([np.eye(N), swap])            # [eta_dot, eta_dot swapped]
-        BLd[:, cd["gdot"]] = Gam
-        BLd[:, cd["Cd"]] = -inv.C.T
-        self._BLe, self._BLd, self._ce, self._cd = BLe, BLd, ce, cd
-        # [eta, eta_s, eta_dot, eta_dot_s] * eM (4N) @ _QA -> [J2 part (9) | J_dot part (9) | J2 part
-        # placed in rows 3..5 of S (18)];  [gM, y1] * gamma (2N) @ _QB -> S rows 3..5 (18)
-        PJl = PJ[:, 18:36]
-        QA = np.zeros((4 * N, 36))
-        QA[0:N, 0:9], QA[N:2 * N, 0:9] = Ja, Jb
-        QA[2 * N:3 * N, 9:18], QA[3 * N:4 * N, 9:18] = 2.0 * Ja, 2.0 * Jb
-        QA[0:N, 18:36], QA[N:2 * N, 18:36] = Ja @ PJl, Jb @ PJl
-        QB = np.zeros((2 * N, 18))
-        QB[0:N] = -Tk.reshape(N, 36)[:, 18:36]
-        if stiff:
-            QB[N:2 * N] = T4.reshape(N, 36)[:, 18:36]
-        self._QA, self._QB = QA, QB
-        self._J0f2 = np.concatenate([inv.J0.ravel(), np.zeros(9)])
-        # centrifugal / stiffening coefficients from omega (x) omega
-        self._WW = np.hstack([0.5 * J1r.T, Ja.T, Jb.T, A1w, A0w])          # (9, 5N)
-        self._VP = np.hstack([inv.P, -E1c])                                # (V x omega) @ _VP
-        # cross products: u = [V, omega, c] -> (u (x) u) @ _CR1 = [omega x c, c x V, V x omega]
-        CR1 = np.zeros((81, 9))
-        CR2 = np.zeros((54, 6))    # z = [V, omega], s = [s1, s2, H]: -> [-omega x s1, V x s2 - omega x H]
-        for i in range(3):
-            for j in range(3):
-                for k in range(3):
-                    e = _LC[k, i, j]
-                    if e == 0.0:
-                        continue
-                    CR1[(3 + i) * 9 + 6 + j, k] += e
-                    CR1[(6 + i) * 9 + j, 3 + k] += e
-                    CR1[i * 9 + 3 + j, 6 + k] += e
-                    CR2[(3 + i) * 9 + j, k] -= e
-                    CR2[i * 9 + 3 + j, 3 + k] += e
-                    CR2[(3 + i) * 9 + 6 + j, 3 + k] -= e
-        self._CR1, self._CR2 = CR1, CR2
-        self._R0T = R0.T.copy()
-        self._E1cT = E1c.T.copy()
-        self._RA = np.hstack([R0, np.vstack([np.zeros((3, N)), E1c]), A0c.T])   # a_r @ _RA
-        self._stiff = stiff
-        self._E1c, self._Ja, self._Jb = E1c, Ja, Jb
-
-    def _mass_terms(self, eta):
-        """c(eta) (Eq. 14a), J(eta) (Eq. 14b, second order kept) and G(eta) = h + sum_i w_i eta_i
-        for a batch ``(B, N)``, from the same matrices as the hot path."""
-        B, N = eta.shape
-        ce = self._ce
-        le = eta @ self._BLe
-        c = self._c0 + le[:, ce["c1"]]
-        pe = le[:, ce["eta2"]].reshape(B, 2, N) * le[:, None, ce["eM"]]
-        J2 = pe.reshape(B, 2 * N) @ self._QA[:2 * N, 0:9]
-        J = (self._J0f2[:9] + le[:, ce["J1e"]] + J2).reshape(B, 3, 3)
-        G = self.inv.h[None] + self._E1c[None] * le[:, None, ce["gamma"]]
-        return c, G, J
-
-    def accelerations(self, X, F, M, Q):
-        """Solve Eqs. (15a–c) for ``[V_dot, omega_dot] (B, 6)`` and ``eta_ddot (B, N)``.
-
-        ``X``: states (B, nx) (only the dynamic part [V, omega, eta, eta_dot] is read);
-        ``F``/``M`` body-axis force [N] / torque [N m] at O (B, 3); ``Q`` modal forces (B, N).
-        Every product is a 2-D matmul with a constant matrix or an elementwise operation on
-        (B, .) arrays; the only per-state linear algebra is one batched 6x6 solve (the Schur
-        complement onto the rigid accelerations; Mee is constant)."""
+    def run_kernel(self, kind: int, X: np.ndarray, torque, force, Q, propagators=None) -> np.ndarray:
+        """Run compiled kernel ``kind`` (:mod:`.kernels`) on states ``X`` (B, nx) with inputs
+        (broadcast to (B, 3), (B, 3), (B, N); ``None`` = zero) and the propagators of an
+        exponential step; batches of ``kernels.PARALLEL_MIN_BATCH`` or more use all cores."""
         B = X.shape[0]
-        N = self.n_elastic
-        ce, cd = self._ce, self._cd
-        m = self._m
-        V, omega = X[:, self.sl_V], X[:, self.sl_omega]
-        le = X[:, self.sl_eta] @ self._BLe                               # linear in eta
-        ld = X[:, self.sl_eta_dot] @ self._BLd                           # linear in eta_dot
-        eM, gamma = le[:, ce["eM"]], le[:, ce["gamma"]]
-        # quadratic terms: J(eta) (Eq. 14b, second order kept), J_dot, and S's quadratic part
-        pe = le[:, ce["eta2"]].reshape(B, 2, N) * eM[:, None, :]
-        pd = ld[:, cd["ed2"]].reshape(B, 2, N) * eM[:, None, :]
-        qa = pe.reshape(B, 2 * N) @ self._QA[:2 * N] + pd.reshape(B, 2 * N) @ self._QA[2 * N:]
-        gy = le[:, ce["gM"].start:ce["y1"].stop].reshape(B, 2, N) * gamma[:, None, :]
-        qb = gy.reshape(B, 2 * N) @ self._QB
-        c = self._c0 + le[:, ce["c1"]]                                   # Eq. (14a): c0 + P eta
-        Ped = ld[:, cd["Ped"]]                                           # P eta_dot
-        JJ = self._J0f2 + np.concatenate([le[:, ce["J1e"]], ld[:, cd["J1d"]]], 1) + qa[:, 0:18]
-        JwJdw = (JJ.reshape(B, 2, 3, 3) * omega[:, None, None, :]).sum(-1)
-        u = np.concatenate([V, omega, c], axis=1)
-        x_1 = (u[:, :, None] * u[:, None, :]).reshape(B, 81) @ self._CR1
-        w_x_c, c_x_V, V_x_w = x_1[:, 0:3], x_1[:, 3:6], x_1[:, 6:9]
-        mV = m * V
-        p = mV + w_x_c + Ped                                             # dT/dV
-        # dT/domega = c x V + J omega + G(eta) eta_dot  (angular momentum about O)
-        H = (c_x_V + JwJdw[:, 0] + ld[:, cd["hed"]]
-             + (gamma * X[:, self.sl_eta_dot]) @ self._E1cT)
-        s3 = np.concatenate([Ped + p, -mV - w_x_c, H], axis=1)           # P eta_dot +- p, H
-        # (15a): m V_dot - c~ omega_dot + P eta_ddot = F - omega x (P eta_dot + p)
-        # (15b): c~ V_dot + J omega_dot + G eta_ddot = M + V x (P eta_dot - p) - J_dot omega - omega x H
-        fr = (X[:, self.sl_V.start:self.sl_omega.stop, None] * s3[:, None, :]).reshape(B, 54) @ self._CR2
-        fr[:, 0:3] += F
-        fr[:, 3:6] += M - JwJdw[:, 1]
-        # (15c): P^T V_dot + G^T omega_dot + Mee eta_ddot = Q - 2 (sum_i w_ij eta_dot_i).omega
-        #        + p_j.(V x omega) + 1/2 omega^T dJ/deta_j omega - K eta - C eta_dot - K_g eta.
-        # The omega-terms are dT/deta: the centrifugal softening -rho w~^2 (r + u) of Eq. (15c);
-        # the w-term is its Coriolis term -2 rho v~^T omega.
-        ww = (omega[:, :, None] * omega[:, None, :]).reshape(B, 9) @ self._WW
-        vp = V_x_w @ self._VP
-        fe = (Q + le[:, ce["Ke"]] + ld[:, cd["Cd"]]
-              - 2.0 * (omega @ self._E1c) * ld[:, cd["gdot"]]
-              + vp[:, 0:N] + ww[:, 0:N] + ww[:, N:2 * N] * eM + ww[:, 2 * N:3 * N] * le[:, ce["eMs"]])
-        Sf = self._S0f + le[:, ce["Slin"]]
-        Sf[:, 18:36] += qa[:, 18:36] + qb
-        if self._stiff:
-            # Eq. (28)-(29), (34) generalised (DESIGN §1.2): K_g = -alpha0 G1 - alpha1 G2 per
-            # appendage, alpha0 = e1.(V_dot + omega x V + omega_dot x r_k + omega x (omega x r_k)),
-            # alpha1 = (omega.e1)^2 - |omega|^2.  The V_dot, omega_dot part of alpha0 sits in the
-            # (non-symmetric) mass matrix: Mer' = Mer - (G1 eta) (x) A0 (in _S0f, Slin, _QB, _RA).
-            alpha0 = ww[:, 4 * N:5 * N] + vp[:, N:2 * N]
-            fe = fe + alpha0 * le[:, ce["g1"]] + ww[:, 3 * N:4 * N] * le[:, ce["g2"]]
-        y = fe @ self._MeeInvT                                           # Mee^-1 f_e
-        fr -= y @ self._R0T
-        fr[:, 3:6] -= (gamma * y) @ self._E1cT
-        ar = _solve(Sf.reshape(B, 6, 6), fr)
-        # eta_ddot = Mee^-1 (f_e - Mer' a_r)
-        ma = ar @ self._RA
-        edd = y - (ma[:, 0:N] + gamma * ma[:, N:2 * N]) @ self._MeeInvT
-        if self._stiff:
-            edd = edd + le[:, ce["y1"]] * ma[:, 2 * N:]
-        return ar, edd
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        tq = np.ascontiguousarray(self._check_input("torque", torque, B), dtype=np.float64)
+        F = np.ascontiguousarray(self._check_input("force", force, B), dtype=np.float64)
+        Q = (self._zeros_q(B) if Q is None
+             else np.ascontiguousarray(np.broadcast_to(Q, (B, self.n_elastic)), dtype=np.float64))
+        props, pscal = self._no_props if propagators is None else propagators
+        out = np.empty_like(X)
+        d0, e0 = self.sl_dyn.start, self.sl_eta.start
+        if B >= kernels.PARALLEL_MIN_BATCH:
+            nb = kernels.parallel_blocks(B)
+            kernels.run_parallel(kind, X, tq, F, Q, *self._packed, props, pscal, d0, e0, out,
+                                 np.empty((nb, 9, self.nx)), np.empty((nb, self._work)),
+                                 np.empty((nb, 18, self.n_elastic)))
+        else:
+            kernels.run(kind, X, tq, F, Q, *self._packed, props, pscal, d0, e0, out,
+                        np.empty((9, self.nx)), np.empty(self._work), np.empty((18, self.n_elastic)))
+        return out
 
-    def _kinematics(self, att, V, omega):
-        """Eq. (17a–b): R_dot = C_bi V and the attitude rate."""
-        if self._na == 4:
-            B = att.shape[0]
-            Cbi = ((att[:, :, None] * att[:, None, :]).reshape(B, 16) @ _QQ).reshape(B, 3, 3)
-            return (Cbi @ V[:, :, None])[:, :, 0], rot.quat_rate(att, omega)
-        Cbi = rot.angles_to_matrix(att)
-        return (Cbi @ V[:, :, None])[:, :, 0], rot.angles_rate(att, omega)
+    def _zeros_q(self, B: int) -> np.ndarray:
+        if self._q0.shape[0] < B:
+            self._q0 = np.zeros((B, self.n_elastic))
+        return self._q0[:B]
 
     def rhs(self, x, torque=None, force=None, point_forces=None) -> np.ndarray:
         """State derivative. ``torque``/``force``: body-axis hub torque [N m] / force [N] at O,
@@ -476,20 +217,10 @@ class HybridModel:
         B = X.shape[0]
         tq = self._check_input("torque", torque, B)
         F = self._check_input("force", force, B)
+        Q = None
         if point_forces is not None:
             F, tq, Q = self._point_force_terms(X[:, self.sl_eta], F, tq, point_forces, B)
-        else:
-            Q = np.zeros((B, self.n_elastic), dtype=X.dtype)
-        if B > 2 * HOT_PATH_CHUNK:   # blocks of rows keep the hot path's temporaries in cache
-            ar = np.empty((B, 6), dtype=np.result_type(X, tq, F))
-            edd = np.empty((B, self.n_elastic), dtype=ar.dtype)
-            for a in range(0, B, HOT_PATH_CHUNK):
-                b = slice(a, a + HOT_PATH_CHUNK)
-                ar[b], edd[b] = self.accelerations(X[b], F[b], tq[b], Q[b])
-        else:
-            ar, edd = self.accelerations(X, F, tq, Q)
-        Rd, attd = self._kinematics(X[:, self.sl_att], X[:, self.sl_V], X[:, self.sl_omega])
-        out = np.concatenate([Rd, attd, ar, X[:, self.sl_eta_dot], edd], axis=1)
+        out = self.run_kernel(kernels.KIND_RHS, X, tq, F, Q)
         return out[0] if single else out
 
     # ------------------------------------------------------------------ integration
@@ -551,14 +282,8 @@ class HybridModel:
         if pf.shape != (B, n, 3):
             raise ValueError(f"HybridModel point_forces: expected shape ({n}, 3) or ({B}, {n}, 3), "
                              f"found {pf.shape}")
-        # Eq. (21a-c): resultant force, torque about O (deformed lever arm r_i + u_i, which keeps
-        # the momentum balance exact; the paper drops u_i as second order), modal forces.
-        u = np.einsum("iaj,bj->bia", self._fs_phi, eta)
-        lever = self._fs_r[None] + u
-        F = F + pf.sum(axis=1)
-        tq = tq + _cross(lever, pf).sum(axis=1)
-        Q = np.einsum("iaj,bia->bj", self._fs_phi, pf)
-        return F, tq, Q
+        Fp, Mp, Q = eq.point_force_resultants(self._fs_phi, self._fs_r, eta, pf)   # Eq. (21a-c)
+        return F + Fp, tq + Mp, Q
 
     # ------------------------------------------------------------------ diagnostics
     def body_to_inertial(self, x) -> np.ndarray:
@@ -582,9 +307,9 @@ class HybridModel:
         X = x.reshape(-1, self.nx)
         V, w = X[:, self.sl_V], X[:, self.sl_omega]
         eta, ed = X[:, self.sl_eta], X[:, self.sl_eta_dot]
-        c, G, J = self._mass_terms(eta)
-        p = self._m * V + _cross(w, c) + ed @ self.inv.P.T
-        H = _cross(c, V) + (J @ w[:, :, None])[:, :, 0] + (G @ ed[:, :, None])[:, :, 0]
+        c, J, G = eq.mass_properties(self.inv, eta)
+        p = self.inv.mass * V + np.cross(w, c) + ed @ self.inv.P.T
+        H = np.cross(c, V) + (J @ w[:, :, None])[:, :, 0] + (G @ ed[:, :, None])[:, :, 0]
         pi = V @ self.inv.P + (w[:, None, :] @ G)[:, 0, :] + ed @ self.inv.Mee
         lead = x.shape[:-1]
         return p.reshape(lead + (3,)), H.reshape(lead + (3,)), pi.reshape(lead + (self.n_elastic,))
@@ -703,13 +428,13 @@ class HybridModel:
         return A, Bm
 
     def _dyn_rhs(self, dyn, torque):
-        """d/dt of [V, omega, eta, eta_dot] for a batch of dynamic parts (complex-safe)."""
+        """d/dt of [V, omega, eta, eta_dot] for a batch of dynamic parts, from the readable
+        equations (complex-safe, for the complex-step derivative)."""
         N = self.n_elastic
-        X = np.zeros((dyn.shape[0], self.nx), dtype=dyn.dtype)
-        X[:, self.sl_dyn] = dyn
-        F = np.zeros_like(dyn[:, 0:3])
-        ar, edd = self.accelerations(X, F, torque, np.zeros_like(dyn[:, 6:6 + N]))
-        return np.concatenate([ar, dyn[:, 6 + N:], edd], axis=1)
+        V, w, eta, ed = dyn[:, 0:3], dyn[:, 3:6], dyn[:, 6:6 + N], dyn[:, 6 + N:]
+        ar, edd = eq.generalized_accelerations(self.inv, V, w, eta, ed, np.zeros_like(V), torque,
+                                               np.zeros_like(eta), self.geometric_stiffening)
+        return np.concatenate([ar, ed, edd], axis=1)
 
     def linear_part(self) -> np.ndarray:
         """The constant linear part L (nx x nx) at rest: Jacobian of the dynamic rows w.r.t. the

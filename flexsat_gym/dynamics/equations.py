@@ -1,0 +1,203 @@
+"""The hybrid equations of motion written out plainly, from the generic invariants: the oracle.
+
+This module is the *readable* formulation of Eqs. (13)–(15), (17), (21) and (28)–(34) of the
+paper, built on the constant arrays of :mod:`.invariants` (``w``, ``J1``, ``J2`` in their generic
+form, no structure exploited) and one dense solve of the full ``(6 + N) x (6 + N)`` system per
+state.  It is what the compiled hot path (:mod:`.kernels`) is tested against, and what the
+complex-step linearisation differentiates (every function here is complex-safe).  It is not on
+any hot path: nothing steps an environment through it.
+
+With ``nu = [V, omega, eta_dot]`` and the discretised kinetic energy of Eq. (13)::
+
+    c(eta) = c0 + P eta                                   first moment (Eq. 14a)       [kg m]
+    J(eta) = J0 + sum_j J1_j eta_j + sum_ij J2_ij eta_i eta_j   inertia (Eq. 14b)      [kg m²]
+    G(eta) = h + sum_i w_i eta_i           (3 x N)        modal angular momenta        [kg m]
+
+    p  = m V + omega x c + P eta_dot                      dT/dV     (linear momentum)
+    H  = c x V + J omega + G eta_dot                      dT/domega (angular momentum about O)
+    pi = P^T V + G^T omega + Mee eta_dot                  dT/deta_dot
+
+and the balance laws (Eq. 15a–c), written as ``M(eta) nu_dot = f``::
+
+    [ m I        -c~        P   ] [V_dot    ]   [ F - omega x (P eta_dot + p)                    ]
+    [ c~          J         G   ] [omega_dot] = [ M + V x (P eta_dot - p) - J_dot omega - omega x H ]
+    [ P^T - gA   G^T - gB   Mee ] [eta_ddot ]   [ f_e                                             ]
+
+    f_e,j = Q_j - (K eta)_j - (C eta_dot)_j - 2 omega . (sum_i w_ij eta_dot_i)   (Coriolis)
+            + p_j . (V x omega) + 1/2 omega^T (dJ/deta_j) omega                 (dT/deta)
+            + alpha0' (G1 eta)_j + alpha1 (G2 eta)_j                          (stiffening)
+
+The terms ``omega . (...)`` and ``p_j . (V x omega)`` are ``-dT/deta`` of Eq. (15c): the
+centrifugal softening ``-rho omega~^2 (r + u)`` of the paper comes out of them (it is not added
+a second time).  Geometric stiffening (Eq. 28–29, 34, generalised to any root ``r_k`` and axis
+``e1``): the axial load of the rigid motion is ``e1 . a(s) = alpha0 + alpha1 s`` with
+
+    alpha0 = e1 . (V_dot + omega x V + omega_dot x r_k + omega x (omega x r_k))
+    alpha1 = (omega . e1)^2 - |omega|^2
+
+so ``K_g = -alpha0 G1 - alpha1 G2``.  ``alpha0`` holds the accelerations: that part sits on the
+left, in the rows ``-g A``, ``-g B`` with ``g = G1 eta``, ``A = e1^T``, ``B = (r_k x e1)^T`` (which
+makes ``M`` non-symmetric); ``alpha0'`` is the rest.  Kinematics (Eq. 17): ``R_dot = C_bi V``,
+the attitude rate of :mod:`.rotations`, ``d eta / dt = eta_dot``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .invariants import Invariants
+
+__all__ = ["mass_properties", "generalized_accelerations", "kinematics_rates", "state_rate",
+           "exponential_step",
+           "point_force_resultants", "quaternion_matrix"]
+
+
+def mass_properties(inv: Invariants, eta: np.ndarray):
+    """``c(eta)`` (..., 3), ``J(eta)`` (..., 3, 3) and ``G(eta)`` (..., 3, N) of Eq. (14a, b)."""
+    c = inv.c0 + eta @ inv.P.T
+    J = (inv.J0 + np.einsum("jab,...j->...ab", inv.J1, eta)
+         + np.einsum("ijab,...i,...j->...ab", inv.J2, eta, eta))
+    G = inv.h + np.einsum("aij,...i->...aj", inv.w, eta)
+    return c, J, G
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """v~ with v~ b = v x b, for (..., 3) -> (..., 3, 3)."""
+    z = np.zeros_like(v[..., 0])
+    return np.stack([np.stack([z, -v[..., 2], v[..., 1]], -1),
+                     np.stack([v[..., 2], z, -v[..., 0]], -1),
+                     np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
+
+
+def generalized_accelerations(inv: Invariants, V, omega, eta, eta_dot, F, M, Q,
+                              stiffening: bool = True):
+    """Solve Eqs. (15a–c) for ``[V_dot, omega_dot]`` (..., 6) and ``eta_ddot`` (..., N).
+
+    ``F`` / ``M``: body-axis force [N] / torque [N m] at O (..., 3); ``Q``: modal forces [N]
+    (..., N).  One dense solve of the full system per state."""
+    N = inv.n_elastic
+    c, J, G = mass_properties(inv, eta)
+    Ped = eta_dot @ inv.P.T
+    p = inv.mass * V + np.cross(omega, c) + Ped
+    H = np.cross(c, V) + np.einsum("...ab,...b->...a", J, omega) + np.einsum("...aj,...j->...a", G, eta_dot)
+    J_dot = (np.einsum("jab,...j->...ab", inv.J1, eta_dot)
+             + 2.0 * np.einsum("ijab,...i,...j->...ab", inv.J2, eta, eta_dot))
+    f_V = F - np.cross(omega, Ped + p)                                          # (15a)
+    f_w = (M + np.cross(V, Ped - p) - np.einsum("...ab,...b->...a", J_dot, omega)
+           - np.cross(omega, H))                                                # (15b)
+    # dJ/deta_j = J1_j + 2 sum_i J2_ij eta_i (J2 is symmetric in i, j)
+    dJ = inv.J1 + 2.0 * np.einsum("ijab,...i->...jab", inv.J2, eta)
+    f_e = (Q - eta @ inv.K.T - eta_dot @ inv.C.T
+           - 2.0 * np.einsum("...a,aij,...i->...j", omega, inv.w, eta_dot)
+           + np.einsum("aj,...a->...j", inv.P, np.cross(V, omega))
+           + 0.5 * np.einsum("...a,...jab,...b->...j", omega, dJ, omega))     # (15c)
+    # the mass matrix M(eta): rigid block, coupling blocks [P; G], modal mass Mee
+    shape = eta.shape[:-1]
+    Mm = np.zeros(shape + (6 + N, 6 + N), dtype=np.result_type(eta, omega, V))
+    Mm[..., 0:3, 0:3] = inv.mass * np.eye(3)
+    Mm[..., 0:3, 3:6] = -_skew(c)
+    Mm[..., 3:6, 0:3] = _skew(c)
+    Mm[..., 3:6, 3:6] = J
+    Mm[..., 0:3, 6:] = inv.P
+    Mm[..., 3:6, 6:] = G
+    Mm[..., 6:, 0:3] = inv.P.T
+    Mm[..., 6:, 3:6] = np.swapaxes(G, -1, -2)
+    Mm[..., 6:, 6:] = inv.Mee
+    if stiffening and N:
+        # K_g = -alpha0 G1 - alpha1 G2 per appendage (Eq. 28-29, 34 generalised)
+        k = inv.app_of_coord
+        e1, r = inv.axes[k], inv.roots[k]                                      # (N, 3)
+        g1, g2 = eta @ inv.G1.T, eta @ inv.G2.T
+        wxV = np.cross(omega, V)
+        w_e1 = omega @ e1.T                                                    # (..., N)
+        w_r = omega @ r.T
+        ww = np.sum(omega * omega, -1)[..., None]
+        alpha0_rest = wxV @ e1.T + w_e1 * w_r - ww * np.sum(e1 * r, -1)       # e1.(w x V + w x (w x r))
+        alpha1 = w_e1 ** 2 - ww
+        f_e = f_e + alpha0_rest * g1 + alpha1 * g2
+        Mm[..., 6:, 0:3] -= g1[..., :, None] * e1                              # -g e1^T (V_dot part)
+        Mm[..., 6:, 3:6] -= g1[..., :, None] * np.cross(r, e1)                 # -g (r x e1)^T
+    f = np.concatenate([f_V, f_w, f_e], -1)
+    a = np.linalg.solve(Mm, f[..., None])[..., 0]
+    return a[..., :6], a[..., 6:]
+
+
+def quaternion_matrix(q: np.ndarray) -> np.ndarray:
+    """Body-to-inertial matrix of a quaternion (..., 4) as the homogeneous quadratic form
+    (the diagonal '1' written as |q|²), which the integrator stages use between
+    renormalisations."""
+    q0, q1, q2, q3 = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([
+        np.stack([q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3, 2 * (q1 * q2 - q0 * q3), 2 * (q1 * q3 + q0 * q2)], -1),
+        np.stack([2 * (q1 * q2 + q0 * q3), q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3, 2 * (q2 * q3 - q0 * q1)], -1),
+        np.stack([2 * (q1 * q3 - q0 * q2), 2 * (q2 * q3 + q0 * q1), q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3], -1),
+    ], -2)
+
+
+def kinematics_rates(att: np.ndarray, V: np.ndarray, omega: np.ndarray):
+    """Eq. (17a–b): ``R_dot = C_bi V`` and the attitude rate (quaternion (..., 4):
+    ``q_dot = 1/2 q ⊗ [0, omega]``; 2-1-3 angles (..., 3): Eq. 25d–f)."""
+    from . import rotations as rot
+
+    if att.shape[-1] == 4:
+        C = quaternion_matrix(att)
+        q0, qv = att[..., :1], att[..., 1:]
+        qd = 0.5 * np.concatenate([-np.sum(qv * omega, -1, keepdims=True),
+                                   q0 * omega + np.cross(qv, omega)], -1)
+        return np.einsum("...ab,...b->...a", C, V), qd
+    C = rot.angles_to_matrix(att)
+    return np.einsum("...ab,...b->...a", C, V), rot.angles_rate(att, omega)
+
+
+def point_force_resultants(phi: np.ndarray, r: np.ndarray, eta: np.ndarray, forces: np.ndarray):
+    """Eq. (21a–c) for point forces ``forces`` (..., n, 3) [N] at stations with undeformed
+    positions ``r`` (n, 3) [m] and mode vectors ``phi`` (n, 3, N): the resultant force at O, its
+    torque about O (deformed lever arm r + u, which keeps the momentum balance exact; the paper
+    drops u as second order), and the modal forces Q (..., N)."""
+    u = np.einsum("iaj,...j->...ia", phi, eta)
+    F = forces.sum(axis=-2)
+    M = np.cross(r + u, forces).sum(axis=-2)
+    Q = np.einsum("iaj,...ia->...j", phi, forces)
+    return F, M, Q
+
+
+def state_rate(model, x: np.ndarray, torque=None, force=None, Q=None,
+               stiffening: bool | None = None) -> np.ndarray:
+    """The full state derivative of ``x`` ((nx,) or (B, nx)) under a body torque [N m], a hub
+    force [N] and modal forces ``Q`` [N] (each broadcast over the batch; zero when ``None``)."""
+    x = np.asarray(x)
+    N = model.n_elastic
+    stiff = model.geometric_stiffening if stiffening is None else stiffening
+    lead = x.shape[:-1]
+
+    def inp(u, n):
+        return np.zeros(lead + (n,), dtype=x.dtype) if u is None else np.broadcast_to(u, lead + (n,))
+
+    V, w = x[..., model.sl_V], x[..., model.sl_omega]
+    eta, ed = x[..., model.sl_eta], x[..., model.sl_eta_dot]
+    a_r, edd = generalized_accelerations(model.inv, V, w, eta, ed, inp(force, 3), inp(torque, 3),
+                                         inp(Q, N), stiff)
+    Rd, attd = kinematics_rates(x[..., model.sl_att], V, w)
+    return np.concatenate([Rd, attd, a_r, ed, edd], -1)
+
+
+def exponential_step(f, matrices: dict, x: np.ndarray, method: str = "rk4") -> np.ndarray:
+    """One ETDRK4 (``"rk4"``) or ETD2RK (``"etd2"``) step of Cox & Matthews written out with the
+    dense propagator matrices of an integrator (``E, E2, P2, F1, F2, F3, L`` or ``E, P1, P2, L``,
+    each (nx, nx)) and a derivative ``f(x)``; the quaternion (if any) is not renormalised."""
+    M = matrices
+
+    def N(y):
+        return f(y) - y @ M["L"].T
+
+    Nu = N(x)
+    if method == "etd2":
+        a = x @ M["E"].T + Nu @ M["P1"].T
+        return a + (N(a) - Nu) @ M["P2"].T
+    a = x @ M["E2"].T + Nu @ M["P2"].T
+    Na = N(a)
+    b = x @ M["E2"].T + Na @ M["P2"].T
+    Nb = N(b)
+    c = a @ M["E2"].T + (2.0 * Nb - Nu) @ M["P2"].T
+    Nc = N(c)
+    return x @ M["E"].T + Nu @ M["F1"].T + (Na + Nb) @ M["F2"].T + Nc @ M["F3"].T

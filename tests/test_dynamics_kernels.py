@@ -1,0 +1,105 @@
+"""The compiled hot path (flexsat_gym.dynamics.kernels) against the readable equations
+(flexsat_gym.dynamics.equations): derivative and control steps, one state and batches (serial and
+parallel drivers), every model option; divergence detection on the compiled path."""
+
+import numpy as np
+import pytest
+from conftest import general_spacecraft
+
+from flexsat_gym.dynamics import HybridModel, SimulationDivergedError, default_spacecraft
+from flexsat_gym.dynamics import equations as eq
+from flexsat_gym.dynamics import kernels
+
+
+def _states(model, rng, B, scale=1.0):
+    N = model.n_elastic
+    X = np.stack([model.state(omega=rng.normal(size=3) * 0.5 * scale, V=rng.normal(size=3) * scale,
+                              attitude=rng.normal(size=4 if model.attitude == "quaternion" else 3) * 0.5,
+                              eta=rng.normal(size=N) * 0.2 * scale, eta_dot=rng.normal(size=N) * 0.3 * scale)
+                  for _ in range(B)])
+    if model.attitude == "quaternion":
+        X[:, model.sl_att] *= 1.0 + 0.01 * rng.normal(size=(B, 1))   # stage values are not unit
+    return X
+
+
+def _rel(a, b):
+    return np.max(np.abs(a - b)) / np.max(np.abs(b))
+
+
+@pytest.mark.parametrize("stiff", [True, False])
+@pytest.mark.parametrize("attitude", ["quaternion", "angles"])
+def test_compiled_rhs_equals_readable_equations(stiff, attitude, rng):
+    """Irregular craft (skewed roots/axes, taper, tip mass, full hub inertia, damping): the
+    compiled derivative equals the generic-invariant formulation to rounding."""
+    model = HybridModel(general_spacecraft(damping=0.02), geometric_stiffening=stiff,
+                        attitude=attitude, force_stations=((0, 4.0), (1, 5.0)))
+    X = _states(model, rng, 9)
+    T, F = rng.normal(size=(9, 3)), rng.normal(size=(9, 3))
+    pf = rng.normal(size=(9, 2, 3))
+    Fp, Mp, Q = eq.point_force_resultants(model._fs_phi, model._fs_r, X[:, model.sl_eta], pf)
+    ref = eq.state_rate(model, X, T + Mp, F + Fp, Q)
+    assert _rel(model.rhs(X, T, F, point_forces=pf), ref) < 1e-12          # a batch
+    assert _rel(model.rhs(X[4], T[4], F[4], point_forces=pf[4]), ref[4]) < 1e-12   # one state
+
+
+@pytest.mark.parametrize("method", ["rk4", "etd2"])
+@pytest.mark.parametrize("craft", ["general", "default"])
+def test_compiled_step_equals_readable_step(method, craft, rng):
+    sc = general_spacecraft(damping=0.01) if craft == "general" else default_spacecraft()
+    model = HybridModel(sc)
+    integ = model.integrator(0.05, method)
+    X = _states(model, rng, 6)
+    T = rng.normal(size=(6, 3))
+    ref = eq.exponential_step(lambda y: eq.state_rate(model, y, T), integ.matrices, X, method)
+    ref[:, model.sl_att] /= np.linalg.norm(ref[:, model.sl_att], axis=1, keepdims=True)
+    assert _rel(model.step(X, T, method=method), ref) < 1e-12
+    one = model.step(X[2], T[2], method=method)
+    assert one.shape == (model.nx,) and _rel(one, ref[2]) < 1e-12
+
+
+def test_parallel_batch_path_equals_one_by_one(rng):
+    """A batch above PARALLEL_MIN_BATCH (parallel driver, several work blocks, a ragged last
+    block) gives, state by state, what the serial single-state call gives."""
+    model = HybridModel(general_spacecraft(damping=0.01))
+    B = kernels.PARALLEL_MIN_BATCH + 3 * kernels.BLOCK + 5
+    X = _states(model, rng, B)
+    T = rng.normal(size=(B, 3))
+    for fn in (model.rhs, model.step, lambda x, u: model.step(x, u, method="etd2")):
+        whole = fn(X, T)
+        single = np.stack([fn(X[i], T[i]) for i in range(B)])
+        np.testing.assert_array_equal(whole, single)
+
+
+def test_rigid_body_without_appendages_runs_compiled():
+    J = np.diag([10.0, 20.0, 30.0])
+    from flexsat_gym.dynamics import Hub, Spacecraft
+
+    model = HybridModel(Spacecraft(Hub(mass=5.0, inertia=J, radius=0.3), []))
+    w = np.array([0.1, 0.2, 0.3])
+    x = model.step(model.state(omega=w), [0.0, 0.0, 0.0])
+    # torque-free: |H| = |J omega| conserved by the step to the integrator's accuracy
+    np.testing.assert_allclose(np.linalg.norm(J @ x[model.sl_omega]), np.linalg.norm(J @ w), rtol=1e-7)
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")
+def test_divergence_in_a_parallel_batch_names_time_member_and_component():
+    """A non-finite value in one member of a large (parallel) batch propagates through the
+    compiled step and is reported with the time, that member and the component."""
+    model = HybridModel(general_spacecraft())
+    B = kernels.PARALLEL_MIN_BATCH + 10
+    X = np.tile(model.state(), (B, 1))
+    X[70, model.sl_eta.start + 7] = np.inf
+    out = model.step(X)
+    assert not np.isfinite(out[70]).all() and np.isfinite(np.delete(out, 70, axis=0)).all()
+    X[70, model.sl_eta.start + 7] = 0.0
+    tq = np.zeros((B, 3))
+
+    def torque(t, x):
+        u = tq.copy()
+        if t > 0.09:
+            u[70, 1] = 1e300
+        return u
+
+    with pytest.raises(SimulationDivergedError,
+                       match=r"t = 0\.15 s in batch member 70: V_x, .*omega_x .*diverged"):
+        model.simulate(X, np.arange(0, 0.5, 0.05), torque=torque)

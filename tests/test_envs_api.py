@@ -162,7 +162,7 @@ def test_non_finite_physics_terminates_with_reason():
     with np.errstate(all="ignore"):
         env.reset(seed=0, options={"state": x})
         obs, _, term, _, info = env.step(np.zeros(3))
-    assert term and info["reason"] == "non_finite"
+    assert term and info["reason"] == "integrator_unstable"
     assert "non-finite" in info["reason_detail"]
     assert np.all(np.isfinite(obs))
 

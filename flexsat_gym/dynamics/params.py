@@ -124,6 +124,15 @@ class Hub:
                 f"found {self.inertia!r}"
             )
         J = 0.5 * (J + J.T)
+        # a real body's principal moments about its mass centre (O) obey the triangle
+        # inequality I_a <= I_b + I_c (I_a = ∫ (y² + z²) dm, ...); equality is a flat body
+        ev = np.linalg.eigvalsh(J)
+        if ev[2] > (ev[0] + ev[1]) * (1.0 + 1e-9):
+            raise ValueError(
+                f"Hub.inertia: expected principal moments obeying the triangle inequality "
+                f"(each <= the sum of the other two) [kg m²], found {np.round(ev, 12).tolist()} "
+                f"({ev[2]:.6g} > {ev[0]:.6g} + {ev[1]:.6g}) from {self.inertia!r}"
+            )
         J.setflags(write=False)
         object.__setattr__(self, "inertia", J)
 

@@ -12,12 +12,17 @@ __all__ = ["Actuator", "validate_action"]
 
 def validate_action(action, shape: tuple[int, ...]) -> np.ndarray:
     """Float64 copy of ``action`` clipped to [-1, 1]; ``ValueError`` for a wrong shape or a
-    NaN/inf entry (documented: out-of-range values are clipped, non-finite ones are errors)."""
+    NaN/inf entry (documented: out-of-range values are clipped, non-finite ones are errors) and
+    for anything but real numbers (strings, bools, complex numbers, objects)."""
     try:
-        a = np.asarray(action, dtype=np.float64)
-    except (TypeError, ValueError):
+        raw = np.asarray(action)
+    except (TypeError, ValueError):   # ragged nesting
         raise ValueError(f"action: expected an array of shape {shape} in [-1, 1], found "
                          f"{action!r}") from None
+    if raw.dtype.kind not in "iuf":   # numpy would turn "0.5" into 0.5 and True into 1.0
+        raise ValueError(f"action: expected real numbers (an int or float array of shape {shape}), "
+                         f"found {_kind(raw)}: {action!r}")
+    a = raw.astype(np.float64)
     if a.shape != shape:
         raise ValueError(f"action: expected shape {shape} in [-1, 1], found shape {a.shape}")
     if not np.all(np.isfinite(a)):
@@ -25,6 +30,12 @@ def validate_action(action, shape: tuple[int, ...]) -> np.ndarray:
         raise ValueError(f"action: expected finite values in [-1, 1], found {a[tuple(bad)]!r} "
                          f"at index {bad}")
     return np.clip(a, -1.0, 1.0)
+
+
+def _kind(a: np.ndarray) -> str:
+    names = {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "O": "Python objects",
+             "M": "dates", "m": "time deltas", "V": "structured values"}
+    return f"{names.get(a.dtype.kind, 'values')} (dtype {a.dtype})"
 
 
 class Actuator:

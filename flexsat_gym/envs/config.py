@@ -146,9 +146,8 @@ class HubConfig:
         _set(self, "inertia", tuple(a.tolist()) if a.ndim == 1 else tuple(map(tuple, a.tolist())))
         try:
             self.to_hub()
-        except ValueError as exc:
-            raise _FieldError("inertia", "a symmetric positive definite inertia [kg m²]",
-                              J) from exc
+        except ValueError as exc:   # not positive definite, or not a real body's (triangle)
+            raise _FieldError("inertia", "", J, message=str(exc).split(": ", 1)[-1]) from exc
 
     def to_hub(self, inertia_scale: float = 1.0) -> Hub:
         return Hub(mass=self.mass, inertia=np.asarray(self.inertia, float) * inertia_scale,

@@ -27,7 +27,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from flexsat_gym.dynamics import HybridModel
-from flexsat_gym.dynamics.integrators import describe_component
+from flexsat_gym.dynamics.integrators import SimulationDivergedError, describe_component
 from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
 
 from .actuator import Actuator
@@ -36,10 +36,14 @@ from .rewards import REWARD_TERMS, elastic_energy, reward_terms
 from .sensors import ObservationLayout, strain_map
 from .tasks import make_task
 
-__all__ = ["FlexSatCore", "DesignAPI", "NOISE_BLOCK", "RESET_OPTIONS", "left_product_matrix"]
+__all__ = ["FlexSatCore", "DesignAPI", "NOISE_BLOCK", "RESET_OPTIONS", "MAX_ROTATION_PER_STEP",
+           "left_product_matrix"]
 
 #: steps of random numbers drawn per env and block (see the module docstring)
 NOISE_BLOCK = 64
+#: largest hub rotation per control step [rad], |omega| * dt, before the episode ends with
+#: ``"integrator_unstable"``: the default step diverges beyond it (docs/reliability.md)
+MAX_ROTATION_PER_STEP = 0.5
 #: keys accepted in ``reset(options=...)``
 RESET_OPTIONS = ("physics", "state", "target")
 
@@ -186,13 +190,21 @@ class FlexSatCore:
     def reset(self, idx: Sequence[int], rngs: Sequence[np.random.Generator],
               options: Mapping | None = None):
         """Reset envs ``idx`` (env ``idx[j]`` draws from ``rngs[j]``); returns their (obs, info)."""
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"reset options: expected a dict (keys {', '.join(RESET_OPTIONS)}), found "
+                            f"{type(options).__name__}: {options!r}")
         options = dict(options or {})
+        if not isinstance(options.get("physics", {}), Mapping):
+            raise TypeError(f"reset options['physics']: expected a dict of {', '.join(PHYSICS_KEYS)}, "
+                            f"found {options['physics']!r}")
         bad = [k for k in options if k not in RESET_OPTIONS]
         if bad:
             raise ValueError(f"reset options: unknown key {bad[0]!r}; expected any of "
                              f"{', '.join(RESET_OPTIONS)}")
         fixed = self._model_for(options["physics"]) if "physics" in options else None
         state = self._option_vector(options, "state", self.nx)
+        if state is not None:
+            state = self._check_state(state)
         target = self._option_vector(options, "target", 4)
         sc = self.cfg.sensors
         idx = np.asarray(idx, dtype=np.intp)
@@ -206,9 +218,6 @@ class FlexSatCore:
             self.model_idx[i] = k
             x0, qt, db = self.task.initial(rng, self._entries[k].model)
             self.x[i] = x0 if state is None else state
-            if state is not None:   # normalise the given quaternion
-                q = self.x[i, self.model.sl_att]
-                self.x[i, self.model.sl_att] = q / np.linalg.norm(q)
             self.q_target[i] = qt if target is None else target / np.linalg.norm(target)
             self.dist_bias[i] = db
             self.gyro_bias[i] = (rng.normal(0.0, 1.0, 3) * sc.gyro_bias_std
@@ -238,6 +247,19 @@ class FlexSatCore:
             raise ValueError(f"reset options[{key!r}]: expected {n} finite numbers"
                              f"{' (a non-zero quaternion)' if key == 'target' else ''}, "
                              f"found {options[key]!r}")
+        return v
+
+    def _check_state(self, v: np.ndarray) -> np.ndarray:
+        """A reset state ``options["state"]``: its attitude quaternion is normalised here, so it
+        must be clearly non-zero (a zero quaternion gave a NaN observation)."""
+        sl = self.model.sl_att
+        qn = float(np.linalg.norm(v[sl]))
+        if not qn > 1e-6:
+            raise ValueError(f"reset options['state']: the attitude quaternion (elements "
+                             f"{sl.start}:{sl.stop}, scalar first) must be non-zero (it is normalised), "
+                             f"found {v[sl].tolist()}")
+        v = v.copy()
+        v[sl] /= qn
         return v
 
     def _refill(self, i: int, rng: np.random.Generator) -> None:
@@ -280,18 +302,12 @@ class FlexSatCore:
         x = self.x
         xn = np.empty_like(x)
         for k, g in self.groups():
-            xn[g] = self._entries[k].model.step(x[g], total[g], method=self.cfg.integrator)
-        finite = np.isfinite(xn).all(axis=1)
+            xn[g] = self._step_group(self._entries[k].model, x[g], total[g])
         reason = np.full(self.B, "", dtype=object)
-        detail = {}
+        detail: dict = {}
+        finite, fastest = self._check_divergence(xn, reason, detail)
         if not finite.all():
-            for i in np.flatnonzero(~finite):
-                j = int(np.flatnonzero(~np.isfinite(xn[i]))[0])
-                reason[i] = "non_finite"
-                t = (self.steps[i] + 1) * self.dt
-                what = describe_component(self.model_of(i), j)
-                detail[i] = f"the state became non-finite at t = {t:.6g} s: {what} diverged"
-            xn[~finite] = x[~finite]   # keep the last finite state (observation stays valid)
+            xn[~finite] = x[~finite]   # keep the last trusted state (observation stays valid)
         if active is not None:
             xn[~active] = x[~active]
         self.x = xn
@@ -313,11 +329,74 @@ class FlexSatCore:
                              meas["strain"], tq / self.actuator.max_torque, action, prev,
                              terminated)
         reward = sum(terms.values())
+        if not np.all(np.isfinite(reward)):   # a non-finite reward never leaves the env
+            reward = self._finite_reward(terms, reward, terminated, reason, detail)
+            meas["obs"] = np.nan_to_num(meas["obs"], nan=0.0, posinf=self.cfg.sensors.obs_clip,
+                                        neginf=-self.cfg.sensors.obs_clip)
         info = self._info(self._all, meas, dist if dist is not None else np.zeros((self.B, 3)),
                           terms, reason)
+        info["fastest_rate"] = fastest
         if detail:
             info["reason_detail"] = detail
         return meas["obs"], reward, terminated, info
+
+    # ----------------------------------------------------------------- divergence
+    def _step_group(self, model: HybridModel, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``model.step`` of a group; a member whose step diverges (the kernel raises
+        :class:`SimulationDivergedError`) comes back as NaN rows, the others are stepped."""
+        try:
+            return model.step(x, u, method=self.cfg.integrator)
+        except SimulationDivergedError:
+            out = np.full_like(x, np.nan)
+            for r in range(len(x)):    # only after a divergence: find the member(s)
+                try:
+                    out[r] = model.step(x[r:r + 1], u[r:r + 1], method=self.cfg.integrator)[0]
+                except SimulationDivergedError:
+                    pass
+            return out
+
+    def _check_divergence(self, xn: np.ndarray, reason: np.ndarray, detail: dict):
+        """Numerical divergence of the fixed-step integrator, reason ``"integrator_unstable"``
+        (not a physical failure): a non-finite stepped state, or a hub rate |omega| turning
+        more than :data:`MAX_ROTATION_PER_STEP` rad per step, where the explicit part of the
+        exponential integrator is unstable (measured in docs/reliability.md).  Returns
+        (trusted (B,) bool, fastest rate |omega| (B,) [rad/s], inf where non-finite)."""
+        m = self.model
+        finite = np.isfinite(xn).all(axis=1)
+        w = np.where(finite[:, None], xn[:, m.sl_omega], np.inf)
+        fastest = np.hypot(np.hypot(w[:, 0], w[:, 1]), w[:, 2])   # |omega| without overflow
+        fast = finite & (fastest * self.dt > MAX_ROTATION_PER_STEP)
+        for i in np.flatnonzero(~finite | fast):
+            t = (self.steps[i] + 1) * self.dt
+            reason[i] = "integrator_unstable"
+            if not finite[i]:
+                j = int(np.flatnonzero(~np.isfinite(xn[i]))[0])
+                what = describe_component(self.model_of(i), j)
+                detail[i] = (f"the integrator diverged: the state became non-finite at t = {t:.6g} s "
+                             f"({what}); the last finite state is kept")
+            else:
+                detail[i] = (f"the integrator is unstable at t = {t:.6g} s: the hub rate "
+                             f"{fastest[i]:.4g} rad/s turns {fastest[i] * self.dt:.3g} rad per step "
+                             f"of {self.dt:g} s, beyond the {MAX_ROTATION_PER_STEP:g} rad per step "
+                             f"where the fixed-step integrator is stable; the motion would be "
+                             f"numerical, not physical (use a smaller dt)")
+        return finite & ~fast, fastest
+
+    def _finite_reward(self, terms: dict, reward, terminated, reason, detail):
+        """Envs whose reward came out non-finite (a state the physics could not represent, e.g.
+        from ``reset(options={"state": ...})``): their non-finite terms are set to 0, the episode
+        terminates with ``"integrator_unstable"`` and the termination penalty."""
+        bad = ~np.isfinite(reward)
+        for t in terms.values():
+            t[bad & ~np.isfinite(t)] = 0.0
+        terminated |= bad
+        terms["termination"][bad] = -self.cfg.reward.termination_penalty
+        for i in np.flatnonzero(bad):
+            if reason[i] != "integrator_unstable":
+                reason[i] = "integrator_unstable"
+                detail[i] = ("the reward became non-finite (state values beyond what the "
+                             "physics can represent); the episode ends")
+        return sum(terms.values())
 
     # ----------------------------------------------------------------- sensing
     def _measure(self, idx, x: np.ndarray, rn: np.ndarray) -> dict:

@@ -132,9 +132,11 @@ class FlexSatEnv(DesignAPI, gym.Env):
     ## Episode End
 
     * Termination: the true strain at any gauge station exceeds ``reward.max_strain``
-      (200 microstrain; ``info["reason"] == "structural_limit"``), or the physics turned
-      non-finite (``"non_finite"``; the last finite state is kept).  ``info["reason_detail"]``
-      explains.  ``info["reason"]`` is ``""`` otherwise.
+      (200 microstrain; ``info["reason"] == "structural_limit"``), or the fixed-step
+      integrator diverged (``"integrator_unstable"``: a non-finite state, a hub rate beyond
+      0.5 rad per step (10 rad/s at dt 0.05 s), or a non-finite reward; the last trusted state
+      is kept and the reward stays finite; ``info["fastest_rate"]`` is |omega| [rad/s]).
+      ``info["reason_detail"]`` explains.  ``info["reason"]`` is ``""`` otherwise.
     * Truncation: by the ``TimeLimit`` wrapper, at the id's ``max_episode_steps``.
     * ``reward_threshold`` (default settings): about the mean return of the classical
       full-state LQR baseline, rounded towards easier.
@@ -150,7 +152,8 @@ class FlexSatEnv(DesignAPI, gym.Env):
     ``state`` (true state, (nx,)), ``reward_terms``, ``reason``, ``attitude_error`` [rad],
     ``target_attitude`` (quaternion), ``torque`` (applied, [N m]), ``disturbance_torque``
     [N m], ``elastic_energy`` [J], ``strain`` (true gauge strains [m/m]), ``time`` [s],
-    ``model_index``; after reset also ``physics`` (the parameters of this episode's model).
+    ``model_index``; after a step also ``fastest_rate`` (|omega| of the stepped state
+    [rad/s]); after reset also ``physics`` (the parameters of this episode's model).
 
     ## Arguments
 
@@ -209,6 +212,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
         self._recorder = None
         self._rerun_args = (rerun_path, rerun_spawn)
         self._seed: int | None = None
+        self._has_reset = False   # step() before reset() raises, as gymnasium's OrderEnforcing
         if render_mode == "rerun":
             _rerun_recorder_class()   # fail now, with the install hint
 
@@ -225,6 +229,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
         if seed is not None:
             self._seed = seed
         obs, info = self.core.reset([0], [self.np_random], options)
+        self._has_reset = True
         info = unbatch_info(info)
         info["physics"] = self.core.params_of(0)
         if self.render_mode == "rerun":
@@ -233,6 +238,8 @@ class FlexSatEnv(DesignAPI, gym.Env):
         return obs[0], info
 
     def step(self, action):
+        if not self._has_reset:
+            raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
         a = validate_action(action, (3,))
         obs, reward, terminated, info = self.core.step(a[None], [self.np_random])
         info = unbatch_info(info)

@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -157,6 +158,8 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
         return self._obs.copy(), self._reset_info(idx, info)
 
     def step(self, actions):
+        if self._obs is None:   # as gymnasium's OrderEnforcing does for a single env
+            raise ResetNeeded("Cannot call step() before calling reset()")
         a = validate_action(actions, (self.num_envs, 3))
         rngs = self.sub_env_rngs
         mode = self.metadata["autoreset_mode"]

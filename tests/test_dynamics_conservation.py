@@ -1,4 +1,4 @@
-"""Conservation laws (DESIGN §4.3) and power balance."""
+"""Conservation laws (Eq. 15a–b: momentum balance; docs/physics.md § 6) and power balance."""
 
 import numpy as np
 import pytest

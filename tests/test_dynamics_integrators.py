@@ -1,4 +1,4 @@
-"""Integrators: fixed step vs reference (DESIGN §4.5), attitude kinds, batching, divergence."""
+"""Integrators: fixed step vs reference (docs/physics.md § 5, § 6), attitude kinds, batching, divergence."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,5 @@
-"""Closed-form and published results (DESIGN §4, targets 1, 2, 4, 6)."""
+"""Closed-form and published results (docs/physics.md § 6: cantilever, Southwell, Kane spin-up,
+convergence)."""
 
 import numpy as np
 import pytest
@@ -61,7 +62,7 @@ def test_clamped_cantilever_frequencies_closed_form(n_modes):
 
 
 # Southwell rotating cantilever (hub radius 0), first out-of-plane frequency / SCALE vs
-# lambda = Omega / SCALE: published values (DESIGN §4.2)
+# lambda = Omega / SCALE: published values (Southwell)
 SOUTHWELL = [(0.0, 3.5160), (1.0, 3.6816), (2.0, 4.1373), (3.0, 4.7973), (4.0, 5.5850)]
 
 

@@ -1,4 +1,5 @@
-"""Inertia invariants of the discretised hybrid body (DESIGN §1.1), computed once by quadrature.
+"""Inertia invariants of the discretised hybrid body (Eqs. 13–14; docs/physics.md § 1.2), computed
+once by quadrature.
 
 The elastic displacement of appendage k is expanded in assumed modes (Rayleigh–Ritz)::
 
@@ -24,7 +25,7 @@ so that the first moment and inertia of the *deformed* body (Eq. 14a, b) are exa
 ``c(eta) = c0 + P eta`` and ``J(eta) = J0 + sum_j J1_j eta_j + sum_ij J2_ij eta_i eta_j``.
 
 Stiffness (Eq. 28, bending part): ``K_ij = int EI phi_i'' phi_j'' ds`` per bending direction.
-Geometric stiffening (Eq. 28–29, 34 generalised, DESIGN §1.2): the axial tension is
+Geometric stiffening (Eq. 28–29, 34 generalised, docs/physics.md § 2.1): the axial tension is
 ``P(s) = -alpha0 N0(s) - alpha1 N1(s)`` with ``N0(s) = int_s^L rho + m_tip`` and
 ``N1(s) = int_s^L rho zeta dzeta + m_tip L``, so ``K_g = -alpha0 G1 - alpha1 G2`` with
 ``G1_ij = int N0 phi_i' phi_j'`` and ``G2_ij = int N1 phi_i' phi_j'`` (same for both directions).

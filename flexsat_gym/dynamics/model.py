@@ -11,7 +11,7 @@ batch of one)::
     then      eta    N elastic coordinates [m]           (see invariants.py for the ordering)
     then      eta_dot                [m/s]
 
-Equations (DESIGN §1.1), with nu = [V, omega, eta_dot] and the momenta of the discretised
+Equations (Eqs. 13–17; docs/physics.md § 2), with nu = [V, omega, eta_dot] and the momenta of the discretised
 kinetic energy (Eq. 13)::
 
     p  = m V + omega x c + P eta_dot                              (linear momentum, body axes)

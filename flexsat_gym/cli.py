@@ -1,14 +1,9 @@
-"""The ``flexsat`` command line: one entry point with sub-commands.
+"""The ``flexsat`` command line: one entry point with sub-commands (``flexsat --help``).
 
-Sub-commands::
-
-    flexsat run      the main job with embedded defaults (see README)
-    flexsat physics  simulate a slew of the default spacecraft and print a summary
-    flexsat bench    speed and accuracy benchmark
-
-Other parts of the package contribute sub-commands through a function
-``add_commands(subparsers)`` in the modules listed in ``_PLUGINS`` (each sets ``func`` on its
-parsers); a module that is not there yet, or whose optional dependency is missing, is skipped.
+``run``, ``physics`` and ``bench`` are defined here; the other parts of the package contribute
+theirs through a function ``add_commands(subparsers)`` in the modules listed in ``_PLUGINS``
+(each sets ``func`` on its parsers); a module that is not there, or whose optional dependency is
+missing, is skipped. What users read is in ``DESCRIPTION``/``EPILOG`` and each parser's help.
 """
 
 from __future__ import annotations
@@ -65,12 +60,42 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return rc
 
 
+DESCRIPTION = """\
+flexsat: Gymnasium environments for controlling flexible spacecraft (a rigid hub with elastic
+beam appendages), with classical baselines, training, evaluation and a rerun viewer.
+
+Start with `flexsat run`: it trains PPO on FlexSat-Vibration-v0 (about ten minutes on two CPU
+cores), compares it with the classical controllers and writes a report into runs/main/.
+Each command's --help says what it does, what it reads and writes, with an example."""
+
+EPILOG = """\
+examples:
+  flexsat run                                                   train, evaluate, report
+  flexsat envs FlexSat-Slew-v0                                  what an env observes
+  flexsat evaluate FlexSat-Vibration-v0 --policy pd --out runs/eval_pd
+  flexsat train FlexSat-Vibration-v0 --algo ppo --timesteps 200000 --out runs/ppo_vib
+  flexsat viz FlexSat-Slew-v0 --policy lqr --out slew.rrd && flexsat replay slew.rrd
+
+documentation: the README and docs/ (one page per env id, tutorials, API reference)."""
+
 _RUN_DESCRIPTION = """\
 The main job, with embedded defaults: train PPO on FlexSat-Vibration-v0 (two seeds in parallel,
 a budget that takes about ten minutes on two CPU cores), evaluate the policies and the classical
-baselines (zero, pd, lqr, lqg) on the same seeded episodes, and write a report (markdown table,
-learning curves, time histories, rerun recording) into --out; prints where the report is.
-Needs the train extra (pip install -e ".[all]")."""
+baselines (zero, pd, lqr, lqg) on the same seeded episodes, and write a report.
+Needs the train extra (pip install -e ".[all]").
+
+Writes into --out (default runs/main): report.md (the table, the verdict against PD/LQR/LQG,
+plots), learning_curves_vibration.png, results.md/.json, runs/<run>/ (each training run: model.zip,
+config.yaml, command.txt, run.json, eval_log.csv, logs/), eval/<policy>/ (metrics.json, plots) and
+recording.rrd (the best seed's policy; open it with `flexsat replay`). Prints the report's path.
+
+While it trains, every training run shows its steps, steps/s and ETA (redrawn in a terminal; a
+line every 25 s otherwise, FLEXSAT_PROGRESS_INTERVAL=SECONDS changes that). Ctrl-C stops the
+runs; each saves its model, and they are kept in <out>-interrupted/.
+
+examples:
+  flexsat run
+  flexsat run --timesteps 200000 --out runs/main_quick      (a short run)"""
 
 
 def _add_run_arguments(p: argparse.ArgumentParser) -> None:
@@ -92,31 +117,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="flexsat", description=__doc__,
+    from flexsat_gym import __version__
+
+    p = argparse.ArgumentParser(prog="flexsat", description=DESCRIPTION, epilog=EPILOG,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = p.add_subparsers(dest="command", required=True)
+    p.add_argument("--version", action="version", version=f"flexsat_gym {__version__}")
+    sub = p.add_subparsers(title="commands", dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="the main job: train PPO on Vibration (~10 min), compare with the baselines, "
                        "write a report", description=_RUN_DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     _add_run_arguments(r)
     r.set_defaults(func=_cmd_run)
-    for name, help_ in (("physics", "simulate a bang-bang yaw slew of the default spacecraft"),):
-        q = sub.add_parser(name, help=help_, description=help_)
-        q.add_argument("--duration", type=float, default=20.0, help="slew duration [s] (default 20)")
-        q.add_argument("--torque", type=float, default=1.0, help="yaw torque magnitude [N m] (default 1)")
-        q.add_argument("--modes", type=int, default=4, help="assumed modes per bending direction (default 4)")
-        q.set_defaults(func=_cmd_physics)
-    b = sub.add_parser(
-        "bench", help="speed benchmark: physics core, then environments vs gymnasium peers",
-        description="Prints the physics table (python -m flexsat_gym.dynamics.bench: RHS evaluations and "
-                    "control steps per second for one state and a batch, integrator error against the "
-                    "reference) and the env table (python -m flexsat_gym.envs.bench: single env vs "
-                    "Pendulum-v1, vector env vs CartPoleVectorEnv at N = 1, 64, 1024), measured in the same "
-                    "run on this machine.")
-    b.add_argument("--part", choices=("all", "physics", "envs"), default="all", help="which tables (default all)")
-    b.add_argument("--physics-args", default="", help="arguments for the physics benchmark, e.g. '--repeat 3'")
-    b.add_argument("--env-args", default="", help="arguments for the env benchmark, e.g. '--seconds 2'")
-    b.set_defaults(func=_cmd_bench)
     import importlib
 
     for mod in _PLUGINS:
@@ -127,15 +138,47 @@ def build_parser() -> argparse.ArgumentParser:
                 continue   # that part of the package does not exist (yet)
             raise
         m.add_commands(sub)
+    fmt = argparse.RawDescriptionHelpFormatter
+    q = sub.add_parser("physics", help="simulate a bang-bang yaw slew of the default spacecraft (a quick check)",
+                       description=_PHYSICS_DESCRIPTION, formatter_class=fmt)
+    q.add_argument("--duration", type=float, default=20.0, help="slew duration [s] (default 20)")
+    q.add_argument("--torque", type=float, default=1.0, help="yaw torque magnitude [N m] (default 1)")
+    q.add_argument("--modes", type=int, default=4, help="assumed modes per bending direction (default 4)")
+    q.set_defaults(func=_cmd_physics)
+    b = sub.add_parser("bench", help="speed benchmark on this machine: physics core, then the envs vs gymnasium peers",
+                       description=_BENCH_DESCRIPTION, formatter_class=fmt)
+    b.add_argument("--part", choices=("all", "physics", "envs"), default="all", help="which tables (default all)")
+    b.add_argument("--physics-args", default="", help="arguments for the physics benchmark, e.g. '--repeat 3'")
+    b.add_argument("--env-args", default="", help="arguments for the env benchmark, e.g. '--seconds 2'")
+    b.set_defaults(func=_cmd_bench)
     return p
+
+
+_PHYSICS_DESCRIPTION = """\
+Simulate a rest-to-rest bang-bang yaw slew of the default spacecraft (a hub with two 10 m beam
+wings) with the hybrid equations of motion, and print its free-free frequencies, the final yaw,
+the peak tip deflection and the peak root strain. Reads and writes no files.
+
+example:
+  flexsat physics --duration 20 --torque 1"""
+
+_BENCH_DESCRIPTION = """\
+Measure the speed on this machine and print two tables: the physics core (right-hand-side
+evaluations and control steps per second, for one state and a batch; integrator error against
+the reference solver) and the environments (env steps per second of the single env against
+Pendulum-v1 and of the vector env against CartPoleVectorEnv at N = 1, 64, 1024, measured in the
+same run, with their ratio). Writes no files.
+
+example:
+  flexsat bench --part envs --env-args '--seconds 2'"""
 
 
 #: modules that add sub-commands (``add_commands(subparsers)``); they must import their
 #: optional dependencies lazily, inside the command functions.
-_PLUGINS = (
-    "flexsat_gym.envs.cli",      # e.g. env benchmark
-    "flexsat_gym.viz.cli",       # viz, replay
+_PLUGINS = (                     # in the order `flexsat --help` lists them
+    "flexsat_gym.envs.cli",      # envs
     "flexsat_gym.agents.cli",    # train, evaluate, benchmark
+    "flexsat_gym.viz.cli",       # viz, replay
 )
 
 

@@ -44,6 +44,12 @@ so an interrupted benchmark continues where it stopped), eval/<task>_<policy>[_s
 episodes for the deterministic baselines; budget, training wall time and hardware stated),
 results.json, and learning_curves_<task>.png (deterministic evaluation return vs. steps, mean
 and range over seeds, with the baselines on the same evaluation episodes as lines).
+
+While it trains, every training run shows its steps, steps/s and ETA (redrawn in a terminal; a
+line every 25 s otherwise). Ctrl-C stops the runs, each saving its model, and says what was kept.
+
+example:
+  flexsat benchmark --config configs/benchmark.yaml --out runs/benchmark
 """
 
 _TOP = {"tasks", "algos", "agents", "seeds", "eval", "train", "hyperparams", "jobs", "settling"}

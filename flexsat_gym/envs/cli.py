@@ -35,9 +35,22 @@ def _cmd_envs(args: argparse.Namespace) -> int:
     return 0
 
 
+ENVS_DESCRIPTION = """\
+Without an id: list the registered FlexSat env ids (task, episode length, reward threshold)
+and the spacecraft and env presets. With an id: its observation and action spaces and its
+observation layout (slice, unit, scale and noise of every channel; obs[slice] * scale is the
+sensed value); --yaml adds its full configuration as YAML (every setting gym.make accepts).
+Reads the --config file if given; writes no files.
+
+examples:
+  flexsat envs
+  flexsat envs FlexSat-Slew-v0 --config configs/env/slew_randomized.yaml --yaml"""
+
+
 def add_commands(sub) -> None:
     p = sub.add_parser("envs", help="list the FlexSat env ids, or show one env's observation "
-                                    "layout and configuration")
+                                    "layout and configuration",
+                       description=ENVS_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("id", nargs="?", default=None, help="an env id, e.g. FlexSat-Slew-v0")
     p.add_argument("--config", default=None, help="env preset name or YAML path")
     p.add_argument("--yaml", action="store_true", help="print the full configuration as YAML")

@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("cmd, words", [
-    ("train", ["--algo", "--timesteps", "--hyperparams", "--resume", "vecnormalize.pkl", "Ctrl-C"]),
+    ("train", ["--algo", "--timesteps", "--hyperparams", "--resume", "vecnormalize.npz", "Ctrl-C"]),
     ("evaluate", ["--policy", "--episodes", "metrics.json", "--pointing-tol-deg", "--energy-tol-j", "--rerun"]),
     ("benchmark", ["--config", "results.md", "learning_curves"]),
     ("run", ["--timesteps", "report", "ten minutes"]),

@@ -14,7 +14,7 @@ TINY = {
     "sac": ["n_envs:2", "learning_starts:64", "batch_size:32", "gradient_steps:1", "buffer_size:2000"],
     "td3": ["n_envs:2", "learning_starts:64", "batch_size:32", "gradient_steps:1", "buffer_size:2000"],
 }
-ARTEFACTS = ("model.zip", "vecnormalize.pkl", "config.yaml", "command.txt", "run.json", "eval_log.csv",
+ARTEFACTS = ("model.zip", "vecnormalize.npz", "config.yaml", "command.txt", "run.json", "eval_log.csv",
              "monitor.csv", "logs/progress.csv")
 
 
@@ -31,7 +31,7 @@ def test_smoke_training_writes_and_reloads(algo, tmp_path, capsys):
     for f in ARTEFACTS:
         assert (out / f).exists(), f
     assert list((out / "checkpoints").glob("rl_model_*_steps.zip"))
-    assert list((out / "checkpoints").glob("rl_model_vecnormalize_*_steps.pkl"))
+    assert list((out / "checkpoints").glob("rl_model_vecnormalize_*_steps.npz"))
     run = json.loads((out / "run.json").read_text())
     assert run["algo"] == algo and run["seed"] == 1 and run["status"] == "completed"
     assert run["trained_timesteps"] >= 256 and run["wall_time_s"] > 0 and "CPU" in run["hardware"]
@@ -99,7 +99,7 @@ def test_ctrl_c_saves_the_model(tmp_path, monkeypatch, capsys):
     out = tmp_path / "int"
     assert _train(out, steps=10_000) == 130
     run = json.loads((out / "run.json").read_text())
-    assert run["status"] == "interrupted" and (out / "model.zip").exists() and (out / "vecnormalize.pkl").exists()
+    assert run["status"] == "interrupted" and (out / "model.zip").exists() and (out / "vecnormalize.npz").exists()
     assert "interrupted" in capsys.readouterr().err
 
 

@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import pickle
 import shutil
 import sys
 import time
@@ -14,7 +13,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from .common import (
     BASELINE_POLICIES,
@@ -26,10 +24,12 @@ from .common import (
     write_json,
 )
 from .metrics import ENERGY_TOL_J, POINTING_TOL_RAD, Trajectory, aggregate, episode_metrics, root_strain_columns
+from .policies import TrainedPolicy, load_trained
 
 DESCRIPTION = """\
 Evaluate a policy on a FlexSat environment: a saved Stable-Baselines3 model (the model.zip of a
-`flexsat train` run, whose VecNormalize statistics are picked up from the same folder) or a
+`flexsat train` run, whose normalisation statistics and action transform are picked up from the
+same folder; nothing pickled is loaded unless --trust-pickle) or a
 classical baseline (zero, pd, lqr, lqg, shaped), over N seeded episodes (episode i is reset with
 seed S+i; domain randomisation off unless --randomize).
 
@@ -53,97 +53,7 @@ examples:
 
 
 # --------------------------------------------------------------------------- policies
-class TrainedPolicy:
-    """A saved SB3 model with its VecNormalize observation statistics (if any)."""
-
-    def __init__(self, model, normalizer=None, algo: str = "", env_id: str | None = None,
-                 transform: tuple = (1.0, None)) -> None:
-        self.model, self.normalizer, self.algo, self.env_id = model, normalizer, algo, env_id
-        self.observation_space = model.observation_space
-        self.transform_spec = (float(transform[0]), transform[1] or None)
-        self._transform = None
-
-    @property
-    def label(self) -> str:
-        """``ppo``, or ``ppo+residual_pd(x0.05)`` for a residual policy."""
-        scale, residual = self.transform_spec
-        if residual:
-            return f"{self.algo}+residual_{residual}(x{scale:g})"
-        return self.algo if scale == 1.0 else f"{self.algo}(x{scale:g})"
-
-    def bind(self, env) -> TrainedPolicy:
-        """Attach the env (single or vector): needed by a residual policy's base controller."""
-        from .wrappers import ActionTransform
-
-        scale, residual = self.transform_spec
-        self._transform = None if (scale == 1.0 and not residual) else ActionTransform(scale, residual, env)
-        return self
-
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        raw = np.asarray(obs, dtype=np.float32)
-        obs = raw
-        if self.normalizer is not None:
-            obs = self.normalizer.normalize_obs(raw).astype(np.float32)
-        action, state = self.model.predict(obs, state=state, episode_start=episode_start,
-                                           deterministic=deterministic)
-        if self._transform is None and self.transform_spec != (1.0, None):
-            raise RuntimeError("TrainedPolicy: call bind(env) first (the policy transforms its actions)")
-        if self._transform is not None:
-            start = np.asarray(self._transform.state is None if episode_start is None else episode_start, dtype=bool)
-            action = self._transform(raw, action, start)
-        return action, state
-
-
-def _normalizer_for(model_path: Path) -> Path | None:
-    """The VecNormalize file belonging to a model: ``vecnormalize.pkl`` beside ``model.zip`` or
-    ``vecnormalize_<N>_steps.pkl`` beside a checkpoint ``rl_model_<N>_steps.zip``."""
-    stem = model_path.stem
-    if stem.startswith("rl_model_"):
-        cand = model_path.with_name("rl_model_vecnormalize_" + stem[len("rl_model_"):] + ".pkl")
-    else:
-        cand = model_path.with_name("vecnormalize.pkl")
-    return cand if cand.exists() else None
-
-
-def load_trained(path: str | os.PathLike, algo: str | None = None) -> TrainedPolicy:
-    from .common import algo_class
-
-    p = Path(path)
-    if p.is_dir():
-        p = p / "model.zip"
-    if not p.exists() and p.with_suffix(".zip").exists():
-        p = p.with_suffix(".zip")
-    if not p.exists():
-        raise AgentsError(f"policy {str(path)!r}: no such model file; expected a model.zip of a "
-                          f"`flexsat train` run or one of {', '.join(BASELINE_POLICIES)}")
-    run = {}
-    for cand in (p.parent / "config.yaml", p.parent.parent / "config.yaml"):
-        if cand.exists():
-            try:
-                run = yaml.safe_load(cand.read_text()) or {}
-            except yaml.YAMLError:
-                run = {}
-            break
-    name = (algo or run.get("algo") or "").lower()
-    if not name:
-        from flexsat_gym.viz.rollout import _sb3_algo_name
-
-        name = (_sb3_algo_name(p) or "").lower()
-    if name not in ("ppo", "sac", "td3"):
-        raise AgentsError(f"policy {str(p)!r}: cannot tell which algorithm saved it; pass --algo ppo|sac|td3")
-    try:
-        model = algo_class(name).load(str(p), device="cpu")
-    except Exception as exc:  # noqa: BLE001  (corrupt zip, wrong algorithm, ...)
-        raise AgentsError(f"policy {str(p)!r}: cannot be loaded as a {name.upper()} model ({exc})") from None
-    norm = None
-    npath = _normalizer_for(p)
-    if npath is not None:
-        with open(npath, "rb") as f:
-            norm = pickle.load(f)
-        norm.training = False
-    hp = run.get("hyperparams") or {}
-    return TrainedPolicy(model, norm, name, run.get("env_id"),
-                         transform=(float(hp.get("action_scale", 1.0)), hp.get("residual")))
+# (model files are read by .policies, the one loader: safe, with normalisation and transforms)
 
 
 def check_spaces(policy: TrainedPolicy, env_id: str, obs_space, act_space) -> None:
@@ -172,12 +82,21 @@ def make_vec(env_id: str, n: int, env_kwargs: dict | None = None):
         raise AgentsError(f"{env_id}: invalid env settings: {exc}") from None
 
 
+def is_model_path(spec: Any) -> bool:
+    """Whether a policy spec names a model file or run folder (rather than a baseline)."""
+    s = str(spec)
+    return s.endswith(".zip") or Path(s).exists() or Path(s + ".zip").exists()
+
+
 def resolve(policy: Any, venv, env_id: str, algo: str | None = None):
     """(policy object, name): a baseline name, a model path, or an object with ``predict``."""
     if hasattr(policy, "predict"):
         if isinstance(policy, TrainedPolicy):
             check_spaces(policy, env_id, venv.single_observation_space, venv.single_action_space)
             policy.bind(venv)
+            if policy.env_id and policy.env_id != env_id:
+                print(f"flexsat evaluate: note: the model was trained on {policy.env_id}, "
+                      f"evaluating on {env_id}", file=sys.stderr)
         return policy, getattr(policy, "label", type(policy).__name__)
     s = str(policy)
     if s in BASELINE_POLICIES:
@@ -187,14 +106,8 @@ def resolve(policy: Any, venv, env_id: str, algo: str | None = None):
             return make_baseline(s, venv), s
         except ValueError as exc:
             raise AgentsError(f"baseline {s!r} on {env_id}: {exc}") from None
-    if s.endswith(".zip") or Path(s).exists() or Path(s + ".zip").exists():
-        pol = load_trained(s, algo)
-        check_spaces(pol, env_id, venv.single_observation_space, venv.single_action_space)
-        pol.bind(venv)
-        if pol.env_id and pol.env_id != env_id:
-            print(f"flexsat evaluate: note: the model was trained on {pol.env_id}, evaluating on {env_id}",
-                  file=sys.stderr)
-        return pol, pol.label
+    if is_model_path(s):
+        return resolve(load_trained(s, algo, env=venv), venv, env_id)
     from .common import suggest
 
     raise AgentsError(suggest(s, [*BASELINE_POLICIES, "PATH/model.zip"], "policy") +
@@ -300,14 +213,20 @@ def evaluate(env_id: str, policy: Any, episodes: int = 10, seed: int = 0, out: s
              env_kwargs: dict | None = None, pointing_tol: float = POINTING_TOL_RAD,
              energy_tol: float = ENERGY_TOL_J, deterministic: bool = True, rerun: str | None = None,
              rerun_episodes: int = 1, algo: str | None = None, force: bool = False, plots: bool = True,
-             progress: bool = False) -> dict:
+             progress: bool = False, trust_pickle: bool = False) -> dict:
     """Evaluate and (with ``out``) write the files listed in ``flexsat evaluate --help``;
-    returns the metrics dict. ``progress``: show the progress of long evaluations on stderr."""
+    returns the metrics dict. ``progress``: show the progress of long evaluations on stderr.
+    ``trust_pickle``: also read pickled normalisation statistics / model entries (runs the code
+    they hold; see :mod:`flexsat_gym.agents.policies`)."""
     env_id = check_env_id(env_id)
     if episodes < 1:
         raise AgentsError(f"--episodes: expected >= 1, found {episodes}")
     if rerun:   # fail now, not after the rollouts
         check_writable(rerun, "--rerun", directory_ok=False)
+    spec = policy
+    if not hasattr(policy, "predict") and str(policy) not in BASELINE_POLICIES and \
+            is_model_path(policy):
+        policy = load_trained(policy, algo, trust_pickle=trust_pickle)
     t0 = time.perf_counter()
     trajs, name, labels = rollout(env_id, policy, episodes, seed, env_kwargs, deterministic, algo=algo,
                                   progress=progress)
@@ -315,7 +234,7 @@ def evaluate(env_id: str, policy: Any, episodes: int = 10, seed: int = 0, out: s
     cols = root_strain_columns(labels)
     rows = [{"episode": i, "seed": seed + i, **episode_metrics(tr, cols, pointing_tol, energy_tol)}
             for i, tr in enumerate(trajs)]
-    metrics = {"env_id": env_id, "policy": name, "policy_spec": str(policy) if not hasattr(policy, "predict") else name,
+    metrics = {"env_id": env_id, "policy": name, "policy_spec": str(spec) if not hasattr(spec, "predict") else name,
                "seed": seed, **aggregate(rows),
                "settling": {"pointing_tol_rad": pointing_tol, "energy_tol_j": energy_tol},
                "deterministic": deterministic, "env_kwargs": env_kwargs or {},
@@ -398,6 +317,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rerun-episodes", type=int, default=1, metavar="N", help="episodes in the recording (default 1)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--force", action="store_true", help="replace an existing --out folder")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="also load pickled files (an older run's vecnormalize.pkl, pickled model "
+                        "entries): they can run code; only for files you trust")
 
 
 def env_kwargs_from(args) -> dict:
@@ -419,7 +341,8 @@ def run(args: argparse.Namespace) -> int:
         raise AgentsError(f"--rerun-episodes: expected >= 1, found {args.rerun_episodes}")
     m = evaluate(args.env_id, args.policy, args.episodes, args.seed, args.out, env_kwargs_from(args),
                  float(np.radians(args.pointing_tol_deg)), args.energy_tol_j, not args.stochastic,
-                 args.rerun, args.rerun_episodes, args.algo, args.force, not args.no_plots, progress=True)
+                 args.rerun, args.rerun_episodes, args.algo, args.force, not args.no_plots, progress=True,
+                 trust_pickle=args.trust_pickle)
     st = m["mean_settling_time_s"]
     print(f"{m['env_id']} {m['policy']}: return {m['mean_return']:.2f} ± {m['std_return']:.2f} over "
           f"{m['episodes']} episodes; settling {'never' if st is None else f'{st:.2f} s'} "

@@ -142,7 +142,7 @@ def _report(summary, rows, name, tmp: Path, best, rec, wall) -> str:
     if rec:
         lines += [f"Rerun recording of the best seed's policy (episode seed {EVAL_SEED}): `recording.rrd` "
                   "(open it with `flexsat replay recording.rrd` from this report's folder).", ""]
-    lines += ["Per-run folders: `runs/` (model.zip, vecnormalize.pkl, config.yaml, eval_log.csv, TensorBoard logs), "
+    lines += ["Per-run folders: `runs/` (model.zip, vecnormalize.npz, config.yaml, eval_log.csv, TensorBoard logs), "
               "`eval/` (metrics.json, episodes.csv, plots). Reproduce: `flexsat run`; a longer benchmark: "
               "`flexsat benchmark --config configs/benchmark.yaml --out runs/benchmark`.", ""]
     return "\n".join(lines)

@@ -28,6 +28,16 @@ from .common import (
     versions,
     write_json,
 )
+from .policies import (
+    NORMALIZER_FILE,
+    ObsNormalizer,
+    load_model,
+    load_normalizer,
+    normalizer_path,
+    parse_policy_kwargs,
+    restore_vec_normalize,
+    save_normalizer,
+)
 
 DESCRIPTION = """\
 Train a stable-baselines3 agent (ppo, sac, td3) on a FlexSat env, stepping the native batched
@@ -41,10 +51,10 @@ eval_env_kwargs, noise_type and noise_std are understood. Unknown keys are error
 
 The run folder --out (written as a hidden .partial folder beside it and renamed at the end;
 removed if the run fails) holds:
-  model.zip            the final model            vecnormalize.pkl  normalisation statistics
+  model.zip            the final model            vecnormalize.npz  normalisation statistics
   config.yaml          resolved hyperparameters   command.txt       the command line
   run.json             algo, env, seed, budget, wall time, hardware, versions, status
-  checkpoints/         rl_model_<N>_steps.zip (+ rl_model_vecnormalize_<N>_steps.pkl)
+  checkpoints/         rl_model_<N>_steps.zip (+ rl_model_vecnormalize_<N>_steps.npz)
   eval_log.csv         periodic deterministic evaluation on fixed seeds (the learning curve)
   monitor.csv          training episodes (VecMonitor)
   logs/                progress.csv and TensorBoard events (`tensorboard --logdir DIR/logs`)
@@ -66,44 +76,6 @@ examples:
 EVAL_SEED = 100_000
 
 
-class ObsNormalizer:
-    """A frozen copy of VecNormalize's observation statistics (for evaluation)."""
-
-    def __init__(self, vn) -> None:
-        import copy
-
-        self.obs_rms = copy.deepcopy(vn.obs_rms)
-        self.clip_obs, self.epsilon, self.norm_obs = vn.clip_obs, vn.epsilon, vn.norm_obs
-
-    def normalize_obs(self, obs):
-        if not self.norm_obs:
-            return obs
-        return np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
-                       -self.clip_obs, self.clip_obs)
-
-
-def _policy_kwargs(v):
-    if v is None:
-        return None
-    if isinstance(v, str):   # zoo style "dict(net_arch=[64, 64], activation_fn=nn.Tanh)"
-        import torch.nn as nn
-
-        try:
-            v = eval(v, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # noqa: S307
-        except Exception as exc:  # noqa: BLE001
-            raise AgentsError(f"policy_kwargs {v!r}: cannot be read ({exc})") from None
-    v = dict(v)
-    act = v.get("activation_fn")
-    if isinstance(act, str):
-        import torch.nn as nn
-
-        names = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU}
-        if act.lower() not in names:
-            raise AgentsError(f"policy_kwargs.activation_fn {act!r}: expected one of {', '.join(names)}")
-        v["activation_fn"] = names[act.lower()]
-    return v
-
-
 def build_algo_kwargs(algo: str, hp: dict, n_actions: int) -> dict:
     from .common import SCRIPT_KEYS
 
@@ -112,7 +84,7 @@ def build_algo_kwargs(algo: str, hp: dict, n_actions: int) -> dict:
         if k in kw:
             kw[k] = schedule(kw[k])
     if "policy_kwargs" in kw:
-        kw["policy_kwargs"] = _policy_kwargs(kw["policy_kwargs"])
+        kw["policy_kwargs"] = parse_policy_kwargs(kw["policy_kwargs"])
     if "train_freq" in kw and isinstance(kw["train_freq"], list):
         kw["train_freq"] = tuple(kw["train_freq"])
     if algo in ("td3", "sac") and hp.get("noise_type"):
@@ -147,7 +119,8 @@ def make_callbacks(tmp: Path, hp: dict, n_envs: int, checkpoint_every: int, eval
                    env_id: str, eval_env_kwargs: dict, t_start: float, quiet: bool):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
-    from .evaluate import TrainedPolicy, rollout
+    from .evaluate import rollout
+    from .policies import TrainedPolicy
     from .metrics import aggregate, episode_metrics, root_strain_columns
 
     transform = (float(hp.get("action_scale", 1.0)), hp.get("residual") or None)
@@ -174,7 +147,7 @@ def make_callbacks(tmp: Path, hp: dict, n_envs: int, checkpoint_every: int, eval
 
         def evaluate(self) -> dict:
             venv = self.model.get_env()
-            norm = ObsNormalizer(venv) if hasattr(venv, "obs_rms") else None
+            norm = ObsNormalizer.from_vec_normalize(venv) if hasattr(venv, "obs_rms") else None
             pol = TrainedPolicy(self.model, norm, "", transform=transform)
             trajs, _, labels = rollout(env_id, pol, eval_episodes, EVAL_SEED, eval_env_kwargs)
             cols = root_strain_columns(labels)
@@ -188,10 +161,21 @@ def make_callbacks(tmp: Path, hp: dict, n_envs: int, checkpoint_every: int, eval
             self.last = m
             return m
 
+    class Checkpoint(CheckpointCallback):
+        """SB3's checkpoints, with the normalisation statistics as plain arrays (no pickle)."""
+
+        def _on_step(self) -> bool:
+            due = self.n_calls % self.save_freq == 0
+            ok = super()._on_step()
+            vn = self.model.get_vec_normalize_env()
+            if due and vn is not None:
+                save_normalizer(vn, self._checkpoint_path("vecnormalize_", extension="npz"))
+            return ok
+
     cbs = [EvalLog()]
     if checkpoint_every > 0:
-        cbs.insert(0, CheckpointCallback(save_freq=max(checkpoint_every // n_envs, 1),
-                                         save_path=str(tmp / "checkpoints"), save_vecnormalize=True))
+        cbs.insert(0, Checkpoint(save_freq=max(checkpoint_every // n_envs, 1),
+                                 save_path=str(tmp / "checkpoints")))
     return cbs
 
 
@@ -199,11 +183,13 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
           hyperparams: dict | None = None, hyperparams_file: str | None = None, resume: str | None = None,
           checkpoint_every: int = 50_000, eval_every: int = 25_000, eval_episodes: int = 8,
           progress: bool = True, force: bool = False, quiet: bool = False,
-          hp_resolved: dict | None = None, progress_file: str | None = None) -> dict:
+          hp_resolved: dict | None = None, progress_file: str | None = None,
+          trust_pickle: bool = False) -> dict:
     """Train and write the run folder (see ``flexsat train --help``); returns run.json's dict.
     ``hp_resolved`` bypasses the YAML files (used by the main job's embedded defaults);
     ``progress_file``: report steps there for a :class:`~flexsat_gym.agents.progress.Board`
-    (and stop, saving the run as interrupted, when the board asks)."""
+    (and stop, saving the run as interrupted, when the board asks); ``trust_pickle``: --resume
+    may read pickled files (an older run's vecnormalize.pkl)."""
     import torch
 
     env_id = check_env_id(env_id)
@@ -248,22 +234,12 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
         venv = VecMonitor(venv, filename=str(tmp / "monitor.csv"))
         norm = hp.get("normalize", False)
         if resume_path is not None:
-            from .evaluate import _normalizer_for
-
-            try:
-                saved = algo_class(algo).load(str(resume_path), device="cpu")
-            except Exception as exc:  # noqa: BLE001
-                raise AgentsError(f"--resume {resume}: cannot be loaded as a {algo.upper()} model ({exc})") from None
-            if tuple(saved.observation_space.shape) != tuple(venv.observation_space.shape):
-                raise AgentsError(f"--resume {resume}: the checkpoint's observations have shape "
-                                  f"{saved.observation_space.shape}, {env_id} gives "
-                                  f"{venv.observation_space.shape}: observation-space mismatch")
-            del saved
-
-            npath = _normalizer_for(resume_path)
+            npath = normalizer_path(resume_path)
             if npath is not None:
-                venv = VecNormalize.load(str(npath), venv)
-                venv.training = True
+                try:
+                    venv = restore_vec_normalize(venv, load_normalizer(npath, trust_pickle))
+                except AgentsError as exc:
+                    raise AgentsError(f"--resume {resume}: {exc}") from None
         elif norm:
             nkw = dict(norm) if isinstance(norm, dict) else {}
             nkw.setdefault("gamma", float(hp.get("gamma", 0.99)))
@@ -273,11 +249,13 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
         policy = hp.get("policy", "MlpPolicy")
         try:
             if resume_path is not None:
-                model = cls.load(str(resume_path), env=venv, device="cpu")
-                if tuple(model.observation_space.shape) != tuple(venv.observation_space.shape):
-                    raise AgentsError(f"--resume {resume}: the checkpoint's observations have shape "
-                                      f"{model.observation_space.shape}, {env_id} gives "
-                                      f"{venv.observation_space.shape}: observation-space mismatch")
+                try:
+                    model = load_model(resume_path, algo, env=venv, hyperparams=hp,
+                                       trust_pickle=trust_pickle)
+                except AgentsError as exc:
+                    raise AgentsError(f"--resume {resume}: {exc}") from None
+                if "action_noise" in kw:
+                    model.action_noise = kw["action_noise"]
             else:
                 model = cls(policy, venv, seed=seed, device="cpu", verbose=0, **kw)
         except TypeError as exc:
@@ -322,7 +300,7 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
             cbs[-1].evaluate()       # final point of the learning curve
         model.save(str(tmp / "model.zip"))
         if isinstance(venv, VecNormalize):
-            venv.save(str(tmp / "vecnormalize.pkl"))
+            save_normalizer(venv, tmp / NORMALIZER_FILE)
         run = {**resolved, "status": status, "trained_timesteps": model.num_timesteps - steps0,
                "total_timesteps": model.num_timesteps, "wall_time_s": wall,
                "steps_per_s": (model.num_timesteps - steps0) / max(wall, 1e-9), "n_envs": n_envs,
@@ -415,6 +393,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-episodes", type=int, default=8, metavar="N", help="episodes per evaluation (default 8)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--force", action="store_true", help="replace an existing --out folder")
+    p.add_argument("--trust-pickle", action="store_true",
+                   help="--resume may load pickled files (an older run's vecnormalize.pkl): they "
+                        "can run code; only for files you trust")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -427,7 +408,8 @@ def run(args: argparse.Namespace) -> int:
         r = train(args.env_id, args.algo, args.timesteps, args.seed, args.out,
                   hyperparams=parse_overrides(args.hyperparams), hyperparams_file=args.hyperparams_file,
                   resume=args.resume, checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
-                  eval_episodes=args.eval_episodes, progress=not args.no_progress, force=args.force)
+                  eval_episodes=args.eval_episodes, progress=not args.no_progress, force=args.force,
+                  trust_pickle=args.trust_pickle)
     except KeyboardInterrupt as exc:
         if exc.args == (str(Path(args.out)),):   # raised by train() after the folder was written
             print(f"flexsat train: saved the interrupted run in {args.out}", file=sys.stderr)

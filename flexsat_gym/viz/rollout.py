@@ -93,7 +93,14 @@ def resolve_policy(spec, env, *, algo: str | None = None) -> tuple[Any, str]:
         return make_baseline(s, env), s
     p = Path(s)
     if p.exists() or p.with_suffix(".zip").exists():
-        return load_sb3(p, algo, env), p.stem
+        # the one loader of trained policies (safe; normalisation and action transform applied)
+        from flexsat_gym.agents.common import AgentsError
+        from flexsat_gym.agents.policies import load_trained
+
+        try:
+            return load_trained(p, algo, env=env), p.stem
+        except AgentsError as exc:
+            raise ValueError(str(exc)) from None
     raise ValueError(f"policy {s!r}: expected 'zero', one of {', '.join(BASELINES)}, or the path "
                      f"of a saved Stable-Baselines3 model (no such file)")
 

@@ -1,0 +1,478 @@
+"""Loading trained policies — the one place that reads model files, used by ``flexsat
+evaluate``, ``flexsat viz``, the benchmark report and ``flexsat train --resume``.
+
+A trained policy is the SB3 model **plus** what was around it in training: the observation
+normalisation statistics (``vecnormalize.npz``) and the action transform (``action_scale``,
+``residual`` baseline, from the run's ``config.yaml``).  :class:`TrainedPolicy` applies all of
+them, so every consumer sees the same policy.
+
+**Nothing executes from a file you were sent** (unless you say so):
+
+* SB3 stores some entries of ``model.zip`` as cloudpickle blobs (``:serialized:`` in its
+  ``data`` JSON).  :func:`load_model` never unpickles them: it supplies every such entry through
+  SB3's ``custom_objects`` from safe sources (the policy class of the algorithm, matched by the
+  names in the readable part of the entry; the spaces from the readable shape/dtype/bounds; the
+  schedules from the run's plain-YAML hyperparameters or the readable constant).  An entry it
+  cannot supply is an error.  Network weights are read by torch with ``weights_only=True``.
+* Normalisation statistics are plain arrays in ``.npz`` (read with ``allow_pickle=False``).
+  SB3's own ``vecnormalize.pkl`` (a pickle) is read only with ``trust_pickle=True``
+  (``--trust-pickle``), with a warning.
+* ``policy_kwargs`` strings in zoo style (``"dict(net_arch=[64, 64], activation_fn=nn.Tanh)"``)
+  are parsed, not evaluated: literals, ``dict(...)`` and torch activation names only.
+"""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import re
+import warnings
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .common import BASELINE_POLICIES, AgentsError
+
+__all__ = [
+    "TrainedPolicy", "ObsNormalizer", "load_trained", "load_model", "model_algo",
+    "normalizer_path", "save_normalizer", "load_normalizer", "restore_vec_normalize",
+    "parse_policy_kwargs", "ACTIVATIONS", "NORMALIZER_FILE",
+]
+
+#: normalisation statistics of a run (plain arrays)
+NORMALIZER_FILE = "vecnormalize.npz"
+
+#: activation names accepted in policy_kwargs (``activation_fn: tanh`` or ``nn.Tanh``)
+ACTIVATIONS = ("Tanh", "ReLU", "ELU", "LeakyReLU", "SiLU", "GELU", "Sigmoid", "Softplus",
+               "Identity")
+
+
+# --------------------------------------------------------------------------- policy_kwargs
+def _activation(name: str):
+    import torch.nn as nn
+
+    key = {a.lower(): a for a in ACTIVATIONS}.get(str(name).lower().replace("_", ""))
+    if key is None:
+        raise AgentsError(f"policy_kwargs.activation_fn {name!r}: expected one of "
+                          f"{', '.join(a.lower() for a in ACTIVATIONS)} (or nn.<Name>)")
+    return getattr(nn, key)
+
+
+def _literal(node: ast.AST, where: str):
+    """A Python literal, ``dict(k=v, ...)`` or ``nn.<Activation>`` (also ``th.nn.``/
+    ``torch.nn.``) from a parsed expression; anything else is an error."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float, str, bool,
+                                                                  type(None))):
+        return node.value
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
+        v = _literal(node.operand, where)
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            return -v
+    if isinstance(node, (ast.List, ast.Tuple)):
+        vals = [_literal(e, where) for e in node.elts]
+        return vals if isinstance(node, ast.List) else tuple(vals)
+    if isinstance(node, ast.Dict) and None not in node.keys:
+        return {_literal(k, where): _literal(v, where) for k, v in zip(node.keys, node.values,
+                                                                       strict=True)}
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and \
+            node.func.id == "dict" and not node.args and all(k.arg for k in node.keywords):
+        return {k.arg: _literal(k.value, where) for k in node.keywords}
+    if isinstance(node, ast.Attribute):
+        parts, n = [node.attr], node.value
+        while isinstance(n, ast.Attribute):
+            parts.append(n.attr)
+            n = n.value
+        if isinstance(n, ast.Name):
+            prefix = ".".join([n.id, *reversed(parts[1:])])
+            if prefix in ("nn", "th.nn", "torch.nn") and node.attr in ACTIVATIONS:
+                return _activation(node.attr)
+    raise AgentsError(f"{where}: {ast.unparse(node)!r} is not allowed (plain values, dict(...) "
+                      f"and nn.<{'|'.join(ACTIVATIONS)}> only; nothing is evaluated)")
+
+
+def parse_policy_kwargs(value: Any, where: str = "policy_kwargs") -> dict | None:
+    """``policy_kwargs`` from plain YAML values (a mapping; ``activation_fn`` a name such as
+    ``tanh``) or from a zoo-style string, parsed without ``eval``."""
+    if value is None:
+        return None
+    if isinstance(value, str):
+        try:
+            tree = ast.parse(value.strip(), mode="eval")
+        except SyntaxError as exc:
+            raise AgentsError(f"{where} {value!r}: cannot be read ({exc.msg})") from None
+        value = _literal(tree.body, where)
+    if not isinstance(value, dict):
+        raise AgentsError(f"{where}: expected a mapping (e.g. {{net_arch: [64, 64], "
+                          f"activation_fn: tanh}}), found {value!r}")
+    out = dict(value)
+    act = out.get("activation_fn")
+    if isinstance(act, str):
+        out["activation_fn"] = _activation(act.removeprefix("nn."))
+    return out
+
+
+# --------------------------------------------------------------------------- normaliser IO
+class ObsNormalizer:
+    """Frozen observation statistics of VecNormalize (what a policy needs to act)."""
+
+    def __init__(self, mean, var, clip_obs: float = 10.0, epsilon: float = 1e-8,
+                 norm_obs: bool = True) -> None:
+        self.mean, self.var = np.asarray(mean, dtype=np.float64), np.asarray(var, np.float64)
+        self.clip_obs, self.epsilon, self.norm_obs = float(clip_obs), float(epsilon), bool(norm_obs)
+
+    @classmethod
+    def from_vec_normalize(cls, vn) -> ObsNormalizer:
+        return cls(vn.obs_rms.mean.copy(), vn.obs_rms.var.copy(), vn.clip_obs, vn.epsilon,
+                   vn.norm_obs)
+
+    def normalize_obs(self, obs):
+        if not self.norm_obs:
+            return obs
+        return np.clip((obs - self.mean) / np.sqrt(self.var + self.epsilon),
+                       -self.clip_obs, self.clip_obs)
+
+
+_NORM_SETTINGS = ("clip_obs", "clip_reward", "gamma", "epsilon", "norm_obs", "norm_reward")
+
+
+def save_normalizer(vn, path: str | os.PathLike) -> Path:
+    """VecNormalize's statistics and settings as plain arrays (``.npz``, no pickle)."""
+    path = Path(path)
+    arrays = {"obs_mean": vn.obs_rms.mean, "obs_var": vn.obs_rms.var,
+              "obs_count": np.float64(vn.obs_rms.count),
+              "ret_mean": np.asarray(vn.ret_rms.mean), "ret_var": np.asarray(vn.ret_rms.var),
+              "ret_count": np.float64(vn.ret_rms.count)}
+    arrays.update({k: np.asarray(getattr(vn, k)) for k in _NORM_SETTINGS})
+    with open(path, "wb") as f:      # np.savez would append .npz to a name without it
+        np.savez(f, **arrays)
+    return path
+
+
+def load_normalizer(path: str | os.PathLike, trust_pickle: bool = False) -> dict:
+    """The statistics saved by :func:`save_normalizer` as a dict of arrays; a ``.pkl`` (SB3's
+    pickled VecNormalize) only with ``trust_pickle``, with a warning."""
+    p = Path(path)
+    if p.suffix == ".pkl":
+        if not trust_pickle:
+            raise AgentsError(f"{p}: normalisation statistics stored as a pickle, which can run "
+                              f"code when loaded; if you trust this file, pass --trust-pickle")
+        import pickle
+
+        warnings.warn(f"unpickling {p} (--trust-pickle): this runs any code the file holds",
+                      stacklevel=2)
+        from stable_baselines3.common.vec_env import VecNormalize
+
+        try:
+            with open(p, "rb") as f:
+                vn = pickle.load(f)  # noqa: S301  (explicitly trusted)
+        except Exception as exc:  # noqa: BLE001  (truncated, corrupt, ...)
+            raise AgentsError(f"{p}: cannot be read as pickled statistics ({exc})") from None
+        if not isinstance(vn, VecNormalize):
+            raise AgentsError(f"{p}: expected a pickled VecNormalize, found "
+                              f"{type(vn).__name__}")
+        return {"obs_mean": vn.obs_rms.mean, "obs_var": vn.obs_rms.var,
+                "obs_count": vn.obs_rms.count, "ret_mean": vn.ret_rms.mean,
+                "ret_var": vn.ret_rms.var, "ret_count": vn.ret_rms.count,
+                **{k: getattr(vn, k) for k in _NORM_SETTINGS}}
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            out = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        raise AgentsError(f"{p}: not a normalisation-statistics file ({exc})") from None
+    missing = [k for k in ("obs_mean", "obs_var", *_NORM_SETTINGS) if k not in out]
+    if missing:
+        raise AgentsError(f"{p}: normalisation statistics lack {', '.join(missing)}")
+    return out
+
+
+def _obs_normalizer(stats: dict) -> ObsNormalizer:
+    return ObsNormalizer(stats["obs_mean"], stats["obs_var"], float(stats["clip_obs"]),
+                         float(stats["epsilon"]), bool(stats["norm_obs"]))
+
+
+def restore_vec_normalize(venv, stats: dict):
+    """A training ``VecNormalize`` around ``venv`` with the saved statistics (for --resume)."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    vn = VecNormalize(venv, training=True, **{k: (bool(stats[k]) if k.startswith("norm_")
+                                                  else float(stats[k])) for k in _NORM_SETTINGS})
+    if tuple(np.shape(stats["obs_mean"])) != tuple(vn.obs_rms.mean.shape):
+        raise AgentsError(f"normalisation statistics of shape {np.shape(stats['obs_mean'])} do "
+                          f"not fit observations of shape {vn.obs_rms.mean.shape}: "
+                          f"observation-space mismatch")
+    vn.obs_rms.mean, vn.obs_rms.var = np.array(stats["obs_mean"]), np.array(stats["obs_var"])
+    vn.obs_rms.count = float(stats["obs_count"])
+    vn.ret_rms.mean, vn.ret_rms.var = np.array(stats["ret_mean"]), np.array(stats["ret_var"])
+    vn.ret_rms.count = float(stats["ret_count"])
+    return vn
+
+
+def normalizer_path(model_path: Path) -> Path | None:
+    """The statistics belonging to a model: ``vecnormalize.npz`` beside ``model.zip``,
+    ``rl_model_vecnormalize_<N>_steps.npz`` beside a checkpoint ``rl_model_<N>_steps.zip``;
+    else the ``.pkl`` of an older run (read only with ``trust_pickle``)."""
+    stem = model_path.stem
+    if stem.startswith("rl_model_"):
+        base = model_path.with_name("rl_model_vecnormalize_" + stem[len("rl_model_"):])
+    else:
+        base = model_path.with_name("vecnormalize")
+    for suffix in (".npz", ".pkl"):
+        if base.with_suffix(suffix).exists():
+            return base.with_suffix(suffix)
+    return None
+
+
+# --------------------------------------------------------------------------- SB3 models
+def _zip_data(path: Path) -> dict:
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+        raise AgentsError(f"policy {str(path)!r}: not a Stable-Baselines3 model file ({exc})") \
+            from None
+    if not isinstance(data, dict):
+        raise AgentsError(f"policy {str(path)!r}: not a Stable-Baselines3 model file")
+    return data
+
+
+def model_algo(path: str | os.PathLike) -> str | None:
+    """``ppo``, ``sac`` or ``td3``: the algorithm that saved a model, from the readable part of
+    its ``data`` JSON (None when it cannot be told)."""
+    try:
+        data = _zip_data(Path(path))
+    except AgentsError:
+        return None
+    module = str((data.get("policy_class") or {}).get("__module__", ""))
+    for name in ("sac", "td3"):
+        if f".{name}." in module:
+            return name
+    if "clip_range" in data and "common.policies" in module:
+        return "ppo"
+    return None
+
+
+def _names_in(entry: dict) -> set[str]:
+    """Class names in the readable reprs of a serialised class (``<function X.f at ...>``)."""
+    return set(re.findall(r"<function (\w+)\.", " ".join(str(v) for v in entry.values())))
+
+
+def _safe_class(entry: dict, candidates, key: str, path: Path):
+    names = _names_in(entry)
+    module = entry.get("__module__")
+    for c in candidates:
+        if c.__module__ == module and c.__name__ in names:
+            return c
+    raise AgentsError(f"policy {str(path)!r}: its {key} ({module}, {sorted(names) or '?'}) is "
+                      f"not one this loader can supply without unpickling; if you trust the "
+                      f"file, pass --trust-pickle")
+
+
+def _box(entry: dict, key: str, path: Path, given=None):
+    from gymnasium import spaces
+
+    shape = tuple(entry.get("_shape") or ())
+    dtype = np.dtype(str(entry.get("dtype", "float32")))
+    if "gymnasium.spaces.box.Box" not in str(entry.get(":type:", "")) or not shape:
+        raise AgentsError(f"policy {str(path)!r}: {key} is not a Box space; only Box spaces "
+                          f"are loaded without unpickling (or pass --trust-pickle)")
+    if given is not None:
+        if tuple(given.shape) != shape:
+            raise AgentsError(f"policy {str(path)!r}: the model's {key} has shape {shape}, the "
+                              f"env's {tuple(given.shape)}: {key.replace('_', '-')} mismatch; "
+                              f"use it on the env (and sensor settings) it was trained on")
+        return given
+    bounds = []
+    for b in ("low", "high"):
+        text = str(entry.get(b, "")).replace("[", " ").replace("]", " ")
+        try:
+            v = np.array(text.split(), dtype=float)
+        except ValueError:
+            v = np.zeros(0)
+        if v.size not in (1, int(np.prod(shape))):
+            raise AgentsError(f"policy {str(path)!r}: cannot read the bounds of its {key}")
+        bounds.append(v.reshape(shape).astype(dtype) if v.size > 1 else float(v[0]))
+    return spaces.Box(bounds[0], bounds[1], shape, dtype)
+
+
+def _constant(entry: dict, key: str, path: Path) -> float:
+    m = re.search(r"ConstantSchedule\(val=([-+0-9.eE]+)\)", " ".join(map(str, entry.values())))
+    if m is None:
+        raise AgentsError(f"policy {str(path)!r}: its {key} is a schedule that cannot be read "
+                          f"without unpickling; if you trust the file, pass --trust-pickle")
+    return float(m.group(1))
+
+
+def _custom_objects(data: dict, algo: str, path: Path, hyperparams: dict, obs_space,
+                    act_space) -> dict:
+    """A safe value for every serialised entry of the zip's ``data`` (see the module doc)."""
+    import inspect
+
+    from stable_baselines3.common import buffers
+    from stable_baselines3.common.utils import FloatSchedule
+
+    from .common import algo_class, schedule
+
+    cls = algo_class(algo)
+    out: dict[str, Any] = {}
+    for key, entry in data.items():
+        if not (isinstance(entry, dict) and ":serialized:" in entry):
+            continue
+        if key == "policy_class":
+            out[key] = _safe_class(entry, set(cls.policy_aliases.values()), key, path)
+        elif key in ("rollout_buffer_class", "replay_buffer_class"):
+            out[key] = _safe_class(entry, [buffers.RolloutBuffer, buffers.ReplayBuffer,
+                                           buffers.DictRolloutBuffer, buffers.DictReplayBuffer],
+                                   key, path)
+        elif key == "observation_space":
+            out[key] = _box(entry, key, path, obs_space)
+        elif key == "action_space":
+            out[key] = _box(entry, key, path, act_space)
+        elif key in ("learning_rate", "clip_range", "clip_range_vf", "lr_schedule"):
+            name = "learning_rate" if key == "lr_schedule" else key
+            if name in hyperparams:
+                v = schedule(hyperparams[name])
+            else:
+                v = _constant(entry, key, path)
+            out[key] = FloatSchedule(v) if key in ("lr_schedule", "clip_range",
+                                                   "clip_range_vf") else v
+        elif key == "train_freq":       # SB3 converts an int or (n, unit) itself
+            v = hyperparams.get(key, inspect.signature(cls.__init__).parameters[key].default)
+            out[key] = tuple(v) if isinstance(v, list) else v
+        elif key in ("_last_obs", "_last_original_obs", "_last_episode_starts",
+                     "ep_info_buffer", "ep_success_buffer", "action_noise"):
+            out[key] = None     # training-loop state: rebuilt by learn(); noise from the run
+        else:
+            raise AgentsError(f"policy {str(path)!r}: its entry {key!r} holds a pickled object "
+                              f"this loader does not supply; if you trust the file, pass "
+                              f"--trust-pickle")
+    return out
+
+
+def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, act_space=None,
+               hyperparams: dict | None = None, trust_pickle: bool = False, device: str = "cpu"):
+    """An SB3 model loaded without unpickling anything (see the module doc); ``env`` (for
+    resuming training) or ``obs_space``/``act_space`` are checked against the model's.
+    ``trust_pickle``: SB3's own loader (it unpickles), with a warning."""
+    from .common import algo_class
+
+    p = Path(path)
+    cls = algo_class(algo)
+    if trust_pickle:
+        warnings.warn(f"loading {p} with --trust-pickle: SB3 unpickles the objects it holds",
+                      stacklevel=2)
+        custom = {}
+    else:
+        if env is not None:
+            obs_space, act_space = env.observation_space, env.action_space
+        custom = _custom_objects(_zip_data(p), algo, p, hyperparams or {}, obs_space, act_space)
+    try:
+        return cls.load(str(p), env=env, device=device, custom_objects=custom)
+    except AgentsError:
+        raise
+    except Exception as exc:  # noqa: BLE001  (corrupt zip, wrong algorithm, ...)
+        raise AgentsError(f"policy {str(p)!r}: cannot be loaded as a {algo.upper()} model "
+                          f"({exc})") from None
+
+
+# --------------------------------------------------------------------------- policies
+class TrainedPolicy:
+    """A saved SB3 model with its observation statistics and action transform: the policy as
+    it acted in training.  ``bind(env)`` before ``predict`` (a residual needs the env)."""
+
+    def __init__(self, model, normalizer=None, algo: str = "", env_id: str | None = None,
+                 transform: tuple = (1.0, None)) -> None:
+        self.model, self.normalizer, self.algo, self.env_id = model, normalizer, algo, env_id
+        self.observation_space = model.observation_space
+        self.transform_spec = (float(transform[0]), transform[1] or None)
+        self._transform = None
+
+    @property
+    def label(self) -> str:
+        """``ppo``, or ``ppo+residual_pd(x0.05)`` for a residual policy."""
+        scale, residual = self.transform_spec
+        if residual:
+            return f"{self.algo}+residual_{residual}(x{scale:g})"
+        return self.algo if scale == 1.0 else f"{self.algo}(x{scale:g})"
+
+    def bind(self, env) -> TrainedPolicy:
+        """Attach the env (single or vector): needed by a residual policy's base controller."""
+        from .wrappers import ActionTransform
+
+        scale, residual = self.transform_spec
+        self._transform = None if (scale == 1.0 and not residual) else \
+            ActionTransform(scale, residual, env)
+        return self
+
+    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
+        raw = np.asarray(obs, dtype=np.float32)
+        obs = raw
+        if self.normalizer is not None:
+            obs = self.normalizer.normalize_obs(raw).astype(np.float32)
+        action, state = self.model.predict(obs, state=state, episode_start=episode_start,
+                                           deterministic=deterministic)
+        if self._transform is None and self.transform_spec != (1.0, None):
+            raise RuntimeError("TrainedPolicy: call bind(env) first (the policy transforms "
+                               "its actions)")
+        if self._transform is not None:
+            start = np.asarray(self._transform.state is None if episode_start is None
+                               else episode_start, dtype=bool)
+            action = self._transform(raw, action, start)
+        return action, state
+
+
+def run_config(model_path: Path) -> dict:
+    """The ``config.yaml`` of the run a model belongs to (beside it or one folder up), or {}."""
+    for cand in (model_path.parent / "config.yaml", model_path.parent.parent / "config.yaml"):
+        if cand.exists():
+            try:
+                run = yaml.safe_load(cand.read_text())
+            except (yaml.YAMLError, OSError, UnicodeDecodeError):
+                return {}
+            return run if isinstance(run, dict) else {}
+    return {}
+
+
+def model_file(path: str | os.PathLike) -> Path:
+    """``model.zip`` of a run folder, ``X`` or ``X.zip``; AgentsError when there is none."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "model.zip"
+    if not p.exists() and p.with_suffix(".zip").exists():
+        p = p.with_suffix(".zip")
+    if not p.is_file():
+        raise AgentsError(f"policy {str(path)!r}: no such model file; expected a model.zip of a "
+                          f"`flexsat train` run or one of {', '.join(BASELINE_POLICIES)}")
+    return p
+
+
+def load_trained(path: str | os.PathLike, algo: str | None = None, *, env=None,
+                 trust_pickle: bool = False) -> TrainedPolicy:
+    """The trained policy of a model file or run folder: model (loaded safely), normalisation
+    statistics and action transform; bound to ``env`` when given (its spaces are checked)."""
+    p = model_file(path)
+    run = run_config(p)
+    name = (algo or run.get("algo") or model_algo(p) or "").lower()
+    if name not in ("ppo", "sac", "td3"):
+        raise AgentsError(f"policy {str(p)!r}: cannot tell which algorithm saved it; pass "
+                          f"--algo ppo|sac|td3")
+    hp = run.get("hyperparams") if isinstance(run.get("hyperparams"), dict) else {}
+    obs_space = act_space = None
+    if env is not None:
+        obs_space = getattr(env, "single_observation_space", env.observation_space)
+        act_space = getattr(env, "single_action_space", env.action_space)
+    model = load_model(p, name, obs_space=obs_space, act_space=act_space, hyperparams=hp,
+                       trust_pickle=trust_pickle)
+    norm = None
+    npath = normalizer_path(p)
+    if npath is not None:
+        norm = _obs_normalizer(load_normalizer(npath, trust_pickle))
+        if norm.mean.shape != tuple(model.observation_space.shape):
+            raise AgentsError(f"{npath}: statistics of shape {norm.mean.shape} do not fit the "
+                              f"model's observations {tuple(model.observation_space.shape)}")
+    pol = TrainedPolicy(model, norm, name, run.get("env_id"),
+                        transform=(float(hp.get("action_scale", 1.0)), hp.get("residual")))
+    return pol.bind(env) if env is not None else pol

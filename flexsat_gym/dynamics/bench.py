@@ -7,7 +7,8 @@ batch, RHS evaluations per second, and the error of the env's integrator ("rk4",
 step per control step) against the reference integrator (DOP853, rtol 1e-11) for a 20 s
 three-axis bang-bang slew: hub attitude error [rad] and tip-deflection error as a fraction of
 the tip deflection's RMS.  Plain RK4 is measured alongside at the smallest stable sub-step.
-Timings are the median of ``--repeat`` runs on this machine, single-threaded numpy by default.
+Timings are the median of ``--repeat`` runs on this machine (wall time); batches of
+``kernels.PARALLEL_MIN_BATCH`` or more run on all of numba's threads, and once more on one.
 """
 
 from __future__ import annotations
@@ -107,12 +108,19 @@ def main(argv: list[str] | None = None) -> int:
     t_rhsB = _median_time(lambda: model.rhs(XB, TB), 20, args.repeat)
     t_step1 = _median_time(lambda: model.step(x1, tq1), 500, args.repeat)
     t_stepB = _median_time(lambda: model.step(XB, TB), 10, args.repeat)
+    import numba
+
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    t_stepB1 = _median_time(lambda: model.step(XB, TB), 10, args.repeat)
+    numba.set_num_threads(threads)
     t_e1 = _median_time(lambda: model.step(x1, tq1, method="etd2"), 500, args.repeat)
     t_eB = _median_time(lambda: model.step(XB, TB, method="etd2"), 10, args.repeat)
     rows.append(("RHS evaluation, one state", t_rhs1, 1))
     rows.append((f"RHS evaluation, batch {B}", t_rhsB, B))
     rows.append(("control step (rk4 = ETDRK4), one state", t_step1, 1))
-    rows.append((f"control step (rk4 = ETDRK4), batch {B}", t_stepB, B))
+    rows.append((f"control step (rk4 = ETDRK4), batch {B}, {threads} threads", t_stepB, B))
+    rows.append((f"control step (rk4 = ETDRK4), batch {B}, one core", t_stepB1, B))
     rows.append(("control step (etd2 = ETD2RK), one state", t_e1, 1))
     rows.append((f"control step (etd2 = ETD2RK), batch {B}", t_eB, B))
     nsub = int(np.ceil(args.dt * model.natural_frequencies().max() / 2.0))

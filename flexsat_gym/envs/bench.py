@@ -1,23 +1,25 @@
-"""Environment speed benchmark (the env part of ``flexsat bench``).
+"""Environment speed benchmark (the env part of ``flexsat bench``): what a user runs, against a
+gymnasium peer measured in the same run, with the ratio.
 
-Measured in one run, with presampled random actions:
+Rows (``FlexSat-<task>-v0``, default the Vibration task):
 
-* single env steps/s of ``gym.make("FlexSat-<task>-v0")`` against ``gym.make("Pendulum-v1")``
-  (both with gymnasium's standard wrappers, resetting when an episode ends), and the ratio;
-* vector env total env-steps/s of the native ``FlexSatVectorEnv`` at N = 1, 64, 1024 against
-  gymnasium's ``CartPoleVectorEnv`` at the same N, and the ratio.
+* ``gym.make`` loop with ``action_space.sample()`` inline, against ``Pendulum-v1`` (same loop);
+* the same loop with actions presampled;
+* SB3 PPO the rl-zoo way: ``make_vec_env(id, n_envs=8)``, ``MlpPolicy``, ``n_steps=256``,
+  ``batch_size=256``, ``n_epochs=4``, torch with one thread: environment steps per second of
+  ``learn`` (SB3's ``fps``), against Pendulum-v1 with the same settings (skipped with a note when
+  stable-baselines3/torch are not installed);
+* the native vector env at N = 1024 (``gym.make_vec(..., vectorization_mode="vector_entry_point")``,
+  total env-steps/s, presampled actions) against gymnasium's ``CartPoleVectorEnv``;
+
+then the first-ever JIT compile time of the physics kernels (a subprocess with an empty numba
+cache) and a fresh process's latency to its first ``env.step`` with a warm cache (from
+interpreter start, imports included).
 
 Usage::
 
-    python -m flexsat_gym.envs.bench [--task slew] [--seconds 1.0] [--sizes 1 64 1024]
-                                     [--threads 1]
-
-``--threads N`` runs the benchmark in a subprocess with ``FLEXSAT_BLAS_THREADS=N`` (0: the
-library default, ``keep``); without it the package's policy applies (one BLAS thread, see
-``flexsat_gym/_threads.py``).  Single-threaded BLAS is faster here: the batched physics is many
-small matrix products, for which OpenBLAS' threads cost more than they bring (measured on the
-2-core machine at N = 1024 with the other core busy: about 45 000 env-steps/s with 1 thread
-against about 4 000 with 2).  No torch import.
+    python -m flexsat_gym.envs.bench [--task vibration] [--seconds 1.0] [--sizes 1024]
+                                     [--ppo-steps 4096] [--no-ppo] [--no-startup]
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import argparse
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 
@@ -45,17 +48,24 @@ def _timed(step, reset, seconds: float, min_steps: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def bench_single(env_id: str, seconds: float, seed: int = 0, **make_kwargs) -> float:
-    """Steps/s of one env made with ``gym.make`` under presampled random actions."""
+def bench_single(env_id: str, seconds: float, seed: int = 0, inline: bool = True,
+                 **make_kwargs) -> float:
+    """Steps/s of one env made with ``gym.make``: ``action_space.sample()`` inside the loop
+    (``inline``) or actions presampled."""
     import gymnasium as gym
 
     env = gym.make(env_id, **make_kwargs)
     env.action_space.seed(seed)
-    acts = [env.action_space.sample() for _ in range(4096)]
+    if inline:
+        def step(k):
+            _, _, te, tr, _ = env.step(env.action_space.sample())
+            return te or tr
+    else:
+        acts = [env.action_space.sample() for _ in range(4096)]
 
-    def step(k):
-        _, _, te, tr, _ = env.step(acts[k % len(acts)])
-        return te or tr
+        def step(k):
+            _, _, te, tr, _ = env.step(acts[k % len(acts)])
+            return te or tr
 
     rate = _timed(step, lambda: env.reset(seed=seed), seconds, 50)
     env.close()
@@ -77,10 +87,71 @@ def bench_vector(make, n: int, seconds: float, seed: int = 0) -> float:
     return rate
 
 
-def run(task: str = "slew", seconds: float = 1.0, sizes=(1, 64, 1024),
-        integrators=("rk4",)) -> list[tuple]:
-    """The benchmark rows ``(what, N, flexsat steps/s, reference steps/s, ratio)``, for each
-    physics integrator (``EnvConfig.integrator``) asked for."""
+def bench_ppo(env_id: str, total_steps: int, seed: int = 0) -> float:
+    """Env steps/s of SB3 PPO trained the rl-zoo way (see the module docstring): the rate of a
+    second ``learn`` call of ``total_steps``, after a first one of one rollout (warm-up)."""
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    torch.set_num_threads(1)
+    venv = make_vec_env(env_id, n_envs=8, seed=seed)
+    model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=4, seed=seed, verbose=0,
+                device="cpu")
+    model.learn(total_timesteps=8 * 256)
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=total_steps, reset_num_timesteps=False)
+    rate = total_steps / (time.perf_counter() - t0)
+    venv.close()
+    return rate
+
+
+_FIRST_STEP = """\
+import time, sys
+t0 = float(sys.argv[1])
+import gymnasium as gym
+import flexsat_gym
+env = gym.make(sys.argv[2])
+env.reset(seed=0)
+env.step(env.action_space.sample())
+print(time.time() - t0)
+"""
+
+_COMPILE = """\
+import time
+import numpy as np
+from flexsat_gym.dynamics import HybridModel, default_spacecraft, kernels
+m = HybridModel(default_spacecraft())
+x = m.state(omega=(0.01, 0.02, 0.03))
+m.integrator()
+t0 = time.process_time()
+m.step(x, [0.1, 0.0, 0.0])
+t1 = time.process_time()
+m.step(np.tile(x, (kernels.PARALLEL_MIN_BATCH, 1)), [0.1, 0.0, 0.0])
+print(t1 - t0, time.process_time() - t1)
+"""
+
+
+def startup_times(env_id: str) -> dict:
+    """First-ever compile [s CPU] of the serial and the parallel kernels (empty numba cache in
+    a subprocess), and a fresh process's wall time to its first ``env.step`` [s] (warm cache)."""
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        r = subprocess.run([sys.executable, "-c", _COMPILE], env=env, capture_output=True,
+                           text=True, check=True)
+        out["compile_serial_s"], out["compile_parallel_s"] = map(float, r.stdout.split())
+    subprocess.run([sys.executable, "-c", _FIRST_STEP, str(time.time()), env_id],
+                   capture_output=True, check=True)          # makes sure the cache is warm
+    r = subprocess.run([sys.executable, "-c", _FIRST_STEP, str(time.time()), env_id],
+                       capture_output=True, text=True, check=True)
+    out["first_step_s"] = float(r.stdout.split()[-1])
+    return out
+
+
+def run(task: str = "vibration", seconds: float = 1.0, sizes=(1024,), ppo_steps: int = 4096,
+        ppo: bool = True) -> list[tuple]:
+    """The benchmark rows ``(what, flexsat rate, peer, peer rate, ratio)``."""
     import gymnasium as gym
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
@@ -88,50 +159,67 @@ def run(task: str = "slew", seconds: float = 1.0, sizes=(1, 64, 1024),
 
     env_id = f"FlexSat-{task.capitalize()}-v0"
     rows = []
-    for integ in integrators:
-        tag = f" [{integ}]"
-        f = bench_single(env_id, seconds, integrator=integ)
-        p = bench_single("Pendulum-v1", seconds)
-        rows.append((f"single {env_id}{tag} vs Pendulum-v1", 1, f, p, f / p))
-        for n in sizes:
-            f = bench_vector(lambda k, integ=integ: gym.make_vec(env_id, num_envs=k, integrator=integ,
-                                                                 vectorization_mode="vector_entry_point"),
-                             n, seconds)
-            c = bench_vector(lambda k: CartPoleVectorEnv(num_envs=k), n, seconds)
-            rows.append((f"vector {env_id}{tag} vs CartPoleVectorEnv", n, f, c, f / c))
+    for inline, what in ((True, "`gym.make` loop, `action_space.sample()` inline"),
+                         (False, "same, actions presampled")):
+        f = bench_single(env_id, seconds, inline=inline)
+        p = bench_single("Pendulum-v1", seconds, inline=inline)
+        rows.append((what + " [steps/s]", f, "Pendulum-v1", p, f / p))
+    if ppo:
+        try:
+            import stable_baselines3  # noqa: F401
+            import torch  # noqa: F401
+        except ImportError:
+            rows.append(("SB3 PPO the rl-zoo way: skipped (pip install flexsat-gym[train])",
+                         float("nan"), "Pendulum-v1", float("nan"), float("nan")))
+        else:
+            f = bench_ppo(env_id, ppo_steps)
+            p = bench_ppo("Pendulum-v1", ppo_steps)
+            rows.append(("SB3 PPO the rl-zoo way (make_vec_env n_envs=8, MlpPolicy, n_steps 256, "
+                         "batch 256, 4 epochs, 1 torch thread) [fps]", f, "Pendulum-v1", p, f / p))
+    for n in sizes:
+        f = bench_vector(lambda k: gym.make_vec(env_id, num_envs=k,
+                                                vectorization_mode="vector_entry_point"),
+                         n, seconds)
+        c = bench_vector(lambda k: CartPoleVectorEnv(num_envs=k), n, seconds)
+        rows.append((f"native vector env, N = {n} [env-steps/s]", f, "CartPoleVectorEnv", c, f / c))
     return rows
 
 
-def format_table(rows) -> str:
-    threads = os.environ.get("FLEXSAT_BLAS_THREADS", "1")
-    out = [f"flexsat env benchmark (FLEXSAT_BLAS_THREADS={threads}; total env-steps/s)",
-           f"{'benchmark':<52} {'N':>5} {'flexsat':>12} {'reference':>12} {'ratio':>8}"]
-    for what, n, f, r, q in rows:
-        out.append(f"{what:<52} {n:>5} {f:>12,.0f} {r:>12,.0f} {q:>8.3f}")
+def format_table(rows, env_id: str, startup: dict | None = None) -> str:
+    out = [f"flexsat env benchmark: {env_id}, each peer measured in the same run",
+           "", "| what a user runs | flexsat | peer | ratio |", "|---|---|---|---|"]
+    for what, f, peer, r, q in rows:
+        if f != f:   # NaN: skipped
+            out.append(f"| {what} | – | {peer} – | – |")
+        else:
+            out.append(f"| {what} | {f:,.0f} | {peer} {r:,.0f} | {q:.3f} |")
+    if startup:
+        out += ["", f"first-ever JIT compile of the physics kernels (empty cache): "
+                    f"{startup['compile_serial_s']:.1f} s CPU (serial), "
+                    f"+{startup['compile_parallel_s']:.1f} s CPU (parallel batch driver)",
+                f"fresh process to its first env.step (warm cache, imports included): "
+                f"{startup['first_step_s']:.2f} s"]
     return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="flexsat bench (envs)", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--task", default="slew", choices=("vibration", "slew", "disturbance"),
-                    help="which FlexSat task to time (default slew)")
+    ap.add_argument("--task", default="vibration", choices=("vibration", "slew", "disturbance"),
+                    help="which FlexSat task to time (default vibration)")
     ap.add_argument("--seconds", type=float, default=1.0,
                     help="minimum wall time per measurement [s] (default 1)")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 64, 1024],
-                    help="vector env sizes N (default 1 64 1024)")
-    ap.add_argument("--integrators", nargs="+", default=["rk4", "etd2"], choices=("rk4", "etd2"),
-                    help="physics integrators to time (EnvConfig.integrator; default both)")
-    ap.add_argument("--threads", type=int, default=None,
-                    help="BLAS threads, 0 = library default (runs in a subprocess with "
-                         "FLEXSAT_BLAS_THREADS set; default: the package policy, 1)")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1024],
+                    help="native vector env sizes N (default 1024)")
+    ap.add_argument("--ppo-steps", type=int, default=4096,
+                    help="env steps of the timed PPO learn call (default 4096)")
+    ap.add_argument("--no-ppo", action="store_true", help="skip the SB3 PPO row")
+    ap.add_argument("--no-startup", action="store_true",
+                    help="skip the compile-time and first-step subprocess measurements")
     a = ap.parse_args(argv)
-    want = None if a.threads is None else (str(a.threads) if a.threads > 0 else "keep")
-    if want is not None and os.environ.get("FLEXSAT_BLAS_THREADS") != want:
-        env = {**os.environ, "FLEXSAT_BLAS_THREADS": want}
-        args = list(argv if argv is not None else sys.argv[1:])
-        return subprocess.call([sys.executable, "-m", "flexsat_gym.envs.bench", *args], env=env)
-    print(format_table(run(a.task, a.seconds, tuple(a.sizes), tuple(a.integrators))))
+    rows = run(a.task, a.seconds, tuple(a.sizes), a.ppo_steps, not a.no_ppo)
+    startup = None if a.no_startup else startup_times(f"FlexSat-{a.task.capitalize()}-v0")
+    print(format_table(rows, f"FlexSat-{a.task.capitalize()}-v0", startup))
     return 0
 
 

@@ -6,9 +6,8 @@ import numpy as np
 import pytest
 from conftest import general_spacecraft
 
-from flexsat_gym.dynamics import HybridModel, SimulationDivergedError, default_spacecraft
+from flexsat_gym.dynamics import HybridModel, SimulationDivergedError, default_spacecraft, kernels
 from flexsat_gym.dynamics import equations as eq
-from flexsat_gym.dynamics import kernels
 
 
 def _states(model, rng, B, scale=1.0):

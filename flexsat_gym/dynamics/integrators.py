@@ -28,6 +28,7 @@ piecewise-constant torque never crosses a step (no discontinuity inside an integ
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 
 import numpy as np
@@ -36,8 +37,8 @@ from scipy.linalg import expm
 
 from . import kernels
 
-__all__ = ["ExponentialRK4", "ExponentialRK2", "make_integrator", "FIXED_STEP_METHODS",
-           "SimulationDivergedError", "simulate", "classic_rk4_step",
+__all__ = ["ExponentialRK4", "ExponentialRK2", "make_integrator", "integrator", "step",
+           "FIXED_STEP_METHODS", "SimulationDivergedError", "simulate", "classic_rk4_step",
            "describe_component", "check_finite"]
 
 
@@ -122,9 +123,11 @@ class _ExponentialIntegrator:
         call of the compiled kernel (:mod:`.kernels`), parallel over the cores for large
         batches."""
         model = self.model
-        x = model._check_x(x)
+        x = model.check_state(x)
         X = x[None] if x.ndim == 1 else x
-        out = model.run_kernel(self.KIND, X, torque, force, None, self.propagators)
+        B = X.shape[0]
+        out = model.compiled.run(self.KIND, X, model.check_input("torque", torque, B),
+                                 model.check_input("force", force, B), None, self.propagators)
         return out[0] if x.ndim == 1 else out
 
 
@@ -167,6 +170,32 @@ def make_integrator(model, h: float, method: str = "rk4"):
     if method not in FIXED_STEP_METHODS:
         raise ValueError(f"integrator method: expected one of {sorted(FIXED_STEP_METHODS)}, found {method!r}")
     return FIXED_STEP_METHODS[method](model, h)
+
+
+#: integrators built so far, per model and (method, step): the matrix exponentials are computed
+#: once per model and step size
+_INTEGRATORS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def integrator(model, dt: float | None = None, method: str = "rk4"):
+    """The cached fixed-step exponential integrator (``"rk4"``: ETDRK4, ``"etd2"``: ETD2RK) of
+    ``model`` for step ``dt`` [s] (default ``model.dt``)."""
+    h = model.dt if dt is None else dt
+    if not (isinstance(h, (int, float, np.floating)) and np.isfinite(h) and h > 0):
+        raise ValueError(f"HybridModel.step dt: expected a positive time step [s], found {dt!r}")
+    cache = _INTEGRATORS.setdefault(model, {})
+    key = (method, float(h))
+    if key not in cache:
+        cache[key] = make_integrator(model, float(h), method)
+    return cache[key]
+
+
+def step(model, x, torque=None, dt: float | None = None, force=None, method: str = "rk4"):
+    """Advance ``(nx,)`` or ``(B, nx)`` states by one control step ``dt`` (default
+    ``model.dt``) with the inputs held: one ETDRK4 step (``method="rk4"``, the default) or one
+    ETD2RK step (``"etd2"``).  No finiteness check here: callers on the hot path test
+    ``np.isfinite`` themselves (see :func:`check_finite`)."""
+    return integrator(model, dt, method).step(x, torque, force)
 
 
 def _renormalise(model, X: np.ndarray) -> None:
@@ -235,7 +264,7 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
     t = np.atleast_1d(np.asarray(t, dtype=float))
     if t.ndim != 1 or len(t) < 1 or np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)):
         raise ValueError(f"simulate t: expected increasing finite output times [s], found shape {t.shape}")
-    x = np.array(model._check_x(x0), dtype=float)
+    x = np.array(model.check_state(x0), dtype=float)
     single = x.ndim == 1
     X = np.atleast_2d(x).copy()
     check_finite(model, X, float(t[0]))
@@ -248,7 +277,7 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
         if np.any(np.abs(k_out - ki) > 1e-6):
             raise ValueError(f"simulate t: with method {method!r} the output times must lie on the "
                              f"control grid t0 + k*dt (dt = {dt} s)")
-        stepper = None if method == "classic-rk4" else model.integrator(dt / substeps, method)
+        stepper = None if method == "classic-rk4" else integrator(model, dt / substeps, method)
         j = 0
         while j < len(t) and ki[j] == 0:
             out[j] = X
@@ -277,8 +306,8 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
         for k in range(max(n_steps, 0)):
             ta = t0 + k * dt
             tb = min(t0 + (k + 1) * dt, t[-1])
-            tq = model._check_input("torque", _torque_at(torque, ta, X[0] if single else X), B)
-            fo = model._check_input("force", _torque_at(force, ta, X[0] if single else X, "force"), B)
+            tq = model.check_input("torque", _torque_at(torque, ta, X[0] if single else X), B)
+            fo = model.check_input("force", _torque_at(force, ta, X[0] if single else X, "force"), B)
 
             def fun(_t, y, tq=tq, fo=fo):
                 d = model.rhs(y.reshape(B, nx), tq, fo)

@@ -47,7 +47,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["pack_model", "pack_propagators", "run", "run_parallel", "KIND_RHS", "KIND_ETDRK4",
+__all__ = ["CompiledModel", "pack_model", "pack_propagators", "run", "run_parallel", "KIND_RHS", "KIND_ETDRK4",
            "KIND_ETD2RK", "PARALLEL_MIN_BATCH", "BLOCK", "work_size", "parallel_blocks",
            "ETDRK4_SLOTS", "ETD2RK_SLOTS"]
 
@@ -519,3 +519,43 @@ def run_parallel(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, fl
 def parallel_blocks(B: int) -> int:
     """Number of work-array sets :func:`run_parallel` needs for a batch of ``B``."""
     return (B + BLOCK - 1) // BLOCK
+
+
+class CompiledModel:
+    """A model's packed arrays (:func:`pack_model`) and the Python entry to the kernels."""
+
+    def __init__(self, model) -> None:
+        self.arrays = pack_model(model)
+        self.nx, self.n_elastic = model.nx, model.n_elastic
+        self.d0, self.e0 = model.sl_dyn.start, model.sl_eta.start
+        self.work = work_size(model)
+        self.no_propagators = (np.zeros((1, self.nx - self.d0, 2 * self.n_elastic)), np.zeros(1))
+        self._q0 = np.zeros((1, self.n_elastic))
+
+    def _zeros_q(self, B: int) -> np.ndarray:
+        if self._q0.shape[0] < B:
+            self._q0 = np.zeros((B, self.n_elastic))
+        return self._q0[:B]
+
+    def run(self, kind: int, X: np.ndarray, torque: np.ndarray, force: np.ndarray, Q=None,
+            propagators=None) -> np.ndarray:
+        """Kernel ``kind`` on states ``X`` (B, nx) with checked inputs ``torque``, ``force``
+        (B, 3) and modal forces ``Q`` (B, N; ``None`` = zero), with the ``propagators`` of an
+        exponential step (:func:`pack_propagators`); batches of ``PARALLEL_MIN_BATCH`` or more
+        run on all cores.  Returns a new (B, nx) array."""
+        B = X.shape[0]
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        tq = np.ascontiguousarray(torque, dtype=np.float64)
+        F = np.ascontiguousarray(force, dtype=np.float64)
+        Q = self._zeros_q(B) if Q is None else np.ascontiguousarray(Q, dtype=np.float64)
+        props, pscal = self.no_propagators if propagators is None else propagators
+        out = np.empty_like(X)
+        if B >= PARALLEL_MIN_BATCH:
+            nb = parallel_blocks(B)
+            run_parallel(kind, X, tq, F, Q, *self.arrays, props, pscal, self.d0, self.e0, out,
+                         np.empty((nb, 9, self.nx)), np.empty((nb, self.work)),
+                         np.empty((nb, 18, self.n_elastic)))
+        else:
+            run(kind, X, tq, F, Q, *self.arrays, props, pscal, self.d0, self.e0, out,
+                np.empty((9, self.nx)), np.empty(self.work), np.empty((18, self.n_elastic)))
+        return out

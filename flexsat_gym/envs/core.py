@@ -42,8 +42,9 @@ __all__ = ["FlexSatCore", "DesignAPI", "NOISE_BLOCK", "RESET_OPTIONS", "MAX_ROTA
 #: steps of random numbers drawn per env and block (see the module docstring)
 NOISE_BLOCK = 64
 #: largest hub rotation per control step [rad], |omega| * dt, before the episode ends with
-#: ``"integrator_unstable"``: the default step diverges beyond it (docs/reliability.md)
-MAX_ROTATION_PER_STEP = 0.5
+#: ``"integrator_unstable"``: measured against the reference solver (docs/reliability.md), the
+#: default step's tip error is 2 % at 0.4 rad per step, 6-54 % at 0.5, and it diverges at 0.55
+MAX_ROTATION_PER_STEP = 0.4
 #: keys accepted in ``reset(options=...)``
 RESET_OPTIONS = ("physics", "state", "target")
 

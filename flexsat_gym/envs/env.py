@@ -134,7 +134,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
     * Termination: the true strain at any gauge station exceeds ``reward.max_strain``
       (200 microstrain; ``info["reason"] == "structural_limit"``), or the fixed-step
       integrator diverged (``"integrator_unstable"``: a non-finite state, a hub rate beyond
-      0.5 rad per step (10 rad/s at dt 0.05 s), or a non-finite reward; the last trusted state
+      0.4 rad per step (8 rad/s at dt 0.05 s), or a non-finite reward; the last trusted state
       is kept and the reward stays finite; ``info["fastest_rate"]`` is |omega| [rad/s]).
       ``info["reason_detail"]`` explains.  ``info["reason"]`` is ``""`` otherwise.
     * Truncation: by the ``TimeLimit`` wrapper, at the id's ``max_episode_steps``.

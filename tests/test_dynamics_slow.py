@@ -1,4 +1,5 @@
-"""Long physics checks, excluded from the default run (``python -m pytest -m slow``)."""
+"""The longer physics checks (marker ``slow``, about 10 s): part of the default run and CI;
+``-m 'not slow'`` deselects them."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The physics figures the README and docs/physics-core.md publish, asserted within 10x of the
+"""The physics figures the README and docs/physics.md publish, asserted within 10x of the
 published value (not at loose bounds a wrong model would also pass): momentum drift 3e-14 and
 energy drift 3e-11 (torque-free tumbling), Kane–Ryan–Banerjee spin-up tip peak 0.57 m with
 stiffening, > 6 km without.  The published numbers are read from the docs, so a changed doc and
@@ -21,13 +21,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _published(pattern: str) -> float:
-    """The first number matching ``pattern`` (one group) in README.md or docs/physics-core.md."""
-    for f in (ROOT / "README.md", ROOT / "docs" / "physics-core.md"):
-        if f.exists():
-            m = re.search(pattern, f.read_text(encoding="utf-8"))
-            if m:
-                return float(m.group(1))
-    raise AssertionError(f"published figure {pattern!r} not found in README.md or docs/physics-core.md")
+    """The first number matching ``pattern`` (one group) in README.md or a page under docs/."""
+    for f in (ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))):
+        m = re.search(pattern, f.read_text(encoding="utf-8"))
+        if m:
+            return float(m.group(1))
+    raise AssertionError(f"published figure {pattern!r} not found in README.md or docs/*.md")
 
 
 @pytest.fixture(scope="module")

@@ -1,7 +1,12 @@
-# PPO hyperparameters (rl-baselines3-zoo shape): `default`, then one section per env id merged
-# over it; any key of stable_baselines3.PPO plus n_envs, n_timesteps, policy, normalize,
-# env_kwargs, eval_env_kwargs.  Override on the command line: --hyperparams KEY:VALUE ...
-default:
+# PPO hyperparameters, in rl-baselines3-zoo's format: rl-zoo3 reads this file as it is
+#   python -m rl_zoo3.train --algo ppo --env FlexSat-Vibration-v0 --gym-packages flexsat_gym \
+#       -conf configs/hyperparams/ppo.yml
+# and so does `flexsat train` (which also accepts --hyperparams KEY:VALUE overrides).  Every env
+# section is complete: shared values sit in `default` and are merged in with the YAML merge key
+# `<<: *default` (rl-zoo3 reads only the env's own section).  Keys: any argument of
+# stable_baselines3.PPO plus n_envs, n_timesteps, policy, normalize, env_kwargs (both tools);
+# `flexsat train` also knows eval_env_kwargs, action_scale and residual (not for rl-zoo3).
+default: &default
   n_envs: 16                 # native batched vector env
   n_timesteps: 500000
   policy: MlpPolicy
@@ -18,11 +23,14 @@ default:
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
 
 FlexSat-Vibration-v0:
+  <<: *default
   n_timesteps: 600000
 
 FlexSat-Slew-v0:
+  <<: *default
   n_timesteps: 1000000
   gamma: 0.995               # 1000-step episodes, reward for arriving comes late
 
 FlexSat-Disturbance-v0:
+  <<: *default
   n_timesteps: 600000

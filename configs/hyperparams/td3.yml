@@ -1,5 +1,5 @@
-# TD3 hyperparameters (rl-baselines3-zoo shape); see ppo.yml for the extra keys.
-default:
+# TD3 hyperparameters, in rl-baselines3-zoo's format (rl-zoo3 reads it as it is: see ppo.yml).
+default: &default
   n_envs: 8
   n_timesteps: 100000
   policy: MlpPolicy
@@ -17,4 +17,11 @@ default:
   policy_kwargs: {net_arch: [128, 128]}
 
 FlexSat-Slew-v0:
+  <<: *default
   gamma: 0.995
+
+FlexSat-Vibration-v0:
+  <<: *default
+
+FlexSat-Disturbance-v0:
+  <<: *default

@@ -17,6 +17,7 @@ from .common import (
     YamlFile,
     check_algo,
     check_env_id,
+    find_config,
     git_state,
     hardware,
     suggest,
@@ -61,7 +62,7 @@ _SETTLING = {"pointing_tol_deg", "energy_tol_j"}
 
 def load_config(path: str | os.PathLike) -> dict:
     """Read and check a benchmark file: unknown keys and bad values name the file and line."""
-    f = YamlFile(path)
+    f = YamlFile(find_config(path))   # configs/benchmark.yaml: also from an installed package
     d = f.data
 
     def unknown(keys, allowed, *where):

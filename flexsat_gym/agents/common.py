@@ -27,6 +27,21 @@ BASELINE_POLICIES = ("zero", "pd", "lqr", "lqg", "shaped")
 
 #: the repository's configs folder (hyperparameters, benchmark), when run from a checkout
 REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+#: the same files as installed with the package (a wheel ships configs/ as flexsat_gym/configs)
+PACKAGE_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+
+
+def find_config(path: str | os.PathLike) -> Path:
+    """``path`` if it exists; else a ``configs/...`` path is looked up in the checkout's and then
+    the installed package's configs (so the defaults work from a wheel install, anywhere)."""
+    p = Path(path)
+    if p.exists() or p.is_absolute() or not p.parts or p.parts[0] != "configs":
+        return p
+    rest = Path(*p.parts[1:])
+    for base in (REPO_CONFIGS, PACKAGE_CONFIGS):
+        if (base / rest).exists():
+            return base / rest
+    return p
 
 #: hyperparameter keys handled by the scripts rather than passed to the SB3 algorithm
 SCRIPT_KEYS = {
@@ -124,15 +139,15 @@ class YamlFile:
 
 
 def hyperparams_file(algo: str, path: str | os.PathLike | None = None) -> Path:
-    """``path``, else ``configs/hyperparams/<algo>.yml`` of the working directory or the checkout."""
+    """``path``, else ``configs/hyperparams/<algo>.yml`` of the working directory, the checkout or
+    the installed package."""
     if path is not None:
         return Path(path)
-    for base in (Path.cwd() / "configs", REPO_CONFIGS):
-        f = base / "hyperparams" / f"{algo}.yml"
-        if f.exists():
-            return f
-    raise AgentsError(f"no hyperparameter file configs/hyperparams/{algo}.yml here or in the checkout; "
-                      f"pass --hyperparams-file PATH")
+    f = find_config(Path("configs") / "hyperparams" / f"{algo}.yml")
+    if f.exists():
+        return f
+    raise AgentsError(f"no hyperparameter file configs/hyperparams/{algo}.yml here, in the checkout or "
+                      f"in the installed package; pass --hyperparams-file PATH")
 
 
 def _algo_params(algo: str) -> set[str]:

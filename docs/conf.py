@@ -11,6 +11,7 @@ generated at build time from the env's own docstring and ``observation_layout()`
 from __future__ import annotations
 
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -77,5 +78,29 @@ def _markdown_docstrings(app, what, name, obj, options, lines):
                     ":doc:`environment pages </envs/index>`.", ""]
 
 
+_LITERAL = re.compile(r"(``.*?``|`[^`]*`)")
+
+
+def _norm_bars(app, what, name, obj, options, lines):
+    """The package's docstrings write norms as ``|x|``; reST would read ``|x|`` as a
+    substitution. Escape ``|`` outside literals, literal blocks and tables."""
+    literal_indent = None
+    for i, line in enumerate(lines):
+        stripped = line.lstrip()
+        indent = len(line) - len(stripped)
+        if literal_indent is not None:
+            if stripped and indent <= literal_indent:
+                literal_indent = None
+            else:
+                continue
+        if stripped.startswith(("|", "+")):
+            continue
+        parts = _LITERAL.split(line)
+        lines[i] = "".join(p if k % 2 else p.replace("|", "\\|") for k, p in enumerate(parts))
+        if line.rstrip().endswith("::"):
+            literal_indent = indent
+
+
 def setup(app):
     app.connect("autodoc-process-docstring", _markdown_docstrings)
+    app.connect("autodoc-process-docstring", _norm_bars)

@@ -132,7 +132,9 @@ class _ExponentialIntegrator:
 
 
 class ExponentialRK4(_ExponentialIntegrator):
-    """ETDRK4 (Cox–Matthews) for one model and one step size ``h`` [s]; batched over states::
+    """ETDRK4 (Cox–Matthews) for one model and one step size ``h`` [s]; batched over states.
+
+    The stages::
 
         a = e^{hL/2} u + P2 N(u),  b = e^{hL/2} u + P2 N(a),
         c = e^{hL/2} a + P2 (2 N(b) - N(u)),  P2 = h/2 phi1(hL/2),

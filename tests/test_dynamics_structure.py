@@ -116,7 +116,8 @@ def test_angles_matrix_is_eq24a_and_the_2_1_3_sequence():
     # Eq. (25b): R_Y_dot = c1 s3 Vx + c1 c3 Vy - s1 Vz (second row of C^T)
     c1, s1, c3, s3 = np.cos(th[0]), np.sin(th[0]), np.cos(th[2]), np.sin(th[2])
     np.testing.assert_allclose(Cbi[1], [c1 * s3, c1 * c3, -s1], atol=1e-15)
-    # Eq. (25a) corrected (the scan misprints it; docs/physics.md § 4): first row (c2 c3 + s1 s2 s3, -(c2 s3 - s1 s2 c3), c1 s2)
+    # Eq. (25a) corrected (the scan misprints it; docs/physics.md § 4): first row
+    # (c2 c3 + s1 s2 s3, -(c2 s3 - s1 s2 c3), c1 s2)
     c2, s2 = np.cos(th[1]), np.sin(th[1])
     np.testing.assert_allclose(Cbi[0], [c2 * c3 + s1 * s2 * s3, -(c2 * s3 - s1 * s2 * c3), c1 * s2], atol=1e-15)
     np.testing.assert_allclose(rot.angles_from_matrix(Cbi), th, atol=1e-14)

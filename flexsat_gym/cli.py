@@ -116,11 +116,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return cmd_run(args)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Bad arguments are one line on stderr, exit status 2 (no usage block); the sub-command
+    parsers are of this class too."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from flexsat_gym import __version__
 
-    p = argparse.ArgumentParser(prog="flexsat", description=DESCRIPTION, epilog=EPILOG,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = _Parser(prog="flexsat", description=DESCRIPTION, epilog=EPILOG,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"flexsat_gym {__version__}")
     sub = p.add_subparsers(title="commands", dest="command", required=True, metavar="COMMAND")
     r = sub.add_parser("run", help="the main job: train PPO on Vibration (~10 min), compare with the baselines, "

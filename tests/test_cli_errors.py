@@ -229,3 +229,22 @@ def test_s12_resume_on_another_env_names_both(tmp_path, capsys):
 def test_other_bad_inputs(argv, word, capsys):
     rc = main(argv)
     _one_line_error(capsys, rc, word)
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["evaluate", "FlexSat-Vibration-v0", "--policy", "zero", "--out", "o", "--seed", "x"], "--seed"),
+    (["viz", "FlexSat-Vibration-v0", "--episodes", "0"], "--episodes"),
+    (["run", "--seeds", "x"], "--seeds"),
+    (["physics", "--nope"], "--nope"),
+])
+def test_argument_errors_are_one_line_too(argv, word, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    _one_line_error(capsys, exc.value.code, word, "--help")
+
+
+def test_multi_line_library_messages_are_joined(tmp_path, capsys):
+    pytest.importorskip("stable_baselines3")
+    rc = main(["train", "FlexSat-Vibration-v0", "--algo", "ppo", "--timesteps", "64", "--out", str(tmp_path / "o"),
+               "--hyperparams", "learning_rate:[1"])
+    _one_line_error(capsys, rc, "--hyperparams")

@@ -27,7 +27,7 @@ def _guarded_call(name: str, fn, args: argparse.Namespace) -> int:
     try:
         return int(fn(args) or 0)
     except AgentsError as exc:
-        print(f"flexsat {name}: error: {exc}", file=sys.stderr)
+        print(f"flexsat {name}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except ImportError as exc:
         print(f"flexsat {name}: error: {exc}; install the train extra: pip install 'flexsat-gym[train]'",

@@ -41,7 +41,7 @@ __all__ = ["FlexSatCore", "DesignAPI", "NOISE_BLOCK", "RESET_OPTIONS", "MAX_ROTA
 
 #: steps of random numbers drawn per env and block (see the module docstring)
 NOISE_BLOCK = 64
-#: largest hub rotation per control step [rad], |omega| * dt, before the episode ends with
+#: largest hub rotation per control step [rad], ``|omega| * dt``, before the episode ends with
 #: ``"integrator_unstable"``: measured against the reference solver (docs/reliability.md), the
 #: default step's tip error is 2 % at 0.4 rad per step, 6-54 % at 0.5, and it diverges at 0.55
 MAX_ROTATION_PER_STEP = 0.4
@@ -358,10 +358,10 @@ class FlexSatCore:
 
     def _check_divergence(self, xn: np.ndarray, reason: np.ndarray, detail: dict):
         """Numerical divergence of the fixed-step integrator, reason ``"integrator_unstable"``
-        (not a physical failure): a non-finite stepped state, or a hub rate |omega| turning
+        (not a physical failure): a non-finite stepped state, or a hub rate ``|omega|`` turning
         more than :data:`MAX_ROTATION_PER_STEP` rad per step, where the explicit part of the
         exponential integrator is unstable (measured in docs/reliability.md).  Returns
-        (trusted (B,) bool, fastest rate |omega| (B,) [rad/s], inf where non-finite)."""
+        (trusted (B,) bool, fastest rate ``|omega|`` (B,) [rad/s], inf where non-finite)."""
         m = self.model
         finite = np.isfinite(xn).all(axis=1)
         w = np.where(finite[:, None], xn[:, m.sl_omega], np.inf)

@@ -135,7 +135,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
       (200 microstrain; ``info["reason"] == "structural_limit"``), or the fixed-step
       integrator diverged (``"integrator_unstable"``: a non-finite state, a hub rate beyond
       0.4 rad per step (8 rad/s at dt 0.05 s), or a non-finite reward; the last trusted state
-      is kept and the reward stays finite; ``info["fastest_rate"]`` is |omega| [rad/s]).
+      is kept and the reward stays finite; ``info["fastest_rate"]`` is ``|omega|`` [rad/s]).
       ``info["reason_detail"]`` explains.  ``info["reason"]`` is ``""`` otherwise.
     * Truncation: by the ``TimeLimit`` wrapper, at the id's ``max_episode_steps``.
     * ``reward_threshold`` (default settings): about the mean return of the classical
@@ -152,7 +152,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
     ``state`` (true state, (nx,)), ``reward_terms``, ``reason``, ``attitude_error`` [rad],
     ``target_attitude`` (quaternion), ``torque`` (applied, [N m]), ``disturbance_torque``
     [N m], ``elastic_energy`` [J], ``strain`` (true gauge strains [m/m]), ``time`` [s],
-    ``model_index``; after a step also ``fastest_rate`` (|omega| of the stepped state
+    ``model_index``; after a step also ``fastest_rate`` (``|omega|`` of the stepped state
     [rad/s]); after reset also ``physics`` (the parameters of this episode's model).
 
     ## Arguments

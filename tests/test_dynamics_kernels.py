@@ -102,3 +102,22 @@ def test_divergence_in_a_parallel_batch_names_time_member_and_component():
     with pytest.raises(SimulationDivergedError,
                        match=r"t = 0\.15 s in batch member 70: V_x, .*omega_x .*diverged"):
         model.simulate(X, np.arange(0, 0.5, 0.05), torque=torque)
+
+
+def test_import_compiles_nothing_and_the_first_step_compiles_or_loads_once():
+    """Kernels are compiled lazily: after ``import flexsat_gym`` no kernel has a compiled
+    signature; using an env adds exactly one serial one (loaded from the disk cache when warm),
+    and the parallel driver stays uncompiled until a batch of PARALLEL_MIN_BATCH is stepped."""
+    import subprocess
+    import sys
+
+    code = (
+        "import gymnasium as gym, flexsat_gym\n"
+        "from flexsat_gym.dynamics import kernels\n"
+        "print(len(kernels.run.signatures), len(kernels.run_parallel.signatures))\n"
+        "env = gym.make('FlexSat-Vibration-v0'); env.reset(seed=0)\n"
+        "for _ in range(3): env.step(env.action_space.sample())\n"
+        "print(len(kernels.run.signatures), len(kernels.run_parallel.signatures))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["0", "0", "1", "0"]

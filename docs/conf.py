@@ -1,10 +1,11 @@
 """Sphinx configuration of the flexsat_gym documentation site.
 
 Sphinx + furo + MyST, as Gymnasium's site does: pages are MyST markdown (``docs/*.md``),
-tutorials are Jupyter notebooks executed by myst-nb at every build, the API reference comes from
-the docstrings (autodoc, numpy-style and plain reST), and one page per registered env id is
-generated at build time from the env's own docstring and ``observation_layout()``
-(``docs/_ext/envpages.py``). Build: ``sphinx-build -W -b html docs docs/_build/html``
+tutorials are Jupyter notebooks executed by myst-nb at every build, and two parts are generated
+from the code at build time, so they cannot drift from it: one page per registered env id, from
+the env's docstring and ``observation_layout()`` (``docs/_ext/envpages.py``), and the API
+reference, an ``automodule`` for every public module (``docs/_ext/apipages.py``; the docstrings
+are Google style, read by napoleon). Build: ``sphinx-build -W -b html docs docs/_build/html``
 (warnings are errors; ``tests/test_docs.py`` runs exactly that).
 """
 
@@ -36,6 +37,7 @@ extensions = [
     "sphinx.ext.mathjax",
     "sphinx.ext.viewcode",
     "envpages",                     # docs/_ext/envpages.py: one page per registered env id
+    "apipages",                     # docs/_ext/apipages.py: the API reference, every public module
 ]
 
 source_suffix = {".rst": "restructuredtext", ".md": "myst-nb", ".ipynb": "myst-nb"}

@@ -119,3 +119,20 @@ def test_docs_build_with_warnings_as_errors(tmp_path):
         assert "cell_output" in html, f"{nb.name} has no executed output"
     for part in ("dynamics", "envs", "control", "viz", "agents"):
         assert (out / "api" / f"{part}.html").is_file(), part
+
+
+def test_api_reference_lists_every_public_module(tmp_path):
+    """The generated API pages hold an automodule for every public module of each sub-package,
+    so a module added to the code is documented without a docs edit."""
+    import pkgutil
+
+    apipages = importlib.import_module("apipages")
+    apipages.write_pages(tmp_path)
+    for sub in ("dynamics", "envs", "control", "viz", "agents"):
+        page = (tmp_path / f"{sub}.md").read_text()
+        pkg = importlib.import_module(f"flexsat_gym.{sub}")
+        found = [m.name for m in pkgutil.iter_modules(pkg.__path__) if not m.name.startswith("_") and m.name != "cli"]
+        assert found, sub
+        for name in found:
+            assert f".. automodule:: flexsat_gym.{sub}.{name}\n" in page, (sub, name)
+    assert all(f"\n{s}\n" in (tmp_path / "index.md").read_text() for s in ("dynamics", "agents"))

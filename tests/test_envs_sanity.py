@@ -171,3 +171,28 @@ def test_non_finite_reward_never_leaves_the_env_vector():
     assert np.all(np.isfinite(r)) and np.all(np.isfinite(obs))
     assert term.tolist() == [True, False]
     assert info["reason"][0] == "integrator_unstable" and info["reason"][1] == ""
+
+
+def test_a_kernel_that_raises_on_divergence_ends_only_that_episode(monkeypatch):
+    """The compiled kernels may raise SimulationDivergedError for a batch instead of returning
+    NaN: the env steps the other members and ends only the diverged one's episode."""
+    from flexsat_gym.dynamics.integrators import SimulationDivergedError
+
+    venv = FlexSatVectorEnv(num_envs=3, task="slew", sensors={"noise": False}, max_episode_steps=None)
+    venv.reset(seed=0)
+    m = venv.core.model
+    original = type(m).step
+
+    def step(self, x, *a, **k):
+        if np.any(np.abs(x[..., self.sl_omega]) > 1e100):
+            raise SimulationDivergedError("diverged")
+        return original(self, x, *a, **k)
+
+    monkeypatch.setattr(type(m), "step", step)
+    venv.core.x[1] = m.state(omega=(0.0, 0.0, 1e200))
+    x0 = venv.core.x.copy()
+    obs, r, term, _, info = venv.step(np.zeros((3, 3)))
+    assert term.tolist() == [False, True, False] and info["reason"][1] == "integrator_unstable"
+    assert np.all(np.isfinite(r)) and np.all(np.isfinite(obs))
+    for i in (0, 2):
+        np.testing.assert_array_equal(venv.core.x[i], original(m, x0[i:i + 1], np.zeros((1, 3)))[0])

@@ -65,9 +65,15 @@ def test_include_true_state_appends_the_state():
     np.testing.assert_allclose(ts[12:12 + m.n_elastic], x[m.sl_eta], rtol=1e-6, atol=1e-12)
 
 
-@pytest.mark.parametrize("scales", [{"rate_scale": 0.5, "attitude_scale": 0.003, "strain_scale": 3e-6}])
-def test_scales_divide_the_true_values(scales):
-    env, lay, rows = _layout_obs({**scales, **QUIET}, task="slew")
+SCALES = {"rate_scale": 0.5, "attitude_scale": 0.003, "strain_scale": 3e-6}
+ZERO_NOISE = {"noise": True, "gyro_noise_std": 0.0, "gyro_bias_std": 0.0, "gyro_bias_walk": 0.0,
+              "attitude_noise_std": 0.0, "strain_noise_std": 0.0}
+
+
+@pytest.mark.parametrize("noise", [QUIET, ZERO_NOISE], ids=["noise-off", "noise-on-zero-std"])
+def test_scales_divide_the_true_values(noise):
+    """Both sensing paths (noise off, and noise on with zero stds) apply the scales."""
+    env, lay, rows = _layout_obs({**SCALES, **noise}, task="slew")
     m = env.model
     for obs, info, x in rows:
         np.testing.assert_allclose(obs[lay["gyro"].slice] * 0.5, x[m.sl_omega], rtol=1e-5, atol=1e-12)

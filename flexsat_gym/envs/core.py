@@ -152,7 +152,7 @@ class FlexSatCore:
         full = {"bending_stiffness_scale": 1.0, "mass_per_length_scale": 1.0,
                 "hub_inertia_scale": 1.0, "damping_ratio": None}
         for k, v in params.items():
-            ok = isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and (
+            ok = isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(float(v)) and (
                 0 <= v < 1 if k == "damping_ratio" else v > 0)
             if not ok:
                 exp = "a number in [0, 1)" if k == "damping_ratio" else "a positive number"

@@ -171,7 +171,7 @@ def test_render_rgb_array():
     env = gym.make("FlexSat-Vibration-v0", render_mode="rgb_array")
     env.reset(seed=0)
     img = env.render()
-    assert img.shape == (256, 256, 3) and img.dtype == np.uint8
+    assert img.shape == (480, 480, 3) and img.dtype == np.uint8
     assert (img != 255).any()
 
 

@@ -13,7 +13,7 @@ from gymnasium import spaces
 from .actuator import validate_action
 from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
-from .render import render_rgb
+from .render import FrameRenderer
 
 __all__ = ["FlexSatEnv", "unbatch_info", "check_keywords", "render_modes"]
 
@@ -210,6 +210,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
         self.metadata["render_modes"] = render_modes()
         self.render_mode = render_mode
         self._recorder = None
+        self._frames = None        # rgb_array frame renderer, made at the first render()
         self._rerun_args = (rerun_path, rerun_spawn)
         self._seed: int | None = None
         self._has_reset = False   # step() before reset() raises, as gymnasium's OrderEnforcing
@@ -248,8 +249,12 @@ class FlexSatEnv(DesignAPI, gym.Env):
         return obs[0], float(reward[0]), bool(terminated[0]), False, info
 
     def render(self):
-        if self.render_mode == "rgb_array":
-            return render_rgb(self.model, self.core.x[0], self.core.q_target[0])
+        if self.render_mode == "rgb_array":      # the scene of the rerun view (envs/render.py)
+            if self._frames is None:
+                self._frames = FrameRenderer(strain_limit=self.config.reward.max_strain)
+            return self._frames.render(self.model, self.core.x[0], self.core.q_target[0],
+                                       t=float(self.core.steps[0]) * self.config.dt,
+                                       max_torque=self.core.actuator.max_torque)
         return None
 
     def close(self) -> None:

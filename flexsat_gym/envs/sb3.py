@@ -25,7 +25,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from .render import render_rgb
+from .render import FrameRenderer
 from .vector import FlexSatVectorEnv
 
 __all__ = ["FlexSatSB3VecEnv", "make_sb3_vec_env"]
@@ -97,8 +97,12 @@ class FlexSatSB3VecEnv(VecEnv):
 
     def get_images(self) -> list[np.ndarray]:
         v = self.venv
-        return [render_rgb(v.core.model_of(i), v.core.x[i], v.core.q_target[i])
-                for i in range(self.num_envs)]
+        if getattr(self, "_frames", None) is None:   # one per member: its own exaggeration
+            self._frames = [FrameRenderer(strain_limit=v.core.cfg.reward.max_strain)
+                            for _ in range(self.num_envs)]
+        return [f.render(v.core.model_of(i), v.core.x[i], v.core.q_target[i],
+                         t=float(v.core.steps[i]) * v.core.dt, max_torque=v.core.actuator.max_torque)
+                for i, f in enumerate(self._frames)]
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
         idx = self._idx(indices)

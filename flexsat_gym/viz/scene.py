@@ -174,7 +174,7 @@ def span(spacecraft) -> float:
 
 #: Direction (unit after scaling) from the look target to the eye: in front (-y), to the right
 #: (+x) and above (+z), so that both wings along ±x and their bending along y and z show.
-_EYE_DIR = np.array([0.25, -1.0, 0.7])
+_EYE_DIR = np.array([0.25, -0.8, 0.95])
 
 
 def camera(spacecraft, distance: float = 1.9) -> tuple[np.ndarray, np.ndarray]:

@@ -8,7 +8,6 @@ import pytest
 
 gym = pytest.importorskip("gymnasium")
 import flexsat_gym  # noqa: E402,F401
-
 from flexsat_gym.envs.render import DEFAULT_SIZE, FrameRenderer, render_rgb  # noqa: E402
 from flexsat_gym.viz import scene  # noqa: E402
 

@@ -75,14 +75,12 @@ def region_stats(img: np.ndarray, box) -> dict:
 
 
 def capture(rrd: str | Path, png: str | Path, *, width: int = 1600, height: int = 900,
-            settle_s: float = 20.0, timeout_s: float = 180.0, chromium: str | None = None,
-            sim_time: float | None = None) -> np.ndarray:
+            settle_s: float = 20.0, timeout_s: float = 180.0, chromium: str | None = None
+            ) -> np.ndarray:
     """Serve ``rrd`` with the web viewer, load it in headless Chromium, wait until the page
     stops changing (at least ``settle_s`` seconds after load), save a ``width`` x ``height``
-    screenshot to ``png`` and return it as an ``(h, w, 4)`` uint8 array.
-
-    ``sim_time``: move the time cursor there first (seconds; default: where the viewer puts it,
-    the end of the recording)."""
+    screenshot to ``png`` and return it as an ``(h, w, 4)`` uint8 array. The viewer opens the
+    recording at its end (the time cursor follows the data as it loads)."""
     try:
         from playwright.sync_api import sync_playwright
     except ImportError as exc:
@@ -102,8 +100,7 @@ def capture(rrd: str | Path, png: str | Path, *, width: int = 1600, height: int 
             try:
                 page = browser.new_page()
                 page.set_default_timeout(timeout_s * 1000)
-                url = web.url if sim_time is None else f"{web.url}#when=sim_time@{sim_time}s"
-                page.goto(url, wait_until="load")
+                page.goto(web.url, wait_until="load")
                 page.wait_for_selector("canvas", state="attached")
                 t_end = time.monotonic() + timeout_s
                 time.sleep(settle_s)
@@ -111,11 +108,13 @@ def capture(rrd: str | Path, png: str | Path, *, width: int = 1600, height: int 
                 while True:
                     page.screenshot(path=str(png))
                     img = _read_png(png)
-                    if prev is not None and np.abs(img.astype(int) - prev).mean() < 0.05:
+                    # settled: fewer than 0.05 % of the pixels changed in 3 s (a moving time
+                    # cursor changes thousands; the looping time field a few hundred)
+                    if prev is not None and np.mean(np.any(img != prev, axis=2)) < 5e-4:
                         break
                     if time.monotonic() > t_end:
                         break
-                    prev = img.astype(int)
+                    prev = img
                     time.sleep(3.0)
             finally:
                 browser.close()

@@ -10,12 +10,15 @@ from .recorder import DEFAULT_EXAGGERATION
 VIZ_HELP = "run a policy or baseline on a FlexSat env and record it with rerun"
 VIZ_DESCRIPTION = """\
 Run a policy on a FlexSat environment and record every step with rerun: a 3-D view of the
-spacecraft (hub pose, appendages deformed with the deflection exaggerated and coloured by strain,
-torque, boresight and target) beside time series of body rates, attitude error, strain, torque
-and each reward term, all on the sim_time timeline.
+spacecraft (the appendages as panels, deformed with the deflection exaggerated per episode so
+that its peak shows at 10-15 % of the wing length, coloured on the env's fixed strain scale;
+the torque; the target attitude as an orange ghost) beside tabs of time series (body rates,
+attitude error, strain, tip deflection, torque, each reward term), all on the sim_time
+timeline.
 
 By default the recording is written to a file (works headless); open it with
-`flexsat replay FILE.rrd`. With --spawn a viewer is started and shown live.
+`flexsat replay FILE.rrd`, or `flexsat replay FILE.rrd --web` for a browser. With --spawn a
+viewer is started and shown live (needs a display).
 
 examples:
   flexsat viz FlexSat-Vibration-v0 --policy zero --out vibration.rrd

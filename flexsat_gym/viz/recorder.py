@@ -105,6 +105,23 @@ def _quat_to_matrix(q) -> np.ndarray:
     return quat_to_matrix(q / np.linalg.norm(q))
 
 
+#: Height of one plot [px] in the default layout (three to a tab, a 900 px page), for the room
+#: its legend needs.
+_PLOT_HEIGHT_PX = 230.0
+
+
+def _plot_range(lo: float, hi: float, n_series: int) -> tuple[float, float]:
+    """y range of a plot holding data in [lo, hi]: a little room below, and room on top for the
+    legend of ``n_series`` lines (top-right corner, about 22 px a line), so that it covers no
+    data."""
+    d = hi - lo
+    if not d > 0:
+        pad = max(abs(hi), 1.0) * 0.5
+        lo, hi, d = lo - pad, hi + pad, 2.0 * pad
+    frac = min(0.6, (22.0 * max(n_series, 1) + 14.0) / _PLOT_HEIGHT_PX)
+    return lo - 0.04 * d, hi + d * frac / (1.0 - frac)
+
+
 def _parse_exaggeration(value) -> float | None:
     """None for ``"auto"``/None, else a finite number >= 0."""
     if value is None or (isinstance(value, str) and value.strip().lower() == "auto"):
@@ -239,6 +256,10 @@ class RerunRecorder:
         self._episode_samples = 0
         self._buffer: list[tuple[float, int, np.ndarray]] = []   # auto: (sim_time, step, x)
         self._blueprint_key = None
+        self._ranges: dict[str, list] = {}     # plot -> [min, max, number of series]
+        #: sim_time [s] of the largest tip deflection of each episode ended so far
+        self.peak_times: list[float] = []
+        self._peak = (-1.0, 0.0)       # (tip deflection [m], sim_time) of the current episode
 
         self.recording = rr.RecordingStream(
             application_id, recording_id=recording_id or uuid.uuid4().hex)
@@ -273,6 +294,11 @@ class RerunRecorder:
 
     # ------------------------------------------------------------------ layout
     @property
+    def episode_offset(self) -> float:
+        """sim_time [s] at which the current (or next) episode's t = 0 lies."""
+        return self._offset
+
+    @property
     def exaggeration(self) -> float | None:
         """The factor of the current (or last) episode; None before an auto episode ended."""
         if self.fixed_exaggeration is not None:
@@ -292,7 +318,8 @@ class RerunRecorder:
 
     def _layout_key(self):
         return (self._title(), tuple(sorted(self._reward_names)), tuple(self._extra_names),
-                tuple(self._obs_channels), self._obs_n, self._has_target)
+                tuple(self._obs_channels), self._obs_n, self._has_target,
+                tuple((k, *(float(f"{v:.3g}") for v in r[:2])) for k, r in self._ranges.items()))
 
     def _plot_views(self) -> list[tuple[str, list]]:
         """``[(tab name, [TimeSeriesView, ...]), ...]``: every plot of one unit, <= 3 per tab."""
@@ -301,6 +328,9 @@ class RerunRecorder:
 
         def ts(origin, name, contents=None):
             kw = {} if contents is None else {"contents": contents}
+            r = self._ranges.get(origin)
+            if r is not None:
+                kw["axis_y"] = rrb.ScalarAxis(range=_plot_range(*r))
             return rrb.TimeSeriesView(origin=origin, name=name, plot_legend=legend, **kw)
 
         tabs: list[tuple[str, list]] = [
@@ -468,7 +498,7 @@ class RerunRecorder:
                                                              radii=0.03), static=True)
         if self._apps:
             a = self._apps[0]
-            tip = a.root + a.length * a.axis + 0.5 * scene.panel_width(a) * a.bending_axis
+            tip = a.root + a.length * a.axis - 0.5 * scene.panel_width(a) * a.bending_axis
             rec.log("world/target/ghost/label", rr.Points3D(
                 [tip], colors=[_GHOST], radii=0.05, labels=["target"], show_labels=True),
                 static=True)
@@ -535,11 +565,17 @@ class RerunRecorder:
         for k, p in enumerate(self.appendage_paths):
             root_eps = np.asarray(model.strain(x, k, [0.0])).reshape(2)
             tip = np.asarray(model.tip_deflection(x, k)).reshape(2)
+            if float(np.hypot(*tip)) > self._peak[0]:
+                self._peak = (float(np.hypot(*tip)), self._last_time)
             rec.log(f"plots/strain/{p}", rr.Scalars(root_eps * 1e6))
             rec.log(f"plots/tip_deflection/{p}", rr.Scalars(tip * 1e3))
+            n2 = 2 * len(self.appendage_paths)
+            self._grow("plots/strain", root_eps * 1e6, n2)
+            self._grow("plots/tip_deflection", tip * 1e3, n2)
 
         w = x[model.sl_omega]
         rec.log("plots/body_rates", rr.Scalars(np.degrees(w)))
+        self._grow("plots/body_rates", np.degrees(w))
 
         # target: a ghost of the spacecraft at the target attitude
         if target_quaternion is not None:
@@ -552,9 +588,12 @@ class RerunRecorder:
                 translation=R, quaternion=rr.Quaternion(xyzw=[qt[1], qt[2], qt[3], qt[0]])))
             bore = C @ self.boresight
             tgt = _quat_to_matrix(qt) @ self.boresight
-            rec.log("plots/attitude_error", rr.Scalars(_quat_angle_deg(q, qt)))
+            att = _quat_angle_deg(q, qt)
+            rec.log("plots/attitude_error", rr.Scalars(att))
             cosang = float(np.clip(bore @ tgt, -1.0, 1.0))
-            rec.log("plots/pointing_error", rr.Scalars(np.degrees(np.arccos(cosang))))
+            pe = float(np.degrees(np.arccos(cosang)))
+            rec.log("plots/pointing_error", rr.Scalars(pe))
+            self._grow("plots", [att, pe])
 
         # torque
         if torque is not None:
@@ -565,6 +604,7 @@ class RerunRecorder:
             rec.log("world/spacecraft/torque", rr.Arrows3D(
                 vectors=[tau * scale], colors=[[255, 0, 255]], radii=0.05))
             rec.log("plots/torque", rr.Scalars(tau))
+            self._grow("plots/torque", tau)
 
         if observation is not None:
             self._log_observation(np.asarray(observation, dtype=float).reshape(-1))
@@ -577,6 +617,7 @@ class RerunRecorder:
                     rec.log(f"plots/reward/{name}", rr.SeriesLines(names=[str(key)]),
                             static=True)
                 rec.log(f"plots/reward/{name}", rr.Scalars(float(v)))
+                self._grow("plots/reward", [float(v)], len(self._reward_names))
         if extras:
             for key, v in extras.items():
                 arr = np.asarray(v, dtype=float).reshape(-1)
@@ -592,6 +633,17 @@ class RerunRecorder:
                                                                   for i in range(arr.size)]
                     rec.log(ent, rr.SeriesLines(names=list(names)), static=True)
                 rec.log(ent, rr.Scalars(arr))
+                self._grow(ent, arr)
+
+    def _grow(self, plot: str, values, n_series: int | None = None) -> None:
+        """Widen the y range of ``plot`` (a view origin) to hold ``values``."""
+        v = np.asarray(values, dtype=float).reshape(-1)
+        v = v[np.isfinite(v)]
+        if v.size == 0:
+            return
+        r = self._ranges.setdefault(plot, [float(v.min()), float(v.max()), 0])
+        r[0], r[1] = min(r[0], float(v.min())), max(r[1], float(v.max()))
+        r[2] = max(r[2], v.size if n_series is None else n_series)
 
     def _log_geometry(self, x: np.ndarray, a: float) -> None:
         """The deformed panels, centre lines and tips of one sample, exaggerated by ``a``
@@ -621,6 +673,7 @@ class RerunRecorder:
                 rec.log("observation", rr.SeriesLines(
                     names=[f"obs[{i}]" for i in range(o.size)]), static=True)
             rec.log("observation", rr.Scalars(o))
+            self._grow("observation", o)
             return
         first = not self._obs_channels
         for name, ch in layout.items():
@@ -636,6 +689,7 @@ class RerunRecorder:
                     labels = [f"{name}[{i}]" for i in range(v.size)]
                 rec.log(ent, rr.SeriesLines(names=[str(lab) for lab in labels]), static=True)
             rec.log(ent, rr.Scalars(v))
+            self._grow(ent, v)
 
     def end_episode(self, **summary: Any) -> None:
         """Mark the end of the episode (``summary`` items are added to the marker), log its 3-D
@@ -656,6 +710,8 @@ class RerunRecorder:
                 self._log_geometry(x, a)
             self._buffer = []
         self.exaggerations.append(a)
+        self.peak_times.append(self._peak[1])
+        self._peak = (-1.0, 0.0)
         extra = "".join(f", {k}={v}" for k, v in summary.items())
         last = self._offset if self._last_time is None else self._last_time
         self._rr_time(last)

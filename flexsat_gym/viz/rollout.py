@@ -213,7 +213,8 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
         progress: show the steps recorded on stderr (for recordings longer than two seconds).
 
     Returns:
-        ``{"path", "returns", "lengths", "policy"}``.
+        ``{"path", "returns", "lengths", "policy", "exaggerations", "peak_times", "dt"}``:
+        ``peak_times`` [s] of the largest tip deflection, from each episode's start.
     """
     from flexsat_gym._progress import Meter
 
@@ -235,7 +236,7 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
                                 observation_layout=meta["observation_layout"],
                                 **recorder_limits(meta))
             rec.series_names.update(meta["series_names"])
-        returns, lengths = [], []
+        returns, lengths, offsets = [], [], []
         limit = max_steps or (env.spec.max_episode_steps if env.spec is not None else None) or 1
         meter = Meter(f"recording {meta['env_id']} ({episodes} episode(s))", episodes * limit,
                       quiet_s=2.0 if progress else float("inf"))
@@ -244,6 +245,7 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
                 s = None if seed is None else int(seed) + ep
                 obs, info = env.reset(seed=s)
                 rec.start_episode(seed=s)
+                offsets.append(rec.episode_offset)
                 rec.log_step(**env_sample(env, obs, info, t=None if _has_time(info) else 0.0))
                 state, start, ret, n = None, True, 0.0, 0
                 while True:
@@ -265,7 +267,11 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
             meter.close()
             if recorder is None:
                 rec.close()
-        return {"path": rec.path, "returns": returns, "lengths": lengths, "policy": pname}
+        return {"path": rec.path, "returns": returns, "lengths": lengths, "policy": pname,
+                "exaggerations": list(rec.exaggerations[-len(lengths):]),
+                "peak_times": [t - o for t, o in zip(rec.peak_times[-len(lengths):],
+                                                      offsets, strict=True)],
+                "dt": float(env.unwrapped.model.dt)}
     finally:
         if own_env:
             env.close()

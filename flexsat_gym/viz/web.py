@@ -57,6 +57,12 @@ class WebViewer:
         grpc = f"rerun+http://{HOST}:{self.grpc_port}/proxy"
         return f"http://{HOST}:{self.web_port}/?url={urllib.parse.quote(grpc, safe='')}"
 
+    def url_at(self, timeline: str, seconds: float) -> str:
+        """:attr:`url` with the time cursor at ``seconds`` on a duration ``timeline`` (the
+        viewer URL's ``#when=`` fragment)."""
+        grpc = f"rerun+http://{HOST}:{self.grpc_port}/proxy#when={timeline}@{float(seconds):g}s"
+        return f"http://{HOST}:{self.web_port}/?url={urllib.parse.quote(grpc, safe='')}"
+
     def command(self) -> list[str]:
         return [sys.executable, "-m", "rerun_cli", "--serve-web", "--bind", HOST,
                 "--web-viewer-port", str(self.web_port), "--port", str(self.grpc_port),

@@ -1,10 +1,12 @@
 """The compiled hot path: the state derivative and the exponential control steps as numba kernels.
 
 One code path for one state and a batch: every kernel works on ``(B, nx)`` arrays (a single state
-is a batch of one) and handles one state at a time in :func:`_rhs_one` / :func:`_etdrk4_one` /
-:func:`_etd2rk_one`; the batch drivers loop over states, serially or (:func:`run_parallel`, for
-large batches) with ``prange`` over blocks of states on all cores.  Nothing here allocates per
-state: each block of states gets one work array.
+is a batch of one) and handles one state at a time in :func:`_step_one` (the derivative, one
+ETDRK4 or one ETD2RK step; its only call of the derivative :func:`_rhs_one` sits in the stage
+loop, which keeps the compile time down); the batch drivers loop over states, serially
+(:func:`run`) or, for large batches, with ``prange`` over blocks of states on all cores
+(:func:`run_parallel`).  Nothing here allocates per state: each block of states gets one set of
+work arrays.  :class:`CompiledModel` is the Python entry.
 
 The equations are those of :mod:`.equations` (the readable oracle, Eqs. 13–15, 17, 28–34), with
 the exact structure of beams whose two bending directions share the mode shapes (always the case

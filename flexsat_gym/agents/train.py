@@ -414,7 +414,8 @@ def run(args: argparse.Namespace) -> int:
         if exc.args == (str(Path(args.out)),):   # raised by train() after the folder was written
             print(f"flexsat train: saved the interrupted run in {args.out}", file=sys.stderr)
         else:
-            print(f"flexsat train: interrupted before anything was saved; {args.out} was not written",
+            kept = " (the existing folder is left as it was)" if Path(args.out).exists() else ""
+            print(f"flexsat train: interrupted before anything was saved; {args.out} was not written{kept}",
                   file=sys.stderr)
         return 130
     fe = r.get("final_eval") or {}

@@ -170,6 +170,15 @@ def _train_job(job: dict) -> dict:
         return _interrupted_run(run_dir)
 
 
+def _evaluate_job(job: tuple) -> dict:
+    """One evaluation of the benchmark (a trained run or a baseline) into its eval folder."""
+    from .evaluate import evaluate
+
+    env_id, policy, episodes, seed, out, st = job
+    return evaluate(env_id, policy, episodes, seed, out, pointing_tol=st["pointing_tol_rad"],
+                    energy_tol=st["energy_tol_j"], force=True, progress=True)
+
+
 def _interrupted_run(run_dir: Path) -> dict:
     import json
 
@@ -281,24 +290,37 @@ def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
                              "train": tr, "embedded": bool(cfg.get("hp_resolved"))})
     t0 = time.perf_counter()
     log(f"benchmark: {len(jobs)} training runs, {cfg['jobs']} at a time; hardware: {hardware()}")
-    runs = _train_all(jobs, cfg["jobs"], out / ".progress", log)
+    ray = cfg.get("backend", "local") == "ray"
+    if ray:   # every training run and evaluation a Ray task (agents/backends.py)
+        from .backends import ray_map
+
+        runs = ray_map(_train_job, jobs, cfg.get("address"), log, "training run")
+        if any(r.get("status") != "completed" for r in runs):
+            from .progress import Interrupted
+
+            raise Interrupted(_kept(jobs, {j["out"]: r for j, r in zip(jobs, runs, strict=True)}))
+    else:
+        runs = _train_all(jobs, cfg["jobs"], out / ".progress", log)
     ev, st = cfg["eval"], cfg["settling"]
     results = []
-    for job, r in zip(jobs, runs, strict=True):
+    evals = [(job["env_id"], str(Path(job["out"]) / "model.zip"), ev["episodes"], ev["seed"],
+              str(out / "eval" / Path(job["out"]).name), st) for job in jobs]
+    ms = ray_map(_evaluate_job, evals, cfg.get("address"), log, "evaluation") if ray else None
+    for k, (job, r) in enumerate(zip(jobs, runs, strict=True)):
         name = Path(job["out"]).name
-        m = evaluate(job["env_id"], str(Path(job["out"]) / "model.zip"), ev["episodes"], ev["seed"],
-                     out / "eval" / name, pointing_tol=st["pointing_tol_rad"], energy_tol=st["energy_tol_j"],
-                     force=True, progress=True)
+        m = ms[k] if ray else _evaluate_job(evals[k])
         results.append({"env_id": job["env_id"], "policy": job["agent"], "algo": job["algo"], "seed": job["seed"],
                         "timesteps": job["timesteps"], "wall_time_s": r["wall_time_s"], "metrics": _summary(m),
                         "run": job["out"]})
         log(f"  evaluated {name}: return {m['mean_return']:.2f}")
     curve_baselines: dict = {}
+    bevals = [(env_id, b, ev["episodes"], ev["seed"], str(out / "eval" / f"{_short(env_id)}_{b}"), st)
+              for env_id, t in cfg["tasks"].items() for b in t["baselines"]]
+    bms = iter(ray_map(_evaluate_job, bevals, cfg.get("address"), log, "evaluation") if ray
+               else (_evaluate_job(j) for j in bevals))
     for env_id, t in cfg["tasks"].items():
         for b in t["baselines"]:
-            m = evaluate(env_id, b, ev["episodes"], ev["seed"], out / "eval" / f"{_short(env_id)}_{b}",
-                         pointing_tol=st["pointing_tol_rad"], energy_tol=st["energy_tol_j"], force=True,
-                         progress=True)
+            m = next(bms)
             results.append({"env_id": env_id, "policy": b, "seed": None, "timesteps": 0,
                             "wall_time_s": 0.0, "metrics": _summary(m)})
             mc = evaluate(env_id, b, cfg["train"]["eval_episodes"], EVAL_SEED)
@@ -449,10 +471,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", default="configs/benchmark.yaml", metavar="YAML",
                    help="the benchmark file (default configs/benchmark.yaml)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (existing complete runs are reused)")
+    p.add_argument("--backend", default="local", choices=("local", "ray"),
+                   help="local: worker processes on this machine (default); ray: every training run and "
+                        "evaluation a Ray task, on this machine or the cluster of --address / RAY_ADDRESS "
+                        "(needs the ray extra; see flexsat_gym.agents.backends)")
+    p.add_argument("--address", default=None, metavar="ADDR",
+                   help="with --backend ray: an existing Ray cluster (e.g. HEAD:6379 or ray://HEAD:10001; "
+                        "default RAY_ADDRESS, else Ray starts here)")
 
 
 def run(args: argparse.Namespace) -> int:
     cfg = load_config(args.config)
+    if args.address and args.backend != "ray":
+        raise AgentsError("--address: only with --backend ray")
+    cfg = {**cfg, "backend": args.backend, "address": args.address}
     s = run_benchmark(cfg, args.out)
     print(f"benchmark done in {s['wall_time_s'] / 60:.1f} min: {Path(args.out) / 'results.md'}")
     return 0

@@ -88,3 +88,58 @@ def test_spawn_without_a_display_exits_within_10_s(tmp_path, monkeypatch, capsys
                           "--spawn"], capture_output=True, text=True, timeout=60, env=env)
     assert out.returncode == 2 and "no display" in out.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def _small_recording(path):
+    from flexsat_gym.dynamics import HybridModel, kane_spacecraft
+    from flexsat_gym.viz import RerunRecorder
+
+    model = HybridModel(kane_spacecraft())
+    t = np.arange(0.0, 0.2 + 1e-9, model.dt)
+    xs = model.simulate(model.state(omega=(0, 0, 0.02)), t, method="rk4")
+    with RerunRecorder(model, env_id="kane", path=path) as rec:
+        for tk, x in zip(t, xs, strict=True):
+            rec.log_step(tk, x, np.zeros(3))
+    return path
+
+
+def test_replay_starts_its_own_viewer(tmp_path, monkeypatch, capsys):
+    """`flexsat replay` runs `rerun --new FILE` (never hands the file to a running viewer);
+    without a display it says so and names --web."""
+    pytest.importorskip("rerun")
+    import subprocess
+
+    from flexsat_gym.viz import _rerun
+
+    path = _small_recording(tmp_path / "k.rrd")
+    calls = []
+    monkeypatch.setattr(subprocess, "call", lambda cmd, **kw: calls.append(cmd) or 0)
+    monkeypatch.setattr(_rerun, "display_problem", lambda: None)
+    assert main(["replay", str(path)]) == 0
+    assert calls and calls[0][-2:] == ["--new", str(path)]
+    assert "new rerun" in capsys.readouterr().err
+    monkeypatch.setattr(_rerun, "display_problem", lambda: "no display: test")
+    assert main(["replay", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "no display" in err and "--web" in err and len(calls) == 1
+
+
+def test_web_viewer_serves_on_localhost(tmp_path):
+    """`flexsat replay --web`'s server: the bundled web viewer over HTTP on 127.0.0.1, the URL
+    pointing it at the recording's gRPC proxy on 127.0.0.1."""
+    pytest.importorskip("rerun")
+    import urllib.parse
+    import urllib.request
+
+    from flexsat_gym.viz.web import WebViewer
+
+    path = _small_recording(tmp_path / "k.rrd")
+    with WebViewer(path) as web:
+        u = urllib.parse.urlparse(web.url)
+        assert u.hostname == "127.0.0.1" and u.port == web.web_port
+        inner = urllib.parse.parse_qs(u.query)["url"][0]
+        assert inner == f"rerun+http://127.0.0.1:{web.grpc_port}/proxy"
+        with urllib.request.urlopen(web.url, timeout=10) as r:
+            assert r.status == 200 and b"rerun" in r.read().lower()
+        proc = web.proc
+    assert proc.poll() is not None                # stopped at the end of the block

@@ -121,3 +121,36 @@ def test_import_compiles_nothing_and_the_first_step_compiles_or_loads_once():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["0", "0", "1", "0"]
+
+
+def test_parallel_driver_survives_fork_and_concurrent_threads():
+    """A process that has stepped a parallel batch can fork a child that steps one again
+    (GNU OpenMP, numba's default layer on Linux without TBB, kills such a child), and two threads
+    may step parallel batches at once (the workqueue layer aborts on concurrent launches unless
+    they are serialised).  Fresh interpreter, so the layer is chosen here, not by earlier tests."""
+    import subprocess
+    import sys
+
+    code = (
+        "import multiprocessing as mp, threading, numpy as np, numba\n"
+        "from flexsat_gym.dynamics import HybridModel, default_spacecraft, kernels\n"
+        "m = HybridModel(default_spacecraft())\n"
+        "X = np.repeat(m.state(omega=[0.01, 0.02, 0.03])[None], kernels.PARALLEL_MIN_BATCH, 0)\n"
+        "ref = m.step(X, np.full((len(X), 3), 0.1), dt=0.05, method='rk4')\n"
+        "def child(q):\n"
+        "    q.put(m.step(X, np.full((len(X), 3), 0.1), dt=0.05, method='rk4'))\n"
+        "q = mp.get_context('fork').Queue(); p = mp.get_context('fork').Process(target=child, args=(q,))\n"
+        "p.start(); got = q.get(timeout=120); p.join(timeout=60)\n"
+        "res = []\n"
+        "ts = [threading.Thread(target=lambda: [res.append(m.step(X, np.full((len(X), 3), 0.1), dt=0.05,"
+        " method='rk4')) for _ in range(20)]) for _ in range(2)]\n"
+        "[t.start() for t in ts]; [t.join() for t in ts]\n"
+        "print(p.exitcode, np.array_equal(got, ref), len(res), all(np.array_equal(r, ref) for r in res),"
+        " numba.threading_layer())\n"
+    )
+    env = {k: v for k, v in __import__("os").environ.items() if k != "NUMBA_THREADING_LAYER"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    exitcode, same, n, all_same, layer = out.stdout.split()
+    assert (exitcode, same, n, all_same) == ("0", "True", "40", "True"), out.stdout
+    assert layer in ("tbb", "workqueue"), layer

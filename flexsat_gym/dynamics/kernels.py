@@ -46,12 +46,16 @@ numpy (no "no-NaN" assumptions), which is what divergence detection relies on.
 
 from __future__ import annotations
 
+import os
+import threading
+
+import numba
 import numpy as np
 from numba import njit, prange
 
 __all__ = ["CompiledModel", "pack_model", "pack_propagators", "run", "run_parallel", "KIND_RHS", "KIND_ETDRK4",
            "KIND_ETD2RK", "PARALLEL_MIN_BATCH", "BLOCK", "work_size", "parallel_blocks",
-           "ETDRK4_SLOTS", "ETD2RK_SLOTS"]
+           "ETDRK4_SLOTS", "ETD2RK_SLOTS", "THREADING_LAYER"]
 
 #: kernel kinds of :func:`run`
 KIND_RHS, KIND_ETDRK4, KIND_ETD2RK = 0, 1, 2
@@ -518,6 +522,30 @@ def run_parallel(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, fl
                       flags, props, pscal, d0, e0, out[i], st[blk], rw[blk], rw2[blk])
 
 
+#: numba threading layer asked for before the first parallel launch, unless the user chose one
+#: (``NUMBA_THREADING_LAYER`` or ``numba.config.THREADING_LAYER``): "forksafe" is TBB where it is
+#: installed, else numba's own workqueue.  numba's default on Linux without TBB is GNU OpenMP,
+#: which is not fork-safe: a child forked after a parallel step is killed at its first one.
+THREADING_LAYER = "forksafe"
+# workqueue is not thread-safe (concurrent launches abort the process): launches are serialised
+_parallel_lock = threading.Lock()
+
+
+def _reset_lock_in_child() -> None:
+    global _parallel_lock
+    _parallel_lock = threading.Lock()   # a lock held by another parent thread at fork time
+
+
+os.register_at_fork(after_in_child=_reset_lock_in_child)
+
+
+def _choose_threading_layer() -> None:
+    """Ask numba for :data:`THREADING_LAYER` unless the user chose a layer; no effect once a
+    parallel function has run in this process (numba fixes the layer at its first launch)."""
+    if "NUMBA_THREADING_LAYER" not in os.environ and numba.config.THREADING_LAYER == "default":
+        numba.config.THREADING_LAYER = THREADING_LAYER
+
+
 def parallel_blocks(B: int) -> int:
     """Number of work-array sets :func:`run_parallel` needs for a batch of ``B``."""
     return (B + BLOCK - 1) // BLOCK
@@ -554,9 +582,11 @@ class CompiledModel:
         out = np.empty_like(X)
         if B >= PARALLEL_MIN_BATCH:
             nb = parallel_blocks(B)
-            run_parallel(kind, X, tq, F, Q, *self.arrays, props, pscal, self.d0, self.e0, out,
-                         np.empty((nb, 9, self.nx)), np.empty((nb, self.work)),
-                         np.empty((nb, 18, self.n_elastic)))
+            _choose_threading_layer()
+            with _parallel_lock:
+                run_parallel(kind, X, tq, F, Q, *self.arrays, props, pscal, self.d0, self.e0, out,
+                             np.empty((nb, 9, self.nx)), np.empty((nb, self.work)),
+                             np.empty((nb, 18, self.n_elastic)))
         else:
             run(kind, X, tq, F, Q, *self.arrays, props, pscal, self.d0, self.e0, out,
                 np.empty((9, self.nx)), np.empty(self.work), np.empty((18, self.n_elastic)))

@@ -110,6 +110,26 @@ def filter_for(text: str, family: str) -> tuple[str, bool]:
     return s, had and not mine
 
 
+def _preset_comment(name) -> str:
+    """The leading ``#`` comment of a shipped env preset (its description), or ``""``."""
+    if not isinstance(name, str):
+        return ""
+    try:
+        from flexsat_gym.envs.config import _preset_dir, env_presets
+
+        if name not in env_presets():
+            return ""
+        text = (_preset_dir("env") / f"{name}.yaml").read_text(encoding="utf-8")
+    except (ImportError, OSError):
+        return ""
+    out = []
+    for line in text.splitlines():
+        if not line.startswith("#"):
+            break
+        out.append(line.lstrip("#").strip())
+    return " ".join(out)
+
+
 def _myst(text: str) -> str:
     """reST roles in docstrings (``:class:`X```) -> MyST roles (``{class}`X```)."""
     return _ROLE.sub(lambda m: "{py:" + m.group(1) + "}`" + m.group(2) + "`", text)
@@ -200,7 +220,14 @@ def env_page(env_id: str) -> str:
         lines += [f"## {title}", ""]
         if body:
             lines += [_myst(body), ""]
-        if none_for_me and task_doc:
+        if none_for_me and title == "Description":
+            preset = _preset_comment(spec.kwargs.get("config"))
+            if preset:
+                lines += [f"`{env_id}` uses the env preset `{spec.kwargs['config']}`: {preset}", ""]
+            if task_doc:
+                lines += [f"Its task: {_myst(task_doc.split(chr(10) + chr(10))[0])} "
+                          f"({{py:class}}`{task_cls.__module__}.{task_cls.__qualname__}`)", ""]
+        elif none_for_me and title == "Starting State" and task_doc:
             lines += [f"This id's task ({{py:class}}`{task_cls.__module__}.{task_cls.__qualname__}`):", "",
                       _myst(task_doc), ""]
         if title == "Observation Space":

@@ -54,8 +54,8 @@ def test_design_model_matches_the_nonlinear_step(model):
 def test_lqr_closed_loop_is_stable(model):
     env = gym.make("FlexSat-Vibration-v0")
     ctl = make_baseline("lqr", env)
-    dm = ctl.dm
-    rho = np.abs(np.linalg.eigvals(dm.Ad - dm.Bd @ ctl.K)).max()
+    dm, am = ctl.dm, ctl.am
+    rho = np.abs(np.linalg.eigvals(am.A - am.B @ ctl.K)).max()
     assert rho < 1.0
     # open loop has rigid-body poles on the unit circle
     assert np.abs(np.linalg.eigvals(dm.Ad)).max() > 0.999999

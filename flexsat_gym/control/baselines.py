@@ -15,16 +15,27 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
 * ``pd`` — rigid-body PD on the sensed attitude error and rate, ``tau = -J0 (wc² e + 2 zeta wc
   omega)`` with J0 the undeformed inertia, bandwidth ``wc`` a fifth of the first flexible
   frequency (the classic rule: keep the loop well below the modes).
-* ``lqr`` — discrete LQR on the full attitude/elastic state ``[e, omega, eta, eta_dot]``
-  (cost: pointing, rate, modal energy, torque).  It needs the true state: taken from the
-  observation's ``true_state`` channel when the env includes it, else read from the env
-  (a privileged yardstick, as full-state LQR is).
-* ``lqg`` — the same LQR gain on the estimate of a Kalman filter built on the env's actual sensor
-  model: gyro (with the bias as an estimated random-walk state), star tracker, strain gauges
+* ``lqr`` — discrete LQR with weights from the quadratic approximation of the env's own reward
+  (:func:`.design.reward_weights`: modal energy and torque effort exact, the linear pointing term
+  by its tangent quadratic at ``pointing_ref``), actuator-aware: the design state is augmented
+  with the actuator's lag state and delay buffer (:func:`.design.actuated_model`); the
+  controller keeps an exact copy of the actuator (it is deterministic given the commands, and
+  the ``previous_action`` channel tells it the command the env really got), and clips each
+  command so that the rate limit is never hit where it reaches the lag, plus a small soft
+  penalty on the torque rate (``rate_weight``, 0.01 relative to the rate limit: chosen by a
+  sweep on training seeds 0..9 of FlexSat-VibrationActuator-v0, never on the evaluation seeds).
+  It needs the true attitude/elastic state: taken from the observation's ``true_state`` channel
+  when the env includes it, else read from the env (a privileged yardstick, as full-state LQR
+  is).  It designs on the nominal model (it does not know a randomised episode's structure).
+* ``lqg`` — the same LQR gain on the estimate of a Kalman filter built on the env's own sensors
+  only: gyro (with the bias as an estimated random-walk state), star tracker, strain gauges
   (the env's own strain map), their noise levels, and the task's disturbance torque as process
-  noise.  Each episode starts from a zero estimate with a broad covariance and uses the
-  time-varying gains of that start (computed once: all envs share them) until they reach the
-  steady-state gain.
+  noise; on a task with a constant disturbance torque (Disturbance) the torque bias is an
+  estimated state too and is cancelled by feed-forward (what made LQR lose to PD there:
+  without it, and with a pointing weight about 1000x below the reward's, the bias left a
+  standing error).  Each episode starts from a zero estimate with a broad covariance and uses
+  the time-varying gains of that start (computed once: all envs share them) until they reach
+  the steady-state gain.
 * ``shaped`` — rest-to-rest slew: a bang–bang rigid feed-forward about the eigen-axis of the
   initial error, convolved with a ZV or ZVD shaper on the first flexible mode that the axis
   excites, plus PD tracking of the shaped reference.
@@ -38,7 +49,14 @@ import numpy as np
 
 from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
 
-from .design import DesignModel, design_model, dlqr, first_flexible_mode, kalman_gain
+from .design import (
+    actuated_model,
+    design_model,
+    dlqr_cross,
+    first_flexible_mode,
+    kalman_gain,
+    reward_weights,
+)
 
 __all__ = ["Controller", "ZeroController", "PDController", "LQRController", "LQGController",
            "ShapedSlewController", "make_baseline", "BASELINES"]
@@ -127,32 +145,111 @@ class PDController(Controller):
         return -(e @ self.Kp.T + w @ self.Kd.T), None
 
 
-def default_weights(model, dm: DesignModel, max_torque: np.ndarray, e_ref: float = 0.0175,
-                    w_ref: float = 0.005, energy_ref: float = 0.001):
-    """LQR weights: pointing (1/e_ref²), rate (1/w_ref²), modal energy
-    (E_el / energy_ref with E_el = ½ eta^T K eta + ½ eta_dot^T Mee eta_dot), torque (1/tau_max²)."""
-    N = dm.n_elastic
-    Q = np.zeros((dm.nz, dm.nz))
-    Q[0:3, 0:3] = np.eye(3) / e_ref**2
-    Q[3:6, 3:6] = np.eye(3) / w_ref**2
-    Q[6:6 + N, 6:6 + N] = 0.5 * model.inv.K / energy_ref
-    Q[6 + N:, 6 + N:] = 0.5 * model.inv.Mee / energy_ref
-    R = np.diag(1.0 / np.asarray(max_torque, dtype=float) ** 2)
-    return Q, R
+@dataclass
+class _ActuatorState:
+    """The controller's copy of the env's actuator state (deterministic given the commands)."""
+
+    torque: np.ndarray                 # (B, 3) applied torque T [N m]
+    buffer: np.ndarray                 # (B, d, 3) delayed commands [N m], oldest first
+
+
+@dataclass
+class _LQRState:
+    before: _ActuatorState             # the actuator copy before the last command
+    cmd: np.ndarray                    # (B, 3) the last command [N m]
 
 
 class LQRController(Controller):
-    """Discrete LQR on the full attitude/elastic state."""
+    """Reward-matched, actuator-aware discrete LQR (see the module docstring).
+
+    ``pointing_ref`` [rad]: where the linear pointing term is approximated by its tangent
+    quadratic (:func:`.design.reward_weights`; default: 1e-3 rad for Vibration and
+    Disturbance, a tenth of the smallest slew angle for Slew).  ``rate_weight``: soft penalty
+    of the torque rate relative to the rate limit (only with a rate limit)."""
 
     name = "lqr"
 
-    def __init__(self, env, Q=None, R=None, rho: float = 1.0) -> None:
+    def __init__(self, env, pointing_ref: float | None = None, rate_weight: float = 0.01) -> None:
         super().__init__(env)
+        base = _base(env)
+        cfg = base.config
+        self.actuator_cfg = ac = cfg.actuator
         self.dm = design_model(self.model, self.dt)
-        Qd, Rd = default_weights(self.model, self.dm, self.max_torque)
-        self.Q = Qd if Q is None else np.asarray(Q, dtype=float)
-        self.R = (Rd if R is None else np.asarray(R, dtype=float)) * rho
-        self.K = dlqr(self.dm.Ad, self.dm.Bd, self.Q, self.R)
+        self.am = actuated_model(self.dm, ac, self.dt)
+        if pointing_ref is None:
+            pointing_ref = (0.1 * np.radians(max(cfg.task.angle_range_deg[0], 1.0))
+                            if cfg.task.kind == "slew" else 1e-3)
+        self.pointing_ref = float(pointing_ref)
+        strain = None
+        if cfg.reward.vibration == "strain":
+            from flexsat_gym.envs.sensors import strain_map
+
+            strain, _ = strain_map(self.model, cfg.sensors.strain_stations)
+        self.Q, self.R, self.N = reward_weights(
+            cfg.reward, self.model, self.dm, self.am, self.max_torque, strain, self.pointing_ref,
+            rate_weight if ac.rate_limit is not None else 0.0, ac.rate_limit)
+        self.K = dlqr_cross(self.am.A, self.am.B, self.Q, self.R, self.N)
+        self.sat = self.max_torque if ac.saturation is None else np.asarray(ac.saturation, float)
+        self.max_delta = None if ac.rate_limit is None else float(ac.rate_limit) * self.dt
+
+    # -------------------------------------------------------------- actuator copy
+    def _actuator_state(self, state, B, start):
+        d = self.am.delay
+        if state is None or state.torque.shape[0] != B:
+            return _ActuatorState(np.zeros((B, 3)), np.zeros((B, d, 3)))
+        st = _ActuatorState(state.torque.copy(), state.buffer.copy())
+        st.torque[start] = 0.0
+        st.buffer[start] = 0.0
+        return st
+
+    def _lag(self, T, out):
+        """One step of the lag + rate limit + saturation (as Actuator.apply) for output ``out``."""
+        a = self.am.alpha
+        Tn = out if a == 1.0 else T + a * (out - T)
+        if self.max_delta is not None:
+            Tn = T + np.clip(Tn - T, -self.max_delta, self.max_delta)
+        return np.clip(Tn, -self.sat, self.sat)
+
+    def command(self, z: np.ndarray, act: _ActuatorState, feedforward=None) -> np.ndarray:
+        """Command [N m] (B, 3) for the design state ``z`` (B, nz) and the actuator state
+        ``act``, kept inside the torque bound and inside the rate limit at the step it reaches
+        the lag (so the linear design model stays exact)."""
+        s = np.concatenate([z, act.torque, act.buffer.reshape(len(z), -1)], axis=1)
+        u = -s @ self.K.T
+        if feedforward is not None:
+            u = u + feedforward
+        u = np.clip(u, -self.max_torque, self.max_torque)
+        if self.max_delta is not None:
+            T = act.torque
+            for j in range(self.am.delay):          # the lag state when u leaves the buffer
+                T = self._lag(T, act.buffer[:, j])
+            r = self.max_delta / self.am.alpha
+            u = np.clip(u, T - r, T + r)
+        return u
+
+    def advance(self, act: _ActuatorState, u: np.ndarray) -> _ActuatorState:
+        """The actuator state after command ``u`` [N m] (as Actuator.apply)."""
+        if self.am.delay:
+            out = act.buffer[:, 0]
+            buf = np.concatenate([act.buffer[:, 1:], u[:, None]], axis=1)
+        else:
+            out, buf = u, act.buffer
+        return _ActuatorState(self._lag(act.torque, out), buf)
+
+    def actuator_after_last(self, obs, state, start) -> _ActuatorState:
+        """The actuator state now: the state before the last command advanced by the command
+        the env really received (the observation's ``previous_action`` channel, when present:
+        a residual policy or a wrapper may have changed it), else by the command given."""
+        B = obs.shape[0]
+        if state is None or state.before.torque.shape[0] != B:
+            return self._actuator_state(None, B, None)
+        cmd = state.cmd
+        if "previous_action" in self.layout:
+            cmd = obs[:, self.layout["previous_action"].slice].astype(float) * self.max_torque
+        act = self.advance(state.before, cmd)
+        act.torque[start] = 0.0
+        act.buffer[start] = 0.0
+        return act
 
     def full_state(self, obs: np.ndarray) -> np.ndarray:
         """z = [e, omega, eta, eta_dot] (B, nz), from the true_state channel or the env."""
@@ -167,32 +264,42 @@ class LQRController(Controller):
         return np.concatenate([e, X[:, m.sl_omega], X[:, m.sl_eta], X[:, m.sl_eta_dot]], axis=1)
 
     def torque(self, obs, state, episode_start):
-        return -self.full_state(obs) @ self.K.T, None
+        act = self.actuator_after_last(obs, state, episode_start)
+        u = self.command(self.full_state(obs), act)
+        return u, _LQRState(act, u)
 
 
 @dataclass
 class _LQGState:
-    z: np.ndarray                      # (B, nz + 3) estimate [e, omega, eta, eta_dot, gyro bias]
-    u: np.ndarray                      # (B, 3) last applied torque [N m]
+    z: np.ndarray                      # (B, na) estimate [e, omega, eta, eta_dot, gyro bias, (w)]
+    before: _ActuatorState             # the actuator copy before the last command
+    cmd: np.ndarray                    # (B, 3) the last command [N m]
     steps: np.ndarray                  # (B,) measurements since the episode started
 
 
 class LQGController(LQRController):
-    """LQR on a steady-state Kalman estimate from the env's own sensor model."""
+    """The LQR gain on a Kalman estimate from the env's own sensors (see the module docstring)."""
 
     name = "lqg"
 
-    def __init__(self, env, Q=None, R=None, rho: float = 1.0, torque_noise: float | None = None,
-                 modal_noise: float = 1e-6, max_startup_steps: int = 2000) -> None:
-        super().__init__(env, Q, R, rho)
+    def __init__(self, env, pointing_ref: float | None = None, rate_weight: float = 0.01,
+                 torque_noise: float | None = None, modal_noise: float = 1e-6,
+                 estimate_disturbance: bool | None = None, max_startup_steps: int = 2000) -> None:
+        super().__init__(env, pointing_ref, rate_weight)
         self._need("gyro", "attitude")
         base = _base(env)
         cfg = base.config
         dm, m = self.dm, self.model
         N, nz = dm.n_elastic, dm.nz
-        na = nz + 3                                    # + gyro bias
+        task = cfg.task
+        if estimate_disturbance is None:
+            estimate_disturbance = getattr(task, "bias_torque_std", 0.0) > 0
+        self.nw = nw = 3 if estimate_disturbance else 0
+        na = nz + 3 + nw                               # + gyro bias (+ disturbance torque)
         A = np.eye(na)
         A[:nz, :nz] = dm.Ad
+        if nw:
+            A[:nz, nz + 3:] = dm.Bd                    # the torque bias acts like the torque
         Bu = np.zeros((na, 3))
         Bu[:nz] = dm.Bd
         rows, noise, slices = [], [], []
@@ -200,7 +307,7 @@ class LQGController(LQRController):
             if name == "gyro":
                 Cg = np.zeros((3, na))
                 Cg[:, 3:6] = np.eye(3)
-                Cg[:, nz:] = np.eye(3)
+                Cg[:, nz:nz + 3] = np.eye(3)
                 rows.append(Cg)
             elif name == "attitude":
                 Ca = np.zeros((3, na))
@@ -220,7 +327,6 @@ class LQGController(LQRController):
         self.C = np.vstack(rows)
         self.Vn = np.diag(np.concatenate(noise) ** 2)
         if torque_noise is None:
-            task = cfg.task
             torque_noise = float(np.hypot(getattr(task, "noise_torque_std", 0.0),
                                           getattr(task, "bias_torque_std", 0.0))) or 1e-3
         Wn = dm.Bd @ dm.Bd.T * torque_noise**2
@@ -229,17 +335,22 @@ class LQGController(LQRController):
         walk = cfg.sensors.gyro_bias_walk if cfg.sensors.noise else 0.0
         Wn_full = np.zeros((na, na))
         Wn_full[:nz, :nz] = Wn
-        Wn_full[nz:, nz:] = np.eye(3) * max(walk**2 * self.dt, 1e-16)
+        Wn_full[nz:nz + 3, nz:nz + 3] = np.eye(3) * max(walk**2 * self.dt, 1e-16)
+        if nw:   # slowly varying torque bias: a random walk of (1 % of its size per step)
+            Wn_full[nz + 3:, nz + 3:] = np.eye(3) * (0.01 * max(task.bias_torque_std, 1e-3)) ** 2
         self.Af, self.Bf = A, Bu
         self.L = kalman_gain(A, self.C, Wn_full, self.Vn)
         # Time-varying gains for the start of an episode: every env shares the model and the
         # measurement schedule, so the Riccati recursion from the initial uncertainty P0 is the
         # same for all of them; it is run once here and indexed by each env's step count.
         # P0: attitude (0.2 rad)², rate (0.02 rad/s)², modal amplitudes (5 cm)², velocities
-        # (0.3 m/s)², gyro bias as configured.
+        # (0.3 m/s)², gyro bias as configured, torque bias as configured.
         bias0 = cfg.sensors.gyro_bias_std if cfg.sensors.noise else 1e-9
-        P = np.diag(np.concatenate([np.full(3, 0.2**2), np.full(3, 0.02**2), np.full(N, 0.05**2),
-                                    np.full(N, 0.3**2), np.full(3, max(bias0, 1e-9) ** 2)]))
+        p0 = [np.full(3, 0.2**2), np.full(3, 0.02**2), np.full(N, 0.05**2), np.full(N, 0.3**2),
+              np.full(3, max(bias0, 1e-9) ** 2)]
+        if nw:
+            p0.append(np.full(3, max(task.bias_torque_std, 1e-3) ** 2))
+        P = np.diag(np.concatenate(p0))
         gains = []
         for _ in range(max_startup_steps):
             Lk = P @ self.C.T @ np.linalg.inv(self.C @ P @ self.C.T + self.Vn)
@@ -259,8 +370,11 @@ class LQGController(LQRController):
         B = obs.shape[0]
         y = self._measure(obs)
         if state is None or state.z.shape[0] != B:
-            state = _LQGState(np.zeros((B, self.Af.shape[0])), np.zeros((B, 3)), np.zeros(B, dtype=int))
-        z_prior = state.z @ self.Af.T + state.u @ self.Bf.T
+            state = _LQGState(np.zeros((B, self.Af.shape[0])), self._actuator_state(None, B, None),
+                              np.zeros((B, 3)), np.zeros(B, dtype=int))
+        act = self.actuator_after_last(obs, state, episode_start)
+        # prior: the model driven by the torque the actuator applied over the last step
+        z_prior = state.z @ self.Af.T + act.torque @ self.Bf.T
         steps = state.steps.copy()
         z_prior[episode_start] = 0.0                     # new episode: prior mean 0, covariance P0
         steps[episode_start] = 0
@@ -270,9 +384,9 @@ class LQGController(LQRController):
             z = z_prior + innov @ self.gains[k[0]].T
         else:
             z = z_prior + np.einsum("bij,bj->bi", self.gains[k], innov)
-        tau = -z[:, :self.dm.nz] @ self.K.T
-        applied = np.clip(tau, -self.max_torque, self.max_torque)
-        return tau, _LQGState(z, applied, steps + 1)
+        ff = -z[:, self.dm.nz + 3:] if self.nw else None   # cancel the estimated torque bias
+        u = self.command(z[:, :self.dm.nz], act, ff)
+        return u, _LQGState(z, act, u, steps + 1)
 
 
 @dataclass
@@ -376,10 +490,14 @@ BASELINES = {"zero": ZeroController, "pd": PDController, "lqr": LQRController,
 
 def make_baseline(name: str, env, **kwargs) -> Controller:
     """A baseline controller for ``env`` (single or vector FlexSat env) by name."""
+    if name == "oracle":   # privileged (flexsat_gym.control.oracle); never ranked as a controller
+        from .oracle import make_oracle
+
+        return make_oracle(env, **kwargs)
     if name not in BASELINES:
         import difflib
 
-        hint = difflib.get_close_matches(name, BASELINES, n=1)
+        hint = difflib.get_close_matches(name, [*BASELINES, "oracle"], n=1)
         extra = f"; did you mean {hint[0]!r}?" if hint else ""
         raise ValueError(f"baseline: expected one of {sorted(BASELINES)}, found {name!r}{extra}")
     return BASELINES[name](env, **kwargs)

@@ -88,3 +88,124 @@ def first_flexible_mode(model: HybridModel, axis: np.ndarray, rel_threshold: flo
     j = np.argmin(np.where(ok, np.abs(lam), np.inf))
     wn = float(np.abs(lam[j]))
     return wn, float(-lam[j].real / wn)
+
+
+# --------------------------------------------------------------------------- reward-matched design
+@dataclass(frozen=True)
+class ActuatedModel:
+    """The design model with the env's actuator in the loop (rate limit inactive).
+
+    State ``s = [z (nz), T (3), b (3 d)]``: ``z`` the attitude/elastic state, ``T`` the applied
+    torque [N m] (the lag state), ``b`` the delay buffer of commands [N m], oldest first
+    (``d = delay_steps``).  Input: the command ``u = action * max_torque`` [N m].  One control
+    step, exactly as :class:`flexsat_gym.envs.actuator.Actuator` does it while the rate limit
+    and the saturation are inactive::
+
+        out = b[0] (d > 0) or u (d = 0)          delayed command
+        T+  = (1 - alpha) T + alpha out          first-order lag, alpha = 1 - exp(-dt / t_lag)
+        z+  = Ad z + Bd T+                       the torque is held over the step
+        b+  = [b[1:], u]
+
+    The rate limit ``|T+ - T| <= rate_limit dt`` is a linear inequality on ``(s, u)`` (the
+    oracle imposes it; the LQR controllers clip their command to it)."""
+
+    A: np.ndarray          # (ns, ns)
+    B: np.ndarray          # (ns, 3)
+    nz: int
+    delay: int
+    alpha: float
+    sl_T: slice
+    sl_b: slice
+
+    @property
+    def ns(self) -> int:
+        return self.A.shape[0]
+
+
+def actuated_model(dm: DesignModel, actuator_cfg, dt: float) -> ActuatedModel:
+    """:class:`ActuatedModel` of ``dm`` with the actuator of ``actuator_cfg`` (ActuatorConfig)."""
+    nz, d = dm.nz, int(actuator_cfg.delay_steps)
+    tc = float(actuator_cfg.lag_time_constant)
+    alpha = 1.0 - np.exp(-dt / tc) if tc > 0 else 1.0
+    ns = nz + 3 + 3 * d
+    sl_T, sl_b = slice(nz, nz + 3), slice(nz + 3, ns)
+    # "out" as a linear map of (s, u)
+    Os, Ou = np.zeros((3, ns)), np.zeros((3, 3))
+    if d:
+        Os[:, nz + 3:nz + 6] = np.eye(3)
+    else:
+        Ou[:] = np.eye(3)
+    Ts = np.zeros((3, ns))
+    Ts[:, sl_T] = (1.0 - alpha) * np.eye(3)
+    Ts += alpha * Os                     # T+ = Ts s + Tu u
+    Tu = alpha * Ou
+    A, B = np.zeros((ns, ns)), np.zeros((ns, 3))
+    A[:nz, :nz] = dm.Ad
+    A[:nz] += dm.Bd @ Ts
+    B[:nz] = dm.Bd @ Tu
+    A[sl_T], B[sl_T] = Ts, Tu
+    for j in range(d - 1):               # shift the buffer
+        A[nz + 3 + 3 * j:nz + 6 + 3 * j, nz + 6 + 3 * j:nz + 9 + 3 * j] = np.eye(3)
+    if d:
+        B[ns - 3:] = np.eye(3)
+    return ActuatedModel(A, B, nz, d, float(alpha), sl_T, sl_b)
+
+
+def reward_weights(reward_cfg, model: HybridModel, dm: DesignModel, am: ActuatedModel,
+                   max_torque, strain_map: np.ndarray | None = None, pointing_ref: float = 1e-3,
+                   rate_weight: float = 0.0, rate_limit: float | None = None,
+                   command_weight: float = 1e-9):
+    """LQR weights ``(Q, R)`` on ``(s, u)`` of ``am`` from the second-order (quadratic)
+    approximation of the env's own reward (:class:`flexsat_gym.envs.RewardConfig`), so that
+    ``-(s^T Q s + u^T R u)`` approximates one step's reward near the target:
+
+    * vibration, ``modal_energy``: ``-w_v E_el / E_s`` with ``E_el = 1/2 eta^T K eta +
+      1/2 eta_dot^T Mee eta_dot`` is already quadratic: ``Q_eta = w_v K / (2 E_s)``,
+      ``Q_eta_dot = w_v Mee / (2 E_s)`` (exact).  ``strain``: ``-w_v |S^T eta|² / (n s²)``:
+      ``Q_eta = w_v S S^T / (n s²)`` (exact).
+    * effort ``-w_e |T / T_max|² / 3`` on the applied torque (the lag state):
+      ``Q_T = w_e / (3 T_max²)`` per axis (exact).
+    * pointing ``-w_p |e| / e_s`` is linear in ``|e|``, not quadratic: it is replaced by its
+      tangent quadratic at ``|e| = pointing_ref`` (same value and slope there,
+      ``|e| ~ (|e|² / e_ref + e_ref) / 2``): ``Q_e = w_p / (2 e_s e_ref)``.  ``pointing_ref``
+      [rad] is the one design choice (the size of the errors the controller should weigh as the
+      reward does).
+    * action rate ``-w_r |a - a_prev|² / 3``: ``R`` on the command change is not representable
+      without the previous command as a state, so it enters as ``R = w_r / (3 T_max²)`` on
+      the command (an upper bound of its cost for a zero-mean command).
+    * the rate limit (a hard constraint, no reward term): optional soft penalty
+      ``rate_weight * |(T+ - T) / (rate_limit dt)|²`` keeps the linear design inside it.
+    * ``command_weight``: a tiny ``R`` that keeps the Riccati equation regular where the reward
+      has no cost on the command itself (it pays for the applied torque instead).
+    """
+    rc = reward_cfg
+    N, nz, ns = dm.n_elastic, dm.nz, am.ns
+    tmax = np.asarray(max_torque, dtype=float)
+    Q = np.zeros((ns, ns))
+    Q[0:3, 0:3] = np.eye(3) * rc.pointing_weight / (2.0 * rc.pointing_scale * pointing_ref)
+    if rc.vibration == "modal_energy":
+        Q[6:6 + N, 6:6 + N] = rc.vibration_weight * model.inv.K / (2.0 * rc.energy_scale)
+        Q[6 + N:nz, 6 + N:nz] = rc.vibration_weight * model.inv.Mee / (2.0 * rc.energy_scale)
+    else:
+        S = np.asarray(strain_map)
+        Q[6:6 + N, 6:6 + N] = rc.vibration_weight * (S @ S.T) / (S.shape[1] * rc.strain_scale**2)
+    Q[am.sl_T, am.sl_T] = np.diag(rc.effort_weight / (3.0 * tmax**2))
+    R = np.diag(rc.action_rate_weight / (3.0 * tmax**2) + command_weight * rc.effort_weight / tmax**2
+                + 1e-12)
+    if rate_weight > 0 and rate_limit is not None:
+        # T+ - T = (A_T - I_T) s + B_T u
+        D = am.A[am.sl_T].copy()
+        D[:, am.sl_T] -= np.eye(3)
+        Du = am.B[am.sl_T]
+        w = rate_weight / (rate_limit * dm.dt) ** 2
+        Q += w * D.T @ D
+        R = R + w * Du.T @ Du
+        N_ = w * D.T @ Du
+        return Q, R, N_
+    return Q, R, np.zeros((ns, 3))
+
+
+def dlqr_cross(Ad, Bd, Q, R, N) -> np.ndarray:
+    """Discrete LQR gain with a cross term: minimise sum s^T Q s + u^T R u + 2 s^T N u."""
+    P = solve_discrete_are(Ad, Bd, Q, R, s=N)
+    return np.linalg.solve(R + Bd.T @ P @ Bd, Bd.T @ P @ Ad + N.T)

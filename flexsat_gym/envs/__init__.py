@@ -3,6 +3,11 @@
 Registered on ``import flexsat_gym``::
 
     FlexSat-Vibration-v0   FlexSat-Slew-v0   FlexSat-Disturbance-v0
+    FlexSat-VibrationActuator-v0   FlexSat-VibrationRateLimited-v0
+    FlexSat-VibrationActuatorRandomized-v0
+
+(the last three: the Vibration task with actuator dynamics, the env presets of
+:data:`ENV_PRESETS`; see docs/benchmark.md)
 
 each with a ``vector_entry_point`` (:class:`FlexSatVectorEnv`); the stable-baselines3 adapter is
 :class:`flexsat_gym.envs.sb3.FlexSatSB3VecEnv` (imported on demand: it needs the ``train``
@@ -14,7 +19,7 @@ from __future__ import annotations
 import importlib
 
 __all__ = [
-    "FlexSatEnv", "FlexSatVectorEnv", "register_envs", "ENV_IDS", "REWARD_TERMS",
+    "FlexSatEnv", "FlexSatVectorEnv", "register_envs", "ENV_IDS", "ENV_PRESETS", "REWARD_TERMS",
     "EnvConfig", "SpacecraftConfig", "HubConfig", "AppendageConfig", "VibrationTaskConfig",
     "SlewTaskConfig", "DisturbanceTaskConfig", "SensorConfig", "ActuatorConfig", "RewardConfig",
     "RandomizationConfig", "ConfigError", "load_config", "default_config", "load_spacecraft",
@@ -29,6 +34,19 @@ ENV_IDS = {
     "FlexSat-Vibration-v0": ("vibration", 600, -10.0),
     "FlexSat-Slew-v0": ("slew", 1000, -120.0),
     "FlexSat-Disturbance-v0": ("disturbance", 600, -5.0),
+    # benchmark tasks with actuator dynamics (issue 9): thresholds at the actuator-aware lqg
+    # baseline (measured 2026-12-15, 10 episodes from seed 1000), rounded towards easier
+    "FlexSat-VibrationActuator-v0": ("vibration", 600, -16.0),
+    "FlexSat-VibrationRateLimited-v0": ("vibration", 600, -300.0),
+    "FlexSat-VibrationActuatorRandomized-v0": ("vibration", 600, -16.0),
+}
+
+#: id -> env preset (flexsat_gym/envs/presets/env/<name>.yaml, copied in configs/env/) that the
+#: id is registered with
+ENV_PRESETS = {
+    "FlexSat-VibrationActuator-v0": "vibration_realistic_actuator",
+    "FlexSat-VibrationRateLimited-v0": "vibration_rate_limited",
+    "FlexSat-VibrationActuatorRandomized-v0": "vibration_actuator_randomized",
 }
 
 _LAZY = {"FlexSatEnv": "env", "FlexSatVectorEnv": "vector", "REWARD_TERMS": "rewards"}
@@ -52,4 +70,6 @@ def register_envs() -> None:
             continue
         register(id=env_id, entry_point="flexsat_gym.envs.env:FlexSatEnv",
                  vector_entry_point="flexsat_gym.envs.vector:FlexSatVectorEnv",
-                 max_episode_steps=steps, reward_threshold=threshold, kwargs={"task": task})
+                 max_episode_steps=steps, reward_threshold=threshold,
+                 kwargs={"task": task, **({"config": ENV_PRESETS[env_id]} if env_id in ENV_PRESETS
+                                          else {})})

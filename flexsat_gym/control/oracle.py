@@ -1,0 +1,300 @@
+"""The privileged oracle: finite-horizon optimal control of the env's own reward.
+
+**Privileged — not a controller.**  It reads what no deployable controller has: each episode's
+true initial state and actuator state, the episode's own (randomised) model, and, on the
+Disturbance task, the realised disturbance torque of every future step (replayed from a copy of
+the env's random stream).  It is the 100 of the normalised score (zero torque is the 0) and is
+never ranked among the controllers.
+
+**Problem** (one per env and planning instant, horizon ``H = min(plan_horizon, episode length)``
+steps; when ``H`` is shorter than the episode, the reward-matched LQR's cost-to-go
+``s_H^T P s_H`` (:func:`.design.reward_weights`, unconstrained) closes it)::
+
+    maximise   sum_{k=1..H}  -w_p |e_k| / e_s  -  w_v E_el(z_k) / E_s  -  w_e |T_k / T_max|² / 3
+                             -  w_r |(u_{k-1} - u_{k-2}) / T_max|² / 3
+    subject to s_{k+1} = A s_k + B u_k + B_w w_k      (ZOH-discretised ``linearize`` model of the
+                                                       episode's model with the actuator in the
+                                                       loop: :class:`.design.ActuatedModel`)
+               |u_k| <= T_max                          (action bound)
+               |T_{k+1} - T_k| <= rate_limit dt        (rate limit, when the env has one)
+               |T_k| <= saturation
+               |S^T eta_k| <= max_strain               (the structural limit: never terminate)
+
+with ``s = [e, omega, eta, eta_dot, T, delay buffer]`` and ``w_k`` the known disturbance torque.
+The pointing term is the exact norm (a second-order cone), the vibration and effort terms are
+exact quadratics, so the reward is modelled exactly up to the linearisation.  The settle bonus
+(an indicator: not convex) cannot be modelled: an env with ``settle_bonus > 0`` is refused.
+
+**Closed loop.**  The plan is recomputed from the true state every ``replan_every`` steps
+(receding horizon of fixed length ``H``, so one compiled problem per model: ``cvxpy``
+Parameters hold the initial state and the disturbance; past the episode end the horizon holds no
+disturbance), which removes what the linearisation misses (geometric stiffening, large slews).
+``replan_every >= H`` is open-loop replay of the first plan.
+
+It needs the ``oracle`` extra (cvxpy with the Clarabel solver).  Build it with
+``make_oracle(env)`` or ``make_baseline("oracle", env)``; it has the SB3 ``predict`` signature.
+A solver failure raises :class:`OracleError` naming the env index (the evaluation scripts name
+the episode's seed); it never returns NaN.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
+
+from .baselines import Controller, _base
+from .design import actuated_model, design_model, reward_weights
+
+__all__ = ["OracleController", "OracleError", "make_oracle", "PRIVILEGED"]
+
+#: names of the privileged policies (never ranked as controllers)
+PRIVILEGED = ("oracle",)
+
+_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
+
+
+class OracleError(ValueError):
+    """The oracle cannot model the env, or a solve failed (``env_index``: which env)."""
+
+    def __init__(self, message: str, env_index: int | None = None) -> None:
+        super().__init__(message)
+        self.env_index = env_index
+
+
+@dataclass
+class _OracleState:
+    plan: np.ndarray          # (B, H, 3) planned commands [N m]
+    planned_at: np.ndarray    # (B,) step index of the plan's first command
+    solve_time: np.ndarray    # (B,) solver wall time of the current episode so far [s]
+
+
+class _Problem:
+    """The compiled problem for one model (cvxpy Parameters: initial state, disturbance)."""
+
+    def __init__(self, model, cfg, dt: float, H: int, solver: str, terminal: bool,
+                 options: dict) -> None:
+        import cvxpy as cp
+
+        self.dm = dm = design_model(model, dt)
+        self.am = am = actuated_model(dm, cfg.actuator, dt)
+        self.H, self.solver, self.options = H, solver, options
+        rc, ac = cfg.reward, cfg.actuator
+        N, nz, ns = dm.n_elastic, dm.nz, am.ns
+        tmax = np.asarray(ac.max_torque, dtype=float)
+        sat = tmax if ac.saturation is None else np.asarray(ac.saturation, dtype=float)
+        Bw = np.zeros((ns, 3))
+        Bw[:nz] = dm.Bd
+        self.s0 = cp.Parameter(ns)
+        self.W = cp.Parameter((H, 3))
+        self.u_prev = cp.Parameter(3)
+        S = cp.Variable((H + 1, ns))
+        U = cp.Variable((H, 3))
+        Wd = self.W @ Bw.T
+        cons = [S[0] == self.s0, S[1:] == S[:-1] @ am.A.T + U @ am.B.T + Wd,
+                cp.abs(U) <= np.tile(tmax, (H, 1))]
+        T = S[:, am.sl_T]
+        cons.append(cp.abs(T[1:]) <= np.tile(sat, (H, 1)))
+        if ac.rate_limit is not None:
+            cons.append(cp.abs(T[1:] - T[:-1]) <= ac.rate_limit * dt)
+        from flexsat_gym.envs.sensors import strain_map
+
+        Smap, _ = strain_map(model, cfg.sensors.strain_stations)
+        eta = S[1:, 6:6 + N]
+        cons.append(cp.abs(eta @ Smap) <= rc.max_strain)
+        cost = rc.pointing_weight / rc.pointing_scale * cp.sum(cp.norm(S[1:, 0:3], 2, axis=1))
+        if rc.vibration == "modal_energy":
+            Lk = np.linalg.cholesky(model.inv.K + 1e-12 * np.eye(N))
+            Lm = np.linalg.cholesky(model.inv.Mee + 1e-12 * np.eye(N))
+            cost += rc.vibration_weight / (2.0 * rc.energy_scale) * (
+                cp.sum_squares(eta @ Lk) + cp.sum_squares(S[1:, 6 + N:nz] @ Lm))
+        else:
+            cost += rc.vibration_weight / (Smap.shape[1] * rc.strain_scale**2) * cp.sum_squares(eta @ Smap)
+        cost += rc.effort_weight / 3.0 * cp.sum_squares(T[1:] @ np.diag(1.0 / tmax))
+        if terminal:   # cost-to-go beyond the horizon: the reward-matched LQR's (unconstrained)
+            from scipy.linalg import solve_discrete_are
+
+            Q, R, Nx = reward_weights(rc, model, dm, am, tmax, Smap, 1e-3)
+            P = solve_discrete_are(am.A, am.B, Q, R, s=Nx)
+            Lp = np.linalg.cholesky(0.5 * (P + P.T) + 1e-12 * np.eye(ns))
+            cost += cp.sum_squares(Lp.T @ S[H])
+        if rc.action_rate_weight > 0:
+            dU = cp.vstack([cp.reshape(U[0] - self.u_prev, (1, 3), order="C"), U[1:] - U[:-1]])
+            cost += rc.action_rate_weight / 3.0 * cp.sum_squares(dU @ np.diag(1.0 / tmax))
+        self.U = U
+        self.prob = cp.Problem(cp.Minimize(cost), cons)
+
+    def solve(self, s0, W, u_prev):
+        import cvxpy as cp
+
+        self.s0.value, self.W.value, self.u_prev.value = s0, W, u_prev
+        t0 = time.perf_counter()
+        try:
+            self.prob.solve(solver=self.solver, **self.options)
+            status = self.prob.status
+        except cp.error.SolverError as exc:
+            status = f"solver error: {exc}"
+        dt = time.perf_counter() - t0
+        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.U.value is not None \
+            and np.all(np.isfinite(self.U.value))
+        return (self.U.value.copy() if ok else None), status, dt
+
+
+class OracleController(Controller):
+    """See the module docstring.  ``replan_every`` [steps]: closed-loop re-planning period;
+    ``solver``: a cvxpy solver name (default Clarabel)."""
+
+    name = "oracle"
+    privileged = True
+    label = "oracle (privileged)"
+
+    def __init__(self, env, replan_every: int = 100, plan_horizon: int = 300,
+                 horizon: int | None = None, solver: str = "CLARABEL",
+                 solver_options: dict | None = None) -> None:
+        base = _base(env)
+        core = getattr(base, "core", None)
+        from flexsat_gym.envs.core import FlexSatCore
+
+        if not isinstance(core, FlexSatCore):
+            raise OracleError(f"oracle: needs a FlexSat env (FlexSatEnv or FlexSatVectorEnv, under "
+                              f"any wrappers) to read its true state, model and random streams; "
+                              f"{type(base).__name__} has no FlexSat core")
+        super().__init__(env)
+        try:
+            import cvxpy as cp  # noqa: F401
+        except ImportError as exc:
+            raise OracleError(f"oracle: needs the 'oracle' extra (pip install "
+                              f"'flexsat-gym[oracle]': cvxpy, clarabel): {exc}") from None
+        if solver not in cp.installed_solvers():
+            raise OracleError(f"oracle: solver {solver!r} is not installed (installed: "
+                              f"{', '.join(cp.installed_solvers())})")
+        cfg = base.config
+        if cfg.reward.settle_bonus > 0:
+            raise OracleError("oracle: cannot model the reward's settle bonus (an indicator, not "
+                              f"convex); found reward.settle_bonus = {cfg.reward.settle_bonus}")
+        if core.task.n_normal + core.task.n_uniform and cfg.task.kind != "disturbance":
+            raise OracleError(f"oracle: cannot replay the disturbances of task {cfg.task.kind!r}")
+        self.core, self.cfg = core, cfg
+        if horizon is None:
+            horizon = getattr(base, "max_episode_steps", None)
+            spec = getattr(env, "spec", None)
+            if horizon is None and spec is not None:
+                horizon = spec.max_episode_steps
+            if horizon is None:
+                from flexsat_gym.envs import ENV_IDS
+
+                horizon = {t: s for t, s, _ in ENV_IDS.values()}[cfg.task.kind]
+        self.H = int(horizon)
+        self.plan_horizon = min(int(plan_horizon), self.H)
+        if solver_options is None:
+            solver_options = ({"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6}
+                              if solver == "CLARABEL" else {})
+        self.solver_options = dict(solver_options)
+        self.replan_every = max(1, int(replan_every))
+        self.solver = solver
+        self._problems: dict[int, _Problem] = {}
+        #: solves done, episodes started, and the solver wall time summed over them [s]
+        self.solves = 0
+        self.episodes = 0
+        self.solve_time_s = 0.0
+
+    # ------------------------------------------------------------------ privileged reads
+    def _rng(self, i: int) -> np.random.Generator:
+        base = _base(self.env)
+        if hasattr(base, "sub_env_rngs"):
+            return base.sub_env_rngs[i]
+        return base.np_random
+
+    def _disturbance(self, i: int, n: int) -> np.ndarray:
+        """The disturbance torque (n, 3) [N m] of env ``i``'s next ``n`` steps, replayed from a
+        copy of its random stream (what :meth:`FlexSatCore.step` will draw)."""
+        from flexsat_gym.envs.core import NOISE_BLOCK
+
+        core = self.core
+        if core.task.n_normal + core.task.n_uniform == 0:
+            return np.zeros((n, 3))
+        rng = copy.deepcopy(self._rng(i))
+        bN, bU, p = core._blockN[i].copy(), core._blockU[i].copy(), int(core._ptr[i])
+        rowsN, rowsU = [], []
+        for _ in range(n):
+            if p >= NOISE_BLOCK:   # as FlexSatCore._refill
+                if core.n_normal:
+                    bN = rng.standard_normal((NOISE_BLOCK, core.n_normal))
+                if core.n_uniform:
+                    bU = rng.random((NOISE_BLOCK, core.n_uniform))
+                p = 0
+            rowsN.append(bN[p])
+            rowsU.append(bU[p])
+            p += 1
+        rn, ru = np.array(rowsN), np.array(rowsU)
+        bias = np.tile(core.dist_bias[i], (n, 1))
+        return core.task.disturbance(rn[:, core._rn["task"]], ru, bias, core.dt)
+
+    def _problem(self, i: int) -> _Problem:
+        model = self.core.model_of(i)
+        key = id(model)
+        if key not in self._problems:
+            self._problems[key] = _Problem(model, self.cfg, self.dt, self.plan_horizon, self.solver,
+                                           self.plan_horizon < self.H, self.solver_options)
+        return self._problems[key]
+
+    def _initial(self, i: int, pb: _Problem) -> np.ndarray:
+        core, m = self.core, self.core.model_of(i)
+        x = core.x[i]
+        e = quat_to_rotvec(quat_multiply(core.q_target[i] * _CONJ, x[m.sl_att]))
+        z = np.concatenate([e, x[m.sl_omega], x[m.sl_eta], x[m.sl_eta_dot]])
+        act = core.actuator
+        return np.concatenate([z, act.torque[i], act.buffer[i].reshape(-1)])
+
+    def plan(self, i: int) -> tuple[np.ndarray, float]:
+        """Solve for env ``i`` from its current true state: (commands (H, 3) [N m], time [s])."""
+        pb = self._problem(i)
+        W = self._disturbance(i, pb.H)
+        k = int(self.core.steps[i])
+        if k + pb.H > self.H:     # past the episode end: no disturbance
+            W[max(self.H - k, 0):] = 0.0
+        u_prev = self.core.prev_action[i] * self.max_torque
+        U, status, dt = pb.solve(self._initial(i, pb), W, u_prev)
+        self.solves += 1
+        if U is None:
+            raise OracleError(f"oracle: the {self.solver} solve failed ({status}) for env {i} at "
+                              f"step {k}", env_index=i)
+        return U, dt
+
+    # ------------------------------------------------------------------ policy
+    def torque(self, obs, state, episode_start):
+        B = obs.shape[0]
+        if state is None or state.plan.shape[0] != B:
+            state = _OracleState(np.zeros((B, self.H, 3)), np.zeros(B, dtype=int), np.zeros(B))
+        st = _OracleState(state.plan.copy(), state.planned_at.copy(), state.solve_time.copy())
+        steps = self.core.steps[:B] if B == self.core.B else self.core.steps
+        tau = np.empty((B, 3))
+        for i in range(B):
+            k = int(steps[i])
+            if episode_start[i]:
+                st.solve_time[i] = 0.0
+                self.episodes += 1
+            if episode_start[i] or k - st.planned_at[i] >= self.replan_every:
+                U, dt = self.plan(i)
+                st.plan[i, :len(U)] = U
+                st.plan[i, len(U):] = U[-1]
+                st.planned_at[i] = k
+                st.solve_time[i] += dt
+                self.solve_time_s += dt
+            j = min(k - st.planned_at[i], self.plan_horizon - 1)
+            tau[i] = st.plan[i, j]
+        return tau, st
+
+    @property
+    def solve_time_per_episode_s(self) -> float:
+        """Mean solver wall time per episode so far [s]."""
+        return self.solve_time_s / max(self.episodes, 1)
+
+
+def make_oracle(env, **kwargs) -> OracleController:
+    """The privileged oracle for ``env`` (single or vector FlexSat env); see the module docstring."""
+    return OracleController(env, **kwargs)

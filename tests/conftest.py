@@ -20,6 +20,21 @@ def general_spacecraft(n1: int = 3, n2: int = 2, damping: float = 0.0) -> Spacec
     return Spacecraft(hub, [a1, a2])
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _oracle_cache(tmp_path_factory):
+    """The oracle's returns are cached per env config and seed: one cache for the test session,
+    never the user's (~/.cache/flexsat_gym/oracle)."""
+    import os
+
+    old = os.environ.get("FLEXSAT_ORACLE_CACHE")
+    os.environ["FLEXSAT_ORACLE_CACHE"] = str(tmp_path_factory.mktemp("oracle_cache"))
+    yield
+    if old is None:
+        os.environ.pop("FLEXSAT_ORACLE_CACHE", None)
+    else:
+        os.environ["FLEXSAT_ORACLE_CACHE"] = old
+
+
 @pytest.fixture
 def craft() -> Spacecraft:
     return general_spacecraft()

@@ -127,8 +127,9 @@ def test_repository_benchmark_config_is_valid():
     from flexsat_gym.agents.benchmark import load_config
 
     cfg = load_config(ROOT / "configs" / "benchmark.yaml")
-    assert "FlexSat-Vibration-v0" in cfg["tasks"] and "FlexSat-Slew-v0" in cfg["tasks"]
-    assert "shaped" in cfg["tasks"]["FlexSat-Slew-v0"]["baselines"]
+    assert set(cfg["tasks"]) == {"FlexSat-VibrationActuator-v0", "FlexSat-VibrationRateLimited-v0",
+                                 "FlexSat-VibrationActuatorRandomized-v0"}
+    assert all("lqg" in t["baselines"] for t in cfg["tasks"].values()) and len(cfg["seeds"]) >= 3
 
 
 def test_baselines_through_evaluate(tmp_path, capsys):
@@ -137,7 +138,7 @@ def test_baselines_through_evaluate(tmp_path, capsys):
                          ("FlexSat-Slew-v0", "shaped")):
         out = tmp_path / f"{task}_{policy}"
         assert main(["evaluate", task, "--policy", policy, "--episodes", "2", "--seed", "3", "--out", str(out),
-                     "--no-plots" if policy != "pd" else "--force"]) == 0, _err(capsys)
+                     "--no-plots" if policy != "pd" else "--force", "--no-normalize"]) == 0, _err(capsys)
         m = json.loads((out / "metrics.json").read_text())
         for k in ("mean_return", "std_return", "episodes", "mean_settling_time_s", "rms_pointing_error_rad",
                   "peak_root_strain", "rms_torque_nm", "per_episode"):
@@ -167,7 +168,7 @@ def test_evaluate_matches_the_single_env():
     from flexsat_gym.agents.evaluate import evaluate
     from flexsat_gym.control import make_baseline
 
-    m = evaluate("FlexSat-Vibration-v0", "pd", episodes=2, seed=7)
+    m = evaluate("FlexSat-Vibration-v0", "pd", episodes=2, seed=7, normalize=False)
     env = gym.make("FlexSat-Vibration-v0")
     pol = make_baseline("pd", env)
     obs, _ = env.reset(seed=8)

@@ -123,7 +123,13 @@ def test_tiny_benchmark(tmp_path, capsys):
     assert "| vibration | ppo |" in md and "| vibration | pd |" in md and "CPU cores" in md
     assert (out / "learning_curves_vibration.png").exists()
     res = json.loads((out / "results.json").read_text())
-    assert {r["policy"] for r in res["results"]} == {"ppo", "zero", "pd"}
+    assert {r["policy"] for r in res["results"]} == {"ppo", "zero", "pd", "oracle"}
+    # every row is normalised on the same episode: zero = 0, the oracle = 100, privileged
+    by = {r["policy"]: r["metrics"] for r in res["results"]}
+    assert by["zero"]["normalized_score"] == 0.0 and abs(by["oracle"]["normalized_score"] - 100.0) < 1e-9
+    assert by["oracle"]["privileged"] is True and by["pd"]["privileged"] is False
+    assert by["ppo"]["oracle_return"] == by["pd"]["oracle_return"] == by["oracle"]["mean_return"]
+    assert "| vibration | oracle (privileged" in md and "Headroom of FlexSat-Vibration-v0:" in md
     # a second call reuses the completed run
     assert main(["benchmark", "--config", str(cfg), "--out", str(out)]) == 0
 
@@ -135,8 +141,9 @@ def test_main_job_small_budget(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert f"report: {out / 'report.md'}" in printed
     md = (out / "report.md").read_text()
-    assert "PPO on the Vibration task" in md and "| vibration | pd |" in md and "| vibration | lqg |" in md
-    assert "rigid-body PD baseline" in md and str(tmp_path / ".main") not in md
-    assert (out / "learning_curves_vibration.png").exists()
+    assert "PPO on FlexSat-VibrationActuator-v0" in md and "| vibrationactuator | pd |" in md
+    assert "| vibrationactuator | lqg |" in md and "| vibrationactuator | oracle (privileged" in md
+    assert "Normalised score" in md and "actuator-aware LQG" in md and str(tmp_path / ".main") not in md
+    assert (out / "learning_curves_vibrationactuator.png").exists()
     assert (out / "eval" / "vibration_ppo_s0" / "timeseries.png").exists()
     assert not list(tmp_path.glob(".*partial*"))

@@ -13,6 +13,7 @@ import numpy as np
 from .common import (
     ALGOS,
     BASELINE_POLICIES,
+    PRIVILEGED_POLICIES,
     AgentsError,
     YamlFile,
     check_algo,
@@ -44,7 +45,14 @@ so an interrupted benchmark continues where it stopped), eval/<task>_<policy>[_s
 (evaluate folders), results.md (the table: mean ± std over seeds for trained policies, over
 episodes for the deterministic baselines; budget, training wall time and hardware stated),
 results.json, and learning_curves_<task>.png (deterministic evaluation return vs. steps, mean
-and range over seeds, with the baselines on the same evaluation episodes as lines).
+and range over seeds, with the baselines and the oracle on the same evaluation episodes as
+lines).
+
+Every task also gets the privileged oracle (flexsat_gym.control.oracle: optimal control of the
+env's reward with each episode's true state, model and disturbances), evaluated on the same
+episodes: it is the 100 of the normalised score (zero torque the 0), a reference that is never
+ranked.  Each row shows its normalised score; each task its headroom, 100 minus the best score of
+a non-privileged classical controller (pd, lqg, shaped; lqr reads the true state).
 
 While it trains, every training run shows its steps, steps/s and ETA (redrawn in a terminal; a
 line every 25 s otherwise). Ctrl-C stops the runs, each saving its model, and says what was kept.
@@ -116,7 +124,7 @@ def load_config(path: str | os.PathLike) -> dict:
         bl = body.get("baselines", list(BASELINE_POLICIES))
         need(isinstance(bl, list), "baselines: expected a list", "tasks", env_id, "baselines")
         for b in bl:
-            need(b in BASELINE_POLICIES, suggest(str(b), BASELINE_POLICIES, "baseline"), "tasks", env_id, "baselines")
+            need(b in (*BASELINE_POLICIES, *PRIVILEGED_POLICIES), suggest(str(b), [*BASELINE_POLICIES, *PRIVILEGED_POLICIES], "baseline"), "tasks", env_id, "baselines")
         tasks[str(env_id)] = {"timesteps": {a: int(ts.get(a, 0)) for a in algos}, "baselines": list(bl)}
     ev = d.get("eval") or {}
     need(isinstance(ev, dict), "eval: expected a mapping", "eval")
@@ -138,6 +146,10 @@ def load_config(path: str | os.PathLike) -> dict:
             "settling": {"pointing_tol_rad": float(np.radians(st.get("pointing_tol_deg", 0.01))),
                          "energy_tol_j": float(st.get("energy_tol_j", 1e-2))},
             "hyperparams": {k: dict(v or {}) for k, v in hp.items()}, "jobs": jobs, "source": str(f.path)}
+
+
+#: classical controllers that use only the env's sensors (the headroom is measured against them)
+NON_PRIVILEGED_CLASSICAL = ("pd", "lqg", "shaped")
 
 
 def _short(env_id: str) -> str:
@@ -267,7 +279,7 @@ def _train_all(jobs: list[dict], n_jobs: int, progress_dir: Path, log) -> list[d
 
 
 def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
-    from .evaluate import evaluate
+    from .evaluate import evaluate, reference_returns
     from .train import EVAL_SEED
 
     out = Path(out)
@@ -314,18 +326,28 @@ def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
                         "run": job["out"]})
         log(f"  evaluated {name}: return {m['mean_return']:.2f}")
     curve_baselines: dict = {}
+
+    def refs(t):   # the baselines, then the privileged oracle (always: the 100 of the score)
+        return [b for b in t["baselines"] if b not in PRIVILEGED_POLICIES] + list(PRIVILEGED_POLICIES)
+
     bevals = [(env_id, b, ev["episodes"], ev["seed"], str(out / "eval" / f"{_short(env_id)}_{b}"), st)
-              for env_id, t in cfg["tasks"].items() for b in t["baselines"]]
+              for env_id, t in cfg["tasks"].items() for b in refs(t)]
     bms = iter(ray_map(_evaluate_job, bevals, cfg.get("address"), log, "evaluation") if ray
                else (_evaluate_job(j) for j in bevals))
     for env_id, t in cfg["tasks"].items():
-        for b in t["baselines"]:
+        for b in refs(t):
             m = next(bms)
             results.append({"env_id": env_id, "policy": b, "seed": None, "timesteps": 0,
                             "wall_time_s": 0.0, "metrics": _summary(m)})
-            mc = evaluate(env_id, b, cfg["train"]["eval_episodes"], EVAL_SEED)
-            curve_baselines.setdefault(env_id, {})[b] = mc["mean_return"]
-            log(f"  evaluated {env_id} {b}: return {m['mean_return']:.2f}")
+            n_curve = cfg["train"]["eval_episodes"]
+            if b in PRIVILEGED_POLICIES:    # the oracle's returns are cached per episode seed
+                curve = float(np.mean(reference_returns(env_id, n_curve, EVAL_SEED, log=log)[1]))
+            else:
+                curve = evaluate(env_id, b, n_curve, EVAL_SEED, normalize=False)["mean_return"]
+            curve_baselines.setdefault(env_id, {})[b] = curve
+            score = m.get("normalized_score")
+            log(f"  evaluated {env_id} {b}: return {m['mean_return']:.2f}"
+                + (f", normalised score {score:.1f}" if score is not None else ""))
     summary = {"config": cfg, "hardware": hardware(), "code": git_state(), "wall_time_s": time.perf_counter() - t0,
                "results": results, "curve_baselines": curve_baselines}
     plots = {env_id: learning_curves(out, env_id, cfg, curve_baselines.get(env_id, {})) for env_id in cfg["tasks"]}
@@ -338,9 +360,26 @@ def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
 
 
 def _summary(m: dict) -> dict:
-    return {k: m[k] for k in ("mean_return", "std_return", "episodes", "mean_settling_time_s", "settled_fraction",
-                              "rms_pointing_error_rad", "final_pointing_error_rad", "peak_root_strain",
-                              "rms_torque_nm", "final_elastic_energy_j", "terminated_fraction")}
+    out = {k: m[k] for k in ("mean_return", "std_return", "episodes", "mean_settling_time_s", "settled_fraction",
+                             "rms_pointing_error_rad", "final_pointing_error_rad", "peak_root_strain",
+                             "rms_torque_nm", "final_elastic_energy_j", "terminated_fraction")}
+    for k in ("normalized_score", "zero_return", "oracle_return", "normalization_error", "privileged",
+              "oracle_solve_time_s_per_episode"):
+        if k in m:
+            out[k] = m[k]
+    return out
+
+
+def headroom(rows: list[dict]) -> dict:
+    """{env id: (headroom, best non-privileged classical policy)}: 100 minus the best normalised
+    score of :data:`NON_PRIVILEGED_CLASSICAL` among ``rows`` (of :func:`group`)."""
+    out: dict = {}
+    for r in rows:
+        if r["policy"] in NON_PRIVILEGED_CLASSICAL and r.get("normalized_score") is not None:
+            best = out.get(r["env_id"])
+            if best is None or 100.0 - r["normalized_score"] < best[0]:
+                out[r["env_id"]] = (100.0 - r["normalized_score"], r["policy"])
+    return out
 
 
 def group(results: list[dict]) -> list[dict]:
@@ -356,8 +395,16 @@ def group(results: list[dict]) -> list[dict]:
         trained = rs[0]["seed"] is not None
         settle = [m["mean_settling_time_s"] for m in ms]
         settled = [s for s in settle if s is not None]
+        scores = [m.get("normalized_score") for m in ms]
+        ok = all(sc is not None for sc in scores)
         out.append({
             "env_id": env_id, "policy": pol, "trained": trained, "seeds": [r["seed"] for r in rs] if trained else [],
+            "privileged": bool(ms[0].get("privileged")),
+            "normalized_score": float(np.mean(scores)) if ok else None,
+            "std_normalized_score": (float(np.std(scores)) if trained else None) if ok else None,
+            "per_seed_normalized_score": [float(sc) for sc in scores] if ok and trained else [],
+            "oracle_return": ms[0].get("oracle_return"), "zero_return": ms[0].get("zero_return"),
+            "oracle_solve_time_s_per_episode": ms[0].get("oracle_solve_time_s_per_episode"),
             "mean_return": float(rets.mean()),
             "std_return": float(rets.std()) if trained else float(ms[0]["std_return"]),
             "per_seed_return": rets.tolist() if trained else [],
@@ -387,22 +434,37 @@ def markdown_table(summary: dict, out: Path) -> str:
         f"episodes. Settling: pointing error < {np.degrees(st['pointing_tol_rad']):g}° and elastic energy < "
         f"{st['energy_tol_j']:g} J for the rest of the episode; the mean is over the episodes that settle "
         f"('settled' is the fraction that does; '—' none does).", "",
-        "| task | policy | return | settling [s] | settled | RMS pointing [deg] | peak root strain [µε] | "
+        "Score: the normalised score 100 (R − R_zero) / (R_oracle − R_zero) of the mean returns on the same "
+        "episodes (zero torque = 0, the privileged oracle = 100; trained policies: mean ± std over seeds). "
+        "The oracle knows each episode's true state, model and disturbances: a reference, not a controller. "
+        "Headroom: 100 − the best score of a classical controller on the env's own sensors (pd, lqg, shaped; "
+        "lqr reads the true state).", "",
+        "| task | policy | score | return | settling [s] | settled | RMS pointing [deg] | peak root strain [µε] | "
         "RMS torque [N m] | budget [steps] | train wall [min] |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in group(summary["results"]):
+    rows = group(summary["results"])
+    for r in rows:
         s = r["mean_settling_time_s"]
+        sc = r.get("normalized_score")
+        score = "—" if sc is None else (f"{sc:.1f} ± {r['std_normalized_score']:.1f}" if r["trained"] else f"{sc:.1f}")
+        pol = r["policy"]
+        if r.get("privileged"):
+            t_ = r.get("oracle_solve_time_s_per_episode")
+            pol = f"{pol} (privileged{f'; solve {t_:.0f} s/episode' if t_ else ''})"
         lines.append(
-            f"| {_short(r['env_id'])} | {r['policy']} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
+            f"| {_short(r['env_id'])} | {pol} | {score} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
             f"{'—' if s is None else f'{s:.2f}'} | {r['settled_fraction']:.0%} | "
             f"{np.degrees(r['rms_pointing_error_rad']):.4f} | {r['peak_root_strain'] * 1e6:.2f} | "
             f"{r['rms_torque_nm']:.3f} | {r['timesteps'] if r['trained'] else '—'} | "
             f"{r['wall_time_s'] / 60:.1f} |" if r["trained"] else
-            f"| {_short(r['env_id'])} | {r['policy']} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
+            f"| {_short(r['env_id'])} | {pol} | {score} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
             f"{'—' if s is None else f'{s:.2f}'} | {r['settled_fraction']:.0%} | "
             f"{np.degrees(r['rms_pointing_error_rad']):.4f} | {r['peak_root_strain'] * 1e6:.2f} | "
             f"{r['rms_torque_nm']:.3f} | — | — |")
+    lines.append("")
+    for env_id, (h, best) in headroom(rows).items():
+        lines.append(f"Headroom of {env_id}: {h:.1f} (best classical on sensors: {best}).")
     lines.append("")
     for env_id, p in summary.get("plots", {}).items():
         lines += [f"![learning curves {env_id}]({Path(p).relative_to(out)})", ""]
@@ -444,7 +506,11 @@ def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path 
         bottom = min(bottom, float(y.mean(0).min()))
     styles = iter([(0, (4, 2)), (0, (1, 1)), (0, (6, 2, 1, 2)), (0, (2, 3)), (0, (8, 3))])
     for b, v in baselines.items():
-        ax.axhline(v, color="0.35" if b != "zero" else "0.7", ls=next(styles), lw=1.2, label=f"{b} baseline ({v:.1f})")
+        if b in PRIVILEGED_POLICIES:
+            ax.axhline(v, color="k", ls="-", lw=1.5, label=f"{b} (privileged, = 100) ({v:.1f})")
+        else:
+            ax.axhline(v, color="0.35" if b != "zero" else "0.7", ls=next(styles), lw=1.2,
+                       label=f"{b} baseline ({v:.1f})")
         top = max(top, v)
     if not any_curve and not baselines:
         plt.close(fig)
@@ -496,4 +562,5 @@ def main(argv: list[str] | None = None) -> int:
     return run_main("benchmark", argv)
 
 
-__all__ = ["load_config", "run_benchmark", "markdown_table", "group", "to_plain"]
+__all__ = ["load_config", "run_benchmark", "markdown_table", "group", "headroom", "to_plain",
+           "NON_PRIVILEGED_CLASSICAL"]

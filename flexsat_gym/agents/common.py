@@ -24,6 +24,9 @@ from flexsat_gym._yaml import load as load_yaml
 
 ALGOS = ("ppo", "sac", "td3")
 BASELINE_POLICIES = ("zero", "pd", "lqr", "lqg", "shaped")
+#: privileged reference policies (flexsat_gym.control.oracle): the 100 of the normalised score,
+#: never ranked as controllers
+PRIVILEGED_POLICIES = ("oracle",)
 
 #: the repository's configs folder (hyperparameters, benchmark), when run from a checkout
 REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"

@@ -113,3 +113,13 @@ def aggregate(rows: list[dict]) -> dict:
     for key in ("rms_pointing_error_rad", "rms_root_strain", "rms_torque_nm"):   # RMS over all episodes
         out[key] = float(np.sqrt(np.mean(np.square([r[key] for r in rows]))))
     return out
+
+
+def normalized_score(ret: float, zero_return: float, oracle_return: float) -> float | None:
+    """``100 (R - R_zero) / (R_oracle - R_zero)`` (as Atari / D4RL normalise): 0 is zero
+    torque, 100 the privileged oracle, on the same episodes.  ``None`` when the oracle is no
+    better than zero torque (the scale is undefined), never NaN."""
+    span = float(oracle_return) - float(zero_return)
+    if not np.isfinite(span) or span <= 1e-12 * max(abs(float(zero_return)), 1.0):
+        return None
+    return float(100.0 * (float(ret) - float(zero_return)) / span)

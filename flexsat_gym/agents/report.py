@@ -1,7 +1,8 @@
-"""The main job (``flexsat run``): train PPO on FlexSat-Vibration-v0 with embedded defaults for a
-budget that takes about ten minutes on two CPU cores (two seeds, one per core), evaluate the
-policies against the classical baselines, and write a short report (markdown table, learning
-curves, time histories, a rerun recording); prints where the report is."""
+"""The main job (``flexsat run``): train PPO on FlexSat-VibrationActuator-v0 (a benchmark task with
+headroom: Vibration with actuator lag, rate limit and delay) with embedded defaults for a budget
+that fits in fifteen minutes on two CPU cores (two seeds, one per core), evaluate the policies
+against the classical baselines and the privileged oracle, and write a short report (normalised
+table, learning curves, time histories, a rerun recording); prints where the report is."""
 
 from __future__ import annotations
 
@@ -12,8 +13,8 @@ import time
 from pathlib import Path
 
 #: embedded defaults of the main job (measured: see README "Results")
-ENV_ID = "FlexSat-Vibration-v0"
-TIMESTEPS = 2_500_000
+ENV_ID = "FlexSat-VibrationActuator-v0"
+TIMESTEPS = 1_500_000
 SEEDS = (0, 1)
 EPISODES = 10
 EVAL_SEED = 1000
@@ -24,7 +25,7 @@ PPO = {
     "learning_rate": 3.0e-4, "clip_range": 0.2, "ent_coef": 0.0, "max_grad_norm": 0.5,
     "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0},
 }
-BASELINES = ("zero", "pd", "lqr", "lqg")
+BASELINES = ("zero", "pd", "lqr", "lqg")     # + the privileged oracle (always, as the 100)
 
 
 def config(timesteps: int = TIMESTEPS, seeds=SEEDS, episodes: int = EPISODES, residual: bool = False,
@@ -42,7 +43,8 @@ def config(timesteps: int = TIMESTEPS, seeds=SEEDS, episodes: int = EPISODES, re
     return {"tasks": {ENV_ID: {"timesteps": {name: int(timesteps)}, "baselines": list(BASELINES)}},
             "algos": [name], "agents": {name: {"algo": "ppo", "hyperparams": hp, "eval_every": None}},
             "seeds": list(seeds), "eval": {"episodes": int(episodes), "seed": EVAL_SEED},
-            "train": {"eval_every": max(int(timesteps) // 20, 10_000), "eval_episodes": 8, "checkpoint_every": 0},
+            "train": {"eval_every": max(int(timesteps) // 20, 10_000), "eval_episodes": min(8, int(episodes)),
+                      "checkpoint_every": 0},
             "settling": {"pointing_tol_rad": float(np.radians(0.01)), "energy_tol_j": 1e-2},
             "hyperparams": {"ppo": dict(PPO)}, "jobs": int(jobs),
             "source": "embedded defaults (flexsat_gym.agents.report)",
@@ -104,7 +106,7 @@ def _relocate(tmp: Path, out: Path) -> None:
 
 
 def _report(summary, rows, name, tmp: Path, best, rec, wall) -> str:
-    from .benchmark import markdown_table
+    from .benchmark import _short, markdown_table
 
     by = {r["policy"]: r for r in rows}
     rl, pd_, lqr, lqg = by.get(name), by.get("pd"), by.get("lqr"), by.get("lqg")
@@ -113,8 +115,17 @@ def _report(summary, rows, name, tmp: Path, best, rec, wall) -> str:
         s = r["mean_settling_time_s"]
         return "never settles" if s is None else f"{s:.2f} s ({r['settled_fraction']:.0%} of episodes settle)"
 
-    lines = ["# FlexSat main job: PPO on the Vibration task", "",
+    lines = [f"# FlexSat main job: PPO on {ENV_ID}", "",
              f"Total wall time {wall / 60:.1f} min on {summary['hardware']}.", ""]
+    orc = by.get("oracle")
+    if rl and rl.get("normalized_score") is not None and lqg and lqg.get("normalized_score") is not None:
+        d = rl["normalized_score"] - lqg["normalized_score"]
+        sd = rl.get("std_normalized_score") or 0.0
+        verdict = ("beats" if d > sd else "does not beat (by more than the std over seeds)")
+        lines += [f"**Normalised score** (zero torque 0, privileged oracle 100 = {orc['mean_return']:.2f}): "
+                  f"`{name}` {rl['normalized_score']:.1f} ± {sd:.1f} over seeds {rl['seeds']}; it {verdict} "
+                  f"the actuator-aware LQG on the env's sensors ({lqg['normalized_score']:.1f}); full-state LQR "
+                  f"{lqr['normalized_score']:.1f}, PD {pd_['normalized_score']:.1f}." if orc and lqr and pd_ else "", ""]
     if rl and pd_:
         verdict_r = "beats" if rl["mean_return"] > pd_["mean_return"] else "does not beat"
         rs, ps = rl["mean_settling_time_s"], pd_["mean_settling_time_s"]
@@ -138,7 +149,7 @@ def _report(summary, rows, name, tmp: Path, best, rec, wall) -> str:
               f"Best seed (`{Path(best['run']).name}`) and the PD baseline on the evaluation episodes "
               f"(pointing error, root strain, torque):", "",
               f"![policy](eval/{Path(best['run']).name}/timeseries.png)", "",
-              "![pd](eval/vibration_pd/timeseries.png)", ""]
+              f"![pd](eval/{_short(ENV_ID)}_pd/timeseries.png)", ""]
     if rec:
         lines += [f"Rerun recording of the best seed's policy (episode seed {EVAL_SEED}): `recording.rrd` "
                   "(open it with `flexsat replay recording.rrd` from this report's folder).", ""]
@@ -152,7 +163,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, metavar="DIR",
                    help="report folder (default runs/main, or runs/main-2, -3, ... if that exists)")
     p.add_argument("--timesteps", type=int, default=TIMESTEPS, metavar="N",
-                   help=f"training budget per seed (default {TIMESTEPS}: about ten minutes on two cores)")
+                   help=f"training budget per seed (default {TIMESTEPS}: fits the 15-minute main job on two cores)")
     p.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS), metavar="S",
                    help=f"training seeds, trained in parallel, one per core (default {' '.join(map(str, SEEDS))})")
     p.add_argument("--episodes", type=int, default=EPISODES, metavar="N",

@@ -283,7 +283,7 @@ class LQGController(LQRController):
     name = "lqg"
 
     def __init__(self, env, pointing_ref: float | None = None, rate_weight: float = 0.01,
-                 torque_noise: float | None = None, modal_noise: float = 1e-6,
+                 torque_noise: float | None = None, modal_noise: float = 1e-4,
                  estimate_disturbance: bool | None = None, max_startup_steps: int = 2000) -> None:
         super().__init__(env, pointing_ref, rate_weight)
         self._need("gyro", "attitude")

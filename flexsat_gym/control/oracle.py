@@ -152,7 +152,7 @@ class OracleController(Controller):
     privileged = True
     label = "oracle (privileged)"
 
-    def __init__(self, env, replan_every: int = 100, plan_horizon: int = 300,
+    def __init__(self, env, replan_every: int = 200, plan_horizon: int = 300,
                  horizon: int | None = None, solver: str = "CLARABEL",
                  solver_options: dict | None = None) -> None:
         base = _base(env)

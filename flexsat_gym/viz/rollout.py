@@ -21,8 +21,9 @@ from .recorder import DEFAULT_EXAGGERATION
 __all__ = ["BASELINES", "ZeroPolicy", "resolve_policy", "load_sb3", "record_rollouts",
            "env_sample", "sample_from_info", "env_meta", "recorder_limits", "make_env"]
 
-#: Baseline controllers by name (implemented in ``flexsat_gym.control``).
-BASELINES = ("pd", "lqr", "lqg", "shaped")
+#: Baseline controllers by name (implemented in ``flexsat_gym.control``; ``oracle`` is the
+#: privileged reference of flexsat_gym.control.oracle, built by the same factory).
+BASELINES = ("pd", "lqr", "lqg", "shaped", "oracle")
 
 _SB3_ALGOS = ("PPO", "SAC", "TD3", "A2C", "DDPG")
 

@@ -1,0 +1,163 @@
+"""Reward-matched, actuator-aware LQR/LQG and the privileged oracle (issue 9)."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import flexsat_gym  # noqa: F401  (registers the ids)
+from flexsat_gym.control import make_baseline
+from flexsat_gym.control.design import actuated_model, design_model, reward_weights
+from flexsat_gym.envs import ActuatorConfig, RewardConfig
+from flexsat_gym.envs.actuator import Actuator
+from flexsat_gym.envs.rewards import reward_terms
+from flexsat_gym.envs.vector import FlexSatVectorEnv
+
+cvxpy = pytest.importorskip("cvxpy")
+
+
+def vec(env_id, n=2, **kw):
+    spec = gym.spec(env_id)
+    return FlexSatVectorEnv(num_envs=n, **{**spec.kwargs, "max_episode_steps": spec.max_episode_steps, **kw})
+
+
+def run(venv, pol, seed):
+    obs, _ = venv.reset(seed=seed)
+    state, first, total = None, np.ones(venv.num_envs, bool), np.zeros(venv.num_envs)
+    infos = []
+    while True:
+        a, state = pol.predict(obs, state, episode_start=first)
+        first[:] = False
+        obs, r, te, tr, info = venv.step(a)
+        total += r
+        infos.append((state, info))
+        if (te | tr).all():
+            return total, infos
+
+
+@pytest.mark.parametrize("lag,rate,delay", [(0.1, 2.0, 1), (0.0, None, 0), (0.05, None, 3)])
+def test_actuated_model_is_the_actuator_and_the_design_model(lag, rate, delay):
+    """One step of ActuatedModel == Actuator.apply followed by the ZOH design model (rate limit
+    inactive); catches a wrong lag factor, buffer order or torque timing."""
+    env = FlexSatVectorEnv(num_envs=1, task="vibration")
+    dm = design_model(env.core.model, 0.05)
+    cfg = ActuatorConfig(lag_time_constant=lag, rate_limit=rate, delay_steps=delay, max_torque=5.0)
+    am = actuated_model(dm, cfg, 0.05)
+    act = Actuator(cfg, 0.05, 1)
+    rng = np.random.default_rng(0)
+    z = rng.normal(size=dm.nz) * 1e-3
+    for _ in range(6):
+        u = rng.uniform(-0.02, 0.02, 3)       # small: the rate limit (2 N m/s x 0.05 s) is inactive
+        s = np.concatenate([z, act.torque[0], act.buffer[0].reshape(-1)])
+        s1 = am.A @ s + am.B @ u
+        T1 = act.apply((u / 5.0)[None])[0]
+        z = dm.Ad @ z + dm.Bd @ T1
+        np.testing.assert_allclose(s1, np.concatenate([z, T1, act.buffer[0].reshape(-1)]), atol=1e-13)
+
+
+def test_reward_weights_reproduce_the_quadratic_reward_terms():
+    """-(s^T Q s) == vibration + effort terms of the env's reward, exactly (pointing off)."""
+    env = FlexSatVectorEnv(num_envs=1, task="vibration", actuator={"lag_time_constant": 0.1, "delay_steps": 1})
+    m = env.core.model
+    dm = design_model(m, 0.05)
+    am = actuated_model(dm, env.config.actuator, 0.05)
+    rc = RewardConfig(pointing_weight=0.0, vibration_weight=0.3, effort_weight=0.02)
+    Q, R, _ = reward_weights(rc, m, dm, am, np.ones(3), None)
+    rng = np.random.default_rng(1)
+    s = rng.normal(size=am.ns) * 1e-2
+    N = m.n_elastic
+    eta, ed, T = s[6:6 + N], s[6 + N:dm.nz], s[am.sl_T]
+    t = reward_terms(rc, np.zeros(1), np.zeros(1), m.modal_energy(eta[None], ed[None]), np.zeros((1, 2)),
+                     T[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, bool))
+    np.testing.assert_allclose(-(s @ Q @ s), t["vibration"][0] + t["effort"][0], rtol=1e-10)
+
+
+def test_lqr_actuator_copy_tracks_the_env_and_never_hits_the_rate_limit():
+    venv = vec("FlexSat-VibrationActuator-v0", 3)
+    ctl = make_baseline("lqr", venv)
+    obs, _ = venv.reset(seed=5)
+    state, first = None, np.ones(3, bool)
+    prev = np.zeros((3, 3))
+    dmax = 2.0 * 0.05
+    for _ in range(200):
+        a, state = ctl.predict(obs, state, episode_start=first)
+        first[:] = False
+        obs, r, te, tr, info = venv.step(a)
+        # the command the env got, advanced through the controller's copy = the env's torque
+        np.testing.assert_allclose(ctl.advance(state.before, state.cmd).torque, info["torque"], atol=1e-6)
+        assert np.abs(info["torque"] - prev).max() <= dmax * (1 + 1e-9)
+        prev = info["torque"]
+
+
+@pytest.mark.parametrize("env_id,better,worse,margin", [
+    ("FlexSat-VibrationActuator-v0", "lqr", "pd", 10.0),      # measured -15.5 vs -60.5 (10 episodes)
+    ("FlexSat-VibrationActuator-v0", "lqg", "zero", 5.0),     # -16.3 vs -34.0
+    ("FlexSat-Disturbance-v0", "lqg", "pd", 0.3),             # -0.22 vs -1.12
+])
+def test_fair_baselines_beat_the_naive_ones(env_id, better, worse, margin):
+    venv = vec(env_id, 4)
+    rb, _ = run(venv, make_baseline(better, venv), 1000)
+    rw, _ = run(venv, make_baseline(worse, venv), 1000)
+    assert rb.mean() > rw.mean() + margin
+
+
+def test_oracle_replays_the_realised_disturbance():
+    """The oracle's disturbance forecast equals what the env then applies, step by step."""
+    venv = vec("FlexSat-Disturbance-v0", 2)
+    ctl = make_baseline("oracle", venv, replan_every=10**6, plan_horizon=30)
+    venv.reset(seed=3)
+    fc = [ctl._disturbance(i, 150) for i in range(2)]
+    for k in range(150):
+        _, _, _, _, info = venv.step(np.zeros((2, 3), np.float32))
+        for i in range(2):
+            np.testing.assert_allclose(info["disturbance_torque"][i], fc[i][k], atol=1e-14)
+
+
+def test_oracle_beats_lqr_on_a_short_episode_and_reports_solve_time():
+    venv = vec("FlexSat-VibrationActuator-v0", 2, max_episode_steps=120)
+    orc = make_baseline("oracle", venv, replan_every=60)
+    ro, _ = run(venv, orc, 1000)
+    rl, _ = run(venv, make_baseline("lqr", venv), 1000)
+    assert np.all(ro >= rl - 1e-3 * np.abs(rl))
+    assert orc.solves == 4 and orc.episodes == 2 and orc.solve_time_per_episode_s > 0
+
+
+def test_oracle_bad_input_names_what_is_missing():
+    from flexsat_gym.control.oracle import OracleError
+
+    with pytest.raises(OracleError, match="settle bonus"):
+        make_baseline("oracle", vec("FlexSat-Vibration-v0", 1, reward={"settle_bonus": 0.1}))
+    with pytest.raises(OracleError, match="no FlexSat core"):
+        make_baseline("oracle", gym.make("CartPole-v1"))
+
+
+def test_oracle_solver_failure_names_the_episode_seed(monkeypatch):
+    from flexsat_gym.agents.common import AgentsError
+    from flexsat_gym.agents.evaluate import rollout
+    from flexsat_gym.control import oracle
+
+    def fail(self, s0, W, u_prev):
+        return None, "infeasible", 0.0
+
+    monkeypatch.setattr(oracle._Problem, "solve", fail)
+    with pytest.raises(AgentsError, match=r"solve failed \(infeasible\) for env 0 .*episode seed 1007"):
+        rollout("FlexSat-VibrationActuator-v0", "oracle", 1, 1007, {"max_episode_steps": 20})
+
+
+def test_normalized_score_in_metrics(tmp_path, monkeypatch):
+    from flexsat_gym.agents.evaluate import evaluate
+    from flexsat_gym.agents.metrics import normalized_score
+
+    assert normalized_score(-5.0, -10.0, 0.0) == pytest.approx(50.0)
+    assert normalized_score(-5.0, -10.0, -10.0) is None
+    monkeypatch.setenv("FLEXSAT_ORACLE_CACHE", str(tmp_path / "cache"))
+    kw = {"max_episode_steps": 40}
+    m = evaluate("FlexSat-VibrationActuator-v0", "lqr", 2, 1000, env_kwargs=kw, plots=False)
+    mo = evaluate("FlexSat-VibrationActuator-v0", "oracle", 2, 1000, env_kwargs=kw, plots=False)
+    mz = evaluate("FlexSat-VibrationActuator-v0", "zero", 2, 1000, env_kwargs=kw, plots=False)
+    assert m["oracle_return"] == pytest.approx(mo["mean_return"], rel=1e-9)
+    assert m["zero_return"] == pytest.approx(mz["mean_return"], rel=1e-9)
+    assert mo["normalized_score"] == pytest.approx(100.0) and mo["privileged"] is True
+    assert mz["normalized_score"] == pytest.approx(0.0, abs=1e-9)
+    want = 100 * (m["mean_return"] - mz["mean_return"]) / (mo["mean_return"] - mz["mean_return"])
+    assert m["normalized_score"] == pytest.approx(want, rel=1e-9)
+    assert len(list((tmp_path / "cache").iterdir())) == 1

@@ -145,5 +145,5 @@ def test_main_job_small_budget(tmp_path, capsys):
     assert "| vibrationactuator | lqg |" in md and "| vibrationactuator | oracle (privileged" in md
     assert "Normalised score" in md and "actuator-aware LQG" in md and str(tmp_path / ".main") not in md
     assert (out / "learning_curves_vibrationactuator.png").exists()
-    assert (out / "eval" / "vibration_ppo_s0" / "timeseries.png").exists()
+    assert (out / "eval" / "vibrationactuator_ppo_s0" / "timeseries.png").exists()
     assert not list(tmp_path.glob(".*partial*"))

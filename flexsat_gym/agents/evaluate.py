@@ -167,7 +167,8 @@ def rollout(env_id: str, policy: Any, episodes: int, seed: int = 0, env_kwargs: 
         if stats is not None and hasattr(pol, "solve_time_s"):
             stats["solve_time_s"] = stats.get("solve_time_s", 0.0) + pol.solve_time_s
             stats["solves"] = stats.get("solves", 0) + pol.solves
-            pol.solve_time_s, pol.solves, pol.episodes = 0.0, 0, 0
+            stats["inaccurate_solves"] = stats.get("inaccurate_solves", 0) + getattr(pol, "inaccurate_solves", 0)
+            pol.solve_time_s, pol.solves, pol.episodes, pol.inaccurate_solves = 0.0, 0, 0, 0
     meter.close()
     if stats is not None:
         stats["privileged"] = bool(getattr(pol, "privileged", False))
@@ -378,6 +379,7 @@ def evaluate(env_id: str, policy: Any, episodes: int = 10, seed: int = 0, out: s
     if "solve_time_s" in stats:
         metrics["oracle_solve_time_s_per_episode"] = stats["solve_time_s"] / episodes
         metrics["oracle_solves"] = stats["solves"]
+        metrics["oracle_inaccurate_solves"] = stats.get("inaccurate_solves", 0)
     if normalize:
         known = ({r["seed"]: r["return"] for r in rows} if name == "oracle" and deterministic
                  and not hasattr(policy, "predict") else None)

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import copy
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -134,7 +135,9 @@ class _Problem:
         self.s0.value, self.W.value, self.u_prev.value = s0, W, u_prev
         t0 = time.perf_counter()
         try:
-            self.prob.solve(solver=self.solver, **self.options)
+            with warnings.catch_warnings():   # "may be inaccurate": the status says so (counted)
+                warnings.simplefilter("ignore", UserWarning)
+                self.prob.solve(solver=self.solver, **self.options)
             status = self.prob.status
         except cp.error.SolverError as exc:
             status = f"solver error: {exc}"
@@ -199,6 +202,7 @@ class OracleController(Controller):
         self._problems: dict[int, _Problem] = {}
         #: solves done, episodes started, and the solver wall time summed over them [s]
         self.solves = 0
+        self.inaccurate_solves = 0      # accepted with cvxpy status "optimal_inaccurate"
         self.episodes = 0
         self.solve_time_s = 0.0
 
@@ -260,6 +264,7 @@ class OracleController(Controller):
         u_prev = self.core.prev_action[i] * self.max_torque
         U, status, dt = pb.solve(self._initial(i, pb), W, u_prev)
         self.solves += 1
+        self.inaccurate_solves += status == "optimal_inaccurate"
         if U is None:
             raise OracleError(f"oracle: the {self.solver} solve failed ({status}) for env {i} at "
                               f"step {k}", env_index=i)

@@ -1,5 +1,7 @@
 """Reward-matched, actuator-aware LQR/LQG and the privileged oracle (issue 9)."""
 
+import os
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,7 +14,10 @@ from flexsat_gym.envs.actuator import Actuator
 from flexsat_gym.envs.rewards import reward_terms
 from flexsat_gym.envs.vector import FlexSatVectorEnv
 
-cvxpy = pytest.importorskip("cvxpy")
+if os.environ.get("FLEXSAT_CI"):        # CI: the oracle extra must be there
+    import cvxpy  # noqa: F401
+else:
+    cvxpy = pytest.importorskip("cvxpy", reason="the oracle needs the 'oracle' extra (cvxpy, clarabel)")
 
 
 def vec(env_id, n=2, **kw):

@@ -2,20 +2,12 @@
 
 Registered on ``import flexsat_gym``::
 
-    FlexSat-Vibration-v0   FlexSat-Slew-v0   FlexSat-Disturbance-v0   FlexSat-Slew-v1
+    FlexSat-Vibration-v0   FlexSat-Slew-v0   FlexSat-Disturbance-v0
     FlexSat-VibrationActuator-v0   FlexSat-VibrationRateLimited-v0
     FlexSat-VibrationActuatorRandomized-v0
 
 (the last three: the Vibration task with actuator dynamics, the env presets of
 :data:`ENV_PRESETS`; see docs/benchmark.md)
-
-Version history:
-
-* ``FlexSat-Slew-v1``: ``reward.termination_penalty`` 2000 (v0: 100).  In v0 the penalty was
-  smaller than typical slew returns (zero torque about -470, input-shaped -126), so breaking the
-  structure at the first step paid; v1 charges more than the worst zero-torque return.  Returns
-  of episodes that do not terminate are unchanged.  ``FlexSat-Slew-v0`` stays registered for
-  reproducing earlier results.
 
 each with a ``vector_entry_point`` (:class:`FlexSatVectorEnv`); the stable-baselines3 adapter is
 :class:`flexsat_gym.envs.sb3.FlexSatSB3VecEnv` (imported on demand: it needs the ``train``
@@ -44,8 +36,6 @@ ENV_IDS = {
     "FlexSat-Disturbance-v0": ("disturbance", 600, -5.0),
     # benchmark tasks with actuator dynamics (issue 9): thresholds at the actuator-aware lqg
     # baseline (measured 2026-12-15, 10 episodes from seed 1000), rounded towards easier
-    # v1: termination penalty 2000 (v0: 100, smaller than typical returns: ending early paid)
-    "FlexSat-Slew-v1": ("slew", 1000, -150.0),
     "FlexSat-VibrationActuator-v0": ("vibration", 600, -16.0),
     "FlexSat-VibrationRateLimited-v0": ("vibration", 600, -300.0),
     "FlexSat-VibrationActuatorRandomized-v0": ("vibration", 600, -16.0),
@@ -54,7 +44,6 @@ ENV_IDS = {
 #: id -> env preset (flexsat_gym/envs/presets/env/<name>.yaml, copied in configs/env/) that the
 #: id is registered with
 ENV_PRESETS = {
-    "FlexSat-Slew-v1": "slew_v1",
     "FlexSat-VibrationActuator-v0": "vibration_realistic_actuator",
     "FlexSat-VibrationRateLimited-v0": "vibration_rate_limited",
     "FlexSat-VibrationActuatorRandomized-v0": "vibration_actuator_randomized",

@@ -429,7 +429,7 @@ def markdown_table(summary: dict, out: Path) -> str:
         f"{summary['wall_time_s'] / 60:.1f} min (completed runs are reused). Config: `{cfg['source']}`. "
         f"Code: {summary.get('code') or '?'}.", "",
         f"Evaluation: {ev['episodes']} deterministic episodes per policy, seeds {ev['seed']}…"
-        f"{ev['seed'] + ev['episodes'] - 1}, randomisation off. Trained policies: mean ± std over training seeds "
+        f"{ev['seed'] + ev['episodes'] - 1}, randomisation as the env id defines it (on only for the *Randomized ids). Trained policies: mean ± std over training seeds "
         f"{cfg['seeds']} of each seed's mean return; baselines (deterministic controllers): mean ± std over the "
         f"episodes. Settling: pointing error < {np.degrees(st['pointing_tol_rad']):g}° and elastic energy < "
         f"{st['energy_tol_j']:g} J for the rest of the episode; the mean is over the episodes that settle "

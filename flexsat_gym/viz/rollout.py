@@ -91,7 +91,8 @@ def resolve_policy(spec, env, *, algo: str | None = None) -> tuple[Any, str]:
                 f"policy {s!r}: the baselines need flexsat_gym.control.make_baseline, which is "
                 f"not available in this installation ({exc}); use 'zero' or a saved model path"
             ) from exc
-        return make_baseline(s, env), s
+        pol = make_baseline(s, env)
+        return pol, str(getattr(pol, "label", s)) if s == "oracle" else s   # "oracle (privileged)"
     p = Path(s)
     if p.exists() or p.with_suffix(".zip").exists():
         # the one loader of trained policies (safe; normalisation and action transform applied)

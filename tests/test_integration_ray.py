@@ -43,7 +43,7 @@ def test_benchmark_on_ray_equals_the_local_backend(tmp_path, capsys, monkeypatch
             assert (onray / "eval" / n / "metrics.json").exists()
         # same seeds, same code: the same results (training is deterministic on the CPU)
         a, b = _results(local), _results(onray)
-        assert a.keys() == b.keys() == {("ppo", 0), ("ppo", 1), ("pd", None)}
+        assert a.keys() == b.keys() == {("ppo", 0), ("ppo", 1), ("pd", None), ("oracle", None)}
         for k in a:
             assert b[k] == pytest.approx(a[k], rel=1e-6), k
         # resumption: the completed runs are reused, not trained again

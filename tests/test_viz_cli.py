@@ -141,5 +141,5 @@ def test_web_viewer_serves_on_localhost(tmp_path):
         assert inner == f"rerun+http://127.0.0.1:{web.grpc_port}/proxy"
         with urllib.request.urlopen(web.url, timeout=10) as r:
             assert r.status == 200 and b"rerun" in r.read().lower()
-        proc = web.proc
-    assert proc.poll() is not None                # stopped at the end of the block
+        assert web.running
+    assert not web.running          # the wrapper and the rerun binary it started: both ended

@@ -10,6 +10,8 @@ HTTP; both listen on 127.0.0.1 only, on free ports unless given. The URL to open
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
 import subprocess
 import sys
@@ -70,8 +72,11 @@ class WebViewer:
 
     def start(self) -> WebViewer:
         """Start the server and wait until the web viewer answers (RuntimeError if it does not)."""
+        # its own process group: `python -m rerun_cli` starts the rerun binary as a child, and
+        # stop() must end both
         self.proc = subprocess.Popen(self.command(), stdout=subprocess.DEVNULL,
-                                     stderr=subprocess.PIPE, text=True)
+                                     stderr=subprocess.PIPE, text=True,
+                                     start_new_session=os.name == "posix")
         deadline = time.monotonic() + self.startup_timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
@@ -89,15 +94,43 @@ class WebViewer:
 
     def stop(self) -> None:
         """Stop the server (idempotent)."""
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
+        if self.proc is not None:
+            self._signal(signal.SIGTERM)
             try:
                 self.proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
-                self.proc.kill()
+                self._signal(signal.SIGKILL)
                 self.proc.wait()
+            if os.name == "posix":           # the group's other members (the rerun binary)
+                self._signal(signal.SIGKILL)
+                deadline = time.monotonic() + 5.0
+                while self.running and time.monotonic() < deadline:
+                    time.sleep(0.05)
         if self.proc is not None and self.proc.stderr is not None:
             self.proc.stderr.close()
+
+    def _signal(self, sig) -> None:
+        """Send ``sig`` to the server's process group (POSIX) or the process."""
+        try:
+            if os.name == "posix":
+                os.killpg(self.proc.pid, sig)
+            elif self.proc.poll() is None:
+                self.proc.terminate()
+        except (ProcessLookupError, PermissionError):
+            pass
+
+    @property
+    def running(self) -> bool:
+        """Whether any process of the server is still alive."""
+        if self.proc is None:
+            return False
+        if os.name != "posix":
+            return self.proc.poll() is None
+        try:
+            os.killpg(self.proc.pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
 
     def wait(self) -> int:
         """Block until the server exits (Ctrl-C stops it); its exit code."""

@@ -273,12 +273,10 @@ class FlexSatCore:
     def _rows(self, idx, rngs=None):
         """Consume one row of random numbers for envs ``idx`` (refilling used-up blocks)."""
         p = self._ptr[idx]
-        if rngs is not None:
-            empty = np.flatnonzero(p >= NOISE_BLOCK)
-            for j in empty:   # once per NOISE_BLOCK steps per env
+        if rngs is not None and (p >= NOISE_BLOCK).any():   # once per NOISE_BLOCK steps per env
+            for j in np.flatnonzero(p >= NOISE_BLOCK):
                 self._refill(int(idx[j]), rngs[int(idx[j])])
-            if len(empty):
-                p = self._ptr[idx]
+            p = self._ptr[idx]
         self._ptr[idx] = p + 1
         return self._blockN[idx, p], self._blockU[idx, p]
 
@@ -367,7 +365,8 @@ class FlexSatCore:
         w = np.where(finite[:, None], xn[:, m.sl_omega], np.inf)
         fastest = np.hypot(np.hypot(w[:, 0], w[:, 1]), w[:, 2])   # |omega| without overflow
         fast = finite & (fastest * self.dt > MAX_ROTATION_PER_STEP)
-        for i in np.flatnonzero(~finite | fast):
+        bad = ~finite | fast
+        for i in (np.flatnonzero(bad) if bad.any() else ()):
             t = (self.steps[i] + 1) * self.dt
             reason[i] = "integrator_unstable"
             if not finite[i]:

@@ -165,7 +165,10 @@ def test_flexsat_run_shows_progress_in_a_terminal_and_ctrl_c_keeps_the_runs(tmp_
         seen_rate = time.monotonic() - t0
         assert rate(text), text[-3000:]
         os.killpg(p.pid, signal.SIGINT)
-        p.wait(timeout=90)
+        # keep draining the terminal while the workers save: a child blocked on a full pty
+        # buffer would never exit
+        read_until(lambda s: p.poll() is not None, time.monotonic() + 120)
+        p.wait(timeout=10)
         read_until(lambda s: False, time.monotonic() + 2)
     finally:
         if p.poll() is None:

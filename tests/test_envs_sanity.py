@@ -87,6 +87,21 @@ def test_s6_reset_state_shape_and_finiteness(state, word):
         env.reset(seed=0, options={"state": state})
 
 
+@pytest.mark.parametrize("target", [[0.0, 0.0, 0.0, 2.225073858507203e-309], [0.0, 1e-9, 0.0, 0.0]])
+def test_s6_tiny_target_quaternion_is_an_error(target):
+    """Found by the fuzz test: a subnormal target passed the non-zero check and normalised to NaN."""
+    env = FlexSatEnv(task="slew")
+    with pytest.raises(ValueError, match="non-zero quaternion"):
+        env.reset(seed=0, options={"target": target})
+
+
+def test_s6_huge_target_quaternion_is_normalised_without_overflow():
+    env = FlexSatEnv(task="slew", sensors={"noise": False})
+    obs, _ = env.reset(seed=0, options={"target": [1e300, 0.0, 0.0, 1e300]})
+    assert np.all(np.isfinite(obs))
+    np.testing.assert_allclose(env.core.q_target[0], [2 ** -0.5, 0, 0, 2 ** -0.5], rtol=0, atol=1e-15)
+
+
 def test_s6_unnormalised_quaternion_is_normalised_and_options_must_be_a_dict():
     env = FlexSatEnv(task="slew", sensors={"noise": False})
     m = env.model

@@ -244,11 +244,14 @@ class FlexSatCore:
             v = np.asarray(options[key], dtype=float).reshape(-1)
         except (TypeError, ValueError):
             v = np.zeros(0)
-        if v.shape != (n,) or not np.all(np.isfinite(v)) or (key == "target" and not v.any()):
+        # a target quaternion is normalised: it must be clearly non-zero (a subnormal one gave a
+        # NaN observation), and it is pre-scaled by its largest element so 1e300s do not overflow
+        big = float(np.max(np.abs(v), initial=0.0)) if v.shape == (n,) else 0.0
+        if v.shape != (n,) or not np.all(np.isfinite(v)) or (key == "target" and not big > 1e-6):
             raise ValueError(f"reset options[{key!r}]: expected {n} finite numbers"
                              f"{' (a non-zero quaternion)' if key == 'target' else ''}, "
                              f"found {options[key]!r}")
-        return v
+        return v / big if key == "target" else v
 
     def _check_state(self, v: np.ndarray) -> np.ndarray:
         """A reset state ``options["state"]``: its attitude quaternion is normalised here, so it

@@ -132,7 +132,10 @@ def test_flexsat_run_shows_progress_in_a_terminal_and_ctrl_c_keeps_the_runs(tmp_
     t0 = time.monotonic()
     p = subprocess.Popen([sys.executable, "-m", "flexsat_gym.cli", "run", "--timesteps", "5000000", "--seeds", "0",
                           "1", "--episodes", "1", "--no-rerun", "--out", str(tmp_path / "main")],
-                         stdin=slave, stdout=slave, stderr=slave, cwd=tmp_path, env=env, start_new_session=True)
+                         stdin=slave, stdout=slave, stderr=slave, cwd=tmp_path, env=env, start_new_session=True,
+                         # a terminal's Ctrl-C handling, even when this suite itself runs with SIGINT
+                         # ignored (a background job of a non-interactive shell inherits SIG_IGN)
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     os.close(slave)
     buf = bytearray()
 

@@ -50,10 +50,11 @@ def _pair(mode: AutoresetMode, env_id="FlexSat-Vibration-v0", **kw):
     return native, sync
 
 
+@pytest.mark.parametrize("info_format", ["nested", "flat"])
 @pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP,
                                   AutoresetMode.DISABLED])
-def test_infos_equal_sync_vector_env_key_by_key(mode):
-    native, sync = _pair(mode, **KW)
+def test_infos_equal_sync_vector_env_key_by_key(mode, info_format):
+    native, sync = _pair(mode, info_format=info_format, **KW)
     assert native.unwrapped.autoreset_mode == mode == native.metadata["autoreset_mode"]
     o1, i1 = native.reset(seed=5)
     o2, i2 = sync.reset(seed=5)
@@ -76,10 +77,11 @@ def test_infos_equal_sync_vector_env_key_by_key(mode):
             assert_infos_equal(i1, i2, f"masked reset {t}")
             np.testing.assert_allclose(o1, o2, rtol=1e-6, atol=1e-7)
     # the rollout exercised terminations with details, truncations and resets inside steps
-    assert ("final_info/reason_detail" if mode == AutoresetMode.SAME_STEP
-            else "reason_detail") in seen
+    final = "final_info/" if mode == AutoresetMode.SAME_STEP else ""
+    flat = info_format == "flat"
+    assert final + ("reason_code" if flat else "reason_detail") in seen
     if mode != AutoresetMode.DISABLED:
-        assert "physics" in seen
+        assert ("physics_hub_inertia_scale" if flat else "physics") in seen
     if mode == AutoresetMode.SAME_STEP:
         assert "final_info" in seen and "final_obs" in seen
 

@@ -15,6 +15,7 @@ import pytest
 from _need import need
 
 import flexsat_gym  # noqa: F401
+from flexsat_gym.envs import REWARD_TERMS
 
 pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[1]
@@ -71,6 +72,35 @@ def test_torchrl_gym_env_passes_check_env_specs():
     check_env_specs(env, seed=0)
     assert tuple(env.rollout(5)["next", "reward"].shape) == (5, 1)
     env.close()
+
+
+def test_torchrl_gym_env_with_num_envs_reads_the_flat_info():
+    """``GymEnv(id, num_envs=N)``: TorchRL builds a gymnasium ``AsyncVectorEnv`` (spawned
+    workers: the ``flexsat_gym:`` prefix imports the package there) and types every info key;
+    the flat info layout is what its reader can type (nested dicts and strings it cannot)."""
+    need("torchrl", "pip install flexsat-gym[ecosystem]")
+    import torch
+    from torchrl.envs import GymEnv
+    from torchrl.envs.utils import check_env_specs
+
+    env = GymEnv("flexsat_gym:" + ENV, num_envs=2, info_format="flat", max_episode_steps=4)
+    try:
+        check_env_specs(env, seed=0)
+        td = env.rollout(10, break_when_any_done=False)
+        nxt = td["next"]
+        assert tuple(nxt["reward"].shape) == (2, 10, 1)
+        assert int(nxt["truncated"].sum()) == 4              # steps 4 and 8 of both envs
+        # TorchRL 0.15 blanks the "next" observation and infos of an ending step of gymnasium
+        # 1.x's next-step autoreset (Pendulum-v1 alike): compare the reward terms elsewhere
+        live = ~nxt["done"][..., 0].numpy()
+        terms = sum(nxt[f"reward_{k}"] for k in REWARD_TERMS).numpy()
+        np.testing.assert_allclose(terms[live], nxt["reward"][..., 0].numpy()[live],
+                                   rtol=1e-5, atol=1e-6)    # reward is float32 in TorchRL
+        assert np.abs(terms[live]).min() > 1e-3             # the terms are really there
+        assert nxt["reason_code"].dtype == torch.int64 and bool((nxt["reason_code"] == 0).all())
+        assert bool((nxt["physics_hub_inertia_scale"][torch.as_tensor(live)] == 1.0).all())
+    finally:
+        env.close()
 
 
 def test_torchrl_on_the_native_vector_env_in_disabled_autoreset_mode():

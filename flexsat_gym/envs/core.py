@@ -83,6 +83,7 @@ class FlexSatCore:
         self.dt = cfg.dt
         self.task = make_task(cfg.task)
         self._entries: list[_ModelEntry] = []
+        self._param_rows = np.zeros((0, len(PHYSICS_KEYS)))   # entry -> params, for params_batch
         self._keys: dict[tuple, int] = {}
         self.nominal = self._model_for({})
         m = self.model
@@ -144,6 +145,11 @@ class FlexSatCore:
         """Physical parameters of env ``i``'s model (the four randomised quantities)."""
         return dict(self._entries[int(self.model_idx[i])].params)
 
+    def params_batch(self, idx) -> dict[str, np.ndarray]:
+        """:meth:`params_of` of envs ``idx`` at once: each parameter a (len(idx),) array."""
+        rows = self._param_rows[self.model_idx[idx]]
+        return {k: rows[:, j] for j, k in enumerate(PHYSICS_KEYS)}
+
     def _model_for(self, params: Mapping) -> int:
         bad = [k for k in params if k not in PHYSICS_KEYS]
         if bad:
@@ -170,6 +176,7 @@ class FlexSatCore:
                 full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
             self._entries.append(_ModelEntry(model, self.cfg.sensors.strain_stations, full))
             self._keys[key] = len(self._entries) - 1
+            self._param_rows = np.vstack([self._param_rows, [full[k] for k in PHYSICS_KEYS]])
         return self._keys[key]
 
     def _pool_model(self, j: int) -> int:

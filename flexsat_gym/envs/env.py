@@ -13,6 +13,7 @@ from gymnasium import spaces
 from .actuator import validate_action
 from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
+from .info_format import check_info_format, flat_info
 from .render import FrameRenderer
 
 __all__ = ["FlexSatEnv", "unbatch_info", "check_keywords", "render_modes"]
@@ -28,7 +29,7 @@ def check_keywords(owner: str, kwargs: dict) -> None:
     for k in kwargs:
         if k not in CONFIG_KEYWORDS:
             raise TypeError(f"{owner}.__init__() got an unexpected keyword argument {k!r} "
-                            f"(expected config, render_mode or one of "
+                            f"(expected config, render_mode, info_format or one of "
                             f"{', '.join(CONFIG_KEYWORDS)})")
 
 
@@ -154,6 +155,9 @@ class FlexSatEnv(DesignAPI, gym.Env):
     [N m], ``elastic_energy`` [J], ``strain`` (true gauge strains [m/m]), ``time`` [s],
     ``model_index``; after a step also ``fastest_rate`` (``|omega|`` of the stepped state
     [rad/s]); after reset also ``physics`` (the parameters of this episode's model).
+    ``info_format="flat"`` gives the same content as numbers only, without nesting
+    (``reward_<term>``, ``physics_<field>``, ``reason_code``; :mod:`flexsat_gym.envs.info_format`),
+    the layout TorchRL's ``GymEnv(id, num_envs=N)`` can read.
 
     ## Arguments
 
@@ -171,6 +175,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
     | ``dt``            | 0.05             | control step [s]                                  |
     | ``geometric_stiffening`` | True      | axial-load stiffening of the beams                |
     | ``render_mode``   | None             | ``"rgb_array"`` or ``"rerun"`` (``viz`` extra)    |
+    | ``info_format``   | ``"nested"``     | ``"flat"``: no nested dict or string in ``info``  |
 
     Any other keyword raises ``TypeError`` ("got an unexpected keyword argument"); a bad value
     inside a known section raises :class:`ConfigError` naming the field.
@@ -196,8 +201,10 @@ class FlexSatEnv(DesignAPI, gym.Env):
     _members = 0
 
     def __init__(self, task: Any = "vibration", config: Any = None, render_mode: str | None = None,
-                 rerun_path: str | None = None, rerun_spawn: bool = False, **kwargs) -> None:
+                 rerun_path: str | None = None, rerun_spawn: bool = False,
+                 info_format: str = "nested", **kwargs) -> None:
         check_keywords(type(self).__name__, kwargs)
+        self.info_format = check_info_format(info_format)
         self.config: EnvConfig = load_config(config, task=task, **kwargs)
         self.core = FlexSatCore(self.config, 1)
         high = self.core.layout.high
@@ -231,22 +238,28 @@ class FlexSatEnv(DesignAPI, gym.Env):
             self._seed = seed
         obs, info = self.core.reset([0], [self.np_random], options)
         self._has_reset = True
-        info = unbatch_info(info)
-        info["physics"] = self.core.params_of(0)
         if self.render_mode == "rerun":
             self._rerun_reset()
-            self._rerun_log(obs[0], info, None)
-        return obs[0], info
+            self._rerun_log(obs[0], self._nested(info), None)
+        return obs[0], self._nested(info) if self.info_format == "nested" else self._flat(info)
 
     def step(self, action):
         if not self._has_reset:
             raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
         a = validate_action(action, (3,))
         obs, reward, terminated, info = self.core.step(a[None], [self.np_random])
-        info = unbatch_info(info)
+        out = unbatch_info(info) if self.info_format == "nested" else self._flat(info)
         if self._recorder is not None:
-            self._rerun_log(obs[0], info, a)
-        return obs[0], float(reward[0]), bool(terminated[0]), False, info
+            self._rerun_log(obs[0], out if self.info_format == "nested" else unbatch_info(info), a)
+        return obs[0], float(reward[0]), bool(terminated[0]), False, out
+
+    def _nested(self, reset_info: dict) -> dict:
+        info = unbatch_info(reset_info)
+        info["physics"] = self.core.params_of(0)
+        return info
+
+    def _flat(self, info: dict) -> dict:
+        return unbatch_info(flat_info(info, self.core.params_batch([0])))
 
     def render(self):
         if self.render_mode == "rgb_array":      # the scene of the rerun view (envs/render.py)

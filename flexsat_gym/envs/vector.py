@@ -21,7 +21,8 @@
   infos: every key an array with a leading N and a ``_key`` bool mask (True where that env has
   the key); ``reward_terms`` and ``physics`` (after a reset) nested dicts of (N,) arrays with
   their own masks; ``reason`` and ``reason_detail`` object arrays.  ``DictInfoToList`` turns it
-  into the single env's dicts.
+  into the single env's dicts.  ``info_format="flat"`` as for the single env (numbers only, no
+  nesting), equally ``SyncVectorEnv``'s layout over single envs made with it.
 """
 
 from __future__ import annotations
@@ -39,6 +40,7 @@ from .actuator import validate_action
 from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
 from .env import check_keywords
+from .info_format import check_info_format, flat_info
 
 __all__ = ["FlexSatVectorEnv"]
 
@@ -54,7 +56,9 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
         task, config, kwargs: as for :class:`FlexSatEnv` (the keyword arguments likewise).
         max_episode_steps: truncation length [steps]; ``"default"``: the registered value of
             the task (Vibration 600, Slew 1000, Disturbance 600); None: never truncate.
-        autoreset_mode: ``"next_step"`` or ``"same_step"`` (or the ``AutoresetMode`` values).
+        autoreset_mode: ``"next_step"``, ``"same_step"`` or ``"disabled"`` (or the
+            ``AutoresetMode`` values).
+        info_format: ``"nested"`` or ``"flat"`` (:mod:`flexsat_gym.envs.info_format`).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -63,7 +67,7 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
     def __init__(self, num_envs: int = 1, task: Any = "vibration", config: Any = None,
                  max_episode_steps: int | str | None = "default",
                  autoreset_mode: str | AutoresetMode = "next_step", render_mode: None = None,
-                 **kwargs) -> None:
+                 info_format: str = "nested", **kwargs) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or \
                 num_envs < 1:
             raise ValueError(f"num_envs: expected an integer >= 1, found {num_envs!r}")
@@ -79,6 +83,7 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
                                  f"'disabled' or an AutoresetMode, found {autoreset_mode!r}") \
                     from None
         self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.info_format = check_info_format(info_format)
         check_keywords(type(self).__name__, kwargs)
         self.config: EnvConfig = load_config(config, task=task, **kwargs)
         self.num_envs = int(num_envs)
@@ -170,7 +175,7 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
                 f"DISABLED: reset them first with reset(options={{'reset_mask': mask}})")
         if mode == AutoresetMode.NEXT_STEP and todo.any():
             active = ~todo
-            obs, reward, terminated, step_info = self.core.step(a, rngs, active=active)
+            obs, reward, terminated, step_info = self._core_step(a, rngs, active)
             info = gym_info(step_info, active)
             ridx = np.flatnonzero(todo)
             robs, rinfo = self.core.reset(ridx, [rngs[i] for i in ridx])
@@ -180,7 +185,7 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
             merge_info(info, self._reset_info(ridx, rinfo))
             self._elapsed[ridx] = -1
         else:
-            obs, reward, terminated, step_info = self.core.step(a, rngs)
+            obs, reward, terminated, step_info = self._core_step(a, rngs, None)
             info = gym_info(step_info, self._all)
         self._elapsed += 1
         truncated = (np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None
@@ -204,11 +209,22 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
         self._obs = obs
         return obs.copy(), reward, terminated, truncated, info
 
+    def _core_step(self, a: np.ndarray, rngs: list, active: np.ndarray | None):
+        """The core's step, its info in this env's ``info_format``."""
+        obs, reward, terminated, info = self.core.step(a, rngs, active=active)
+        if self.info_format == "flat":
+            info = flat_info(info, self.core.params_batch(slice(None)))
+        return obs, reward, terminated, info
+
     def _reset_info(self, idx: np.ndarray, info: dict) -> dict:
         """gymnasium layout of the reset info of envs ``idx`` (with their ``physics``)."""
-        full = _rows_to_batch(info, idx, self.num_envs)
-        full["physics"] = _dicts_to_batch([self.core.params_of(i) for i in idx], idx,
-                                          self.num_envs)
+        if self.info_format == "flat":
+            full = _rows_to_batch(flat_info(info, self.core.params_batch(idx)), idx,
+                                  self.num_envs)
+        else:
+            full = _rows_to_batch(info, idx, self.num_envs)
+            full["physics"] = _dicts_to_batch([self.core.params_of(i) for i in idx], idx,
+                                              self.num_envs)
         mask = np.zeros(self.num_envs, dtype=bool)
         mask[idx] = True
         return gym_info(full, mask)

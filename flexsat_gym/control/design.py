@@ -16,7 +16,8 @@ from scipy.linalg import expm, solve_discrete_are
 
 from flexsat_gym.dynamics import HybridModel
 
-__all__ = ["DesignModel", "design_model", "dlqr", "kalman_gain", "first_flexible_mode"]
+__all__ = ["DesignModel", "design_model", "dlqr", "kalman_gain", "first_flexible_mode",
+           "reachable_response"]
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,22 @@ def design_model(model: HybridModel, dt: float | None = None) -> DesignModel:
     Mx[:n, :n], Mx[:n, n:] = Ar * dt, Br * dt
     E = expm(Mx)
     return DesignModel(Ar, Br, E[:n, :n], E[:n, n:], dt, N, idx)
+
+
+def reachable_response(dm: DesignModel, C: np.ndarray, max_torque, steps: int) -> np.ndarray:
+    """The largest ``|y_i|`` (``y = C z``, C of shape (n_y, nz)) that any torque history within
+    the bounds ``|tau_j| <= max_torque[j]`` [N m] reaches from rest within ``steps`` control
+    steps, on the linearised ZOH model: the L1 norm of the impulse response,
+    ``sum_k |C Ad^k Bd| max_torque`` (bang-bang on the sign of the time-reversed impulse
+    response attains it).  Returns (n_y,).  E.g. C = the strain map on the eta rows: whether
+    any admissible action can reach a structural limit at all."""
+    tm = np.broadcast_to(np.asarray(max_torque, dtype=float), (3,))
+    CA = np.array(C, dtype=float)     # C Ad^k, k = 0, 1, ...
+    total = np.zeros(C.shape[0])
+    for _ in range(int(steps)):
+        total += np.abs(CA @ dm.Bd) @ tm
+        CA = CA @ dm.Ad
+    return total
 
 
 def dlqr(Ad: np.ndarray, Bd: np.ndarray, Q: np.ndarray, R: np.ndarray) -> np.ndarray:

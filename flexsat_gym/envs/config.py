@@ -424,7 +424,11 @@ class RewardConfig:
         termination = -termination_penalty on a terminating step (structural limit, divergence)
 
     ``max_strain`` [m/m] is the structural allowable: the episode terminates when the true strain
-    at any gauge station exceeds it."""
+    at any gauge station exceeds it.  Where an agent can reach a termination, keep
+    ``termination_penalty`` above the magnitude of the zero-torque return, or ending the episode
+    early pays.  With the default actuator no action can reach one on the registered tasks.
+    :func:`flexsat_gym.control.design.reachable_response` gives the worst-case strain of any
+    admissible torque history (12.3 microstrain on Slew)."""
 
     pointing_weight: float = 0.1
     pointing_scale: float = 0.0174533          # [rad] (1 deg)

@@ -28,11 +28,12 @@ import numpy as np
 
 from flexsat_gym.dynamics import HybridModel
 from flexsat_gym.dynamics.integrators import SimulationDivergedError, describe_component
-from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
+from flexsat_gym.dynamics.rotations import quat_multiply
 
+from . import compiled
 from .actuator import Actuator
 from .config import PHYSICS_KEYS, EnvConfig
-from .rewards import REWARD_TERMS, elastic_energy, reward_terms
+from .rewards import REWARD_TERMS
 from .sensors import ObservationLayout, strain_map
 from .tasks import make_task
 
@@ -60,16 +61,16 @@ def left_product_matrix(p: np.ndarray) -> np.ndarray:
     return np.stack([quat_multiply(p, np.broadcast_to(E[j], (B, 4))) for j in range(4)], axis=2)
 
 
-def _norm(v: np.ndarray) -> np.ndarray:
-    return np.sqrt(np.einsum("ij,ij->i", v, v))
-
-
 class _ModelEntry:
     """A model and what the hot path needs from it (computed once)."""
 
     def __init__(self, model: HybridModel, stations, params: dict) -> None:
         self.model = model
-        self.strain_map, self.gauge_labels = strain_map(model, stations)
+        smap, self.gauge_labels = strain_map(model, stations)
+        self.strain_map = np.ascontiguousarray(smap, dtype=np.float64)
+        # the kernels' view of the model: strain map and the modal energy's Mee, K (C order)
+        self.arrays = (self.strain_map, np.ascontiguousarray(model.inv.Mee, dtype=np.float64),
+                       np.ascontiguousarray(model.inv.K, dtype=np.float64))
         self.params = params
         model.integrator()   # build the step's matrix exponentials now, not on the first step
 
@@ -115,6 +116,8 @@ class FlexSatCore:
         self._rn["task"] = slice(o, o + self.task.n_normal)
         self.n_normal = o + self.task.n_normal
         self.n_uniform = self.task.n_uniform
+        # packed parameters of the compiled sensors, divergence check and reward terms
+        self._P, self._I = compiled.pack(cfg, self.layout, m, self._rn, MAX_ROTATION_PER_STEP)
         # batch state
         self.x = np.tile(m.state(), (B, 1))
         self.model_idx = np.zeros(B, dtype=np.intp)
@@ -130,6 +133,7 @@ class FlexSatCore:
         self._ptr = np.full(B, NOISE_BLOCK, dtype=np.intp)
         self._groups: list | None = None
         self._all = np.arange(B)
+        self._active_all = np.ones(B, dtype=np.bool_)
 
     # ----------------------------------------------------------------- models
     @property
@@ -237,7 +241,7 @@ class FlexSatCore:
         self.steps[idx] = 0
         self.actuator.reset(idx)
         rn, _ = self._rows(idx)
-        meas = self._measure(idx, self.x[idx], rn)
+        meas = self._measure(idx, rn)
         info = self._info(idx, meas, np.zeros((len(idx), 3)),
                           {k: np.zeros(len(idx)) for k in REWARD_TERMS},
                           np.full(len(idx), "", dtype=object))
@@ -297,57 +301,62 @@ class FlexSatCore:
 
         ``active``: envs that really step (the others are about to be reset by the vector env's
         next-step autoreset: their random streams are left untouched).  Returns
-        ``(obs, reward, terminated, info)`` for the whole batch."""
+        ``(obs, reward, terminated, info)`` for the whole batch.
+
+        After the physics, one compiled call per model group (:func:`compiled.post_step`) checks
+        for divergence, senses and computes the reward terms; only the wording of the reasons
+        of ended episodes is Python."""
+        B = self.B
         idx = self._all if active is None else np.flatnonzero(active)
         rn, ru = self._rows(idx, rngs)
         if active is not None:          # rows for the whole batch, zeros where inactive
-            full_n = np.zeros((self.B, self.n_normal))
-            full_u = np.zeros((self.B, self.n_uniform))
+            full_n = np.zeros((B, self.n_normal))
+            full_u = np.zeros((B, self.n_uniform))
             full_n[idx], full_u[idx] = rn, ru
             rn, ru = full_n, full_u
         tq = self.actuator.apply(action)
         dist = self.task.disturbance(rn[:, self._rn["task"]], ru, self.dist_bias, self.dt)
         total = tq if dist is None else tq + dist
         x = self.x
-        xn = np.empty_like(x)
-        for k, g in self.groups():
-            xn[g] = self._step_group(self._entries[k].model, x[g], total[g])
-        reason = np.full(self.B, "", dtype=object)
-        detail: dict = {}
-        finite, fastest = self._check_divergence(xn, reason, detail)
-        if not finite.all():
-            xn[~finite] = x[~finite]   # keep the last trusted state (observation stays valid)
-        if active is not None:
-            xn[~active] = x[~active]
+        groups = self.groups()
+        if len(groups) == 1:
+            xn = self._step_group(self._entries[groups[0][0]].model, x, total)
+        else:
+            xn = np.empty_like(x)
+            for k, g in groups:
+                xn[g] = self._step_group(self._entries[k].model, x[g], total[g])
+        prev, self.prev_action = self.prev_action, action.copy()
+        obs = np.empty((B, self.layout.size), dtype=np.float32)
+        err, strain = np.empty((B, 3)), np.empty((B, self.layout.n_strain))
+        energy, fastest, reward = np.empty(B), np.empty(B), np.empty(B)
+        status = np.empty(B, dtype=np.int64)
+        terms = np.empty((compiled.N_TERMS, B))
+        act = self._active_all if active is None else active
+        for k, g in groups:
+            compiled.post_step(self._all if isinstance(g, slice) else g, xn, x, act, self._Lt, rn,
+                               self.gyro_bias, self.prev_action, prev, tq,
+                               self.actuator.max_torque, *self._entries[k].arrays, self._P,
+                               self._I, obs, err, strain, energy, fastest, status, terms, reward)
         self.x = xn
         self.steps += 1
-        prev, self.prev_action = self.prev_action, action.copy()
-        meas = self._measure(self._all, xn, rn)
-        over = np.max(np.abs(meas["strain"]), axis=1) > self.cfg.reward.max_strain
-        over &= finite
-        if over.any():
-            labels = self._entries[self.nominal].gauge_labels
-            for i in np.flatnonzero(over):
-                j = int(np.argmax(np.abs(meas["strain"][i])))
-                reason[i] = "structural_limit"
-                detail[i] = (f"strain {meas['strain'][i, j] * 1e6:.4g} microstrain at gauge "
-                             f"{labels[j]} exceeds the allowable "
-                             f"{self.cfg.reward.max_strain * 1e6:.4g} microstrain")
-        terminated = ~finite | over
-        terms = reward_terms(self.cfg.reward, meas["err_norm"], meas["rate_norm"], meas["energy"],
-                             meas["strain"], tq / self.actuator.max_torque, action, prev,
-                             terminated)
-        reward = sum(terms.values())
-        if not np.all(np.isfinite(reward)):   # a non-finite reward never leaves the env
-            reward = self._finite_reward(terms, reward, terminated, reason, detail)
-            meas["obs"] = np.nan_to_num(meas["obs"], nan=0.0, posinf=self.cfg.sensors.obs_clip,
-                                        neginf=-self.cfg.sensors.obs_clip)
-        info = self._info(self._all, meas, dist if dist is not None else np.zeros((self.B, 3)),
-                          terms, reason)
+        terms = dict(zip(REWARD_TERMS, terms))
+        reason = np.full(B, "", dtype=object)
+        detail: dict = {}
+        if status.any():              # an episode ends, or a reward came out non-finite
+            terminated = self._reasons(status, fastest, strain, reason, detail)
+            if (status & compiled.BAD_REWARD).any():   # a non-finite reward never leaves the env
+                reward = self._finite_reward(terms, (status & compiled.BAD_REWARD) != 0,
+                                             terminated, reason, detail)
+                obs = np.nan_to_num(obs, nan=0.0, posinf=self.cfg.sensors.obs_clip,
+                                    neginf=-self.cfg.sensors.obs_clip)
+        else:
+            terminated = np.zeros(B, dtype=bool)
+        info = self._info(self._all, {"err": err, "energy": energy, "strain": strain},
+                          dist if dist is not None else np.zeros((B, 3)), terms, reason)
         info["fastest_rate"] = fastest
         if detail:
             info["reason_detail"] = detail
-        return meas["obs"], reward, terminated, info
+        return obs, reward, terminated, info
 
     # ----------------------------------------------------------------- divergence
     def _step_group(self, model: HybridModel, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -364,24 +373,23 @@ class FlexSatCore:
                     pass
             return out
 
-    def _check_divergence(self, xn: np.ndarray, reason: np.ndarray, detail: dict):
-        """Numerical divergence of the fixed-step integrator, reason ``"integrator_unstable"``
+    def _reasons(self, status: np.ndarray, fastest: np.ndarray, strain: np.ndarray,
+                 reason: np.ndarray, detail: dict) -> np.ndarray:
+        """``reason`` / ``detail`` of the envs whose ``status`` (from :func:`compiled.post_step`)
+        ends the episode; returns ``terminated`` (B,).
+
+        Numerical divergence of the fixed-step integrator, reason ``"integrator_unstable"``
         (not a physical failure): a non-finite stepped state, or a hub rate ``|omega|`` turning
         more than :data:`MAX_ROTATION_PER_STEP` rad per step, where the explicit part of the
-        exponential integrator is unstable (measured in docs/reliability.md).  Returns
-        (trusted (B,) bool, fastest rate ``|omega|`` (B,) [rad/s], inf where non-finite)."""
-        m = self.model
-        finite = np.isfinite(xn).all(axis=1)
-        w = np.where(finite[:, None], xn[:, m.sl_omega], np.inf)
-        fastest = np.hypot(np.hypot(w[:, 0], w[:, 1]), w[:, 2])   # |omega| without overflow
-        fast = finite & (fastest * self.dt > MAX_ROTATION_PER_STEP)
-        bad = ~finite | fast
-        for i in (np.flatnonzero(bad) if bad.any() else ()):
-            t = (self.steps[i] + 1) * self.dt
+        exponential integrator is unstable (measured in docs/reliability.md); the env keeps its
+        last trusted state.  Structural limit, reason ``"structural_limit"``: the true strain
+        at a gauge exceeds ``reward.max_strain``."""
+        C = compiled
+        for i in np.flatnonzero(status & (C.BAD_NONFINITE | C.BAD_FAST)):
+            t = self.steps[i] * self.dt     # self.steps already counts this step
             reason[i] = "integrator_unstable"
-            if not finite[i]:
-                j = int(np.flatnonzero(~np.isfinite(xn[i]))[0])
-                what = describe_component(self.model_of(i), j)
+            if status[i] & C.BAD_NONFINITE:
+                what = describe_component(self.model_of(i), int(status[i] >> C.STATUS_SHIFT))
                 detail[i] = (f"the integrator diverged: the state became non-finite at t = {t:.6g} s "
                              f"({what}); the last finite state is kept")
             else:
@@ -390,13 +398,22 @@ class FlexSatCore:
                              f"of {self.dt:g} s, beyond the {MAX_ROTATION_PER_STEP:g} rad per step "
                              f"where the fixed-step integrator is stable; the motion would be "
                              f"numerical, not physical (use a smaller dt)")
-        return finite & ~fast, fastest
+        over = (status & C.BAD_STRAIN) != 0
+        if over.any():
+            labels = self._entries[self.nominal].gauge_labels
+            for i in np.flatnonzero(over):
+                j = int(np.argmax(np.abs(strain[i])))
+                reason[i] = "structural_limit"
+                detail[i] = (f"strain {strain[i, j] * 1e6:.4g} microstrain at gauge "
+                             f"{labels[j]} exceeds the allowable "
+                             f"{self.cfg.reward.max_strain * 1e6:.4g} microstrain")
+        return (status & (C.BAD_NONFINITE | C.BAD_FAST | C.BAD_STRAIN)) != 0
 
-    def _finite_reward(self, terms: dict, reward, terminated, reason, detail):
-        """Envs whose reward came out non-finite (a state the physics could not represent, e.g.
-        from ``reset(options={"state": ...})``): their non-finite terms are set to 0, the episode
-        terminates with ``"integrator_unstable"`` and the termination penalty."""
-        bad = ~np.isfinite(reward)
+    def _finite_reward(self, terms: dict, bad, terminated, reason, detail):
+        """Envs ``bad`` whose reward came out non-finite (a state the physics could not
+        represent, e.g. from ``reset(options={"state": ...})``): their non-finite terms are set
+        to 0, the episode terminates with ``"integrator_unstable"`` and the termination
+        penalty."""
         for t in terms.values():
             t[bad & ~np.isfinite(t)] = 0.0
         terminated |= bad
@@ -409,51 +426,19 @@ class FlexSatCore:
         return sum(terms.values())
 
     # ----------------------------------------------------------------- sensing
-    def _measure(self, idx, x: np.ndarray, rn: np.ndarray) -> dict:
-        """True quantities and the observation for envs ``idx`` (states ``x`` (n, nx))."""
-        m = self.model
-        n = len(x)
-        omega = x[:, m.sl_omega]
-        # attitude error: rotvec(q_target* ⊗ q), so that q = q_target ⊗ [1, e/2] to first
-        # order (the convention of model.linearize)
-        err = quat_to_rotvec((self._Lt[idx] @ x[:, m.sl_att, None])[:, :, 0])
-        eta, ed = x[:, m.sl_eta], x[:, m.sl_eta_dot]
-        strain = np.empty((n, self.layout.n_strain))
-        energy = np.empty(n)
-        if len(idx) == self.B:
-            groups = self.groups()
-        else:
-            mi = self.model_idx[idx]
-            groups = [(int(k), np.flatnonzero(mi == k)) for k in np.unique(mi)]
-        for k, g in groups:
-            e = self._entries[k]
-            strain[g] = eta[g] @ e.strain_map
-            energy[g] = elastic_energy(e.model, eta[g], ed[g])
-        sc = self.cfg.sensors
-        parts = []
-        rs = self._rn
-        if self._use["gyro"]:
-            if "bias" in rs:
-                self.gyro_bias[idx] += (sc.gyro_bias_walk * np.sqrt(self.dt)) * rn[:, rs["bias"]]
-                parts.append((omega + self.gyro_bias[idx] + sc.gyro_noise_std * rn[:, rs["gyro"]])
-                             / sc.rate_scale)
-            else:
-                parts.append(omega / sc.rate_scale)
-        if self._use["attitude"]:
-            a = err + sc.attitude_noise_std * rn[:, rs["attitude"]] if "attitude" in rs else err
-            parts.append(a / sc.attitude_scale)
-        if self._use["strain"]:
-            s = strain + sc.strain_noise_std * rn[:, rs["strain"]] if "strain" in rs else strain
-            parts.append(s / sc.strain_scale)
-        if self._use["previous_action"]:
-            parts.append(self.prev_action[idx])
-        lim = sc.obs_clip
-        obs = np.clip(np.concatenate(parts, axis=1), -lim, lim) if parts else np.zeros((n, 0))
-        if self._use["true_state"]:
-            ts = np.concatenate([x[:, m.sl_R], err, x[:, m.sl_V], omega, eta, ed], axis=1)
-            obs = np.concatenate([obs, np.clip(ts, -1e6, 1e6)], axis=1)
-        return {"obs": obs.astype(np.float32), "err": err, "err_norm": _norm(err),
-                "rate_norm": _norm(omega), "strain": strain, "energy": energy}
+    def _measure(self, idx: np.ndarray, rn: np.ndarray) -> dict:
+        """Observation and true quantities of envs ``idx`` in their current states (random
+        numbers ``rn``, a row per env): :func:`compiled.sense` per model group."""
+        n = len(idx)
+        obs = np.empty((n, self.layout.size), dtype=np.float32)
+        err, strain, energy = np.empty((n, 3)), np.empty((n, self.layout.n_strain)), np.empty(n)
+        mi = self.model_idx[idx]
+        for k in np.unique(mi):
+            rows = np.flatnonzero(mi == k)
+            compiled.sense(idx[rows], rows, self.x, self._Lt, rn, self.gyro_bias,
+                           self.prev_action, *self._entries[k].arrays, self._P, self._I, obs,
+                           err, strain, energy)
+        return {"obs": obs, "err": err, "strain": strain, "energy": energy}
 
     def _info(self, idx, meas, dist, terms, reason) -> dict:
         return {

@@ -1,9 +1,13 @@
-"""Reward terms (batched; the single env is a batch of one).  See :class:`RewardConfig`."""
+"""Reward terms (batched; the single env is a batch of one).  See :class:`RewardConfig`.
+
+The formulas are compiled (:func:`flexsat_gym.envs.compiled.reward_rows`, the same code the
+core's step runs); these functions are their array interface."""
 
 from __future__ import annotations
 
 import numpy as np
 
+from . import compiled
 from .config import RewardConfig
 
 __all__ = ["REWARD_TERMS", "elastic_energy", "reward_terms"]
@@ -12,9 +16,19 @@ __all__ = ["REWARD_TERMS", "elastic_energy", "reward_terms"]
 REWARD_TERMS = ("pointing", "vibration", "effort", "action_rate", "settle", "termination")
 
 
-def elastic_energy(model, eta: np.ndarray, eta_dot: np.ndarray):
-    """Modal elastic energy [J] per row (B,): :meth:`HybridModel.modal_energy`."""
-    return model.modal_energy(eta, eta_dot)
+def _rows(a, n: int | None = None) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    return a if n is None else a.reshape(-1, n)
+
+
+def elastic_energy(model, eta: np.ndarray, eta_dot: np.ndarray) -> np.ndarray:
+    """Modal elastic energy [J] per row (B,), ``1/2 eta_dot^T Mee eta_dot + 1/2 eta^T K eta``
+    (the quantity of :meth:`HybridModel.modal_energy`); ``eta``, ``eta_dot`` (B, N)."""
+    N = model.n_elastic
+    eta, ed = _rows(eta, N), _rows(eta_dot, N)
+    out = np.empty(eta.shape[0])
+    compiled.modal_energy(eta, ed, _rows(model.inv.Mee), _rows(model.inv.K), out)
+    return out
 
 
 def reward_terms(cfg: RewardConfig, err: np.ndarray, rate: np.ndarray, energy: np.ndarray,
@@ -25,18 +39,11 @@ def reward_terms(cfg: RewardConfig, err: np.ndarray, rate: np.ndarray, energy: n
     err: norm of the attitude error [rad]; rate: norm of omega [rad/s]; energy: elastic energy [J];
     strain: true gauge strains (B, n) [m/m]; torque_frac: applied torque / max_torque (B, 3);
     action, prev_action: (B, 3) in [-1, 1]; terminated: (B,) bool."""
-    if cfg.vibration == "modal_energy":
-        vib = -cfg.vibration_weight * energy / cfg.energy_scale
-    else:
-        vib = (-cfg.vibration_weight / cfg.strain_scale ** 2 / strain.shape[1]) * np.einsum(
-            "ij,ij->i", strain, strain)
-    settled = (err < cfg.settle_angle) & (rate < cfg.settle_rate) & (energy < cfg.settle_energy)
-    da = action - prev_action
-    return {
-        "pointing": -cfg.pointing_weight * err / cfg.pointing_scale,
-        "vibration": vib,
-        "effort": (-cfg.effort_weight / 3.0) * np.einsum("ij,ij->i", torque_frac, torque_frac),
-        "action_rate": (-cfg.action_rate_weight / 3.0) * np.einsum("ij,ij->i", da, da),
-        "settle": cfg.settle_bonus * settled,
-        "termination": -cfg.termination_penalty * terminated,
-    }
+    strain = _rows(strain)
+    B = strain.shape[0]
+    terms = np.empty((compiled.N_TERMS, B))
+    compiled.reward_rows(compiled.reward_params(cfg, strain.shape[1]), _rows(err), _rows(rate),
+                         _rows(energy), strain, _rows(torque_frac, 3), np.ones(3),
+                         _rows(action, 3), _rows(prev_action, 3),
+                         np.ascontiguousarray(terminated, dtype=np.bool_), terms, np.empty(B))
+    return dict(zip(REWARD_TERMS, terms))

@@ -1,0 +1,326 @@
+"""The compiled per-step work of :class:`~flexsat_gym.envs.core.FlexSatCore` (numba): action
+clipping, the divergence check, the sensors (observation and true quantities) and the reward
+terms, for a batch of envs (the single env is a batch of one).
+
+These kernels *are* the implementation of the formulas documented in :mod:`.sensors` (the
+observation table), :class:`~flexsat_gym.envs.config.RewardConfig` (the reward terms) and
+:meth:`FlexSatCore._check_divergence <flexsat_gym.envs.core.FlexSatCore._check_divergence>`;
+the tests compare them with a readable numpy formulation (``tests/test_envs_compiled.py``).
+Every operation is written in the order of that formulation (no fast-math), so results agree
+with it to the last bit except where numpy sums in another order (matrix products: strain,
+modal energy), ~1e-16 relative.
+
+All kernels live in this one module: numba's on-disk cache (``cache=True``) only notices edits
+of the file a kernel is defined in.  Compilation is lazy (first call), so importing the package
+compiles nothing.
+
+Packed configuration, built once per core by :func:`pack`:
+
+* ``P`` (float64): sensor scales and noise levels, the divergence limit and the reward weights,
+  at the ``P_*`` indices;
+* ``I`` (int64): state offsets, observation-channel offsets (-1: channel off) and offsets of each
+  noise in an env's row of random numbers (-1: no noise), at the ``I_*`` indices.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["pack", "reward_params", "clip_action", "sense", "post_step", "reward_rows",
+           "modal_energy", "N_TERMS", "BAD_NONFINITE", "BAD_FAST", "BAD_STRAIN", "BAD_REWARD",
+           "STATUS_SHIFT"]
+
+# ------------------------------------------------------------------ float parameters P
+(P_RATE_SCALE, P_ATT_SCALE, P_STRAIN_SCALE, P_GYRO_STD, P_ATT_STD, P_STRAIN_STD, P_BIAS_STEP,
+ P_OBS_CLIP, P_DT, P_MAX_ROT,
+ # reward (see reward_params)
+ P_POINT_W, P_POINT_SCALE, P_VIB_W, P_ENERGY_SCALE, P_VIB_STRAIN_W, P_EFFORT_W, P_RATE_W,
+ P_SETTLE_BONUS, P_SETTLE_ANGLE, P_SETTLE_RATE, P_SETTLE_ENERGY, P_TERM_W, P_MAX_STRAIN,
+ P_VIB_STRAIN, N_P) = range(25)
+P_REWARD = P_POINT_W   # the reward parameters are P[P_REWARD:]
+# ------------------------------------------------------------------ integer layout I
+(I_ATT, I_OMEGA, I_V, I_ETA, I_ETAD, I_N, I_NS,
+ I_OBS_GYRO, I_OBS_ATT, I_OBS_STRAIN, I_OBS_PREV, I_OBS_TRUE,
+ I_RN_GYRO, I_RN_BIAS, I_RN_ATT, I_RN_STRAIN, N_I) = range(17)
+
+#: reward terms in the order of ``rewards.REWARD_TERMS`` (rows of the terms array)
+N_TERMS = 6
+#: status bits of :func:`post_step`, per env
+BAD_NONFINITE, BAD_FAST, BAD_STRAIN, BAD_REWARD = 1, 2, 4, 8
+STATUS_SHIFT = 4
+
+_OPTS = dict(cache=True, nogil=True, error_model="numpy")
+
+
+def reward_params(cfg, n_strain: int) -> np.ndarray:
+    """The reward part of ``P`` (from index ``P_REWARD``) for a :class:`RewardConfig` and
+    ``n_strain`` gauges; the coefficients are formed as in the documented formulas."""
+    return np.array([
+        -cfg.pointing_weight, cfg.pointing_scale,
+        -cfg.vibration_weight, cfg.energy_scale,
+        -cfg.vibration_weight / cfg.strain_scale ** 2 / max(n_strain, 1),
+        -cfg.effort_weight / 3.0, -cfg.action_rate_weight / 3.0,
+        cfg.settle_bonus, cfg.settle_angle, cfg.settle_rate, cfg.settle_energy,
+        -cfg.termination_penalty, cfg.max_strain,
+        1.0 if cfg.vibration == "strain" else 0.0], dtype=np.float64)
+
+
+def pack(cfg, layout, model, rn: dict, max_rotation: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(P, I)`` for an :class:`EnvConfig`, its :class:`ObservationLayout`, the nominal model
+    (state layout), the noise-row slices ``rn`` of the core and the divergence limit
+    ``max_rotation`` [rad per step]."""
+    if model.sl_att.stop - model.sl_att.start != 4:
+        raise ValueError("the env needs the quaternion attitude (HybridModel attitude='quaternion')")
+    sc = cfg.sensors
+    P = np.zeros(N_P)
+    P[P_RATE_SCALE], P[P_ATT_SCALE], P[P_STRAIN_SCALE] = sc.rate_scale, sc.attitude_scale, \
+        sc.strain_scale
+    P[P_GYRO_STD], P[P_ATT_STD], P[P_STRAIN_STD] = sc.gyro_noise_std, sc.attitude_noise_std, \
+        sc.strain_noise_std
+    P[P_BIAS_STEP] = sc.gyro_bias_walk * np.sqrt(cfg.dt)      # random-walk step [rad/s]
+    P[P_OBS_CLIP], P[P_DT], P[P_MAX_ROT] = sc.obs_clip, cfg.dt, max_rotation
+    P[P_REWARD:] = reward_params(cfg.reward, layout.n_strain)
+    I = np.full(N_I, -1, dtype=np.int64)
+    I[I_ATT], I[I_OMEGA], I[I_V] = model.sl_att.start, model.sl_omega.start, model.sl_V.start
+    I[I_ETA], I[I_ETAD], I[I_N] = model.sl_eta.start, model.sl_eta_dot.start, model.n_elastic
+    I[I_NS] = layout.n_strain
+    for name, k in (("gyro", I_OBS_GYRO), ("attitude", I_OBS_ATT), ("strain", I_OBS_STRAIN),
+                    ("previous_action", I_OBS_PREV), ("true_state", I_OBS_TRUE)):
+        if name in layout:
+            I[k] = layout[name].slice.start
+    for name, k in (("gyro", I_RN_GYRO), ("bias", I_RN_BIAS), ("attitude", I_RN_ATT),
+                    ("strain", I_RN_STRAIN)):
+        if name in rn:
+            I[k] = rn[name].start
+    return P, I
+
+
+@njit(**_OPTS)
+def _clipped(v, lim):
+    """``np.clip(v, -lim, lim)`` (NaN stays NaN)."""
+    if v > lim:
+        return lim
+    if v < -lim:
+        return -lim
+    return v
+
+
+@njit(**_OPTS)
+def clip_action(a):
+    """Clip the float64 array ``a`` to [-1, 1] in place; returns the flat index of its first
+    non-finite element (nothing clipped then), or -1."""
+    f = a.reshape(-1)
+    for i in range(f.size):
+        if not math.isfinite(f[i]):
+            return i
+    for i in range(f.size):
+        f[i] = _clipped(f[i], 1.0)
+    return -1
+
+
+@njit(**_OPTS)
+def _quadratic(v, M, lo, n):
+    """``v[lo:lo+n] . (v[lo:lo+n] @ M)``."""
+    s = 0.0
+    for i in range(n):
+        t = 0.0
+        for j in range(n):
+            t += v[lo + j] * M[j, i]
+        s += v[lo + i] * t
+    return s
+
+
+@njit(**_OPTS)
+def _modal_energy(x, Mee, K, eta, etad, n):
+    """Elastic energy 1/2 eta_dot^T Mee eta_dot + 1/2 eta^T K eta [J] of state row ``x``
+    (:func:`flexsat_gym.dynamics.diagnostics.modal_energy`)."""
+    return 0.5 * (_quadratic(x, Mee, etad, n) + _quadratic(x, K, eta, n))
+
+
+@njit(**_OPTS)
+def modal_energy(eta, eta_dot, Mee, K, out):
+    """Elastic energy [J] of rows ``eta``, ``eta_dot`` (B, N) into ``out`` (B,)."""
+    n = eta.shape[1]
+    z = np.empty(2 * n)
+    for b in range(eta.shape[0]):
+        z[:n] = eta[b]
+        z[n:] = eta_dot[b]
+        out[b] = _modal_energy(z, Mee, K, 0, n, n)
+
+
+@njit(**_OPTS)
+def _sense_row(e, o, X, Lt, RN, bias, prev, smap, Mee, K, P, I, obs, err, strain, energy):
+    """Sensors of env ``e`` (state ``X[e]``) into output row ``o``; updates the gyro bias random
+    walk ``bias[e]``.  Returns (|attitude error| [rad], |omega| [rad/s])."""
+    x = X[e]
+    at, om = I[I_ATT], I[I_OMEGA]
+    # attitude error: rotvec(q_target* ⊗ q) with L = L(q_target*), the left-product matrix
+    q = np.empty(4)
+    for r in range(4):
+        q[r] = Lt[e, r, 0] * x[at] + Lt[e, r, 1] * x[at + 1] + Lt[e, r, 2] * x[at + 2] \
+            + Lt[e, r, 3] * x[at + 3]
+    if q[0] < 0:                                   # the short way round (rotations.quat_to_rotvec)
+        for r in range(4):
+            q[r] = -q[r]
+    vn = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    ang = 2.0 * math.atan2(vn, q[0])
+    k = ang / vn if vn > 1e-12 else 2.0
+    for c in range(3):
+        err[o, c] = k * q[c + 1]
+    en = math.sqrt(err[o, 0] * err[o, 0] + err[o, 1] * err[o, 1] + err[o, 2] * err[o, 2])
+    rn = math.sqrt(x[om] * x[om] + x[om + 1] * x[om + 1] + x[om + 2] * x[om + 2])
+    # gauge strain (linear in eta) and modal elastic energy
+    eta, n, ns = I[I_ETA], I[I_N], I[I_NS]
+    for g in range(ns):
+        s = 0.0
+        for i in range(n):
+            s += x[eta + i] * smap[i, g]
+        strain[o, g] = s
+    energy[o] = _modal_energy(x, Mee, K, eta, I[I_ETAD], n)
+    # observation channels, each value / scale, clipped
+    lim = P[P_OBS_CLIP]
+    c0 = I[I_OBS_GYRO]
+    if c0 >= 0:
+        rg, rb = I[I_RN_GYRO], I[I_RN_BIAS]
+        for c in range(3):
+            if rb >= 0:
+                bias[e, c] += P[P_BIAS_STEP] * RN[o, rb + c]
+                v = (x[om + c] + bias[e, c] + P[P_GYRO_STD] * RN[o, rg + c]) / P[P_RATE_SCALE]
+            else:
+                v = x[om + c] / P[P_RATE_SCALE]
+            obs[o, c0 + c] = _clipped(v, lim)
+    c0 = I[I_OBS_ATT]
+    if c0 >= 0:
+        ra = I[I_RN_ATT]
+        for c in range(3):
+            v = err[o, c] + P[P_ATT_STD] * RN[o, ra + c] if ra >= 0 else err[o, c]
+            obs[o, c0 + c] = _clipped(v / P[P_ATT_SCALE], lim)
+    c0 = I[I_OBS_STRAIN]
+    if c0 >= 0:
+        rs = I[I_RN_STRAIN]
+        for g in range(ns):
+            v = strain[o, g] + P[P_STRAIN_STD] * RN[o, rs + g] if rs >= 0 else strain[o, g]
+            obs[o, c0 + g] = _clipped(v / P[P_STRAIN_SCALE], lim)
+    c0 = I[I_OBS_PREV]
+    if c0 >= 0:
+        for c in range(3):
+            obs[o, c0 + c] = _clipped(prev[e, c], lim)
+    c0 = I[I_OBS_TRUE]
+    if c0 >= 0:        # [R, e, V, omega, eta, eta_dot], clipped to 1e6
+        for c in range(3):
+            obs[o, c0 + c] = _clipped(x[c], 1e6)
+            obs[o, c0 + 3 + c] = _clipped(err[o, c], 1e6)
+            obs[o, c0 + 6 + c] = _clipped(x[I[I_V] + c], 1e6)
+            obs[o, c0 + 9 + c] = _clipped(x[om + c], 1e6)
+        for i in range(2 * n):
+            obs[o, c0 + 12 + i] = _clipped(x[eta + i], 1e6)
+    return en, rn
+
+
+@njit(**_OPTS)
+def sense(envs, rows, X, Lt, RN, bias, prev, smap, Mee, K, P, I, obs, err, strain, energy):
+    """Sensors of envs ``envs[j]`` into output rows ``rows[j]`` (random numbers ``RN[rows[j]]``):
+    a reset's observation."""
+    for j in range(envs.shape[0]):
+        _sense_row(envs[j], rows[j], X, Lt, RN, bias, prev, smap, Mee, K, P, I, obs, err, strain,
+                   energy)
+
+
+@njit(**_OPTS)
+def _terms(R, err, rate, energy, strain, tq, max_tq, a, a_prev, terminated, terms, o):
+    """Reward terms of one env (``RewardConfig``'s formulas; ``R`` = ``reward_params``) into
+    ``terms[:, o]``; returns their sum, the reward."""
+    P0 = P_REWARD
+    if R[P_VIB_STRAIN - P0] != 0.0:      # mean squared gauge strain
+        s = 0.0
+        for g in range(strain.shape[0]):
+            s += strain[g] * strain[g]
+        vib = R[P_VIB_STRAIN_W - P0] * s
+    else:                                # modal energy
+        vib = R[P_VIB_W - P0] * energy / R[P_ENERGY_SCALE - P0]
+    u = 0.0
+    d = 0.0
+    for c in range(3):
+        f = tq[c] / max_tq[c]
+        u += f * f
+        dc = a[c] - a_prev[c]
+        d += dc * dc
+    settled = (err < R[P_SETTLE_ANGLE - P0]) and (rate < R[P_SETTLE_RATE - P0]) and \
+        (energy < R[P_SETTLE_ENERGY - P0])
+    terms[0, o] = R[P_POINT_W - P0] * err / R[P_POINT_SCALE - P0]
+    terms[1, o] = vib
+    terms[2, o] = R[P_EFFORT_W - P0] * u
+    terms[3, o] = R[P_RATE_W - P0] * d
+    terms[4, o] = R[P_SETTLE_BONUS - P0] * (1.0 if settled else 0.0)
+    terms[5, o] = R[P_TERM_W - P0] * (1.0 if terminated else 0.0)
+    # summed in the order of the names, as sum(info['reward_terms'].values())
+    return 0.0 + terms[0, o] + terms[1, o] + terms[2, o] + terms[3, o] + terms[4, o] + terms[5, o]
+
+
+@njit(**_OPTS)
+def reward_rows(R, err, rate, energy, strain, tq, max_tq, a, a_prev, terminated, terms, reward):
+    """Reward terms (N_TERMS, B) and reward (B,) of a batch (``rewards.reward_terms``)."""
+    for b in range(err.shape[0]):
+        reward[b] = _terms(R, err[b], rate[b], energy[b], strain[b], tq[b], max_tq, a[b],
+                           a_prev[b], terminated[b], terms, b)
+
+
+@njit(**_OPTS)
+def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, smap, Mee, K, P, I,
+              obs, err, strain, energy, fastest, status, terms, reward):
+    """Everything after the physics for envs ``envs`` (one model group), in place on ``X``
+    (the stepped states, B x nx; ``X0`` the states before):
+
+    1. divergence check: a non-finite state or a hub rate ``|omega|`` turning more than
+       ``P[P_MAX_ROT]`` rad per step (``fastest[e]`` = ``|omega|``, inf when non-finite); such an
+       env, and one not ``active``, gets its state before the step back;
+    2. the sensors (:func:`_sense_row`; the previous-action channel shows ``action``);
+    3. the structural limit (true |strain| above ``max_strain`` at a gauge);
+    4. the reward terms, with termination = diverged or structural limit.
+
+    ``status[e]`` gets the ``BAD_*`` bits of what happened, and with ``BAD_NONFINITE`` the first
+    non-finite state component shifted by ``STATUS_SHIFT`` (the core words the reasons)."""
+    om, nx = I[I_OMEGA], X.shape[1]
+    R = P[P_REWARD:]
+    for j in range(envs.shape[0]):
+        e = envs[j]
+        finite = True
+        bad = 0
+        for c in range(nx):
+            if not math.isfinite(X[e, c]):
+                finite = False
+                bad = c
+                break
+        fa = math.hypot(math.hypot(X[e, om], X[e, om + 1]), X[e, om + 2]) if finite else math.inf
+        fastest[e] = fa
+        fast = finite and fa * P[P_DT] > P[P_MAX_ROT]
+        trusted = finite and not fast
+        st = 0 if finite else BAD_NONFINITE | (bad << STATUS_SHIFT)
+        if fast:
+            st |= BAD_FAST
+        if not trusted or not active[e]:
+            for c in range(nx):
+                X[e, c] = X0[e, c]
+        en, rn = _sense_row(e, e, X, Lt, RN, bias, action, smap, Mee, K, P, I, obs, err,
+                            strain, energy)
+        # structural limit: max |strain| > max_strain (a NaN strain never triggers it)
+        mx = 0.0
+        nan = False
+        for g in range(strain.shape[1]):
+            v = abs(strain[e, g])
+            if v != v:
+                nan = True
+            elif v > mx:
+                mx = v
+        over = trusted and not nan and mx > P[P_MAX_STRAIN]
+        if over:
+            st |= BAD_STRAIN
+        r = _terms(R, en, rn, energy[e], strain[e], tq[e], max_tq, action[e], a_prev[e],
+                   (not trusted) or over, terms, e)
+        reward[e] = r
+        if not math.isfinite(r):
+            st |= BAD_REWARD
+        status[e] = st

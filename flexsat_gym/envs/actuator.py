@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import compiled
 from .config import ActuatorConfig
 
 __all__ = ["Actuator", "validate_action"]
@@ -22,14 +23,15 @@ def validate_action(action, shape: tuple[int, ...]) -> np.ndarray:
     if raw.dtype.kind not in "iuf":   # numpy would turn "0.5" into 0.5 and True into 1.0
         raise ValueError(f"action: expected real numbers (an int or float array of shape {shape}), "
                          f"found {_kind(raw)}: {action!r}")
-    a = raw.astype(np.float64)
-    if a.shape != shape:
-        raise ValueError(f"action: expected shape {shape} in [-1, 1], found shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a))[0].tolist()
+    if raw.shape != shape:
+        raise ValueError(f"action: expected shape {shape} in [-1, 1], found shape {raw.shape}")
+    a = raw.astype(np.float64, order="C")
+    first = compiled.clip_action(a)      # clips in place unless an entry is NaN/inf
+    if first >= 0:
+        bad = [int(i) for i in np.unravel_index(first, shape)]
         raise ValueError(f"action: expected finite values in [-1, 1], found {a[tuple(bad)]!r} "
                          f"at index {bad}")
-    return np.clip(a, -1.0, 1.0)
+    return a
 
 
 def _kind(a: np.ndarray) -> str:
@@ -45,6 +47,7 @@ class Actuator:
         self.cfg = cfg
         self.max_torque = np.asarray(cfg.max_torque, dtype=np.float64)
         self.sat = self.max_torque if cfg.saturation is None else np.asarray(cfg.saturation, float)
+        self._neg_sat = -self.sat
         tc = cfg.lag_time_constant
         self.alpha = 1.0 - np.exp(-dt / tc) if tc > 0 else 1.0
         self.max_delta = None if cfg.rate_limit is None else cfg.rate_limit * dt
@@ -66,5 +69,6 @@ class Actuator:
         tq = cmd if self.alpha == 1.0 else prev + self.alpha * (cmd - prev)
         if self.max_delta is not None:
             tq = prev + np.clip(tq - prev, -self.max_delta, self.max_delta)
-        self.torque = np.clip(tq, -self.sat, self.sat)
+        # saturation: np.clip(tq, -sat, sat), in place (tq is a new array at this point)
+        self.torque = np.minimum(np.maximum(tq, self._neg_sat, out=tq), self.sat, out=tq)
         return self.torque

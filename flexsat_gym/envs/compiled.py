@@ -282,8 +282,10 @@ def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, sma
     4. the reward terms, with termination = diverged or structural limit.
 
     ``status[e]`` gets the ``BAD_*`` bits of what happened, and with ``BAD_NONFINITE`` the first
-    non-finite state component shifted by ``STATUS_SHIFT`` (the core words the reasons)."""
+    non-finite state component shifted by ``STATUS_SHIFT`` (the core words the reasons).
+    Returns the number of envs with a non-zero status."""
     om, nx = I[I_OMEGA], X.shape[1]
+    flagged = 0
     R = P[P_REWARD:]
     for j in range(envs.shape[0]):
         e = envs[j]
@@ -324,3 +326,6 @@ def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, sma
         if not math.isfinite(r):
             st |= BAD_REWARD
         status[e] = st
+        if st:
+            flagged += 1
+    return flagged

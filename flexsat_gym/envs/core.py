@@ -64,7 +64,7 @@ def left_product_matrix(p: np.ndarray) -> np.ndarray:
 class _ModelEntry:
     """A model and what the hot path needs from it (computed once)."""
 
-    def __init__(self, model: HybridModel, stations, params: dict) -> None:
+    def __init__(self, model: HybridModel, stations, params: dict, method: str) -> None:
         self.model = model
         smap, self.gauge_labels = strain_map(model, stations)
         self.strain_map = np.ascontiguousarray(smap, dtype=np.float64)
@@ -72,7 +72,8 @@ class _ModelEntry:
         self.arrays = (self.strain_map, np.ascontiguousarray(model.inv.Mee, dtype=np.float64),
                        np.ascontiguousarray(model.inv.K, dtype=np.float64))
         self.params = params
-        model.integrator()   # build the step's matrix exponentials now, not on the first step
+        # the step's integrator (its matrix exponentials are built now, not on the first step)
+        self.integrator = model.integrator(method=method)
 
 
 class FlexSatCore:
@@ -134,6 +135,8 @@ class FlexSatCore:
         self._groups: list | None = None
         self._all = np.arange(B)
         self._active_all = np.ones(B, dtype=np.bool_)
+        self._no_u = np.zeros((B, 0))                     # no uniform numbers (most tasks)
+        self._no_reason = np.full(B, "", dtype=object)
 
     # ----------------------------------------------------------------- models
     @property
@@ -178,7 +181,8 @@ class FlexSatCore:
                                 dt=self.cfg.dt)
             if full["damping_ratio"] is None:
                 full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
-            self._entries.append(_ModelEntry(model, self.cfg.sensors.strain_stations, full))
+            self._entries.append(_ModelEntry(model, self.cfg.sensors.strain_stations, full,
+                                             self.cfg.integrator))
             self._keys[key] = len(self._entries) - 1
             self._param_rows = np.vstack([self._param_rows, [full[k] for k in PHYSICS_KEYS]])
         return self._keys[key]
@@ -286,6 +290,14 @@ class FlexSatCore:
 
     def _rows(self, idx, rngs=None):
         """Consume one row of random numbers for envs ``idx`` (refilling used-up blocks)."""
+        if idx is self._all:            # every env (the step without autoresets): no copies
+            p = self._ptr
+            if rngs is not None and p.max() >= NOISE_BLOCK:   # once per NOISE_BLOCK steps
+                for i in np.flatnonzero(p >= NOISE_BLOCK):
+                    self._refill(int(i), rngs[int(i)])
+            rows = self._blockN[idx, p], (self._blockU[idx, p] if self.n_uniform else self._no_u)
+            p += 1
+            return rows
         p = self._ptr[idx]
         if rngs is not None and (p >= NOISE_BLOCK).any():   # once per NOISE_BLOCK steps per env
             for j in np.flatnonzero(p >= NOISE_BLOCK):
@@ -320,11 +332,11 @@ class FlexSatCore:
         x = self.x
         groups = self.groups()
         if len(groups) == 1:
-            xn = self._step_group(self._entries[groups[0][0]].model, x, total)
+            xn = self._step_group(self._entries[groups[0][0]], x, total)
         else:
             xn = np.empty_like(x)
             for k, g in groups:
-                xn[g] = self._step_group(self._entries[k].model, x[g], total[g])
+                xn[g] = self._step_group(self._entries[k], x[g], total[g])
         prev, self.prev_action = self.prev_action, action.copy()
         obs = np.empty((B, self.layout.size), dtype=np.float32)
         err, strain = np.empty((B, 3)), np.empty((B, self.layout.n_strain))
@@ -332,17 +344,18 @@ class FlexSatCore:
         status = np.empty(B, dtype=np.int64)
         terms = np.empty((compiled.N_TERMS, B))
         act = self._active_all if active is None else active
+        flagged = 0
         for k, g in groups:
-            compiled.post_step(self._all if isinstance(g, slice) else g, xn, x, act, self._Lt, rn,
+            flagged += compiled.post_step(self._all if isinstance(g, slice) else g, xn, x, act, self._Lt, rn,
                                self.gyro_bias, self.prev_action, prev, tq,
                                self.actuator.max_torque, *self._entries[k].arrays, self._P,
                                self._I, obs, err, strain, energy, fastest, status, terms, reward)
         self.x = xn
         self.steps += 1
         terms = dict(zip(REWARD_TERMS, terms))
-        reason = np.full(B, "", dtype=object)
+        reason = self._no_reason.copy()
         detail: dict = {}
-        if status.any():              # an episode ends, or a reward came out non-finite
+        if flagged:                   # an episode ends, or a reward came out non-finite
             terminated = self._reasons(status, fastest, strain, reason, detail)
             if (status & compiled.BAD_REWARD).any():   # a non-finite reward never leaves the env
                 reward = self._finite_reward(terms, (status & compiled.BAD_REWARD) != 0,
@@ -359,16 +372,19 @@ class FlexSatCore:
         return obs, reward, terminated, info
 
     # ----------------------------------------------------------------- divergence
-    def _step_group(self, model: HybridModel, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """``model.step`` of a group; a member whose step diverges (the kernel raises
-        :class:`SimulationDivergedError`) comes back as NaN rows, the others are stepped."""
+    @staticmethod
+    def _step_group(entry: _ModelEntry, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``model.step`` of a group (its cached integrator); a member whose step diverges (the
+        kernel raises :class:`SimulationDivergedError`) comes back as NaN rows, the others are
+        stepped."""
+        step = entry.integrator.step
         try:
-            return model.step(x, u, method=self.cfg.integrator)
+            return step(x, u)
         except SimulationDivergedError:
             out = np.full_like(x, np.nan)
             for r in range(len(x)):    # only after a divergence: find the member(s)
                 try:
-                    out[r] = model.step(x[r:r + 1], u[r:r + 1], method=self.cfg.integrator)[0]
+                    out[r] = step(x[r:r + 1], u[r:r + 1])[0]
                 except SimulationDivergedError:
                     pass
             return out
@@ -441,18 +457,24 @@ class FlexSatCore:
         return {"obs": obs, "err": err, "strain": strain, "energy": energy}
 
     def _info(self, idx, meas, dist, terms, reason) -> dict:
+        if idx is self._all:
+            def rows(a):
+                return a.copy()
+        else:
+            def rows(a):
+                return a[idx]                          # (fancy indexing copies)
         return {
-            "state": self.x[idx].copy(),
+            "state": rows(self.x),
             "reward_terms": terms,
             "reason": reason,
             "attitude_error": meas["err"],
-            "target_attitude": self.q_target[idx].copy(),
-            "torque": self.actuator.torque[idx].copy(),
+            "target_attitude": rows(self.q_target),
+            "torque": rows(self.actuator.torque),
             "disturbance_torque": dist,
             "elastic_energy": meas["energy"],
             "strain": meas["strain"],
-            "time": self.steps[idx] * self.dt,
-            "model_index": self.model_idx[idx].copy(),
+            "time": rows(self.steps) * self.dt,
+            "model_index": rows(self.model_idx),
         }
 
 

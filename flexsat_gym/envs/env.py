@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 from dataclasses import fields
 from typing import Any
@@ -16,7 +17,7 @@ from .core import DesignAPI, FlexSatCore
 from .info_format import check_info_format, flat_info
 from .render import FrameRenderer
 
-__all__ = ["FlexSatEnv", "unbatch_info", "check_keywords", "render_modes"]
+__all__ = ["FlexSatEnv", "Info", "unbatch_info", "check_keywords", "render_modes"]
 
 #: the keyword arguments the envs take besides their own: the sections of :class:`EnvConfig`
 CONFIG_KEYWORDS = tuple(f.name for f in fields(EnvConfig))
@@ -304,19 +305,42 @@ def _rerun_recorder_class():
     return RerunRecorder
 
 
-def unbatch_info(info: dict, i: int = 0) -> dict:
+class Info(dict):
+    """The single env's ``info``: a plain ``dict`` in every respect but one, its deep copy is
+    quick (SB3's ``DummyVecEnv`` deep-copies every env's info at every step, which took longer
+    than the step itself).  Arrays are copied, numbers and strings kept, flat dicts of them
+    rebuilt; anything else (what wrappers may add) goes through ``copy.deepcopy``."""
+
+    __slots__ = ()
+
+    def __deepcopy__(self, memo: dict) -> "Info":
+        out = Info(self)
+        memo[id(self)] = out
+        for k, v in self.items():
+            t = type(v)
+            if t is np.ndarray and v.dtype != object:
+                out[k] = v.copy()
+            elif t is dict and all(type(x) in _ATOMIC for x in v.values()):
+                out[k] = dict(v)
+            elif t not in _ATOMIC:
+                out[k] = copy.deepcopy(v, memo)
+        return out
+
+
+_ATOMIC = (float, int, str, bool, type(None))
+
+
+def unbatch_info(info: dict, i: int = 0) -> Info:
     """Member ``i`` of a batched info dict (arrays -> rows / Python scalars)."""
-    out = {}
+    out = Info()
     for k, v in info.items():
-        if k == "reward_terms":
-            out[k] = {n: float(t[i]) for n, t in v.items()}
-        elif k == "reason":
-            out[k] = str(v[i])
+        if type(v) is np.ndarray:
+            out[k] = v[i] if v.ndim > 1 else str(v[i]) if k == "reason" else v[i].item()
+        elif k == "reward_terms":
+            out[k] = {n: t[i].item() for n, t in v.items()}
         elif k == "reason_detail":
             if i in v:
                 out[k] = v[i]
-        elif isinstance(v, np.ndarray):
-            out[k] = v[i].item() if v.ndim == 1 else v[i]
         else:
             out[k] = v
     return out

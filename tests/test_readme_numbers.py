@@ -1,6 +1,6 @@
-"""The physics figures the README and docs/physics.md publish, asserted within 10x of the
-published value (not at loose bounds a wrong model would also pass): momentum drift 3e-14 and
-energy drift 3e-11 (torque-free tumbling), Kane–Ryan–Banerjee spin-up tip peak 0.57 m with
+"""The physics figures the README and docs/physics.md publish: the drift bounds (momentum drift
+5e-14, energy drift 1e-10 in torque-free tumbling) hold as published, and are not loose bounds
+a wrong model would also pass (each within 3x of what is measured); Kane–Ryan–Banerjee spin-up tip peak 0.57 m with
 stiffening, > 6 km without.  The published numbers are read from the docs, so a changed doc and
 a changed model cannot drift apart silently."""
 
@@ -42,17 +42,18 @@ def tumbling():
 
 def test_momentum_drift_is_the_published_one(tumbling):
     pub = _published(r"momentum drift ≤ ([0-9.]+e-?[0-9]+)")
-    assert pub == pytest.approx(3e-14, rel=0.5)
-    for model, xs in tumbling.values():   # measured 2.3e-14 .. 4.4e-14
-        assert rel_drift(model.linear_momentum(xs)) < 10 * pub
-        assert rel_drift(model.angular_momentum(xs)) < 10 * pub
+    assert pub == pytest.approx(5e-14, rel=0.5)
+    drifts = [rel_drift(f(xs)) for model, xs in tumbling.values()   # 2.3e-14 .. 4.4e-14
+              for f in (model.linear_momentum, model.angular_momentum)]
+    assert max(drifts) <= pub and max(drifts) > pub / 3
 
 
 def test_energy_drift_without_stiffening_is_the_published_one(tumbling):
     pub = _published(r"energy \(no stiffening\) ≤ ([0-9.]+e-?[0-9]+)")
     model, xs = tumbling[False]
     E = model.energy(xs)
-    assert np.abs(E - E[0]).max() / E[0] < 10 * pub   # measured 4.8e-11
+    drift = np.abs(E - E[0]).max() / E[0]              # measured 4.8e-11
+    assert pub / 3 < drift <= pub
 
 
 def test_kane_tip_peak_is_the_published_one():

@@ -13,6 +13,10 @@ TINY = {
     "ppo": ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1"],
     "sac": ["n_envs:2", "learning_starts:64", "batch_size:32", "gradient_steps:1", "buffer_size:2000"],
     "td3": ["n_envs:2", "learning_starts:64", "batch_size:32", "gradient_steps:1", "buffer_size:2000"],
+    "recurrent_ppo": ["n_envs:2", "n_steps:64", "batch_size:64", "n_epochs:1",
+                      "policy_kwargs:{net_arch: [16], lstm_hidden_size: 8}"],
+    "tqc": ["n_envs:2", "learning_starts:64", "batch_size:32", "gradient_steps:1", "buffer_size:2000",
+            "policy_kwargs:{net_arch: [32, 32], n_critics: 2, n_quantiles: 5}", "top_quantiles_to_drop_per_net:1"],
 }
 ARTEFACTS = ("model.zip", "vecnormalize.npz", "config.yaml", "command.txt", "run.json", "eval_log.csv",
              "monitor.csv", "logs/progress.csv")
@@ -24,7 +28,7 @@ def _train(out, algo="ppo", steps=256, extra=(), env="FlexSat-Vibration-v0"):
                  "--checkpoint-every", "128", "--no-progress"])
 
 
-@pytest.mark.parametrize("algo", ["ppo", "sac", "td3"])
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "recurrent_ppo", "tqc"])
 def test_smoke_training_writes_and_reloads(algo, tmp_path, capsys):
     out = tmp_path / f"{algo}_run"
     assert _train(out, algo) == 0, capsys.readouterr().err

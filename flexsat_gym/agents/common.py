@@ -22,7 +22,10 @@ from flexsat_gym._files import check_writable  # noqa: F401  (re-exported for th
 from flexsat_gym._yaml import MAX_BYTES, YamlError
 from flexsat_gym._yaml import load as load_yaml
 
-ALGOS = ("ppo", "sac", "td3")
+#: algorithms of `flexsat train` (stable-baselines3; recurrent_ppo and tqc from sb3-contrib)
+ALGOS = ("ppo", "sac", "td3", "recurrent_ppo", "tqc")
+#: rl-baselines3-zoo's names for the same algorithms
+ALGO_ALIASES = {"ppo_lstm": "recurrent_ppo"}
 BASELINE_POLICIES = ("zero", "pd", "lqr", "lqg", "shaped")
 #: privileged reference policies (flexsat_gym.control.oracle): the 100 of the normalised score,
 #: never ranked as controllers
@@ -58,6 +61,11 @@ SCRIPT_KEYS = {
     "noise_std": "std of the exploration noise (fraction of the action range)",
     "action_scale": "the env receives action_scale x the policy's action (agents.wrappers)",
     "residual": "residual policy learning on a baseline: env action = baseline + action_scale x policy",
+    "time_feature": "append 1 - t/T to the observation (sb3-contrib's TimeFeatureWrapper; T the env's step "
+                    "limit, or the integer given; agents.wrappers)",
+    "residual_steps": "with residual: the correction acts in the first N steps of an episode only",
+    "observe_base": "with residual: append the baseline's command to the observation",
+    "frame_stack": "stack the last N observations (SB3 VecFrameStack, after VecNormalize, as rl-zoo3)",
 }
 
 
@@ -99,6 +107,7 @@ def check_env_id(env_id: str) -> str:
 
 def check_algo(algo: str) -> str:
     a = str(algo).lower()
+    a = ALGO_ALIASES.get(a, a)
     if a not in ALGOS:
         raise AgentsError(suggest(str(algo), ALGOS, "algorithm"))
     return a
@@ -163,6 +172,12 @@ def _algo_params(algo: str) -> set[str]:
 def algo_class(algo: str):
     import stable_baselines3 as sb3
 
+    if algo in ("recurrent_ppo", "tqc"):
+        try:
+            import sb3_contrib
+        except ImportError:
+            raise AgentsError(f"--algo {algo}: needs sb3-contrib (pip install 'flexsat-gym[train]')") from None
+        return {"recurrent_ppo": sb3_contrib.RecurrentPPO, "tqc": sb3_contrib.TQC}[algo]
     return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
 
 

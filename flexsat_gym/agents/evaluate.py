@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .common import (
+    ALGOS,
     BASELINE_POLICIES,
     PRIVILEGED_POLICIES,
     AgentsError,
@@ -75,7 +76,10 @@ examples:
 
 
 def check_spaces(policy: TrainedPolicy, env_id: str, obs_space, act_space) -> None:
+    from .policies import policy_observation_space
+
     ms, ma = policy.model.observation_space, policy.model.action_space
+    obs_space = policy_observation_space(obs_space, policy.io_spec)
     if tuple(ms.shape) != tuple(obs_space.shape):
         other = f" (trained on {policy.env_id})" if policy.env_id else ""
         raise AgentsError(f"the model{other} expects observations of shape {tuple(ms.shape)}, but {env_id} "
@@ -448,7 +452,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--episodes", type=int, default=10, metavar="N", help="episodes (default 10)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="episode i is reset with seed S+i (default 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (must not exist unless --force)")
-    p.add_argument("--algo", default=None, choices=("ppo", "sac", "td3"),
+    p.add_argument("--algo", default=None, choices=ALGOS,
                    help="algorithm of a saved model (default: from its run.json or the file)")
     p.add_argument("--pointing-tol-deg", type=float, default=float(np.degrees(POINTING_TOL_RAD)), metavar="DEG",
                    help=f"settling: pointing tolerance [deg] (default {np.degrees(POINTING_TOL_RAD):g})")

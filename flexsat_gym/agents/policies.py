@@ -240,14 +240,16 @@ def _zip_data(path: Path) -> dict:
 
 
 def model_algo(path: str | os.PathLike) -> str | None:
-    """``ppo``, ``sac`` or ``td3``: the algorithm that saved a model, from the readable part of
-    its ``data`` JSON (None when it cannot be told)."""
+    """``ppo``, ``sac``, ``td3``, ``recurrent_ppo`` or ``tqc``: the algorithm that saved a
+    model, from the readable part of its ``data`` JSON (None when it cannot be told)."""
     try:
         data = _zip_data(Path(path))
     except AgentsError:
         return None
     module = str((data.get("policy_class") or {}).get("__module__", ""))
-    for name in ("sac", "td3"):
+    if module.startswith("sb3_contrib.ppo_recurrent."):
+        return "recurrent_ppo"
+    for name in ("sac", "td3", "tqc"):
         if f".{name}." in module:
             return name
     if "clip_range" in data and "common.policies" in module:
@@ -342,6 +344,11 @@ def _custom_objects(data: dict, algo: str, path: Path, hyperparams: dict, obs_sp
         elif key == "train_freq":       # SB3 converts an int or (n, unit) itself
             v = hyperparams.get(key, inspect.signature(cls.__init__).parameters[key].default)
             out[key] = tuple(v) if isinstance(v, list) else v
+        elif key == "target_entropy":   # TQC stores its numpy scalar pickled
+            v = hyperparams.get(key, "auto")
+            if v == "auto":   # the algorithm's own rule: -dim(action space)
+                v = -float(np.prod((data.get("action_space") or {}).get("_shape") or ()))
+            out[key] = float(v)
         elif key in ("_last_obs", "_last_original_obs", "_last_episode_starts",
                      "ep_info_buffer", "ep_success_buffer", "action_noise"):
             out[key] = None     # training-loop state: rebuilt by learn(); noise from the run
@@ -379,49 +386,110 @@ def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, 
 
 
 # --------------------------------------------------------------------------- policies
+#: hyperparameters that shape a trained policy's inputs and outputs (agents.wrappers)
+IO_KEYS = ("action_scale", "residual", "time_feature", "observe_base", "frame_stack",
+           "residual_steps")
+
+
 class TrainedPolicy:
-    """A saved SB3 model with its observation statistics and action transform: the policy as
-    it acted in training.  ``bind(env)`` before ``predict`` (a residual needs the env)."""
+    """A saved SB3 model with its observation statistics, observation augmentation, frame
+    stacking and action transform: the policy as it acted in training.  ``io`` holds the run's
+    :data:`IO_KEYS` hyperparameters.  ``bind(env)`` before ``predict`` (a residual needs the
+    env, a time feature its step limit)."""
 
     def __init__(self, model, normalizer=None, algo: str = "", env_id: str | None = None,
-                 transform: tuple = (1.0, None)) -> None:
+                 io: dict | None = None) -> None:
         self.model, self.normalizer, self.algo, self.env_id = model, normalizer, algo, env_id
         self.observation_space = model.observation_space
-        self.transform_spec = (float(transform[0]), transform[1] or None)
-        self._transform = None
+        io = dict(io or {})
+        self.io_spec = {k: io[k] for k in IO_KEYS if io.get(k) not in (None, False)}
+        self.io_spec["action_scale"] = float(io.get("action_scale", 1.0))
+        self._io = None
+        self._stack = None
 
     @property
     def label(self) -> str:
-        """``ppo``, or ``ppo+residual_pd(x0.05)`` for a residual policy."""
-        scale, residual = self.transform_spec
+        """``ppo``, or ``ppo+residual_lqg(x0.1)`` for a residual policy (``+time``: time
+        feature, ``+base_obs``: it observes the base command, ``+stack4``: 4 stacked frames)."""
+        spec = self.io_spec
+        scale, residual = spec["action_scale"], spec.get("residual")
+        name = self.algo
         if residual:
-            return f"{self.algo}+residual_{residual}(x{scale:g})"
-        return self.algo if scale == 1.0 else f"{self.algo}(x{scale:g})"
+            name += f"+residual_{residual}(x{scale:g}"
+            name += f", first {spec['residual_steps']} steps)" if spec.get("residual_steps") else ")"
+        elif scale != 1.0:
+            name += f"(x{scale:g})"
+        if spec.get("observe_base"):
+            name += "+base_obs"
+        if spec.get("time_feature"):
+            name += "+time"
+        if int(spec.get("frame_stack") or 1) > 1:
+            name += f"+stack{int(spec['frame_stack'])}"
+        return name
+
+    @property
+    def needs_bind(self) -> bool:
+        return bool(self.io_spec.get("residual") or self.io_spec.get("time_feature")
+                    or self.io_spec["action_scale"] != 1.0)
 
     def bind(self, env) -> TrainedPolicy:
-        """Attach the env (single or vector): needed by a residual policy's base controller."""
-        from .wrappers import ActionTransform
+        """Attach the env (single or vector): needed by a residual policy's base controller
+        and by the time feature (the env's step limit)."""
+        from .wrappers import FrameStacker, agent_io_from_hyperparams
 
-        scale, residual = self.transform_spec
-        self._transform = None if (scale == 1.0 and not residual) else \
-            ActionTransform(scale, residual, env)
+        self._io = agent_io_from_hyperparams(self.io_spec, env, _max_steps(env)) \
+            if self.needs_bind else None
+        n = int(self.io_spec.get("frame_stack") or 1)
+        self._stack = FrameStacker(n) if n > 1 else None
         return self
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         raw = np.asarray(obs, dtype=np.float32)
-        obs = raw
-        if self.normalizer is not None:
-            obs = self.normalizer.normalize_obs(raw).astype(np.float32)
-        action, state = self.model.predict(obs, state=state, episode_start=episode_start,
-                                           deterministic=deterministic)
-        if self._transform is None and self.transform_spec != (1.0, None):
+        if self._io is None and self.needs_bind:
             raise RuntimeError("TrainedPolicy: call bind(env) first (the policy transforms "
-                               "its actions)")
-        if self._transform is not None:
-            start = np.asarray(self._transform.state is None if episode_start is None
-                               else episode_start, dtype=bool)
-            action = self._transform(raw, action, start)
+                               "its observations or actions)")
+        single = raw.ndim == 1
+        R = raw[None] if single else raw
+        if episode_start is None:
+            start = np.full(len(R), state is None)
+        else:
+            start = np.asarray(episode_start, dtype=bool).reshape(-1)
+        o = self._io.observe(R, start) if self._io is not None else R
+        if self.normalizer is not None:
+            o = self.normalizer.normalize_obs(o).astype(np.float32)
+        if self._stack is not None:
+            o = self._stack(o, start)
+        action, state = self.model.predict(o[0] if single else o, state=state,
+                                           episode_start=episode_start,
+                                           deterministic=deterministic)
+        if self._io is not None:
+            a = np.asarray(action).reshape(len(R), -1)
+            action = self._io.act(a)
+            action = action[0] if single else action
         return action, state
+
+
+def policy_observation_space(space, io: dict | None):
+    """The observation space the policy network sees for an env observation ``space``: with
+    the time feature and base command of ``io`` appended, times ``frame_stack``."""
+    from .wrappers import augmented_space, extra_dims
+
+    io = io or {}
+    return augmented_space(space, extra_dims(io), int(io.get("frame_stack") or 1))
+
+
+def _max_steps(env) -> int | None:
+    """The step limit of a FlexSat env (single or vector), for the time feature."""
+    base = getattr(env, "unwrapped", env)
+    for obj in (env, base):
+        for attr in ("max_episode_steps", "_max_episode_steps"):
+            v = getattr(obj, attr, None)
+            if isinstance(v, (int, np.integer)) and v > 0:
+                return int(v)
+        spec = getattr(obj, "spec", None)
+        if spec is not None and getattr(spec, "max_episode_steps", None):
+            return int(spec.max_episode_steps)
+    return None
 
 
 def run_config(model_path: Path) -> dict:
@@ -455,14 +523,18 @@ def load_trained(path: str | os.PathLike, algo: str | None = None, *, env=None,
     statistics and action transform; bound to ``env`` when given (its spaces are checked)."""
     p = model_file(path)
     run = run_config(p)
+    from .common import ALGO_ALIASES, ALGOS
+
     name = (algo or run.get("algo") or model_algo(p) or "").lower()
-    if name not in ("ppo", "sac", "td3"):
+    name = ALGO_ALIASES.get(name, name)
+    if name not in ALGOS:
         raise AgentsError(f"policy {str(p)!r}: cannot tell which algorithm saved it; pass "
-                          f"--algo ppo|sac|td3")
+                          f"--algo {'|'.join(ALGOS)}")
     hp = run.get("hyperparams") if isinstance(run.get("hyperparams"), dict) else {}
     obs_space = act_space = None
     if env is not None:
-        obs_space = getattr(env, "single_observation_space", env.observation_space)
+        obs_space = policy_observation_space(
+            getattr(env, "single_observation_space", env.observation_space), hp)
         act_space = getattr(env, "single_action_space", env.action_space)
     model = load_model(p, name, obs_space=obs_space, act_space=act_space, hyperparams=hp,
                        trust_pickle=trust_pickle)
@@ -470,9 +542,9 @@ def load_trained(path: str | os.PathLike, algo: str | None = None, *, env=None,
     npath = normalizer_path(p)
     if npath is not None:
         norm = _obs_normalizer(load_normalizer(npath, trust_pickle))
-        if norm.mean.shape != tuple(model.observation_space.shape):
+        n_stack = int(hp.get("frame_stack") or 1)   # statistics are of one (unstacked) frame
+        if (norm.mean.shape[0] * n_stack,) != tuple(model.observation_space.shape):
             raise AgentsError(f"{npath}: statistics of shape {norm.mean.shape} do not fit the "
                               f"model's observations {tuple(model.observation_space.shape)}")
-    pol = TrainedPolicy(model, norm, name, run.get("env_id"),
-                        transform=(float(hp.get("action_scale", 1.0)), hp.get("residual")))
+    pol = TrainedPolicy(model, norm, name, run.get("env_id"), io=hp)
     return pol.bind(env) if env is not None else pol

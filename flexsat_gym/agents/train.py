@@ -1,5 +1,6 @@
-"""``flexsat train``: PPO, SAC or TD3 (stable-baselines3) on a FlexSat env through the native
-batched vector env, with hyperparameters from ``configs/hyperparams/<algo>.yml``."""
+"""``flexsat train``: PPO, SAC, TD3 (stable-baselines3), RecurrentPPO or TQC (sb3-contrib) on a
+FlexSat env through the native batched vector env, with hyperparameters from
+``configs/hyperparams/<algo>.yml``."""
 
 from __future__ import annotations
 
@@ -40,14 +41,21 @@ from .policies import (
 )
 
 DESCRIPTION = """\
-Train a stable-baselines3 agent (ppo, sac, td3) on a FlexSat env, stepping the native batched
+Train an agent on a FlexSat env: ppo, sac, td3 (stable-baselines3), recurrent_ppo (an LSTM
+policy; rl-zoo3's name ppo_lstm is accepted) or tqc (sb3-contrib), stepping the native batched
 vector env (n_envs from the hyperparameters) through the SB3 adapter.
 
 Hyperparameters: configs/hyperparams/<algo>.yml (rl-baselines3-zoo shape: a `default` section
 and one section per env id, merged in that order), then --hyperparams KEY:VALUE overrides (values
-are YAML). Besides the SB3 arguments of the algorithm, the keys n_envs, n_timesteps, policy,
-normalize (VecNormalize of observations and rewards; saved with the model), env_kwargs,
-eval_env_kwargs, noise_type and noise_std are understood. Unknown keys are errors (file:line).
+are YAML). Besides the arguments of the algorithm, the keys n_envs, n_timesteps, policy,
+normalize (VecNormalize of observations and rewards; saved with the model), frame_stack (the
+last N observations, SB3's VecFrameStack after VecNormalize, as rl-zoo3), env_kwargs,
+eval_env_kwargs, noise_type and noise_std are understood, and the agent-side transforms
+(flexsat_gym.agents.wrappers; applied the same way by `flexsat evaluate`): action_scale,
+residual (residual learning on a baseline: env action = baseline + action_scale x policy),
+residual_steps (the residual acts in the first N steps only), observe_base (the baseline's
+command in the observation), time_feature (1 - t/T in the observation). Unknown keys are errors
+(file:line).
 
 The run folder --out (written as a hidden .partial folder beside it and renamed at the end;
 removed if the run fails) holds:
@@ -72,6 +80,9 @@ examples:
       --resume runs/ppo_vib/checkpoints/rl_model_400000_steps.zip
 """
 
+#: the policy class when the hyperparameters name none
+DEFAULT_POLICY = {"recurrent_ppo": "MlpLstmPolicy"}
+
 #: held-out evaluation seeds: episode i of every periodic evaluation uses EVAL_SEED + i
 EVAL_SEED = 100_000
 
@@ -87,7 +98,7 @@ def build_algo_kwargs(algo: str, hp: dict, n_actions: int) -> dict:
         kw["policy_kwargs"] = parse_policy_kwargs(kw["policy_kwargs"])
     if "train_freq" in kw and isinstance(kw["train_freq"], list):
         kw["train_freq"] = tuple(kw["train_freq"])
-    if algo in ("td3", "sac") and hp.get("noise_type"):
+    if algo in ("td3", "sac", "tqc") and hp.get("noise_type"):
         from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
 
         std = float(hp.get("noise_std", 0.1)) * np.ones(n_actions)
@@ -123,7 +134,6 @@ def make_callbacks(tmp: Path, hp: dict, n_envs: int, checkpoint_every: int, eval
     from .policies import TrainedPolicy
     from .metrics import aggregate, episode_metrics, root_strain_columns
 
-    transform = (float(hp.get("action_scale", 1.0)), hp.get("residual") or None)
 
     class EvalLog(BaseCallback):
         """Deterministic evaluation on fixed seeds every ``eval_every`` steps -> eval_log.csv."""
@@ -146,9 +156,9 @@ def make_callbacks(tmp: Path, hp: dict, n_envs: int, checkpoint_every: int, eval
             return True
 
         def evaluate(self) -> dict:
-            venv = self.model.get_env()
-            norm = ObsNormalizer.from_vec_normalize(venv) if hasattr(venv, "obs_rms") else None
-            pol = TrainedPolicy(self.model, norm, "", transform=transform)
+            vn = self.model.get_vec_normalize_env()
+            norm = ObsNormalizer.from_vec_normalize(vn) if vn is not None else None
+            pol = TrainedPolicy(self.model, norm, "", io=hp)
             trajs, _, labels = rollout(env_id, pol, eval_episodes, EVAL_SEED, eval_env_kwargs)
             cols = root_strain_columns(labels)
             m = aggregate([episode_metrics(tr, cols) for tr in trajs])
@@ -223,14 +233,14 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
             venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, **env_kwargs)
         except (ValueError, TypeError) as exc:
             raise AgentsError(f"{env_id}: invalid env_kwargs {env_kwargs}: {exc}") from None
-        scale, residual = float(hp.get("action_scale", 1.0)), hp.get("residual") or None
-        if scale != 1.0 or residual:
-            from .wrappers import ActionTransformVecEnv
+        from .wrappers import AgentIOVecEnv, agent_io_from_hyperparams
 
-            try:
-                venv = ActionTransformVecEnv(venv, scale, residual)
-            except ValueError as exc:
-                raise AgentsError(f"residual {residual!r}: {exc}") from None
+        try:
+            io = agent_io_from_hyperparams(hp, venv.unwrapped, venv.unwrapped.max_episode_steps)
+        except ValueError as exc:
+            raise AgentsError(f"hyperparameters ({hp.get('_source')}): {exc}") from None
+        if not io.identity:
+            venv = AgentIOVecEnv(venv, io)
         venv = VecMonitor(venv, filename=str(tmp / "monitor.csv"))
         norm = hp.get("normalize", False)
         if resume_path is not None:
@@ -244,9 +254,16 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
             nkw = dict(norm) if isinstance(norm, dict) else {}
             nkw.setdefault("gamma", float(hp.get("gamma", 0.99)))
             venv = VecNormalize(venv, **nkw)
+        n_stack = 1 if hp.get("frame_stack") is None else hp["frame_stack"]
+        if isinstance(n_stack, bool) or not isinstance(n_stack, int) or n_stack < 1:
+            raise AgentsError(f"frame_stack: expected an integer >= 1, found {n_stack!r}")
+        if n_stack > 1:      # after VecNormalize, as rl-baselines3-zoo stacks
+            from stable_baselines3.common.vec_env import VecFrameStack
+
+            venv = VecFrameStack(venv, n_stack)
         cls = algo_class(algo)
         kw = build_algo_kwargs(algo, hp, venv.action_space.shape[0])
-        policy = hp.get("policy", "MlpPolicy")
+        policy = hp.get("policy", DEFAULT_POLICY.get(algo, "MlpPolicy"))
         try:
             if resume_path is not None:
                 try:
@@ -299,8 +316,8 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
         if status == "completed":
             cbs[-1].evaluate()       # final point of the learning curve
         model.save(str(tmp / "model.zip"))
-        if isinstance(venv, VecNormalize):
-            save_normalizer(venv, tmp / NORMALIZER_FILE)
+        if model.get_vec_normalize_env() is not None:    # under VecFrameStack too
+            save_normalizer(model.get_vec_normalize_env(), tmp / NORMALIZER_FILE)
         run = {**resolved, "status": status, "trained_timesteps": model.num_timesteps - steps0,
                "total_timesteps": model.num_timesteps, "wall_time_s": wall,
                "steps_per_s": (model.num_timesteps - steps0) / max(wall, 1e-9), "n_envs": n_envs,
@@ -374,7 +391,9 @@ def _check_resume_env(resume: str, path: Path, env_id: str) -> None:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("env_id", metavar="ENV_ID", help="FlexSat env id, e.g. FlexSat-Vibration-v0")
-    p.add_argument("--algo", required=True, metavar="ppo|sac|td3", help="the SB3 algorithm")
+    p.add_argument("--algo", required=True, metavar="ALGO",
+                   help="ppo, sac, td3 (stable-baselines3), recurrent_ppo (alias ppo_lstm) or tqc "
+                        "(sb3-contrib)")
     p.add_argument("--timesteps", type=int, default=None, metavar="N",
                    help="training budget in env steps (default: n_timesteps of the hyperparameters)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the algorithm and the envs (default 0)")

@@ -1,64 +1,202 @@
-"""Agent-side action transforms, applied identically in training and evaluation.
+"""Agent-side observation and action transforms, applied identically in training and evaluation
+(the training ``VecEnv`` wrapper below and :class:`~flexsat_gym.agents.policies.TrainedPolicy`
+share :class:`AgentIO`).
 
 * ``action_scale`` s: the policy's action a in [-1, 1] commands s·a (a finer action resolution
   around zero torque; a policy with a small output bias then drifts less).
-* ``residual`` (a baseline name, e.g. ``pd``): residual policy learning — the env receives
+* ``residual`` (a baseline name, e.g. ``lqg``): residual policy learning — the env receives
   clip(base(obs) + s·a, -1, 1), base the classical controller on the same raw observation; the
   policy learns a correction.  (A residual policy is reported as such, never as plain RL.)
+* ``time_feature``: the observation gets one more entry, 1 − t/T (t the steps since the
+  episode started, T the env's step limit), as sb3-contrib's ``TimeFeatureWrapper`` (what
+  rl-baselines3-zoo adds on time-limited tasks): the policy can tell the start of an episode
+  from its end.
+  ``time_feature: N`` (an integer): the same with T = N steps (clipped at 0 after N steps).
+* ``observe_base`` (with ``residual``): the observation also holds the base controller's
+  command for this step (3 entries, in action units [-1, 1]) — what the residual corrects.
+* ``residual_steps`` N (with ``residual``): the correction acts in the first N steps of each
+  episode only; afterwards the env gets the base command alone (a learned start-up correction
+  of a classical controller).
+
+Order of the policy's observation: raw env observation, [time feature], [base command];
+then (outside this module) VecNormalize, then frame stacking.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 
-class ActionTransform:
-    """``env action = clip(base(obs) + scale * a)``, batched, with the base's per-env state."""
+def extra_dims(io: dict) -> int:
+    """Entries the ``time_feature`` and ``observe_base`` settings add to the observation."""
+    return int(bool(io.get("time_feature"))) + (3 if io.get("observe_base") else 0)
 
-    def __init__(self, scale: float = 1.0, residual: str | None = None, env=None) -> None:
-        self.scale, self.residual = float(scale), residual
+
+def augmented_space(space: spaces.Box, extra: int, n_stack: int = 1) -> spaces.Box:
+    """``space`` with ``extra`` entries in [-1, 1] appended, stacked ``n_stack`` times."""
+    if not extra and n_stack == 1:
+        return space
+    lo = np.concatenate([space.low, np.full(extra, -1.0, space.dtype)])
+    hi = np.concatenate([space.high, np.full(extra, 1.0, space.dtype)])
+    return spaces.Box(np.tile(lo, n_stack), np.tile(hi, n_stack), dtype=space.dtype)
+
+
+class AgentIO:
+    """Batched observation augmentation and action transform with their per-env state (the
+    base controller's memory and the step counters).
+
+    Per step: ``obs = io.observe(raw, episode_start)`` (augmented observation for the
+    policy), then ``env_action = io.act(policy_action)``."""
+
+    def __init__(self, scale: float = 1.0, residual: str | None = None, env=None, *,
+                 time_feature: bool | int = False, observe_base: bool = False,
+                 max_steps: int | None = None, residual_steps: int | None = None) -> None:
+        self.scale, self.residual = float(scale), residual or None
+        self.time_feature, self.observe_base = bool(time_feature), bool(observe_base)
+        if self.observe_base and not self.residual:
+            raise ValueError("observe_base: needs a residual base controller (residual: NAME)")
+        if residual_steps is not None and (not self.residual or isinstance(residual_steps, bool)
+                                           or not isinstance(residual_steps, int) or residual_steps < 1):
+            raise ValueError(f"residual_steps: expected an integer >= 1 with a residual base "
+                             f"controller, found {residual_steps!r}")
+        self.residual_steps = residual_steps
+        if not isinstance(time_feature, bool):
+            if not isinstance(time_feature, int) or time_feature < 1:
+                raise ValueError(f"time_feature: expected true/false or a horizon in steps >= 1, "
+                                 f"found {time_feature!r}")
+            max_steps = time_feature
+        if self.time_feature and not (max_steps and max_steps > 0):
+            raise ValueError("time_feature: needs the env's step limit (max_episode_steps)")
+        self.max_steps = int(max_steps) if max_steps else None
         self.base = None
-        self.state = None
-        if residual:
+        self.state = None           # the base controller's state
+        self.steps = None           # (B,) steps since the episode started
+        self._cmd = None            # (B, 3) the base command for the current observation
+        if self.residual:
             from flexsat_gym.control import make_baseline
 
-            self.base = make_baseline(residual, env)
+            self.base = make_baseline(self.residual, env)
 
     @property
     def identity(self) -> bool:
-        return self.base is None and self.scale == 1.0
+        return self.base is None and self.scale == 1.0 and not self.time_feature
 
-    def __call__(self, obs: np.ndarray, a: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
-        a = np.clip(np.asarray(a, dtype=np.float32), -1.0, 1.0) * self.scale
+    @property
+    def extra_dims(self) -> int:
+        """Entries added to the observation."""
+        return extra_dims({"time_feature": self.time_feature, "observe_base": self.observe_base})
+
+    def observation_space(self, space: spaces.Box) -> spaces.Box:
+        return augmented_space(space, self.extra_dims)
+
+    def _features(self, raw, steps, cmd):
+        parts = [np.asarray(raw, dtype=np.float32)]
+        if self.time_feature:
+            parts.append((1.0 - np.minimum(steps, self.max_steps) / self.max_steps)[:, None])
+        if self.observe_base:
+            parts.append(cmd)
+        return np.concatenate(parts, axis=1).astype(np.float32)
+
+    def observe(self, raw: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        """The policy's observation (B, n + extra) for raw observations (B, n); advances the
+        base controller and the step counters (``episode_start`` (B,) resets them)."""
+        raw = np.asarray(raw)
+        start = np.asarray(episode_start, dtype=bool).reshape(-1)
+        B = raw.shape[0]
+        if self.steps is None or self.steps.shape[0] != B:
+            self.steps = np.zeros(B, dtype=np.int64)
+            start = np.ones(B, dtype=bool)
+        else:
+            self.steps = self.steps + 1
+        self.steps[start] = 0
         if self.base is not None:
-            b, self.state = self.base.predict(obs, state=self.state, episode_start=episode_start,
-                                              deterministic=True)
-            a = a + b
+            self._cmd, self.state = self.base.predict(raw, state=self.state, episode_start=start,
+                                                      deterministic=True)
+            self._cmd = np.asarray(self._cmd, dtype=np.float32).reshape(B, -1)
+        return raw.astype(np.float32) if not self.extra_dims else \
+            self._features(raw, self.steps, self._cmd)
+
+    def peek(self, raw: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """The observation for ``raw`` at ``steps`` without advancing any state (for SB3's
+        ``terminal_observation``: the value of a truncated episode's last state)."""
+        raw = np.asarray(raw)
+        if not self.extra_dims:
+            return raw.astype(np.float32)
+        cmd = None
+        if self.observe_base:
+            cmd, _ = self.base.predict(raw, state=self.state, episode_start=np.zeros(len(raw), bool),
+                                       deterministic=True)
+            cmd = np.asarray(cmd, dtype=np.float32).reshape(len(raw), -1)
+        return self._features(raw, np.asarray(steps), cmd)
+
+    def act(self, a: np.ndarray) -> np.ndarray:
+        """The env's action for the policy's action ``a`` (B, 3) at the last observation."""
+        a = np.clip(np.asarray(a, dtype=np.float32), -1.0, 1.0) * self.scale
+        if self.residual_steps is not None:
+            a = np.where((self.steps < self.residual_steps)[:, None], a, 0.0)
+        if self.base is not None:
+            a = a + self._cmd
         return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
-class ActionTransformVecEnv(VecEnvWrapper):
-    """Applies :class:`ActionTransform` to an SB3 VecEnv of raw (un-normalised) observations."""
+def agent_io_from_hyperparams(hp: dict, env, max_steps: int | None) -> AgentIO:
+    """The :class:`AgentIO` of a run's hyperparameters (``action_scale``, ``residual``,
+    ``time_feature``, ``observe_base``, ``residual_steps``)."""
+    return AgentIO(float(hp.get("action_scale", 1.0)), hp.get("residual") or None, env,
+                   time_feature=hp.get("time_feature") or False,
+                   observe_base=bool(hp.get("observe_base", False)), max_steps=max_steps,
+                   residual_steps=hp.get("residual_steps"))
 
-    def __init__(self, venv, scale: float = 1.0, residual: str | None = None) -> None:
-        super().__init__(venv)
-        base_env = getattr(venv, "unwrapped", venv)
-        self.transform = ActionTransform(scale, residual, base_env)
-        self._obs = None
-        self._start = np.ones(venv.num_envs, dtype=bool)
+
+class AgentIOVecEnv(VecEnvWrapper):
+    """Applies :class:`AgentIO` to an SB3 VecEnv of raw (un-normalised) observations."""
+
+    def __init__(self, venv, io: AgentIO) -> None:
+        super().__init__(venv, observation_space=io.observation_space(venv.observation_space))
+        self.io = io
 
     def reset(self):
-        self._obs = self.venv.reset()
-        self._start[:] = True
-        return self._obs
+        raw = self.venv.reset()
+        return self.io.observe(raw, np.ones(self.num_envs, dtype=bool))
 
     def step_async(self, actions):
-        self.venv.step_async(self.transform(self._obs, actions, self._start))
-        self._start[:] = False
+        self.venv.step_async(self.io.act(actions))
 
     def step_wait(self):
-        obs, rew, done, infos = self.venv.step_wait()
-        self._obs = obs
-        self._start = np.asarray(done, dtype=bool).copy()
-        return obs, rew, done, infos
+        raw, rew, done, infos = self.venv.step_wait()
+        done = np.asarray(done, dtype=bool)
+        if self.io.extra_dims and done.any():
+            idx = np.flatnonzero(done)
+            term = np.array(raw, copy=True)
+            for i in idx:
+                term[i] = infos[i]["terminal_observation"]
+            aug = self.io.peek(term, self.io.steps + 1)
+            for i in idx:
+                infos[i] = {**infos[i], "terminal_observation": aug[i]}
+        return self.io.observe(raw, done), rew, done, infos
+
+
+class FrameStacker:
+    """The last ``n`` observations, concatenated oldest first, batched, with SB3's
+    ``VecFrameStack`` semantics (what the ``frame_stack`` hyperparameter trains with): at an
+    episode start the history is zero and the newest slot holds the first observation."""
+
+    def __init__(self, n: int) -> None:
+        if int(n) < 1:
+            raise ValueError(f"frame_stack: expected an integer >= 1, found {n!r}")
+        self.n = int(n)
+        self.stack = None
+
+    def __call__(self, obs: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float32)
+        B, d = obs.shape
+        start = np.asarray(episode_start, dtype=bool).reshape(-1)
+        if self.stack is None or self.stack.shape != (B, self.n * d):
+            self.stack = np.zeros((B, self.n * d), dtype=np.float32)
+            start = np.ones(B, dtype=bool)
+        self.stack = np.roll(self.stack, -d, axis=1)
+        self.stack[start] = 0.0
+        self.stack[:, -d:] = obs
+        return self.stack.copy()

@@ -248,3 +248,25 @@ def test_import_compiles_no_env_kernel():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["0", "0", "0", "1", "1", "1"]
+
+
+def test_envs_with_the_same_physics_share_one_model_and_keep_their_results():
+    """Cores asking for the same physics share one model entry (one set of propagators for
+    SB3's 8 envs); a different spacecraft or dt gets its own; a shared model gives the same
+    trajectory as a freshly built one."""
+    a, b = FlexSatEnv(), FlexSatEnv()
+    assert a.core.model is b.core.model
+    assert FlexSatEnv(dt=0.04).core.model is not a.core.model
+    stiff = {"name": "stiff", "appendages": [{"bending_stiffness": 2e4, "name": "w"}]}
+    assert FlexSatEnv(spacecraft=stiff).core.model is not a.core.model
+    from flexsat_gym.envs import core as core_mod
+
+    def run(env):
+        env.reset(seed=3)
+        return np.array([env.step(np.array([0.3, -0.2, 0.5]))[0] for _ in range(20)])
+
+    shared = run(b)
+    core_mod._SHARED_MODELS.clear()
+    fresh = FlexSatEnv()
+    assert fresh.core.model is not a.core.model
+    np.testing.assert_array_equal(run(fresh), shared)

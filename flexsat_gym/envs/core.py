@@ -22,6 +22,7 @@ same trajectories, and the hot path draws no random numbers per env.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Mapping, Sequence
 
 import numpy as np
@@ -51,6 +52,13 @@ RESET_OPTIONS = ("physics", "state", "target")
 
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 
+#: model entries shared by all cores of the process that ask for the same physics (spacecraft,
+#: physical parameters, stiffening, dt, gauges, integrator): the 8 envs of
+#: ``make_vec_env(id, n_envs=8)`` build the matrix exponentials once, and their steps stream one
+#: set of propagator matrices through the CPU caches instead of 8 (about 6 % of an SB3 PPO step).
+#: Models are not modified after construction, so sharing them changes no result.
+_SHARED_MODELS: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
 
 def left_product_matrix(p: np.ndarray) -> np.ndarray:
     """(B, 4, 4) matrices L with ``L @ q = p ⊗ q`` (the product is linear in q), from
@@ -62,7 +70,7 @@ def left_product_matrix(p: np.ndarray) -> np.ndarray:
 
 
 class _ModelEntry:
-    """A model and what the hot path needs from it (computed once)."""
+    """A model and what the hot path needs from it (computed once; never modified after)."""
 
     def __init__(self, model: HybridModel, stations, params: dict, method: str) -> None:
         self.model = model
@@ -173,18 +181,24 @@ class FlexSatCore:
             full[k] = float(v)
         key = tuple(full[k] for k in PHYSICS_KEYS)
         if key not in self._keys:
-            sc = self.cfg.spacecraft.to_spacecraft(
-                stiffness_scale=full["bending_stiffness_scale"],
-                mass_scale=full["mass_per_length_scale"], inertia_scale=full["hub_inertia_scale"],
-                damping_ratio=full["damping_ratio"])
-            model = HybridModel(sc, geometric_stiffening=self.cfg.geometric_stiffening,
-                                dt=self.cfg.dt)
-            if full["damping_ratio"] is None:
-                full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
-            self._entries.append(_ModelEntry(model, self.cfg.sensors.strain_stations, full,
-                                             self.cfg.integrator))
+            cfg = self.cfg
+            shared = (cfg.spacecraft, key, cfg.geometric_stiffening, cfg.dt,
+                      cfg.sensors.strain_stations, cfg.integrator)
+            entry = _SHARED_MODELS.get(shared)
+            if entry is None:
+                sc = cfg.spacecraft.to_spacecraft(
+                    stiffness_scale=full["bending_stiffness_scale"],
+                    mass_scale=full["mass_per_length_scale"],
+                    inertia_scale=full["hub_inertia_scale"], damping_ratio=full["damping_ratio"])
+                model = HybridModel(sc, geometric_stiffening=cfg.geometric_stiffening, dt=cfg.dt)
+                if full["damping_ratio"] is None:
+                    full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
+                entry = _ModelEntry(model, cfg.sensors.strain_stations, full, cfg.integrator)
+                _SHARED_MODELS[shared] = entry
+            self._entries.append(entry)
             self._keys[key] = len(self._entries) - 1
-            self._param_rows = np.vstack([self._param_rows, [full[k] for k in PHYSICS_KEYS]])
+            self._param_rows = np.vstack([self._param_rows,
+                                          [entry.params[k] for k in PHYSICS_KEYS]])
         return self._keys[key]
 
     def _pool_model(self, j: int) -> int:
@@ -346,10 +360,11 @@ class FlexSatCore:
         act = self._active_all if active is None else active
         flagged = 0
         for k, g in groups:
-            flagged += compiled.post_step(self._all if isinstance(g, slice) else g, xn, x, act, self._Lt, rn,
-                               self.gyro_bias, self.prev_action, prev, tq,
-                               self.actuator.max_torque, *self._entries[k].arrays, self._P,
-                               self._I, obs, err, strain, energy, fastest, status, terms, reward)
+            flagged += compiled.post_step(
+                self._all if isinstance(g, slice) else g, xn, x, act, self._Lt, rn,
+                self.gyro_bias, self.prev_action, prev, tq, self.actuator.max_torque,
+                *self._entries[k].arrays, self._P, self._I, obs, err, strain, energy, fastest,
+                status, terms, reward)
         self.x = xn
         self.steps += 1
         terms = dict(zip(REWARD_TERMS, terms))

@@ -11,6 +11,8 @@ import importlib
 import pkgutil
 from pathlib import Path
 
+from pagesync import sync_pages
+
 #: sub-package -> (title, introduction); the order of the reference
 SECTIONS = {
     "dynamics": ("the physics", "Pure numpy/scipy (no gymnasium import): parameters, mode shapes, inertia "
@@ -61,16 +63,8 @@ def index() -> str:
 
 
 def write_pages(outdir: str | Path) -> list[Path]:
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
-    want = {outdir / "index.md": index(), **{outdir / f"{s}.md": page(s) for s in SECTIONS}}
-    for old in outdir.glob("*.md"):
-        if old not in want:
-            old.unlink()
-    for path, text in want.items():
-        if not path.exists() or path.read_text(encoding="utf-8") != text:
-            path.write_text(text, encoding="utf-8")
-    return sorted(want)
+    """Write ``index.md`` and one page per section into ``outdir``."""
+    return sync_pages(outdir, {"index.md": index(), **{f"{s}.md": page(s) for s in SECTIONS}})
 
 
 def _on_builder_inited(app) -> None:

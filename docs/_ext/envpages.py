@@ -26,6 +26,8 @@ import inspect
 import re
 from pathlib import Path
 
+from pagesync import sync_pages
+
 SECTION_ORDER = ("Description", "Action Space", "Observation Space", "Rewards", "Starting State",
                  "Episode End", "Info", "Arguments", "Version History")
 _ID_BULLET = re.compile(r"^[*-] +(?:\*\*)?`{0,2}(FlexSat-[A-Za-z0-9_]+?)(?:-v\d+)?`{0,2}(?:\*\*)?[\s:—–-]")
@@ -270,19 +272,9 @@ def index_page(ids: list[str]) -> str:
 def write_pages(outdir: str | Path) -> list[Path]:
     """Write ``index.md`` and one page per id into ``outdir`` (files whose content is unchanged
     are left alone; pages of ids no longer registered are removed)."""
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
     ids = registered_ids()
-    want = {outdir / "index.md": index_page(ids)}
-    for env_id in ids:
-        want[outdir / f"{page_name(env_id)}.md"] = env_page(env_id)
-    for old in outdir.glob("*.md"):
-        if old not in want:
-            old.unlink()
-    for path, text in want.items():
-        if not path.exists() or path.read_text(encoding="utf-8") != text:
-            path.write_text(text, encoding="utf-8")
-    return sorted(want)
+    return sync_pages(outdir, {"index.md": index_page(ids),
+                               **{f"{page_name(i)}.md": env_page(i) for i in ids}})
 
 
 def _on_builder_inited(app) -> None:

@@ -16,36 +16,44 @@ then the first-ever JIT compile time of the physics kernels (a subprocess with a
 cache) and a fresh process's latency to its first ``env.step`` with a warm cache (from
 interpreter start, imports included).
 
+Clocks: the single-env and PPO rows run on one thread, so they are timed in process CPU time
+(steps per CPU second; on an idle machine that is the wall-clock rate, on a shared one it is
+not distorted by the other jobs), as ``--rounds`` alternating flexsat/peer pairs whose medians
+are shown (the ratio is the median of the pairs' ratios).  The vector rows use both cores and
+are timed in wall-clock time.
+
 Usage::
 
     python -m flexsat_gym.envs.bench [--task vibration] [--seconds 1.0] [--sizes 1024]
-                                     [--ppo-steps 4096] [--no-ppo] [--no-startup]
+                                     [--ppo-steps 4096] [--rounds 3] [--no-ppo] [--no-startup]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
 
 
-def _timed(step, reset, seconds: float, min_steps: int) -> float:
-    """Calls per second of ``step(k)`` (``reset`` when it returns True), over >= ``seconds``."""
+def _timed(step, reset, seconds: float, min_steps: int, clock=time.perf_counter) -> float:
+    """Calls per second of ``step(k)`` (``reset`` when it returns True), over >= ``seconds``
+    of ``clock``."""
     reset()
     for k in range(min(3, min_steps)):          # warm-up
         if step(k):
             reset()
-    n, t0 = 0, time.perf_counter()
+    n, t0 = 0, clock()
     while True:
         if step(n):
             reset()
         n += 1
-        if n >= min_steps and time.perf_counter() - t0 >= seconds:
+        if n >= min_steps and clock() - t0 >= seconds:
             break
-    return n / (time.perf_counter() - t0)
+    return n / (clock() - t0)
 
 
 def bench_single(env_id: str, seconds: float, seed: int = 0, inline: bool = True,
@@ -67,7 +75,7 @@ def bench_single(env_id: str, seconds: float, seed: int = 0, inline: bool = True
             _, _, te, tr, _ = env.step(acts[k % len(acts)])
             return te or tr
 
-    rate = _timed(step, lambda: env.reset(seed=seed), seconds, 50)
+    rate = _timed(step, lambda: env.reset(seed=seed), seconds, 50, clock=time.process_time)
     env.close()
     return rate
 
@@ -99,9 +107,9 @@ def bench_ppo(env_id: str, total_steps: int, seed: int = 0) -> float:
     model = PPO("MlpPolicy", venv, n_steps=256, batch_size=256, n_epochs=4, seed=seed, verbose=0,
                 device="cpu")
     model.learn(total_timesteps=8 * 256)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     model.learn(total_timesteps=total_steps, reset_num_timesteps=False)
-    rate = total_steps / (time.perf_counter() - t0)
+    rate = total_steps / (time.process_time() - t0)
     venv.close()
     return rate
 
@@ -149,9 +157,22 @@ def startup_times(env_id: str) -> dict:
     return out
 
 
+def _paired(flexsat, peer, rounds: int) -> tuple[float, float, float]:
+    """``rounds`` alternating measurements of ``flexsat()`` and ``peer()``: the median of each
+    and the median of the ratios pair by pair (robust when the machine's speed drifts)."""
+    fs, ps = [], []
+    for _ in range(rounds):
+        fs.append(flexsat())
+        ps.append(peer())
+    return (statistics.median(fs), statistics.median(ps),
+            statistics.median(f / p for f, p in zip(fs, ps)))
+
+
 def run(task: str = "vibration", seconds: float = 1.0, sizes=(1024,), ppo_steps: int = 4096,
-        ppo: bool = True) -> list[tuple]:
-    """The benchmark rows ``(what, flexsat rate, peer, peer rate, ratio)``."""
+        ppo: bool = True, rounds: int = 3) -> list[tuple]:
+    """The benchmark rows ``(what, flexsat rate, peer, peer rate, ratio)``.  The single-env and
+    PPO rows (one thread each) are rates per second of process CPU time, ``rounds`` alternating
+    pairs (medians); the vector rows are wall-clock rates (they use both cores)."""
     import gymnasium as gym
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
@@ -161,9 +182,9 @@ def run(task: str = "vibration", seconds: float = 1.0, sizes=(1024,), ppo_steps:
     rows = []
     for inline, what in ((True, "`gym.make` loop, `action_space.sample()` inline"),
                          (False, "same, actions presampled")):
-        f = bench_single(env_id, seconds, inline=inline)
-        p = bench_single("Pendulum-v1", seconds, inline=inline)
-        rows.append((what + " [steps/s]", f, "Pendulum-v1", p, f / p))
+        f, p, q = _paired(lambda: bench_single(env_id, seconds, inline=inline),
+                          lambda: bench_single("Pendulum-v1", seconds, inline=inline), rounds)
+        rows.append((what + " [steps per CPU s]", f, "Pendulum-v1", p, q))
     if ppo:
         try:
             import stable_baselines3  # noqa: F401
@@ -172,10 +193,11 @@ def run(task: str = "vibration", seconds: float = 1.0, sizes=(1024,), ppo_steps:
             rows.append(("SB3 PPO the rl-zoo way: skipped (pip install flexsat-gym[train])",
                          float("nan"), "Pendulum-v1", float("nan"), float("nan")))
         else:
-            f = bench_ppo(env_id, ppo_steps)
-            p = bench_ppo("Pendulum-v1", ppo_steps)
+            f, p, q = _paired(lambda: bench_ppo(env_id, ppo_steps),
+                              lambda: bench_ppo("Pendulum-v1", ppo_steps), rounds)
             rows.append(("SB3 PPO the rl-zoo way (make_vec_env n_envs=8, MlpPolicy, n_steps 256, "
-                         "batch 256, 4 epochs, 1 torch thread) [fps]", f, "Pendulum-v1", p, f / p))
+                         "batch 256, 4 epochs, 1 torch thread) [env steps per CPU s]", f,
+                         "Pendulum-v1", p, q))
     for n in sizes:
         f = bench_vector(lambda k: gym.make_vec(env_id, num_envs=k,
                                                 vectorization_mode="vector_entry_point"),
@@ -186,7 +208,8 @@ def run(task: str = "vibration", seconds: float = 1.0, sizes=(1024,), ppo_steps:
 
 
 def format_table(rows, env_id: str, startup: dict | None = None) -> str:
-    out = [f"flexsat env benchmark: {env_id}, each peer measured in the same run",
+    out = [f"flexsat env benchmark: {env_id}, each peer measured in the same run (one-thread "
+           f"rows: rates per CPU second of the process, medians of alternating pairs)",
            "", "| what a user runs | flexsat | peer | ratio |", "|---|---|---|---|"]
     for what, f, peer, r, q in rows:
         if f != f:   # NaN: skipped
@@ -208,16 +231,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--task", default="vibration", choices=("vibration", "slew", "disturbance"),
                     help="which FlexSat task to time (default vibration)")
     ap.add_argument("--seconds", type=float, default=1.0,
-                    help="minimum wall time per measurement [s] (default 1)")
+                    help="minimum time per measurement [s] (CPU time for the single-env rows, "
+                         "wall time for the vector rows; default 1)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1024],
                     help="native vector env sizes N (default 1024)")
     ap.add_argument("--ppo-steps", type=int, default=4096,
                     help="env steps of the timed PPO learn call (default 4096)")
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="alternating flexsat/peer pairs per one-thread row; the table shows "
+                         "medians (default 3)")
     ap.add_argument("--no-ppo", action="store_true", help="skip the SB3 PPO row")
     ap.add_argument("--no-startup", action="store_true",
                     help="skip the compile-time and first-step subprocess measurements")
     a = ap.parse_args(argv)
-    rows = run(a.task, a.seconds, tuple(a.sizes), a.ppo_steps, not a.no_ppo)
+    rows = run(a.task, a.seconds, tuple(a.sizes), a.ppo_steps, not a.no_ppo, a.rounds)
     startup = None if a.no_startup else startup_times(f"FlexSat-{a.task.capitalize()}-v0")
     print(format_table(rows, f"FlexSat-{a.task.capitalize()}-v0", startup))
     return 0

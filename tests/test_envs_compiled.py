@@ -187,9 +187,10 @@ def test_divergence_check_restores_the_state_and_names_the_component():
     n = compiled.post_step(np.arange(B), X, X0, np.ones(B, bool), core._Lt,
                            np.zeros((B, core.n_normal)), core.gyro_bias.copy(), a, a, a,
                            core.actuator.max_torque, *core._entries[0].arrays, core._P, core._I,
-                           *out.values())
+                           steps := np.array([4, 5, 6]), *out.values())
     st = out["status"]
     assert n == 2
+    np.testing.assert_array_equal(steps, [5, 6, 7])
     assert st[0] & compiled.BAD_NONFINITE and st[0] >> compiled.STATUS_SHIFT == 17
     assert st[1] == compiled.BAD_FAST and st[2] == 0
     np.testing.assert_array_equal(X[:2], X0[:2])
@@ -270,3 +271,44 @@ def test_envs_with_the_same_physics_share_one_model_and_keep_their_results():
     fresh = FlexSatEnv()
     assert fresh.core.model is not a.core.model
     np.testing.assert_array_equal(run(fresh), shared)
+
+
+def test_noise_rows_come_in_order_and_blocks_refill_from_the_env_generator():
+    """Each step consumes the next row of the env's block; a used-up block is redrawn from the
+    env's own generator (so the single env and env i of a vector env share the stream)."""
+    from flexsat_gym.envs.core import NOISE_BLOCK
+
+    env = FlexSatVectorEnv(2, task="disturbance")
+    env.reset(seed=9)
+    core = env.core
+    rngs = [np.random.default_rng(1), np.random.default_rng(2)]
+    block0 = core._blockN.copy()
+    core._ptr[:] = [NOISE_BLOCK - 1, 3]
+    rn, _ = core._rows(core._all, rngs)
+    np.testing.assert_array_equal(rn[0], block0[0, NOISE_BLOCK - 1])
+    np.testing.assert_array_equal(rn[1], block0[1, 3])
+    rn, ru = core._rows(core._all, rngs)          # env 0's block is used up: redrawn from rngs[0]
+    fresh = np.random.default_rng(1)
+    np.testing.assert_array_equal(rn[0], fresh.standard_normal((NOISE_BLOCK, core.n_normal))[0])
+    np.testing.assert_array_equal(ru[0], fresh.random((NOISE_BLOCK, core.n_uniform))[0])
+    np.testing.assert_array_equal(rn[1], block0[1, 4])
+    np.testing.assert_array_equal(core._ptr, [1, 5])
+
+
+def test_compiled_actuator_equals_the_documented_stages(rng):
+    """Delay 2 steps, lag (alpha), rate limit and saturation, against the numpy stages."""
+    from flexsat_gym.envs.actuator import Actuator
+    from flexsat_gym.envs.config import ActuatorConfig
+
+    cfg = ActuatorConfig(max_torque=[1.0, 2.0, 0.5], delay_steps=2, lag_time_constant=0.1,
+                         rate_limit=3.0, saturation=[0.8, 1.5, 0.4])
+    act = Actuator(cfg, 0.05, 4)
+    alpha, md = 1.0 - np.exp(-0.05 / 0.1), 3.0 * 0.05
+    buf, tq = np.zeros((4, 2, 3)), np.zeros((4, 3))
+    for _ in range(30):
+        a = rng.uniform(-1, 1, (4, 3))
+        cmd, buf = buf[:, 0].copy(), np.concatenate([buf[:, 1:], (a * cfg.max_torque)[:, None]], 1)
+        want = tq + alpha * (cmd - tq)
+        want = tq + np.clip(want - tq, -md, md)
+        tq = np.clip(want, -np.array(cfg.saturation), np.array(cfg.saturation))
+        np.testing.assert_array_equal(act.apply(a), tq)

@@ -47,7 +47,6 @@ class Actuator:
         self.cfg = cfg
         self.max_torque = np.asarray(cfg.max_torque, dtype=np.float64)
         self.sat = self.max_torque if cfg.saturation is None else np.asarray(cfg.saturation, float)
-        self._neg_sat = -self.sat
         tc = cfg.lag_time_constant
         self.alpha = 1.0 - np.exp(-dt / tc) if tc > 0 else 1.0
         self.max_delta = None if cfg.rate_limit is None else cfg.rate_limit * dt
@@ -59,16 +58,10 @@ class Actuator:
         self.buffer[idx] = 0.0
 
     def apply(self, action: np.ndarray) -> np.ndarray:
-        cmd = action * self.max_torque
-        if self.cfg.delay_steps:
-            out = self.buffer[:, 0].copy()
-            self.buffer[:, :-1] = self.buffer[:, 1:]
-            self.buffer[:, -1] = cmd
-            cmd = out
-        prev = self.torque
-        tq = cmd if self.alpha == 1.0 else prev + self.alpha * (cmd - prev)
-        if self.max_delta is not None:
-            tq = prev + np.clip(tq - prev, -self.max_delta, self.max_delta)
-        # saturation: np.clip(tq, -sat, sat), in place (tq is a new array at this point)
-        self.torque = np.minimum(np.maximum(tq, self._neg_sat, out=tq), self.sat, out=tq)
-        return self.torque
+        """The applied torque (B, 3) [N m] for validated actions (B, 3) (float64, C order); the
+        stages are compiled (:func:`flexsat_gym.envs.compiled.actuate`)."""
+        out = np.empty_like(self.torque)
+        compiled.actuate(action, self.max_torque, self.buffer, self.torque, float(self.alpha),
+                         -1.0 if self.max_delta is None else float(self.max_delta), self.sat, out)
+        self.torque = out
+        return out

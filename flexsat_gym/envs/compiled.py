@@ -29,7 +29,8 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["pack", "reward_params", "clip_action", "sense", "post_step", "reward_rows",
+__all__ = ["pack", "reward_params", "clip_action", "take_rows", "actuate", "sense", "post_step",
+           "reward_rows",
            "modal_energy", "N_TERMS", "BAD_NONFINITE", "BAD_FAST", "BAD_STRAIN", "BAD_REWARD",
            "STATUS_SHIFT"]
 
@@ -119,6 +120,53 @@ def clip_action(a):
     for i in range(f.size):
         f[i] = _clipped(f[i], 1.0)
     return -1
+
+
+@njit(**_OPTS)
+def take_rows(ptr, blockN, blockU, rn, ru):
+    """Copy row ``ptr[e]`` of every env's blocks of random numbers into ``rn[e]``, ``ru[e]``
+    and advance ``ptr``; returns -1, or the first env whose block is used up (then nothing is
+    taken: the core refills that block from the env's generator and calls again)."""
+    B = ptr.shape[0]
+    for e in range(B):
+        if ptr[e] >= blockN.shape[1]:
+            return e
+    for e in range(B):
+        p = ptr[e]
+        for c in range(blockN.shape[2]):
+            rn[e, c] = blockN[e, p, c]
+        for c in range(blockU.shape[2]):
+            ru[e, c] = blockU[e, p, c]
+        ptr[e] = p + 1
+    return -1
+
+
+@njit(**_OPTS)
+def actuate(action, max_torque, buffer, torque, alpha, max_delta, sat, out):
+    """The actuator stages of :class:`~flexsat_gym.envs.actuator.Actuator` for actions (B, 3):
+    command ``action * max_torque``; delay (``buffer`` (B, d, 3), a FIFO shifted in place); lag
+    ``prev + alpha (cmd - prev)`` from the held ``torque`` (skipped when ``alpha`` is 1); rate
+    limit ``prev + clip(tq - prev, -max_delta, max_delta)`` (skipped when ``max_delta`` < 0);
+    saturation ``clip(tq, -sat, sat)``.  Writes the applied torque into ``out`` (B, 3)."""
+    d = buffer.shape[1]
+    for e in range(action.shape[0]):
+        for c in range(3):
+            cmd = action[e, c] * max_torque[c]
+            if d:
+                held = buffer[e, 0, c]
+                for k in range(d - 1):
+                    buffer[e, k, c] = buffer[e, k + 1, c]
+                buffer[e, d - 1, c] = cmd
+                cmd = held
+            prev = torque[e, c]
+            tq = cmd if alpha == 1.0 else prev + alpha * (cmd - prev)
+            if max_delta >= 0.0:
+                tq = prev + _clipped(tq - prev, max_delta)
+            if tq > sat[c]:
+                tq = sat[c]
+            elif tq < -sat[c]:
+                tq = -sat[c]
+            out[e, c] = tq
 
 
 @njit(**_OPTS)
@@ -270,7 +318,7 @@ def reward_rows(R, err, rate, energy, strain, tq, max_tq, a, a_prev, terminated,
 
 @njit(**_OPTS)
 def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, smap, Mee, K, P, I,
-              obs, err, strain, energy, fastest, status, terms, reward):
+              steps, obs, err, strain, energy, fastest, status, terms, reward):
     """Everything after the physics for envs ``envs`` (one model group), in place on ``X``
     (the stepped states, B x nx; ``X0`` the states before):
 
@@ -279,7 +327,8 @@ def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, sma
        env, and one not ``active``, gets its state before the step back;
     2. the sensors (:func:`_sense_row`; the previous-action channel shows ``action``);
     3. the structural limit (true |strain| above ``max_strain`` at a gauge);
-    4. the reward terms, with termination = diverged or structural limit.
+    4. the reward terms, with termination = diverged or structural limit;
+    5. ``steps[e] += 1``.
 
     ``status[e]`` gets the ``BAD_*`` bits of what happened, and with ``BAD_NONFINITE`` the first
     non-finite state component shifted by ``STATUS_SHIFT`` (the core words the reasons).
@@ -328,4 +377,5 @@ def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, sma
         status[e] = st
         if st:
             flagged += 1
+        steps[e] += 1
     return flagged

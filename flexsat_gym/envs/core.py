@@ -143,7 +143,6 @@ class FlexSatCore:
         self._groups: list | None = None
         self._all = np.arange(B)
         self._active_all = np.ones(B, dtype=np.bool_)
-        self._no_u = np.zeros((B, 0))                     # no uniform numbers (most tasks)
         self._no_reason = np.full(B, "", dtype=object)
 
     # ----------------------------------------------------------------- models
@@ -304,14 +303,11 @@ class FlexSatCore:
 
     def _rows(self, idx, rngs=None):
         """Consume one row of random numbers for envs ``idx`` (refilling used-up blocks)."""
-        if idx is self._all:            # every env (the step without autoresets): no copies
-            p = self._ptr
-            if rngs is not None and p.max() >= NOISE_BLOCK:   # once per NOISE_BLOCK steps
-                for i in np.flatnonzero(p >= NOISE_BLOCK):
-                    self._refill(int(i), rngs[int(i)])
-            rows = self._blockN[idx, p], (self._blockU[idx, p] if self.n_uniform else self._no_u)
-            p += 1
-            return rows
+        if idx is self._all and rngs is not None:     # every env steps (no autoresets)
+            rn, ru = np.empty((self.B, self.n_normal)), np.empty((self.B, self.n_uniform))
+            while (i := compiled.take_rows(self._ptr, self._blockN, self._blockU, rn, ru)) >= 0:
+                self._refill(i, rngs[i])               # once per NOISE_BLOCK steps per env
+            return rn, ru
         p = self._ptr[idx]
         if rngs is not None and (p >= NOISE_BLOCK).any():   # once per NOISE_BLOCK steps per env
             for j in np.flatnonzero(p >= NOISE_BLOCK):
@@ -363,10 +359,9 @@ class FlexSatCore:
             flagged += compiled.post_step(
                 self._all if isinstance(g, slice) else g, xn, x, act, self._Lt, rn,
                 self.gyro_bias, self.prev_action, prev, tq, self.actuator.max_torque,
-                *self._entries[k].arrays, self._P, self._I, obs, err, strain, energy, fastest,
-                status, terms, reward)
+                *self._entries[k].arrays, self._P, self._I, self.steps, obs, err, strain,
+                energy, fastest, status, terms, reward)
         self.x = xn
-        self.steps += 1
         terms = dict(zip(REWARD_TERMS, terms))
         reason = self._no_reason.copy()
         detail: dict = {}

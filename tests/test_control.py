@@ -142,7 +142,7 @@ def test_lqg_start_up_gains_converge_to_the_steady_state_gain():
     g = ctl.gains
     assert 1 < len(g) < 2000
     np.testing.assert_allclose(g[-2], g[-1], atol=1e-3 * np.abs(g[-1]).max())
-    # the start-up gains differ from the steady ones (the broad initial covariance)
+    # the start-up gains differ from the steady ones (the initial covariance)
     assert np.abs(g[0] - g[-1]).max() > 0.1 * np.abs(g[-1]).max()
 
 
@@ -151,3 +151,25 @@ def test_lqg_tracks_lqr_on_vibration():
     r_lqr = np.mean([run_episode(env, make_baseline("lqr", env), s, 300)[0] for s in (5, 6)])
     r_lqg = np.mean([run_episode(env, make_baseline("lqg", env), s, 300)[0] for s in (5, 6)])
     assert abs(r_lqg - r_lqr) < 0.25 * abs(r_lqr)
+
+
+def test_lqg_start_prior_is_the_tasks_and_closes_the_start_up_gap_to_lqr():
+    """The Kalman filter starts from the task's own initial-state covariance (a broad diagonal
+    guess cost ~0.8 per episode on VibrationActuator, all of it in the first steps, where the
+    first commands often had the wrong sign); with domain randomisation it keeps the broad
+    one (the nominal model's prior is over-confident there)."""
+    env = gym.make("FlexSat-VibrationActuator-v0")
+    task, broad = make_baseline("lqg", env), make_baseline("lqg", env, prior="broad")
+    assert task.prior == "task" and broad.prior == "broad"
+    lqr = make_baseline("lqr", env)
+    seeds = (0, 1, 2, 3)
+    r = {n: np.mean([run_episode(env, c, s, 60)[0] for s in seeds])
+         for n, c in (("task", task), ("broad", broad), ("lqr", lqr))}
+    # measured (60 steps, seeds 0..3): the task prior is within a few hundredths of the
+    # true-state LQR, the broad one several tenths below it
+    assert r["task"] - r["broad"] > 0.3, r
+    assert abs(r["task"] - r["lqr"]) < 0.1, r
+    rand = gym.make("FlexSat-VibrationActuatorRandomized-v0")
+    assert make_baseline("lqg", rand).prior == "broad"
+    with pytest.raises(ValueError, match="prior: expected 'task' or 'broad', found 'tight'"):
+        make_baseline("lqg", env, prior="tight")

@@ -33,9 +33,11 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
   noise; on a task with a constant disturbance torque (Disturbance) the torque bias is an
   estimated state too and is cancelled by feed-forward (what made LQR lose to PD there:
   without it, and with a pointing weight about 1000x below the reward's, the bias left a
-  standing error).  Each episode starts from a zero estimate with a broad covariance and uses
-  the time-varying gains of that start (computed once: all envs share them) until they reach
-  the steady-state gain.
+  standing error).  Each episode starts from a zero estimate and uses the time-varying gains of
+  that start (computed once: all envs share them) until they reach the steady-state gain.  The
+  start covariance is the task's own (the second moment of its initial states, sampled once
+  from a fixed seed) without domain randomisation, and a broad diagonal one with it
+  (``prior``).
 * ``shaped`` — rest-to-rest slew: a bang–bang rigid feed-forward about the eigen-axis of the
   initial error, convolved with a ZV or ZVD shaper on the first flexible mode that the axis
   excites, plus PD tracking of the shaped reference.
@@ -284,7 +286,8 @@ class LQGController(LQRController):
 
     def __init__(self, env, pointing_ref: float | None = None, rate_weight: float = 0.01,
                  torque_noise: float | None = None, modal_noise: float = 1e-4,
-                 estimate_disturbance: bool | None = None, max_startup_steps: int = 2000) -> None:
+                 estimate_disturbance: bool | None = None, max_startup_steps: int = 2000,
+                 prior: str | None = None) -> None:
         super().__init__(env, pointing_ref, rate_weight)
         self._need("gyro", "attitude")
         base = _base(env)
@@ -343,14 +346,30 @@ class LQGController(LQRController):
         # Time-varying gains for the start of an episode: every env shares the model and the
         # measurement schedule, so the Riccati recursion from the initial uncertainty P0 is the
         # same for all of them; it is run once here and indexed by each env's step count.
-        # P0: attitude (0.2 rad)², rate (0.02 rad/s)², modal amplitudes (5 cm)², velocities
-        # (0.3 m/s)², gyro bias as configured, torque bias as configured.
+        # P0 of z: "task" (default without domain randomisation): the second moment of the
+        # task's own initial states (PRIOR_SAMPLES draws of the nominal model from PRIOR_SEED,
+        # never an evaluation seed): the start state is correlated across modes and
+        # velocities, which a diagonal guess ignores.  "broad" (default with randomisation,
+        # where the nominal model's prior is over-confident about a randomised structure):
+        # attitude (0.2 rad)², rate (0.02 rad/s)², modal amplitudes (5 cm)², velocities
+        # (0.3 m/s)².  Then the gyro bias and the torque bias as configured.
+        if prior is None:
+            prior = "broad" if cfg.randomization.enabled else "task"
+        if prior not in ("task", "broad"):
+            raise ValueError(f"prior: expected 'task' or 'broad', found {prior!r}")
+        self.prior = prior
         bias0 = cfg.sensors.gyro_bias_std if cfg.sensors.noise else 1e-9
-        p0 = [np.full(3, 0.2**2), np.full(3, 0.02**2), np.full(N, 0.05**2), np.full(N, 0.3**2),
-              np.full(3, max(bias0, 1e-9) ** 2)]
+        if prior == "task":
+            Pz = self._task_prior(base)
+        else:
+            Pz = np.diag(np.concatenate([np.full(3, 0.2**2), np.full(3, 0.02**2),
+                                         np.full(N, 0.05**2), np.full(N, 0.3**2)]))
+        p0 = [np.full(3, max(bias0, 1e-9) ** 2)]
         if nw:
             p0.append(np.full(3, max(task.bias_torque_std, 1e-3) ** 2))
-        P = np.diag(np.concatenate(p0))
+        P = np.zeros((na, na))
+        P[:nz, :nz] = Pz
+        P[nz:, nz:] = np.diag(np.concatenate(p0))
         gains = []
         for _ in range(max_startup_steps):
             Lk = P @ self.C.T @ np.linalg.inv(self.C @ P @ self.C.T + self.Vn)
@@ -362,6 +381,20 @@ class LQGController(LQRController):
         gains.append(self.L)
         self.gains = np.stack(gains)                        # (K, na, ny); the last is steady
         self._slices = slices
+
+    #: draws of the task's initial state for the "task" prior, and their seed
+    PRIOR_SAMPLES, PRIOR_SEED = 512, 12345
+
+    def _task_prior(self, base) -> np.ndarray:
+        """Second moment (nz, nz) of z = [e, omega, eta, eta_dot] at the task's start."""
+        m, rng = self.model, np.random.default_rng(self.PRIOR_SEED)
+        Z = np.empty((self.PRIOR_SAMPLES, self.dm.nz))
+        for i in range(self.PRIOR_SAMPLES):
+            x0, qt, _ = base.core.task.initial(rng, m)
+            e = quat_to_rotvec(quat_multiply(qt * _CONJ, x0[m.sl_att]))
+            Z[i] = np.concatenate([e, x0[m.sl_omega], x0[m.sl_eta], x0[m.sl_eta_dot]])
+        P = Z.T @ Z / len(Z)
+        return P + np.eye(len(P)) * 1e-12 * max(np.trace(P) / len(P), 1e-30)   # keep it > 0
 
     def _measure(self, obs):
         return np.concatenate([_physical(obs, ch) for ch in self._slices], axis=1)

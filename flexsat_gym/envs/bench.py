@@ -12,8 +12,8 @@ Rows (``FlexSat-<task>-v0``, default the Vibration task):
 * the native vector env at N = 1024 (``gym.make_vec(..., vectorization_mode="vector_entry_point")``,
   total env-steps/s, presampled actions) against gymnasium's ``CartPoleVectorEnv``;
 
-then the first-ever JIT compile time of the physics kernels (a subprocess with an empty numba
-cache) and a fresh process's latency to its first ``env.step`` with a warm cache (from
+then the first-ever JIT compile time of the physics and the env kernels (a subprocess with an
+empty numba cache) and a fresh process's latency to its first ``env.step`` with a warm cache (from
 interpreter start, imports included).
 
 Clocks: the single-env and PPO rows run on one thread, so they are timed in process CPU time
@@ -136,19 +136,27 @@ t0 = time.process_time()
 m.step(x, [0.1, 0.0, 0.0])
 t1 = time.process_time()
 m.step(np.tile(x, (kernels.PARALLEL_MIN_BATCH, 1)), [0.1, 0.0, 0.0])
-print(t1 - t0, time.process_time() - t1)
+t2 = time.process_time()
+from flexsat_gym.envs import FlexSatEnv
+env = FlexSatEnv()
+t3 = time.process_time()
+env.reset(seed=0)
+env.step(np.zeros(3))
+print(t1 - t0, t2 - t1, time.process_time() - t3)
 """
 
 
 def startup_times(env_id: str) -> dict:
-    """First-ever compile [s CPU] of the serial and the parallel kernels (empty numba cache in
-    a subprocess), and a fresh process's wall time to its first ``env.step`` [s] (warm cache)."""
+    """First-ever compile [s CPU] of the serial and the parallel physics kernels and of the env
+    kernels (a reset and a step; empty numba cache in a subprocess), and a fresh process's wall
+    time to its first ``env.step`` [s] (warm cache)."""
     out = {}
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
         r = subprocess.run([sys.executable, "-c", _COMPILE], env=env, capture_output=True,
                            text=True, check=True)
-        out["compile_serial_s"], out["compile_parallel_s"] = map(float, r.stdout.split())
+        out["compile_serial_s"], out["compile_parallel_s"], out["compile_env_s"] = map(
+            float, r.stdout.split())
     subprocess.run([sys.executable, "-c", _FIRST_STEP, str(time.time()), env_id],
                    capture_output=True, check=True)          # makes sure the cache is warm
     r = subprocess.run([sys.executable, "-c", _FIRST_STEP, str(time.time()), env_id],
@@ -219,7 +227,9 @@ def format_table(rows, env_id: str, startup: dict | None = None) -> str:
     if startup:
         out += ["", f"first-ever JIT compile of the physics kernels (empty cache): "
                     f"{startup['compile_serial_s']:.1f} s CPU (serial), "
-                    f"+{startup['compile_parallel_s']:.1f} s CPU (parallel batch driver)",
+                    f"+{startup['compile_parallel_s']:.1f} s CPU (parallel batch driver), "
+                    f"+{startup['compile_env_s']:.1f} s CPU (env kernels: actuator, sensors, "
+                    f"reward, divergence check)",
                 f"fresh process to its first env.step (warm cache, imports included): "
                 f"{startup['first_step_s']:.2f} s"]
     return "\n".join(out)

@@ -54,7 +54,7 @@ import numpy as np
 from numba import njit, prange
 
 __all__ = ["CompiledModel", "pack_model", "pack_propagators", "run", "run_parallel", "KIND_RHS", "KIND_ETDRK4",
-           "KIND_ETD2RK", "PARALLEL_MIN_BATCH", "BLOCK", "work_size", "parallel_blocks",
+           "KIND_ETD2RK", "PARALLEL_MIN_BATCH", "BLOCK", "SMALL_BATCH", "run_blocks", "work_size",
            "ETDRK4_SLOTS", "ETD2RK_SLOTS", "THREADING_LAYER"]
 
 #: kernel kinds of :func:`run`
@@ -62,9 +62,11 @@ KIND_RHS, KIND_ETDRK4, KIND_ETD2RK = 0, 1, 2
 #: batches at least this large are stepped on all cores (:func:`run_parallel`)
 PARALLEL_MIN_BATCH = 64
 #: LLVM fast-math flags: reassociation and FMA contraction only (NaN/inf semantics kept)
-_FAST = {"reassoc", "contract"}
-#: states per block of the parallel driver (one work array per block)
-BLOCK = 16
+_FAST = {"contract"}
+#: states per block: the kernels step a block of states at once, vectorised across them
+BLOCK = 32
+#: batches at least this large are stepped in blocks of BLOCK states (smaller: state by state)
+SMALL_BATCH = 8
 
 # propagator slots: ETDRK4 uses E, E2, P2, F1, F2, F3 and L; ETD2RK uses E, P1, P2 and L
 ETDRK4_SLOTS = ("E", "E2", "P2", "F1", "F2", "F3", "L")
@@ -123,33 +125,38 @@ def pack_propagators(model, matrices: dict, slots: tuple[str, ...]) -> tuple[np.
         outside[d0:, e0:] = 0.0
         if np.max(np.abs(outside)) > 1e-12 * max(1.0, np.max(np.abs(Mf))):  # pragma: no cover
             raise ValueError(f"pack_propagators: {name} is not s I outside the elastic columns")
-        props[k] = rest[d0:, e0:]
+        # the linear part is stored negated: the kernels form N(y) = f(y) + (-L) y
+        props[k] = -rest[d0:, e0:] if name == "L" else rest[d0:, e0:]
         pscal[k] = s
     return np.ascontiguousarray(props), pscal
 
 
 def work_size(model) -> int:
     """Length of the derivative's work array (its temporaries)."""
-    return 10 * model.n_elastic + 69 + 6 * len(model.spacecraft.appendages)
+    return 10 * model.n_elastic + 76 + 6 * len(model.spacecraft.appendages)
 
 
 # --------------------------------------------------------------------------- the derivative
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def _rhs_one(x, tq, F, Q, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2):
-    """Derivative of one state ``x`` (nx,) into ``out``.  Work arrays (indexed by offset, no
-    views, so no reference counting in the hot loop): ``w`` (work_size,) and ``w2`` (18, N)
-    holding ``M_re = [P; G]`` (rows 0-5), ``M_er^T`` (6-11) and ``(Mee^-1 M_er)^T`` (12-17)."""
+def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L):
+    """Derivative of a block of ``L`` states ``x`` (nx, L) into ``out`` (nx, L); inputs ``u``
+    (6 + N, L): torque (rows 0-2), force (3-5), modal forces ``Q`` (6:).  Structure of arrays: every loop over the states of the block is
+    innermost (``for s in range(L)``), so the compiler vectorises across states and each state
+    goes through the same sequence of floating-point operations whatever its place in the block
+    (no sums across states).  Work arrays (rows by offset, no views): ``w`` (work_size, L) and
+    ``w2`` (18, N, L) holding ``M_re = [P; G]`` (rows 0-5), ``M_er^T`` (6-11) and
+    ``(Mee^-1 M_er)^T`` (12-17).  ``L`` (the number of columns) is a compile-time constant:
+    one machine code per block size."""
+    numba.literally(L)
     na = flags[0]
     stiff = flags[1] != 0
-    N = Q.shape[0]
+    N = u.shape[0] - 6
     nap = geo.shape[0]
     o = 3 + na
     ie = o + 6              # eta in x
     idd = o + 6 + N         # eta_dot in x
     m = scal[0]
-    V0, V1, V2 = x[o], x[o + 1], x[o + 2]
-    w0, w1, w2_ = x[o + 3], x[o + 4], x[o + 5]
-    # offsets into w
+    # row offsets into w
     oMe, oMd, oKe, oCe, og1, og2 = 0, N, 2 * N, 3 * N, 4 * N, 5 * N
     ogam, ogamd, ofe, oy = 6 * N, 7 * N, 8 * N, 9 * N
     oS = 10 * N
@@ -159,72 +166,76 @@ def _rhs_one(x, tq, F, Q, scal, mats, ph, J1, geo, coord, blocks, flags, out, w,
     ohed = oPed + 3
     oJ = ohed + 3
     oJd = oJ + 9
-    oq = oJd + 9
+    op = oJd + 9            # linear momentum p (3), angular momentum H (3)
+    ofc = op + 6            # elimination factors of the 6x6 solve
+    oq = ofc + 1
     # block-diagonal products: Mee eta, Mee eta_dot, K eta, C eta_dot, G1 eta, G2 eta
     for b in range(blocks.shape[0] - 1):
         s0, s1 = blocks[b], blocks[b + 1]
         for i in range(s0, s1):
-            a_me = 0.0
-            a_md = 0.0
-            a_k = 0.0
-            a_c = 0.0
-            a_g1 = 0.0
-            a_g2 = 0.0
+            for s in range(L):
+                w[oMe + i, s] = 0.0
+                w[oMd + i, s] = 0.0
+                w[oKe + i, s] = 0.0
+                w[oCe + i, s] = 0.0
+                w[og1 + i, s] = 0.0
+                w[og2 + i, s] = 0.0
             for j in range(s0, s1):
-                ej = x[ie + j]
-                dj = x[idd + j]
-                a_me += mats[0, i, j] * ej
-                a_md += mats[0, i, j] * dj
-                a_k += mats[2, i, j] * ej
-                a_c += mats[3, i, j] * dj
-                a_g1 += mats[4, i, j] * ej
-                a_g2 += mats[5, i, j] * ej
-            w[oMe + i] = a_me
-            w[oMd + i] = a_md
-            w[oKe + i] = a_k
-            w[oCe + i] = a_c
-            w[og1 + i] = a_g1
-            w[og2 + i] = a_g2
-    for j in range(N):   # gamma = [-M1 b; M1 a]: sum_i w_ij eta_i = e1 gamma_j
-        sg = -1.0 if coord[1, j] == 0 else 1.0
-        w[ogam + j] = sg * w[oMe + coord[2, j]]
-        w[ogamd + j] = sg * w[oMd + coord[2, j]]
+                m0, m2, m3, m4, m5 = mats[0, i, j], mats[2, i, j], mats[3, i, j], mats[4, i, j], mats[5, i, j]
+                for s in range(L):
+                    ej = x[ie + j, s]
+                    dj = x[idd + j, s]
+                    w[oMe + i, s] += m0 * ej
+                    w[oMd + i, s] += m0 * dj
+                    w[oKe + i, s] += m2 * ej
+                    w[oCe + i, s] += m3 * dj
+                    w[og1 + i, s] += m4 * ej
+                    w[og2 + i, s] += m5 * ej
     # c = c0 + P eta (Eq. 14a), P eta_dot, h eta_dot; J(eta), J_dot (Eq. 14b): J0 + J1 part
     for a in range(3):
-        ca = scal[1 + a]
-        pa = 0.0
-        ha = 0.0
-        for j in range(N):
-            ca += ph[0, a, j] * x[ie + j]
-            pa += ph[0, a, j] * x[idd + j]
-            ha += ph[1, a, j] * x[idd + j]
-        w[oc + a] = ca
-        w[oPed + a] = pa
-        w[ohed + a] = ha
-        for bb in range(3):
-            ja = scal[4 + 3 * a + bb]
-            jd = 0.0
-            for j in range(N):
-                ja += J1[j, a, bb] * x[ie + j]
-                jd += J1[j, a, bb] * x[idd + j]
-            w[oJ + 3 * a + bb] = ja
-            w[oJd + 3 * a + bb] = jd
-    # J2 part, per appendage: s_aa, s_bb, s_ab and their rates
+        for s in range(L):
+            w[oc + a, s] = scal[1 + a]
+            w[oPed + a, s] = 0.0
+            w[ohed + a, s] = 0.0
+    for k in range(9):
+        for s in range(L):
+            w[oJ + k, s] = scal[4 + k]
+            w[oJd + k, s] = 0.0
     for k in range(6 * nap):
-        w[oq + k] = 0.0
+        for s in range(L):
+            w[oq + k, s] = 0.0
     for j in range(N):
-        q = oq + 6 * coord[0, j]
+        # gamma = [-M1 b; M1 a]: sum_i w_ij eta_i = e1 gamma_j
+        sg = -1.0 if coord[1, j] == 0 else 1.0
         pj = coord[2, j]
-        ej = x[ie + j]
-        dj = x[idd + j]
+        for s in range(L):
+            w[ogam + j, s] = sg * w[oMe + pj, s]
+            w[ogamd + j, s] = sg * w[oMd + pj, s]
+        for a in range(3):
+            pa, ha = ph[0, a, j], ph[1, a, j]
+            for s in range(L):
+                w[oc + a, s] += pa * x[ie + j, s]
+                w[oPed + a, s] += pa * x[idd + j, s]
+                w[ohed + a, s] += ha * x[idd + j, s]
+        for k in range(9):
+            jk = J1[j, k // 3, k % 3]
+            for s in range(L):
+                w[oJ + k, s] += jk * x[ie + j, s]
+                w[oJd + k, s] += jk * x[idd + j, s]
+        # J2 part, per appendage: s_aa, s_bb, s_ab and their rates
+        q = oq + 6 * coord[0, j]
         if coord[1, j] == 0:
-            w[q] += ej * w[oMe + j]
-            w[q + 2] += ej * w[oMe + pj]
-            w[q + 3] += 2.0 * dj * w[oMe + j]
-            w[q + 5] += dj * w[oMe + pj] + ej * w[oMd + pj]
+            for s in range(L):
+                ej = x[ie + j, s]
+                dj = x[idd + j, s]
+                w[q, s] += ej * w[oMe + j, s]
+                w[q + 2, s] += ej * w[oMe + pj, s]
+                w[q + 3, s] += 2.0 * dj * w[oMe + j, s]
+                w[q + 5, s] += dj * w[oMe + pj, s] + ej * w[oMd + pj, s]
         else:
-            w[q + 1] += ej * w[oMe + j]
-            w[q + 4] += 2.0 * dj * w[oMe + j]
+            for s in range(L):
+                w[q + 1, s] += x[ie + j, s] * w[oMe + j, s]
+                w[q + 4, s] += 2.0 * x[idd + j, s] * w[oMe + j, s]
     for k in range(nap):
         q = oq + 6 * k
         for a in range(3):
@@ -233,210 +244,293 @@ def _rhs_one(x, tq, F, Q, scal, mats, ph, J1, geo, coord, blocks, flags, out, w,
                 e3e3 = geo[k, 2, a] * geo[k, 2, bb]
                 e23 = geo[k, 1, a] * geo[k, 2, bb] + geo[k, 2, a] * geo[k, 1, bb]
                 dlt = 1.0 if a == bb else 0.0
-                w[oJ + 3 * a + bb] += ((w[q] + w[q + 1]) * dlt - w[q] * e2e2
-                                       - w[q + 1] * e3e3 - w[q + 2] * e23)
-                w[oJd + 3 * a + bb] += ((w[q + 3] + w[q + 4]) * dlt - w[q + 3] * e2e2
-                                        - w[q + 4] * e3e3 - w[q + 5] * e23)
-    c0, c1, c2 = w[oc], w[oc + 1], w[oc + 2]
+                for s in range(L):
+                    w[oJ + 3 * a + bb, s] += ((w[q, s] + w[q + 1, s]) * dlt - w[q, s] * e2e2
+                                              - w[q + 1, s] * e3e3 - w[q + 2, s] * e23)
+                    w[oJd + 3 * a + bb, s] += ((w[q + 3, s] + w[q + 4, s]) * dlt - w[q + 3, s] * e2e2
+                                               - w[q + 4, s] * e3e3 - w[q + 5, s] * e23)
     # momenta (Eq. 13): p = m V + omega x c + P eta_dot, H = c x V + J omega + G eta_dot
-    p0 = m * V0 + (w1 * c2 - w2_ * c1) + w[oPed]
-    p1 = m * V1 + (w2_ * c0 - w0 * c2) + w[oPed + 1]
-    p2 = m * V2 + (w0 * c1 - w1 * c0) + w[oPed + 2]
-    H0 = (c1 * V2 - c2 * V1) + w[oJ] * w0 + w[oJ + 1] * w1 + w[oJ + 2] * w2_ + w[ohed]
-    H1 = (c2 * V0 - c0 * V2) + w[oJ + 3] * w0 + w[oJ + 4] * w1 + w[oJ + 5] * w2_ + w[ohed + 1]
-    H2 = (c0 * V1 - c1 * V0) + w[oJ + 6] * w0 + w[oJ + 7] * w1 + w[oJ + 8] * w2_ + w[ohed + 2]
+    for s in range(L):
+        V0, V1, V2 = x[o, s], x[o + 1, s], x[o + 2, s]
+        w0, w1, w2_ = x[o + 3, s], x[o + 4, s], x[o + 5, s]
+        c0, c1, c2 = w[oc, s], w[oc + 1, s], w[oc + 2, s]
+        w[op, s] = m * V0 + (w1 * c2 - w2_ * c1) + w[oPed, s]
+        w[op + 1, s] = m * V1 + (w2_ * c0 - w0 * c2) + w[oPed + 1, s]
+        w[op + 2, s] = m * V2 + (w0 * c1 - w1 * c0) + w[oPed + 2, s]
+        w[op + 3, s] = ((c1 * V2 - c2 * V1) + w[oJ, s] * w0 + w[oJ + 1, s] * w1 + w[oJ + 2, s] * w2_
+                        + w[ohed, s])
+        w[op + 4, s] = ((c2 * V0 - c0 * V2) + w[oJ + 3, s] * w0 + w[oJ + 4, s] * w1
+                        + w[oJ + 5, s] * w2_ + w[ohed + 1, s])
+        w[op + 5, s] = ((c0 * V1 - c1 * V0) + w[oJ + 6, s] * w0 + w[oJ + 7, s] * w1
+                        + w[oJ + 8, s] * w2_ + w[ohed + 2, s])
     for j in range(N):
         k = coord[0, j]
-        ge = w[ogam + j] * x[idd + j]
-        H0 += geo[k, 0, 0] * ge
-        H1 += geo[k, 0, 1] * ge
-        H2 += geo[k, 0, 2] * ge
-    # (15a): m V_dot - c~ omega_dot + P eta_ddot = F - omega x (P eta_dot + p)
-    s0_, s1_, s2_ = w[oPed] + p0, w[oPed + 1] + p1, w[oPed + 2] + p2
-    w[orr] = F[0] - (w1 * s2_ - w2_ * s1_)
-    w[orr + 1] = F[1] - (w2_ * s0_ - w0 * s2_)
-    w[orr + 2] = F[2] - (w0 * s1_ - w1 * s0_)
-    # (15b): c~ V_dot + J omega_dot + G eta_ddot = M + V x (P eta_dot - p) - J_dot omega - omega x H
-    d0_, d1_, d2_ = w[oPed] - p0, w[oPed + 1] - p1, w[oPed + 2] - p2
-    w[orr + 3] = (tq[0] + (V1 * d2_ - V2 * d1_)
-                  - (w[oJd] * w0 + w[oJd + 1] * w1 + w[oJd + 2] * w2_) - (w1 * H2 - w2_ * H1))
-    w[orr + 4] = (tq[1] + (V2 * d0_ - V0 * d2_)
-                  - (w[oJd + 3] * w0 + w[oJd + 4] * w1 + w[oJd + 5] * w2_) - (w2_ * H0 - w0 * H2))
-    w[orr + 5] = (tq[2] + (V0 * d1_ - V1 * d0_)
-                  - (w[oJd + 6] * w0 + w[oJd + 7] * w1 + w[oJd + 8] * w2_) - (w0 * H1 - w1 * H0))
+        e10, e11, e12 = geo[k, 0, 0], geo[k, 0, 1], geo[k, 0, 2]
+        for s in range(L):
+            ge = w[ogam + j, s] * x[idd + j, s]
+            w[op + 3, s] += e10 * ge
+            w[op + 4, s] += e11 * ge
+            w[op + 5, s] += e12 * ge
+    for s in range(L):
+        V0, V1, V2 = x[o, s], x[o + 1, s], x[o + 2, s]
+        w0, w1, w2_ = x[o + 3, s], x[o + 4, s], x[o + 5, s]
+        p0, p1, p2 = w[op, s], w[op + 1, s], w[op + 2, s]
+        H0, H1, H2 = w[op + 3, s], w[op + 4, s], w[op + 5, s]
+        # (15a): m V_dot - c~ omega_dot + P eta_ddot = F - omega x (P eta_dot + p)
+        s0_, s1_, s2_ = w[oPed, s] + p0, w[oPed + 1, s] + p1, w[oPed + 2, s] + p2
+        w[orr, s] = u[3, s] - (w1 * s2_ - w2_ * s1_)
+        w[orr + 1, s] = u[4, s] - (w2_ * s0_ - w0 * s2_)
+        w[orr + 2, s] = u[5, s] - (w0 * s1_ - w1 * s0_)
+        # (15b): c~ V_dot + J omega_dot + G eta_ddot = M + V x (P eta_dot - p) - J_dot omega - omega x H
+        d0_, d1_, d2_ = w[oPed, s] - p0, w[oPed + 1, s] - p1, w[oPed + 2, s] - p2
+        w[orr + 3, s] = (u[0, s] + (V1 * d2_ - V2 * d1_)
+                         - (w[oJd, s] * w0 + w[oJd + 1, s] * w1 + w[oJd + 2, s] * w2_) - (w1 * H2 - w2_ * H1))
+        w[orr + 4, s] = (u[1, s] + (V2 * d0_ - V0 * d2_)
+                         - (w[oJd + 3, s] * w0 + w[oJd + 4, s] * w1 + w[oJd + 5, s] * w2_) - (w2_ * H0 - w0 * H2))
+        w[orr + 5, s] = (u[2, s] + (V0 * d1_ - V1 * d0_)
+                         - (w[oJd + 6, s] * w0 + w[oJd + 7, s] * w1 + w[oJd + 8, s] * w2_) - (w0 * H1 - w1 * H0))
     # (15c): f_e = Q - K eta - C eta_dot - 2 omega.(e1 gamma_dot) + p_j.(V x omega)
     #              + 1/2 omega^T dJ/deta_j omega + stiffening (Eq. 28-29, 34 generalised)
-    vw0 = V1 * w2_ - V2 * w1
-    vw1 = V2 * w0 - V0 * w2_
-    vw2 = V0 * w1 - V1 * w0
-    wsq = w0 * w0 + w1 * w1 + w2_ * w2_
     for j in range(N):
         k = coord[0, j]
         pj = coord[2, j]
+        first = coord[1, j] == 0
         e10, e11, e12 = geo[k, 0, 0], geo[k, 0, 1], geo[k, 0, 2]
-        we1 = w0 * e10 + w1 * e11 + w2_ * e12
-        we2 = w0 * geo[k, 1, 0] + w1 * geo[k, 1, 1] + w2_ * geo[k, 1, 2]
-        we3 = w0 * geo[k, 2, 0] + w1 * geo[k, 2, 1] + w2_ * geo[k, 2, 2]
-        # 1/2 omega^T J1_j omega
-        j1 = (w0 * (J1[j, 0, 0] * w0 + J1[j, 0, 1] * w1 + J1[j, 0, 2] * w2_)
-              + w1 * (J1[j, 1, 0] * w0 + J1[j, 1, 1] * w1 + J1[j, 1, 2] * w2_)
-              + w2_ * (J1[j, 2, 0] * w0 + J1[j, 2, 1] * w1 + J1[j, 2, 2] * w2_))
-        # omega^T (sum_i J2_ij eta_i) omega, from the structured J2 above
-        we = we2 if coord[1, j] == 0 else we3
-        cen = w[oMe + j] * (wsq - we * we) - w[oMe + pj] * we2 * we3
-        f = (Q[j] - w[oKe + j] - w[oCe + j] - 2.0 * we1 * w[ogamd + j]
-             + ph[0, 0, j] * vw0 + ph[0, 1, j] * vw1 + ph[0, 2, j] * vw2 + 0.5 * j1 + cen)
-        # the coupling blocks M_re = [P; G] and M_er = M_re^T - g [e1^T, (r_k x e1)^T]
-        for a in range(3):
-            w2[a, j] = ph[0, a, j]
-            w2[6 + a, j] = ph[0, a, j]
-            gja = ph[1, a, j] + geo[k, 0, a] * w[ogam + j]
-            w2[3 + a, j] = gja
-            w2[9 + a, j] = gja
-        if stiff:
-            r0, r1, r2 = geo[k, 3, 0], geo[k, 3, 1], geo[k, 3, 2]
-            wr = w0 * r0 + w1 * r1 + w2_ * r2
-            e1r = e10 * r0 + e11 * r1 + e12 * r2
-            # alpha0 without the accelerations: e1.(omega x V + omega x (omega x r_k))
-            alpha0 = -(e10 * vw0 + e11 * vw1 + e12 * vw2) + we1 * wr - wsq * e1r
-            alpha1 = we1 * we1 - wsq
-            gj = w[og1 + j]
-            f += alpha0 * gj + alpha1 * w[og2 + j]
-            w2[6, j] -= gj * e10
-            w2[7, j] -= gj * e11
-            w2[8, j] -= gj * e12
-            w2[9, j] -= gj * (r1 * e12 - r2 * e11)
-            w2[10, j] -= gj * (r2 * e10 - r0 * e12)
-            w2[11, j] -= gj * (r0 * e11 - r1 * e10)
-        w[ofe + j] = f
+        e20, e21, e22 = geo[k, 1, 0], geo[k, 1, 1], geo[k, 1, 2]
+        e30, e31, e32 = geo[k, 2, 0], geo[k, 2, 1], geo[k, 2, 2]
+        r0, r1, r2 = geo[k, 3, 0], geo[k, 3, 1], geo[k, 3, 2]
+        e1r = e10 * r0 + e11 * r1 + e12 * r2
+        P0, P1, P2 = ph[0, 0, j], ph[0, 1, j], ph[0, 2, j]
+        h0, h1, h2 = ph[1, 0, j], ph[1, 1, j], ph[1, 2, j]
+        a00, a01, a02 = J1[j, 0, 0], J1[j, 0, 1], J1[j, 0, 2]
+        a10, a11, a12 = J1[j, 1, 0], J1[j, 1, 1], J1[j, 1, 2]
+        a20, a21, a22 = J1[j, 2, 0], J1[j, 2, 1], J1[j, 2, 2]
+        for s in range(L):
+            V0, V1, V2 = x[o, s], x[o + 1, s], x[o + 2, s]
+            w0, w1, w2_ = x[o + 3, s], x[o + 4, s], x[o + 5, s]
+            vw0 = V1 * w2_ - V2 * w1
+            vw1 = V2 * w0 - V0 * w2_
+            vw2 = V0 * w1 - V1 * w0
+            wsq = w0 * w0 + w1 * w1 + w2_ * w2_
+            we1 = w0 * e10 + w1 * e11 + w2_ * e12
+            we2 = w0 * e20 + w1 * e21 + w2_ * e22
+            we3 = w0 * e30 + w1 * e31 + w2_ * e32
+            # 1/2 omega^T J1_j omega
+            j1 = (w0 * (a00 * w0 + a01 * w1 + a02 * w2_) + w1 * (a10 * w0 + a11 * w1 + a12 * w2_)
+                  + w2_ * (a20 * w0 + a21 * w1 + a22 * w2_))
+            # omega^T (sum_i J2_ij eta_i) omega, from the structured J2 above
+            we = we2 if first else we3
+            cen = w[oMe + j, s] * (wsq - we * we) - w[oMe + pj, s] * we2 * we3
+            f = (u[6 + j, s] - w[oKe + j, s] - w[oCe + j, s] - 2.0 * we1 * w[ogamd + j, s]
+                 + P0 * vw0 + P1 * vw1 + P2 * vw2 + 0.5 * j1 + cen)
+            # the coupling blocks M_re = [P; G] and M_er = M_re^T - g [e1^T, (r_k x e1)^T]
+            gam = w[ogam + j, s]
+            g0, g1, g2 = h0 + e10 * gam, h1 + e11 * gam, h2 + e12 * gam
+            w2[0, j, s] = P0
+            w2[1, j, s] = P1
+            w2[2, j, s] = P2
+            w2[3, j, s] = g0
+            w2[4, j, s] = g1
+            w2[5, j, s] = g2
+            if stiff:
+                wr = w0 * r0 + w1 * r1 + w2_ * r2
+                # alpha0 without the accelerations: e1.(omega x V + omega x (omega x r_k))
+                alpha0 = -(e10 * vw0 + e11 * vw1 + e12 * vw2) + we1 * wr - wsq * e1r
+                alpha1 = we1 * we1 - wsq
+                gj = w[og1 + j, s]
+                f += alpha0 * gj + alpha1 * w[og2 + j, s]
+                w2[6, j, s] = P0 - gj * e10
+                w2[7, j, s] = P1 - gj * e11
+                w2[8, j, s] = P2 - gj * e12
+                w2[9, j, s] = g0 - gj * (r1 * e12 - r2 * e11)
+                w2[10, j, s] = g1 - gj * (r2 * e10 - r0 * e12)
+                w2[11, j, s] = g2 - gj * (r0 * e11 - r1 * e10)
+            else:
+                w2[6, j, s] = P0
+                w2[7, j, s] = P1
+                w2[8, j, s] = P2
+                w2[9, j, s] = g0
+                w2[10, j, s] = g1
+                w2[11, j, s] = g2
+            w[ofe + j, s] = f
     # y = Mee^-1 f_e, Z = Mee^-1 M_er (block diagonal)
     for b in range(blocks.shape[0] - 1):
         s0, s1 = blocks[b], blocks[b + 1]
         for i in range(s0, s1):
-            ay = 0.0
-            for j in range(s0, s1):
-                ay += mats[1, i, j] * w[ofe + j]
-            w[oy + i] = ay
+            for s in range(L):
+                w[oy + i, s] = 0.0
             for a in range(6):
-                az = 0.0
-                for j in range(s0, s1):
-                    az += mats[1, i, j] * w2[6 + a, j]
-                w2[12 + a, i] = az
+                for s in range(L):
+                    w2[12 + a, i, s] = 0.0
+            for j in range(s0, s1):
+                mi = mats[1, i, j]
+                for s in range(L):
+                    w[oy + i, s] += mi * w[ofe + j, s]
+                    w2[12, i, s] += mi * w2[6, j, s]
+                    w2[13, i, s] += mi * w2[7, j, s]
+                    w2[14, i, s] += mi * w2[8, j, s]
+                    w2[15, i, s] += mi * w2[9, j, s]
+                    w2[16, i, s] += mi * w2[10, j, s]
+                    w2[17, i, s] += mi * w2[11, j, s]
     # Schur complement S = M_rr - M_re Z, right side r = f_r - M_re y
     for k in range(36):
-        w[oS + k] = 0.0
+        for s in range(L):
+            w[oS + k, s] = 0.0
     for a in range(3):
-        w[oS + 7 * a] = m
+        for s in range(L):
+            w[oS + 7 * a, s] = m
         for bb in range(3):
-            w[oS + 6 * (3 + a) + 3 + bb] = w[oJ + 3 * a + bb]
-    # -c~ in the upper right, c~ in the lower left (c~ b = c x b)
-    w[oS + 4], w[oS + 5], w[oS + 9], w[oS + 11], w[oS + 15], w[oS + 16] = c2, -c1, -c2, c0, c1, -c0
-    w[oS + 24], w[oS + 30], w[oS + 19], w[oS + 31], w[oS + 20], w[oS + 26] = c2, -c1, -c2, c0, c1, -c0
-    for a in range(6):
-        ra = w[orr + a]
-        for j in range(N):
-            ra -= w2[a, j] * w[oy + j]
-        w[orr + a] = ra
-        for bb in range(6):
-            sab = w[oS + 6 * a + bb]
-            for j in range(N):
-                sab -= w2[a, j] * w2[12 + bb, j]
-            w[oS + 6 * a + bb] = sab
-    # 6x6 solve, Gaussian elimination with partial pivoting
-    for col in range(6):
-        piv = col
-        best = abs(w[oS + 7 * col])
-        for i in range(col + 1, 6):
-            if abs(w[oS + 6 * i + col]) > best:
-                best = abs(w[oS + 6 * i + col])
-                piv = i
-        if piv != col:
+            for s in range(L):
+                w[oS + 6 * (3 + a) + 3 + bb, s] = w[oJ + 3 * a + bb, s]
+    for s in range(L):
+        c0, c1, c2 = w[oc, s], w[oc + 1, s], w[oc + 2, s]
+        # -c~ in the upper right, c~ in the lower left (c~ b = c x b)
+        w[oS + 4, s], w[oS + 5, s], w[oS + 9, s] = c2, -c1, -c2
+        w[oS + 11, s], w[oS + 15, s], w[oS + 16, s] = c0, c1, -c0
+        w[oS + 24, s], w[oS + 30, s], w[oS + 19, s] = c2, -c1, -c2
+        w[oS + 31, s], w[oS + 20, s], w[oS + 26, s] = c0, c1, -c0
+    for j in range(N):
+        for a in range(6):
+            for s in range(L):
+                w[orr + a, s] -= w2[a, j, s] * w[oy + j, s]
             for bb in range(6):
-                tmp = w[oS + 6 * col + bb]
-                w[oS + 6 * col + bb] = w[oS + 6 * piv + bb]
-                w[oS + 6 * piv + bb] = tmp
-            tmp = w[orr + col]
-            w[orr + col] = w[orr + piv]
-            w[orr + piv] = tmp
-        inv_p = 1.0 / w[oS + 7 * col]
+                for s in range(L):
+                    w[oS + 6 * a + bb, s] -= w2[a, j, s] * w2[12 + bb, j, s]
+    # 6x6 solve: Gaussian elimination without pivoting, the same operations in every state
+    # (S is the rigid block of the mass matrix less its elastic part: close to symmetric
+    # positive definite, its diagonal m, J dominates; the tests compare with a pivoted solve)
+    for col in range(6):
         for i in range(col + 1, 6):
-            fct = w[oS + 6 * i + col] * inv_p
-            for bb in range(col, 6):
-                w[oS + 6 * i + bb] -= fct * w[oS + 6 * col + bb]
-            w[orr + i] -= fct * w[orr + col]
+            for s in range(L):
+                w[ofc, s] = w[oS + 6 * i + col, s] / w[oS + 7 * col, s]
+            for bb in range(col + 1, 6):
+                for s in range(L):
+                    w[oS + 6 * i + bb, s] -= w[ofc, s] * w[oS + 6 * col + bb, s]
+            for s in range(L):
+                w[orr + i, s] -= w[ofc, s] * w[orr + col, s]
     for i in range(5, -1, -1):
-        acc = w[orr + i]
         for bb in range(i + 1, 6):
-            acc -= w[oS + 6 * i + bb] * w[orr + bb]
-        w[orr + i] = acc / w[oS + 7 * i]
+            for s in range(L):
+                w[orr + i, s] -= w[oS + 6 * i + bb, s] * w[orr + bb, s]
+        for s in range(L):
+            w[orr + i, s] = w[orr + i, s] / w[oS + 7 * i, s]
     # out = [R_dot, attitude_dot, V_dot, omega_dot, eta_dot, eta_ddot]
     for a in range(6):
-        out[o + a] = w[orr + a]
+        for s in range(L):
+            out[o + a, s] = w[orr + a, s]
     for j in range(N):
-        out[ie + j] = x[idd + j]
-        acc = w[oy + j]
-        for a in range(6):
-            acc -= w2[12 + a, j] * w[orr + a]
-        out[idd + j] = acc
+        for s in range(L):
+            out[ie + j, s] = x[idd + j, s]
+            out[idd + j, s] = (w[oy + j, s] - w2[12, j, s] * w[orr, s] - w2[13, j, s] * w[orr + 1, s]
+                               - w2[14, j, s] * w[orr + 2, s] - w2[15, j, s] * w[orr + 3, s]
+                               - w2[16, j, s] * w[orr + 4, s] - w2[17, j, s] * w[orr + 5, s])
     # kinematics (Eq. 17a-b)
     if na == 4:
-        q0, q1, q2, q3 = x[3], x[4], x[5], x[6]
-        # C_bi(q) as the homogeneous quadratic form (diagonal '1' = |q|^2)
-        out[0] = ((q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3) * V0 + 2.0 * (q1 * q2 - q0 * q3) * V1
-                  + 2.0 * (q1 * q3 + q0 * q2) * V2)
-        out[1] = (2.0 * (q1 * q2 + q0 * q3) * V0 + (q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3) * V1
-                  + 2.0 * (q2 * q3 - q0 * q1) * V2)
-        out[2] = (2.0 * (q1 * q3 - q0 * q2) * V0 + 2.0 * (q2 * q3 + q0 * q1) * V1
-                  + (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * V2)
-        # q_dot = 1/2 q (x) [0, omega]
-        out[3] = 0.5 * (-q1 * w0 - q2 * w1 - q3 * w2_)
-        out[4] = 0.5 * (q0 * w0 + q2 * w2_ - q3 * w1)
-        out[5] = 0.5 * (q0 * w1 + q3 * w0 - q1 * w2_)
-        out[6] = 0.5 * (q0 * w2_ + q1 * w1 - q2 * w0)
+        for s in range(L):
+            V0, V1, V2 = x[o, s], x[o + 1, s], x[o + 2, s]
+            w0, w1, w2_ = x[o + 3, s], x[o + 4, s], x[o + 5, s]
+            q0, q1, q2, q3 = x[3, s], x[4, s], x[5, s], x[6, s]
+            # C_bi(q) as the homogeneous quadratic form (diagonal '1' = |q|^2)
+            out[0, s] = ((q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3) * V0 + 2.0 * (q1 * q2 - q0 * q3) * V1
+                         + 2.0 * (q1 * q3 + q0 * q2) * V2)
+            out[1, s] = (2.0 * (q1 * q2 + q0 * q3) * V0 + (q0 * q0 - q1 * q1 + q2 * q2 - q3 * q3) * V1
+                         + 2.0 * (q2 * q3 - q0 * q1) * V2)
+            out[2, s] = (2.0 * (q1 * q3 - q0 * q2) * V0 + 2.0 * (q2 * q3 + q0 * q1) * V1
+                         + (q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3) * V2)
+            # q_dot = 1/2 q (x) [0, omega]
+            out[3, s] = 0.5 * (-q1 * w0 - q2 * w1 - q3 * w2_)
+            out[4, s] = 0.5 * (q0 * w0 + q2 * w2_ - q3 * w1)
+            out[5, s] = 0.5 * (q0 * w1 + q3 * w0 - q1 * w2_)
+            out[6, s] = 0.5 * (q0 * w2_ + q1 * w1 - q2 * w0)
     else:
-        t1, t2, t3 = x[3], x[4], x[5]
-        s1, cs1 = np.sin(t1), np.cos(t1)
-        s2, cs2 = np.sin(t2), np.cos(t2)
-        s3, cs3 = np.sin(t3), np.cos(t3)
-        # C^T of Eq. (24a) times V
-        out[0] = (cs2 * cs3 + s1 * s2 * s3) * V0 + (-cs2 * s3 + s1 * s2 * cs3) * V1 + cs1 * s2 * V2
-        out[1] = cs1 * s3 * V0 + cs1 * cs3 * V1 - s1 * V2
-        out[2] = (-s2 * cs3 + s1 * cs2 * s3) * V0 + (s2 * s3 + s1 * cs2 * cs3) * V1 + cs1 * cs2 * V2
-        # theta_dot = D^-1 omega (Eq. 25d-f)
-        out[3] = cs3 * w0 - s3 * w1
-        th2 = (s3 * w0 + cs3 * w1) / cs1
-        out[4] = th2
-        out[5] = w2_ + s1 * th2
+        for s in range(L):
+            V0, V1, V2 = x[o, s], x[o + 1, s], x[o + 2, s]
+            w0, w1, w2_ = x[o + 3, s], x[o + 4, s], x[o + 5, s]
+            t1, t2, t3 = x[3, s], x[4, s], x[5, s]
+            s1, cs1 = np.sin(t1), np.cos(t1)
+            s2, cs2 = np.sin(t2), np.cos(t2)
+            s3, cs3 = np.sin(t3), np.cos(t3)
+            # C^T of Eq. (24a) times V
+            out[0, s] = (cs2 * cs3 + s1 * s2 * s3) * V0 + (-cs2 * s3 + s1 * s2 * cs3) * V1 + cs1 * s2 * V2
+            out[1, s] = cs1 * s3 * V0 + cs1 * cs3 * V1 - s1 * V2
+            out[2, s] = (-s2 * cs3 + s1 * cs2 * s3) * V0 + (s2 * s3 + s1 * cs2 * cs3) * V1 + cs1 * cs2 * V2
+            # theta_dot = D^-1 omega (Eq. 25d-f)
+            out[3, s] = cs3 * w0 - s3 * w1
+            th2 = (s3 * w0 + cs3 * w1) / cs1
+            out[4, s] = th2
+            out[5, s] = w2_ + s1 * th2
 
 
 # --------------------------------------------------------------------------- exponential steps
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def _mv_add(P, s, v, out, d0, e0):
-    """out += phi v for one propagator ``phi = s I + [dense block P on rows d0:, columns e0:]``."""
+def _mv_add(P, sc, v, out, d0, e0, L):
+    """``out += phi v`` for a block of states (columns) and one propagator
+    ``phi = sc I + [dense block P on rows d0:, columns e0:]``.  Every state gets the same
+    operations in the same order (``out_i + P_i0 v_0 + P_i1 v_1 + ...``, j ascending), whether
+    the block holds one state (j innermost, a register accumulator) or many (4 x 4 tiles of
+    ``P`` with the states innermost, vectorised across states)."""
+    numba.literally(L)
     nx = v.shape[0]
-    if s != 0.0:
+    nd, ne = P.shape
+    if sc != 0.0:
         for i in range(nx):
-            out[i] += s * v[i]
-    for i in range(P.shape[0]):
-        acc = 0.0
-        for j in range(P.shape[1]):
-            acc += P[i, j] * v[e0 + j]
-        out[d0 + i] += acc
+            for s in range(L):
+                out[i, s] += sc * v[i, s]
+    if L == 1:   # four rows at a time: four independent accumulation chains
+        i = 0
+        while i + 4 <= nd:
+            a0, a1, a2, a3 = out[d0 + i, 0], out[d0 + i + 1, 0], out[d0 + i + 2, 0], out[d0 + i + 3, 0]
+            for j in range(ne):
+                vj = v[e0 + j, 0]
+                a0 += P[i, j] * vj
+                a1 += P[i + 1, j] * vj
+                a2 += P[i + 2, j] * vj
+                a3 += P[i + 3, j] * vj
+            out[d0 + i, 0], out[d0 + i + 1, 0], out[d0 + i + 2, 0], out[d0 + i + 3, 0] = a0, a1, a2, a3
+            i += 4
+        for r in range(i, nd):
+            acc = out[d0 + r, 0]
+            for j in range(ne):
+                acc += P[r, j] * v[e0 + j, 0]
+            out[d0 + r, 0] = acc
+        return
+    for i in range(0, nd, 4):
+        ni = min(4, nd - i)
+        for j in range(0, ne, 4):
+            if ni == 4 and j + 4 <= ne:
+                p00, p01, p02, p03 = P[i, j], P[i, j + 1], P[i, j + 2], P[i, j + 3]
+                p10, p11, p12, p13 = P[i + 1, j], P[i + 1, j + 1], P[i + 1, j + 2], P[i + 1, j + 3]
+                p20, p21, p22, p23 = P[i + 2, j], P[i + 2, j + 1], P[i + 2, j + 2], P[i + 2, j + 3]
+                p30, p31, p32, p33 = P[i + 3, j], P[i + 3, j + 1], P[i + 3, j + 2], P[i + 3, j + 3]
+                for s in range(L):
+                    v0, v1, v2, v3 = v[e0 + j, s], v[e0 + j + 1, s], v[e0 + j + 2, s], v[e0 + j + 3, s]
+                    out[d0 + i, s] = out[d0 + i, s] + p00 * v0 + p01 * v1 + p02 * v2 + p03 * v3
+                    out[d0 + i + 1, s] = out[d0 + i + 1, s] + p10 * v0 + p11 * v1 + p12 * v2 + p13 * v3
+                    out[d0 + i + 2, s] = out[d0 + i + 2, s] + p20 * v0 + p21 * v1 + p22 * v2 + p23 * v3
+                    out[d0 + i + 3, s] = out[d0 + i + 3, s] + p30 * v0 + p31 * v1 + p32 * v2 + p33 * v3
+            else:
+                for r in range(i, i + ni):
+                    for jj in range(j, min(j + 4, ne)):
+                        p = P[r, jj]
+                        for s in range(L):
+                            out[d0 + r, s] = out[d0 + r, s] + p * v[e0 + jj, s]
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def _step_one(kind, x, tq, F, Q, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal,
-              d0, e0, out, st, rw, rw2):
-    """Kernel ``kind`` for one state ``x``: the derivative (kind 0) or one exponential step.
+def _step_blk(kind, x, u, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal,
+              d0, e0, out, st, rw, rw2, L):
+    """Kernel ``kind`` for a block of states ``x`` (nx, L) (one state per column) with inputs
+    ``u`` (6 + N, L) held: the derivative (kind 0) or one exponential step, into ``out`` (nx, L).
 
-    ``st`` (9, nx): stage inputs ``y_s`` in rows 0-3, their ``N_s = f(y_s) - L y_s`` in rows 4-7,
-    scratch in row 8.  ETDRK4 (Cox–Matthews; slots E, E2, P2, F1, F2, F3, L)::
+    ``st`` (9, nx, L): stage inputs ``y_s`` in rows 0-3, their ``N_s = f(y_s) - L y_s`` in rows
+    4-7, scratch in row 8.  ETDRK4 (Cox–Matthews; slots E, E2, P2, F1, F2, F3, -L)::
 
         y0 = u,  y1 = e^{hL/2} u + P2 N0,  y2 = e^{hL/2} u + P2 N1,
         y3 = e^{hL/2} y1 + P2 (2 N2 - N0),  u+ = E u + F1 N0 + F2 (N1 + N2) + F3 N3
 
-    ETD2RK (slots E, P1, P2, L):  y0 = u,  y1 = e^{hL} u + h phi1 N0,  u+ = y1 + h phi2 (N1 - N0).
+    ETD2RK (slots E, P1, P2, -L):  y0 = u,  y1 = e^{hL} u + h phi1 N0,  u+ = y1 + h phi2 (N1 - N0).
     The quaternion is renormalised after a step."""
+    numba.literally(L)
     nx = x.shape[0]
     n_stages = 1 if kind == 0 else (4 if kind == 1 else 2)
     kL = 6 if kind == 1 else 3
@@ -444,82 +538,118 @@ def _step_one(kind, x, tq, F, Q, scal, mats, ph, J1, geo, coord, blocks, flags, 
     for s in range(n_stages):
         y = st[s]
         if s == 0:
-            y[:] = x
+            y[:, :] = x
         elif kind == 1:
-            y[:] = 0.0
             if s == 1:
-                tmp[:] = 0.0
-                _mv_add(props[1], pscal[1], x, tmp, d0, e0)          # e^{hL/2} u, kept for y2
-                y[:] = tmp
-                _mv_add(props[2], pscal[2], st[4], y, d0, e0)
+                tmp[:, :] = 0.0
+                _mv_add(props[1], pscal[1], x, tmp, d0, e0, L)          # e^{hL/2} u, kept for y2
+                y[:, :] = tmp
+                _mv_add(props[2], pscal[2], st[4], y, d0, e0, L)
             elif s == 2:
-                y[:] = tmp
-                _mv_add(props[2], pscal[2], st[5], y, d0, e0)
+                y[:, :] = tmp
+                _mv_add(props[2], pscal[2], st[5], y, d0, e0, L)
             else:
-                _mv_add(props[1], pscal[1], st[1], y, d0, e0)
+                y[:, :] = 0.0
+                _mv_add(props[1], pscal[1], st[1], y, d0, e0, L)
                 for i in range(nx):
-                    tmp[i] = 2.0 * st[6, i] - st[4, i]
-                _mv_add(props[2], pscal[2], tmp, y, d0, e0)
+                    for c in range(L):
+                        tmp[i, c] = 2.0 * st[6, i, c] - st[4, i, c]
+                _mv_add(props[2], pscal[2], tmp, y, d0, e0, L)
         else:
-            y[:] = 0.0
-            _mv_add(props[0], pscal[0], x, y, d0, e0)
-            _mv_add(props[1], pscal[1], st[4], y, d0, e0)
+            y[:, :] = 0.0
+            _mv_add(props[0], pscal[0], x, y, d0, e0, L)
+            _mv_add(props[1], pscal[1], st[4], y, d0, e0, L)
         f = st[4 + s]
-        _rhs_one(y, tq, F, Q, scal, mats, ph, J1, geo, coord, blocks, flags, f, rw, rw2)
-        if kind != 0:                                            # N(y) = f(y) - L y
-            P = props[kL]
-            for r in range(P.shape[0]):
-                acc = 0.0
-                for j in range(P.shape[1]):
-                    acc += P[r, j] * y[e0 + j]
-                f[d0 + r] -= acc
+        _rhs_blk(y, u, scal, mats, ph, J1, geo, coord, blocks, flags, f, rw, rw2, L)
+        if kind != 0:                                            # N(y) = f(y) + (-L) y
+            _mv_add(props[kL], 0.0, y, f, d0, e0, L)
     if kind == 0:
-        out[:] = st[4]
+        out[:, :] = st[4]
         return
     if kind == 1:
-        out[:] = 0.0
-        _mv_add(props[0], pscal[0], x, out, d0, e0)
-        _mv_add(props[3], pscal[3], st[4], out, d0, e0)
+        out[:, :] = 0.0
+        _mv_add(props[0], pscal[0], x, out, d0, e0, L)
+        _mv_add(props[3], pscal[3], st[4], out, d0, e0, L)
         for i in range(nx):
-            tmp[i] = st[5, i] + st[6, i]
-        _mv_add(props[4], pscal[4], tmp, out, d0, e0)
-        _mv_add(props[5], pscal[5], st[7], out, d0, e0)
+            for c in range(L):
+                tmp[i, c] = st[5, i, c] + st[6, i, c]
+        _mv_add(props[4], pscal[4], tmp, out, d0, e0, L)
+        _mv_add(props[5], pscal[5], st[7], out, d0, e0, L)
     else:
-        out[:] = st[1]
+        out[:, :] = st[1]
         for i in range(nx):
-            tmp[i] = st[5, i] - st[4, i]
-        _mv_add(props[2], pscal[2], tmp, out, d0, e0)
+            for c in range(L):
+                tmp[i, c] = st[5, i, c] - st[4, i, c]
+        _mv_add(props[2], pscal[2], tmp, out, d0, e0, L)
     if flags[0] == 4:   # quaternion attitude: renormalise
-        n = np.sqrt(out[3] * out[3] + out[4] * out[4] + out[5] * out[5] + out[6] * out[6])
-        for a in range(3, 7):
-            out[a] /= n
+        for c in range(L):
+            n = np.sqrt(out[3, c] * out[3, c] + out[4, c] * out[4, c] + out[5, c] * out[5, c]
+                        + out[6, c] * out[6, c])
+            for a in range(3, 7):
+                out[a, c] /= n
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _block(kind, X, TQ, FF, QQ, lo, hi, scal, mats, ph, J1, geo, coord, blocks, flags, props,
+           pscal, d0, e0, out, xb, ub, ob, st, rw, rw2, L):
+    """States ``lo:hi`` of ``X`` through :func:`_step_blk` as one block of ``L = xb.shape[1]``
+    columns (transposed into ``xb``, inputs into ``ub``; a short last block is padded with
+    copies of its last state, whose results are dropped)."""
+    numba.literally(L)
+    nx = X.shape[1]
+    N = QQ.shape[1]
+    for c in range(L):
+        i = min(lo + c, hi - 1)
+        for k in range(nx):
+            xb[k, c] = X[i, k]
+        for k in range(3):
+            ub[k, c] = TQ[i, k]
+            ub[3 + k, c] = FF[i, k]
+        for k in range(N):
+            ub[6 + k, c] = QQ[i, k]
+    _step_blk(kind, xb, ub, scal, mats, ph, J1, geo, coord, blocks, flags,
+              props, pscal, d0, e0, ob, st, rw, rw2, L)
+    for c in range(hi - lo):
+        for k in range(nx):
+            out[lo + c, k] = ob[k, c]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def run(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal, d0, e0,
-        out, st, rw, rw2):
+        out, xb, ub, ob, st, rw, rw2):
     """Apply kernel ``kind`` (KIND_RHS, KIND_ETDRK4, KIND_ETD2RK) to every row of ``X`` (B, nx)
-    with inputs ``TQ``, ``FF`` (B, 3), ``QQ`` (B, N), writing ``out`` (B, nx).  Work arrays,
-    reused from state to state: ``st`` (9, nx) stage vectors, ``rw`` (work_size,) and ``rw2``
-    (18, N) for the derivative."""
+    with inputs ``TQ``, ``FF`` (B, 3), ``QQ`` (B, N), writing ``out`` (B, nx), one state at a
+    time (blocks of one: the single-state path).  Work arrays, reused from state to state:
+    ``xb``, ``ob`` (nx, 1), ``ub`` (6 + N, 1), ``st`` (9, nx, 1), ``rw`` (work_size, 1), ``rw2``
+    (18, N, 1)."""
     for i in range(X.shape[0]):
-        _step_one(kind, X[i], TQ[i], FF[i], QQ[i], scal, mats, ph, J1, geo, coord, blocks, flags,
-                  props, pscal, d0, e0, out[i], st, rw, rw2)
+        _block(kind, X, TQ, FF, QQ, i, i + 1, scal, mats, ph, J1, geo, coord, blocks, flags, props,
+               pscal, d0, e0, out, xb, ub, ob, st, rw, rw2, 1)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def run_blocks(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal,
+               d0, e0, out, xb, ub, ob, st, rw, rw2):
+    """:func:`run` in blocks of ``BLOCK`` states, vectorised across the states of a block (work
+    arrays with ``BLOCK`` columns)."""
+    B = X.shape[0]
+    for lo in range(0, B, BLOCK):
+        _block(kind, X, TQ, FF, QQ, lo, min(lo + BLOCK, B), scal, mats, ph, J1, geo, coord, blocks,
+               flags, props, pscal, d0, e0, out, xb, ub, ob, st, rw, rw2, BLOCK)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 def run_parallel(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal,
-                 d0, e0, out, st, rw, rw2):
-    """:func:`run` over blocks of ``BLOCK`` states on all cores; one set of work arrays per
-    block: ``st`` (n_blocks, 9, nx), ``rw`` (n_blocks, work_size), ``rw2`` (n_blocks, 18, N)."""
+                 d0, e0, out, xb, ub, ob, st, rw, rw2):
+    """:func:`run_blocks` with the blocks on all cores; one set of work arrays per thread
+    (leading axis, ``numba.config.NUMBA_NUM_THREADS`` sets)."""
     B = X.shape[0]
     nblk = (B + BLOCK - 1) // BLOCK
     for blk in prange(nblk):
+        t = numba.get_thread_id()
         lo = blk * BLOCK
-        hi = min(lo + BLOCK, B)
-        for i in range(lo, hi):
-            _step_one(kind, X[i], TQ[i], FF[i], QQ[i], scal, mats, ph, J1, geo, coord, blocks,
-                      flags, props, pscal, d0, e0, out[i], st[blk], rw[blk], rw2[blk])
+        _block(kind, X, TQ, FF, QQ, lo, min(lo + BLOCK, B), scal, mats, ph, J1, geo, coord, blocks,
+               flags, props, pscal, d0, e0, out, xb[t], ub[t], ob[t], st[t], rw[t], rw2[t], BLOCK)
 
 
 #: numba threading layer asked for before the first parallel launch, unless the user chose one
@@ -546,11 +676,6 @@ def _choose_threading_layer() -> None:
         numba.config.THREADING_LAYER = THREADING_LAYER
 
 
-def parallel_blocks(B: int) -> int:
-    """Number of work-array sets :func:`run_parallel` needs for a batch of ``B``."""
-    return (B + BLOCK - 1) // BLOCK
-
-
 class CompiledModel:
     """A model's packed arrays (:func:`pack_model`) and the Python entry to the kernels."""
 
@@ -567,12 +692,22 @@ class CompiledModel:
             self._q0 = np.zeros((B, self.n_elastic))
         return self._q0[:B]
 
+    def _work(self, sets: int, L: int) -> tuple:
+        """Work arrays of the drivers for blocks of ``L`` states: ``sets`` sets (``sets`` = 0:
+        one set without the leading axis)."""
+        lead = () if sets == 0 else (sets,)
+        nx, N = self.nx, self.n_elastic
+        return (np.empty(lead + (nx, L)), np.empty(lead + (6 + N, L)), np.empty(lead + (nx, L)),
+                np.empty(lead + (9, nx, L)), np.empty(lead + (self.work, L)),
+                np.empty(lead + (18, N, L)))
+
     def run(self, kind: int, X: np.ndarray, torque: np.ndarray, force: np.ndarray, Q=None,
             propagators=None) -> np.ndarray:
         """Kernel ``kind`` on states ``X`` (B, nx) with checked inputs ``torque``, ``force``
         (B, 3) and modal forces ``Q`` (B, N; ``None`` = zero), with the ``propagators`` of an
-        exponential step (:func:`pack_propagators`); batches of ``PARALLEL_MIN_BATCH`` or more
-        run on all cores.  Returns a new (B, nx) array."""
+        exponential step (:func:`pack_propagators`), in blocks of up to ``BLOCK`` states;
+        batches of ``PARALLEL_MIN_BATCH`` or more run on all cores.  Returns a new (B, nx)
+        array."""
         B = X.shape[0]
         X = np.ascontiguousarray(X, dtype=np.float64)
         tq = np.ascontiguousarray(torque, dtype=np.float64)
@@ -580,14 +715,13 @@ class CompiledModel:
         Q = self._zeros_q(B) if Q is None else np.ascontiguousarray(Q, dtype=np.float64)
         props, pscal = self.no_propagators if propagators is None else propagators
         out = np.empty_like(X)
+        args = (kind, X, tq, F, Q, *self.arrays, props, pscal, self.d0, self.e0, out)
         if B >= PARALLEL_MIN_BATCH:
-            nb = parallel_blocks(B)
             _choose_threading_layer()
             with _parallel_lock:
-                run_parallel(kind, X, tq, F, Q, *self.arrays, props, pscal, self.d0, self.e0, out,
-                             np.empty((nb, 9, self.nx)), np.empty((nb, self.work)),
-                             np.empty((nb, 18, self.n_elastic)))
+                run_parallel(*args, *self._work(numba.config.NUMBA_NUM_THREADS, BLOCK))
+        elif B >= SMALL_BATCH:
+            run_blocks(*args, *self._work(0, BLOCK))
         else:
-            run(kind, X, tq, F, Q, *self.arrays, props, pscal, self.d0, self.e0, out,
-                np.empty((9, self.nx)), np.empty(self.work), np.empty((18, self.n_elastic)))
+            run(*args, *self._work(0, 1))
         return out

@@ -51,7 +51,9 @@ import threading
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit, prange, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 __all__ = ["CompiledModel", "pack_model", "pack_propagators", "run", "run_parallel", "KIND_RHS", "KIND_ETDRK4",
            "KIND_ETD2RK", "PARALLEL_MIN_BATCH", "BLOCK", "SMALL_BATCH", "run_blocks", "work_size",
@@ -133,20 +135,41 @@ def pack_propagators(model, matrices: dict, slots: tuple[str, ...]) -> tuple[np.
 
 def work_size(model) -> int:
     """Length of the derivative's work array (its temporaries)."""
-    return 10 * model.n_elastic + 76 + 6 * len(model.spacecraft.appendages)
+    return 10 * model.n_elastic + 6 * len(model.spacecraft.appendages)
+
+
+# --------------------------------------------------------------------------- stack arrays
+@intrinsic
+def _stack_alloca(typingctx, rows, lanes):
+    """A pointer to ``rows * lanes`` float64 (compile-time constants) on the caller's stack:
+    the compiler knows such an array aliases nothing and, for one state, keeps it in registers."""
+    if not (isinstance(rows, types.IntegerLiteral) and isinstance(lanes, types.IntegerLiteral)):
+        return None
+    n = rows.literal_value * lanes.literal_value
+
+    def codegen(context, builder, signature, args):
+        return cgutils.alloca_once(builder, context.get_value_type(types.float64),
+                                   size=context.get_constant(types.intp, n))
+
+    return types.CPointer(types.float64)(rows, lanes), codegen
 
 
 # --------------------------------------------------------------------------- the derivative
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L):
     """Derivative of a block of ``L`` states ``x`` (nx, L) into ``out`` (nx, L); inputs ``u``
-    (6 + N, L): torque (rows 0-2), force (3-5), modal forces ``Q`` (6:).  Structure of arrays: every loop over the states of the block is
-    innermost (``for s in range(L)``), so the compiler vectorises across states and each state
-    goes through the same sequence of floating-point operations whatever its place in the block
-    (no sums across states).  Work arrays (rows by offset, no views): ``w`` (work_size, L) and
-    ``w2`` (18, N, L) holding ``M_re = [P; G]`` (rows 0-5), ``M_er^T`` (6-11) and
-    ``(Mee^-1 M_er)^T`` (12-17).  ``L`` (the number of columns) is a compile-time constant:
-    one machine code per block size."""
+    (6 + N, L): torque (rows 0-2), force (3-5), modal forces ``Q`` (6:).
+
+    Structure of arrays: every loop over the states of the block is innermost (``for s in
+    range(L)``), so the compiler vectorises across states, and each state goes through the same
+    floating-point operations in the same order whatever its place in the block (nothing is
+    summed across states).  ``L`` is a compile-time constant (one machine code per block size:
+    1 and ``BLOCK``).  Sums are accumulated in small stack arrays (``acc``, ``rig``, ``sr``) and
+    then stored: the compiler knows those alias nothing, so the loops vectorise without
+    run-time overlap checks and, for one state, the accumulators stay in registers.
+
+    Work arrays (rows by offset, no views): ``w`` (work_size, L) and ``w2`` (18, N, L) holding
+    ``M_re = [P; G]`` (rows 0-5), ``M_er^T`` (6-11) and ``(Mee^-1 M_er)^T`` (12-17)."""
     numba.literally(L)
     na = flags[0]
     stiff = flags[1] != 0
@@ -159,71 +182,80 @@ def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L)
     # row offsets into w
     oMe, oMd, oKe, oCe, og1, og2 = 0, N, 2 * N, 3 * N, 4 * N, 5 * N
     ogam, ogamd, ofe, oy = 6 * N, 7 * N, 8 * N, 9 * N
-    oS = 10 * N
-    orr = oS + 36
-    oc = orr + 6
-    oPed = oc + 3
-    ohed = oPed + 3
-    oJ = ohed + 3
-    oJd = oJ + 9
-    op = oJd + 9            # linear momentum p (3), angular momentum H (3)
-    ofc = op + 6            # elimination factors of the 6x6 solve
-    oq = ofc + 1
+    oq = 10 * N             # per appendage s_aa, s_bb, s_ab and their rates (6 rows each)
+    acc = numba.carray(_stack_alloca(27, L), (27, L))   # accumulators of the sections below
+    # rig rows: c (0-2), P eta_dot (3-5), h eta_dot (6-8), J (9-17), J_dot (18-26),
+    # p (27-29), H (30-32), rigid right-hand side f_r (33-38)
+    rig = numba.carray(_stack_alloca(39, L), (39, L))
     # block-diagonal products: Mee eta, Mee eta_dot, K eta, C eta_dot, G1 eta, G2 eta
     for b in range(blocks.shape[0] - 1):
         s0, s1 = blocks[b], blocks[b + 1]
         for i in range(s0, s1):
-            for s in range(L):
-                w[oMe + i, s] = 0.0
-                w[oMd + i, s] = 0.0
-                w[oKe + i, s] = 0.0
-                w[oCe + i, s] = 0.0
-                w[og1 + i, s] = 0.0
-                w[og2 + i, s] = 0.0
+            for r in range(6):
+                for s in range(L):
+                    acc[r, s] = 0.0
             for j in range(s0, s1):
                 m0, m2, m3, m4, m5 = mats[0, i, j], mats[2, i, j], mats[3, i, j], mats[4, i, j], mats[5, i, j]
                 for s in range(L):
                     ej = x[ie + j, s]
                     dj = x[idd + j, s]
-                    w[oMe + i, s] += m0 * ej
-                    w[oMd + i, s] += m0 * dj
-                    w[oKe + i, s] += m2 * ej
-                    w[oCe + i, s] += m3 * dj
-                    w[og1 + i, s] += m4 * ej
-                    w[og2 + i, s] += m5 * ej
+                    acc[0, s] += m0 * ej
+                    acc[1, s] += m0 * dj
+                    acc[2, s] += m2 * ej
+                    acc[3, s] += m3 * dj
+                    acc[4, s] += m4 * ej
+                    acc[5, s] += m5 * ej
+            for s in range(L):
+                w[oMe + i, s] = acc[0, s]
+                w[oMd + i, s] = acc[1, s]
+                w[oKe + i, s] = acc[2, s]
+                w[oCe + i, s] = acc[3, s]
+                w[og1 + i, s] = acc[4, s]
+                w[og2 + i, s] = acc[5, s]
     # c = c0 + P eta (Eq. 14a), P eta_dot, h eta_dot; J(eta), J_dot (Eq. 14b): J0 + J1 part
     for a in range(3):
         for s in range(L):
-            w[oc + a, s] = scal[1 + a]
-            w[oPed + a, s] = 0.0
-            w[ohed + a, s] = 0.0
+            rig[a, s] = scal[1 + a]
+            rig[3 + a, s] = 0.0
+            rig[6 + a, s] = 0.0
     for k in range(9):
         for s in range(L):
-            w[oJ + k, s] = scal[4 + k]
-            w[oJd + k, s] = 0.0
-    for k in range(6 * nap):
-        for s in range(L):
-            w[oq + k, s] = 0.0
+            rig[9 + k, s] = scal[4 + k]
+            rig[18 + k, s] = 0.0
     for j in range(N):
-        # gamma = [-M1 b; M1 a]: sum_i w_ij eta_i = e1 gamma_j
+        P0, P1, P2 = ph[0, 0, j], ph[0, 1, j], ph[0, 2, j]
+        h0, h1, h2 = ph[1, 0, j], ph[1, 1, j], ph[1, 2, j]
+        for s in range(L):
+            ej = x[ie + j, s]
+            dj = x[idd + j, s]
+            rig[0, s] += P0 * ej
+            rig[1, s] += P1 * ej
+            rig[2, s] += P2 * ej
+            rig[3, s] += P0 * dj
+            rig[4, s] += P1 * dj
+            rig[5, s] += P2 * dj
+            rig[6, s] += h0 * dj
+            rig[7, s] += h1 * dj
+            rig[8, s] += h2 * dj
+        for k in range(9):
+            jk = J1[j, k // 3, k % 3]
+            for s in range(L):
+                rig[9 + k, s] += jk * x[ie + j, s]
+                rig[18 + k, s] += jk * x[idd + j, s]
+    # gamma = [-M1 b; M1 a]: sum_i w_ij eta_i = e1 gamma_j
+    for j in range(N):
         sg = -1.0 if coord[1, j] == 0 else 1.0
         pj = coord[2, j]
         for s in range(L):
             w[ogam + j, s] = sg * w[oMe + pj, s]
             w[ogamd + j, s] = sg * w[oMd + pj, s]
-        for a in range(3):
-            pa, ha = ph[0, a, j], ph[1, a, j]
-            for s in range(L):
-                w[oc + a, s] += pa * x[ie + j, s]
-                w[oPed + a, s] += pa * x[idd + j, s]
-                w[ohed + a, s] += ha * x[idd + j, s]
-        for k in range(9):
-            jk = J1[j, k // 3, k % 3]
-            for s in range(L):
-                w[oJ + k, s] += jk * x[ie + j, s]
-                w[oJd + k, s] += jk * x[idd + j, s]
-        # J2 part, per appendage: s_aa, s_bb, s_ab and their rates
+    # J2 part, per appendage: s_aa, s_bb, s_ab and their rates
+    for k in range(6 * nap):
+        for s in range(L):
+            w[oq + k, s] = 0.0
+    for j in range(N):
         q = oq + 6 * coord[0, j]
+        pj = coord[2, j]
         if coord[1, j] == 0:
             for s in range(L):
                 ej = x[ie + j, s]
@@ -245,50 +277,47 @@ def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L)
                 e23 = geo[k, 1, a] * geo[k, 2, bb] + geo[k, 2, a] * geo[k, 1, bb]
                 dlt = 1.0 if a == bb else 0.0
                 for s in range(L):
-                    w[oJ + 3 * a + bb, s] += ((w[q, s] + w[q + 1, s]) * dlt - w[q, s] * e2e2
-                                              - w[q + 1, s] * e3e3 - w[q + 2, s] * e23)
-                    w[oJd + 3 * a + bb, s] += ((w[q + 3, s] + w[q + 4, s]) * dlt - w[q + 3, s] * e2e2
-                                               - w[q + 4, s] * e3e3 - w[q + 5, s] * e23)
+                    rig[9 + 3 * a + bb, s] += ((w[q, s] + w[q + 1, s]) * dlt - w[q, s] * e2e2
+                                               - w[q + 1, s] * e3e3 - w[q + 2, s] * e23)
+                    rig[18 + 3 * a + bb, s] += ((w[q + 3, s] + w[q + 4, s]) * dlt - w[q + 3, s] * e2e2
+                                                - w[q + 4, s] * e3e3 - w[q + 5, s] * e23)
     # momenta (Eq. 13): p = m V + omega x c + P eta_dot, H = c x V + J omega + G eta_dot
     for s in range(L):
         V0, V1, V2 = x[o, s], x[o + 1, s], x[o + 2, s]
         w0, w1, w2_ = x[o + 3, s], x[o + 4, s], x[o + 5, s]
-        c0, c1, c2 = w[oc, s], w[oc + 1, s], w[oc + 2, s]
-        w[op, s] = m * V0 + (w1 * c2 - w2_ * c1) + w[oPed, s]
-        w[op + 1, s] = m * V1 + (w2_ * c0 - w0 * c2) + w[oPed + 1, s]
-        w[op + 2, s] = m * V2 + (w0 * c1 - w1 * c0) + w[oPed + 2, s]
-        w[op + 3, s] = ((c1 * V2 - c2 * V1) + w[oJ, s] * w0 + w[oJ + 1, s] * w1 + w[oJ + 2, s] * w2_
-                        + w[ohed, s])
-        w[op + 4, s] = ((c2 * V0 - c0 * V2) + w[oJ + 3, s] * w0 + w[oJ + 4, s] * w1
-                        + w[oJ + 5, s] * w2_ + w[ohed + 1, s])
-        w[op + 5, s] = ((c0 * V1 - c1 * V0) + w[oJ + 6, s] * w0 + w[oJ + 7, s] * w1
-                        + w[oJ + 8, s] * w2_ + w[ohed + 2, s])
+        c0, c1, c2 = rig[0, s], rig[1, s], rig[2, s]
+        rig[27, s] = m * V0 + (w1 * c2 - w2_ * c1) + rig[3, s]
+        rig[28, s] = m * V1 + (w2_ * c0 - w0 * c2) + rig[4, s]
+        rig[29, s] = m * V2 + (w0 * c1 - w1 * c0) + rig[5, s]
+        rig[30, s] = (c1 * V2 - c2 * V1) + rig[9, s] * w0 + rig[10, s] * w1 + rig[11, s] * w2_ + rig[6, s]
+        rig[31, s] = (c2 * V0 - c0 * V2) + rig[12, s] * w0 + rig[13, s] * w1 + rig[14, s] * w2_ + rig[7, s]
+        rig[32, s] = (c0 * V1 - c1 * V0) + rig[15, s] * w0 + rig[16, s] * w1 + rig[17, s] * w2_ + rig[8, s]
     for j in range(N):
         k = coord[0, j]
         e10, e11, e12 = geo[k, 0, 0], geo[k, 0, 1], geo[k, 0, 2]
         for s in range(L):
             ge = w[ogam + j, s] * x[idd + j, s]
-            w[op + 3, s] += e10 * ge
-            w[op + 4, s] += e11 * ge
-            w[op + 5, s] += e12 * ge
+            rig[30, s] += e10 * ge
+            rig[31, s] += e11 * ge
+            rig[32, s] += e12 * ge
     for s in range(L):
         V0, V1, V2 = x[o, s], x[o + 1, s], x[o + 2, s]
         w0, w1, w2_ = x[o + 3, s], x[o + 4, s], x[o + 5, s]
-        p0, p1, p2 = w[op, s], w[op + 1, s], w[op + 2, s]
-        H0, H1, H2 = w[op + 3, s], w[op + 4, s], w[op + 5, s]
+        p0, p1, p2 = rig[27, s], rig[28, s], rig[29, s]
+        H0, H1, H2 = rig[30, s], rig[31, s], rig[32, s]
         # (15a): m V_dot - c~ omega_dot + P eta_ddot = F - omega x (P eta_dot + p)
-        s0_, s1_, s2_ = w[oPed, s] + p0, w[oPed + 1, s] + p1, w[oPed + 2, s] + p2
-        w[orr, s] = u[3, s] - (w1 * s2_ - w2_ * s1_)
-        w[orr + 1, s] = u[4, s] - (w2_ * s0_ - w0 * s2_)
-        w[orr + 2, s] = u[5, s] - (w0 * s1_ - w1 * s0_)
+        s0_, s1_, s2_ = rig[3, s] + p0, rig[4, s] + p1, rig[5, s] + p2
+        rig[33, s] = u[3, s] - (w1 * s2_ - w2_ * s1_)
+        rig[34, s] = u[4, s] - (w2_ * s0_ - w0 * s2_)
+        rig[35, s] = u[5, s] - (w0 * s1_ - w1 * s0_)
         # (15b): c~ V_dot + J omega_dot + G eta_ddot = M + V x (P eta_dot - p) - J_dot omega - omega x H
-        d0_, d1_, d2_ = w[oPed, s] - p0, w[oPed + 1, s] - p1, w[oPed + 2, s] - p2
-        w[orr + 3, s] = (u[0, s] + (V1 * d2_ - V2 * d1_)
-                         - (w[oJd, s] * w0 + w[oJd + 1, s] * w1 + w[oJd + 2, s] * w2_) - (w1 * H2 - w2_ * H1))
-        w[orr + 4, s] = (u[1, s] + (V2 * d0_ - V0 * d2_)
-                         - (w[oJd + 3, s] * w0 + w[oJd + 4, s] * w1 + w[oJd + 5, s] * w2_) - (w2_ * H0 - w0 * H2))
-        w[orr + 5, s] = (u[2, s] + (V0 * d1_ - V1 * d0_)
-                         - (w[oJd + 6, s] * w0 + w[oJd + 7, s] * w1 + w[oJd + 8, s] * w2_) - (w0 * H1 - w1 * H0))
+        d0_, d1_, d2_ = rig[3, s] - p0, rig[4, s] - p1, rig[5, s] - p2
+        rig[36, s] = (u[0, s] + (V1 * d2_ - V2 * d1_)
+                      - (rig[18, s] * w0 + rig[19, s] * w1 + rig[20, s] * w2_) - (w1 * H2 - w2_ * H1))
+        rig[37, s] = (u[1, s] + (V2 * d0_ - V0 * d2_)
+                      - (rig[21, s] * w0 + rig[22, s] * w1 + rig[23, s] * w2_) - (w2_ * H0 - w0 * H2))
+        rig[38, s] = (u[2, s] + (V0 * d1_ - V1 * d0_)
+                      - (rig[24, s] * w0 + rig[25, s] * w1 + rig[26, s] * w2_) - (w0 * H1 - w1 * H0))
     # (15c): f_e = Q - K eta - C eta_dot - 2 omega.(e1 gamma_dot) + p_j.(V x omega)
     #              + 1/2 omega^T dJ/deta_j omega + stiffening (Eq. 28-29, 34 generalised)
     for j in range(N):
@@ -325,13 +354,9 @@ def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L)
                  + P0 * vw0 + P1 * vw1 + P2 * vw2 + 0.5 * j1 + cen)
             # the coupling blocks M_re = [P; G] and M_er = M_re^T - g [e1^T, (r_k x e1)^T]
             gam = w[ogam + j, s]
-            g0, g1, g2 = h0 + e10 * gam, h1 + e11 * gam, h2 + e12 * gam
-            w2[0, j, s] = P0
-            w2[1, j, s] = P1
-            w2[2, j, s] = P2
-            w2[3, j, s] = g0
-            w2[4, j, s] = g1
-            w2[5, j, s] = g2
+            acc[1, s] = h0 + e10 * gam
+            acc[2, s] = h1 + e11 * gam
+            acc[3, s] = h2 + e12 * gam
             if stiff:
                 wr = w0 * r0 + w1 * r1 + w2_ * r2
                 # alpha0 without the accelerations: e1.(omega x V + omega x (omega x r_k))
@@ -339,91 +364,116 @@ def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L)
                 alpha1 = we1 * we1 - wsq
                 gj = w[og1 + j, s]
                 f += alpha0 * gj + alpha1 * w[og2 + j, s]
-                w2[6, j, s] = P0 - gj * e10
-                w2[7, j, s] = P1 - gj * e11
-                w2[8, j, s] = P2 - gj * e12
-                w2[9, j, s] = g0 - gj * (r1 * e12 - r2 * e11)
-                w2[10, j, s] = g1 - gj * (r2 * e10 - r0 * e12)
-                w2[11, j, s] = g2 - gj * (r0 * e11 - r1 * e10)
+                acc[4, s] = P0 - gj * e10
+                acc[5, s] = P1 - gj * e11
+                acc[6, s] = P2 - gj * e12
+                acc[7, s] = acc[1, s] - gj * (r1 * e12 - r2 * e11)
+                acc[8, s] = acc[2, s] - gj * (r2 * e10 - r0 * e12)
+                acc[9, s] = acc[3, s] - gj * (r0 * e11 - r1 * e10)
             else:
-                w2[6, j, s] = P0
-                w2[7, j, s] = P1
-                w2[8, j, s] = P2
-                w2[9, j, s] = g0
-                w2[10, j, s] = g1
-                w2[11, j, s] = g2
-            w[ofe + j, s] = f
+                acc[4, s] = P0
+                acc[5, s] = P1
+                acc[6, s] = P2
+                acc[7, s] = acc[1, s]
+                acc[8, s] = acc[2, s]
+                acc[9, s] = acc[3, s]
+            acc[0, s] = f
+        for s in range(L):
+            w[ofe + j, s] = acc[0, s]
+            w2[0, j, s] = P0
+            w2[1, j, s] = P1
+            w2[2, j, s] = P2
+            w2[3, j, s] = acc[1, s]
+            w2[4, j, s] = acc[2, s]
+            w2[5, j, s] = acc[3, s]
+            w2[6, j, s] = acc[4, s]
+            w2[7, j, s] = acc[5, s]
+            w2[8, j, s] = acc[6, s]
+            w2[9, j, s] = acc[7, s]
+            w2[10, j, s] = acc[8, s]
+            w2[11, j, s] = acc[9, s]
     # y = Mee^-1 f_e, Z = Mee^-1 M_er (block diagonal)
     for b in range(blocks.shape[0] - 1):
         s0, s1 = blocks[b], blocks[b + 1]
         for i in range(s0, s1):
-            for s in range(L):
-                w[oy + i, s] = 0.0
-            for a in range(6):
+            for r in range(7):
                 for s in range(L):
-                    w2[12 + a, i, s] = 0.0
+                    acc[r, s] = 0.0
             for j in range(s0, s1):
                 mi = mats[1, i, j]
                 for s in range(L):
-                    w[oy + i, s] += mi * w[ofe + j, s]
-                    w2[12, i, s] += mi * w2[6, j, s]
-                    w2[13, i, s] += mi * w2[7, j, s]
-                    w2[14, i, s] += mi * w2[8, j, s]
-                    w2[15, i, s] += mi * w2[9, j, s]
-                    w2[16, i, s] += mi * w2[10, j, s]
-                    w2[17, i, s] += mi * w2[11, j, s]
-    # Schur complement S = M_rr - M_re Z, right side r = f_r - M_re y
+                    acc[0, s] += mi * w[ofe + j, s]
+                    acc[1, s] += mi * w2[6, j, s]
+                    acc[2, s] += mi * w2[7, j, s]
+                    acc[3, s] += mi * w2[8, j, s]
+                    acc[4, s] += mi * w2[9, j, s]
+                    acc[5, s] += mi * w2[10, j, s]
+                    acc[6, s] += mi * w2[11, j, s]
+            for s in range(L):
+                w[oy + i, s] = acc[0, s]
+                w2[12, i, s] = acc[1, s]
+                w2[13, i, s] = acc[2, s]
+                w2[14, i, s] = acc[3, s]
+                w2[15, i, s] = acc[4, s]
+                w2[16, i, s] = acc[5, s]
+                w2[17, i, s] = acc[6, s]
+    # Schur complement S = M_rr - M_re Z (rows 0-35 of sr), right side r = f_r - M_re y (36-41),
+    # elimination factor (42)
+    sr = numba.carray(_stack_alloca(43, L), (43, L))
     for k in range(36):
         for s in range(L):
-            w[oS + k, s] = 0.0
+            sr[k, s] = 0.0
     for a in range(3):
         for s in range(L):
-            w[oS + 7 * a, s] = m
+            sr[7 * a, s] = m
         for bb in range(3):
             for s in range(L):
-                w[oS + 6 * (3 + a) + 3 + bb, s] = w[oJ + 3 * a + bb, s]
+                sr[6 * (3 + a) + 3 + bb, s] = rig[9 + 3 * a + bb, s]
     for s in range(L):
-        c0, c1, c2 = w[oc, s], w[oc + 1, s], w[oc + 2, s]
+        c0, c1, c2 = rig[0, s], rig[1, s], rig[2, s]
         # -c~ in the upper right, c~ in the lower left (c~ b = c x b)
-        w[oS + 4, s], w[oS + 5, s], w[oS + 9, s] = c2, -c1, -c2
-        w[oS + 11, s], w[oS + 15, s], w[oS + 16, s] = c0, c1, -c0
-        w[oS + 24, s], w[oS + 30, s], w[oS + 19, s] = c2, -c1, -c2
-        w[oS + 31, s], w[oS + 20, s], w[oS + 26, s] = c0, c1, -c0
+        sr[4, s], sr[5, s], sr[9, s] = c2, -c1, -c2
+        sr[11, s], sr[15, s], sr[16, s] = c0, c1, -c0
+        sr[24, s], sr[30, s], sr[19, s] = c2, -c1, -c2
+        sr[31, s], sr[20, s], sr[26, s] = c0, c1, -c0
+    for a in range(6):
+        for s in range(L):
+            sr[36 + a, s] = rig[33 + a, s]
     for j in range(N):
-        for a in range(6):
-            for s in range(L):
-                w[orr + a, s] -= w2[a, j, s] * w[oy + j, s]
-            for bb in range(6):
-                for s in range(L):
-                    w[oS + 6 * a + bb, s] -= w2[a, j, s] * w2[12 + bb, j, s]
+        for s in range(L):
+            for a in range(6):
+                ma = w2[a, j, s]
+                sr[36 + a, s] -= ma * w[oy + j, s]
+                for bb in range(6):
+                    sr[6 * a + bb, s] -= ma * w2[12 + bb, j, s]
     # 6x6 solve: Gaussian elimination without pivoting, the same operations in every state
     # (S is the rigid block of the mass matrix less its elastic part: close to symmetric
     # positive definite, its diagonal m, J dominates; the tests compare with a pivoted solve)
     for col in range(6):
         for i in range(col + 1, 6):
             for s in range(L):
-                w[ofc, s] = w[oS + 6 * i + col, s] / w[oS + 7 * col, s]
+                sr[42, s] = sr[6 * i + col, s] / sr[7 * col, s]
             for bb in range(col + 1, 6):
                 for s in range(L):
-                    w[oS + 6 * i + bb, s] -= w[ofc, s] * w[oS + 6 * col + bb, s]
+                    sr[6 * i + bb, s] -= sr[42, s] * sr[6 * col + bb, s]
             for s in range(L):
-                w[orr + i, s] -= w[ofc, s] * w[orr + col, s]
+                sr[36 + i, s] -= sr[42, s] * sr[36 + col, s]
     for i in range(5, -1, -1):
         for bb in range(i + 1, 6):
             for s in range(L):
-                w[orr + i, s] -= w[oS + 6 * i + bb, s] * w[orr + bb, s]
+                sr[36 + i, s] -= sr[6 * i + bb, s] * sr[36 + bb, s]
         for s in range(L):
-            w[orr + i, s] = w[orr + i, s] / w[oS + 7 * i, s]
+            sr[36 + i, s] = sr[36 + i, s] / sr[7 * i, s]
     # out = [R_dot, attitude_dot, V_dot, omega_dot, eta_dot, eta_ddot]
     for a in range(6):
         for s in range(L):
-            out[o + a, s] = w[orr + a, s]
+            out[o + a, s] = sr[36 + a, s]
     for j in range(N):
         for s in range(L):
             out[ie + j, s] = x[idd + j, s]
-            out[idd + j, s] = (w[oy + j, s] - w2[12, j, s] * w[orr, s] - w2[13, j, s] * w[orr + 1, s]
-                               - w2[14, j, s] * w[orr + 2, s] - w2[15, j, s] * w[orr + 3, s]
-                               - w2[16, j, s] * w[orr + 4, s] - w2[17, j, s] * w[orr + 5, s])
+            out[idd + j, s] = (w[oy + j, s] - w2[12, j, s] * sr[36, s] - w2[13, j, s] * sr[37, s]
+                               - w2[14, j, s] * sr[38, s] - w2[15, j, s] * sr[39, s]
+                               - w2[16, j, s] * sr[40, s] - w2[17, j, s] * sr[41, s])
     # kinematics (Eq. 17a-b)
     if na == 4:
         for s in range(L):

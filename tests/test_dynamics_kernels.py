@@ -56,11 +56,13 @@ def test_compiled_step_equals_readable_step(method, craft, rng):
     assert one.shape == (model.nx,) and _rel(one, ref[2]) < 1e-12
 
 
-def test_parallel_batch_path_equals_one_by_one(rng):
-    """A batch above PARALLEL_MIN_BATCH (parallel driver, several work blocks, a ragged last
-    block) gives, state by state, what the serial single-state call gives."""
+@pytest.mark.parametrize("B", [kernels.PARALLEL_MIN_BATCH, kernels.PARALLEL_MIN_BATCH + 3 * kernels.BLOCK + 5])
+def test_block_and_parallel_paths_equal_one_by_one(B, rng):
+    """A batch stepped in blocks of BLOCK states on all cores (one padded block; several blocks
+    and a padded last one) gives, state by state and bit for bit, what the
+    single-state call (a block of one) gives: no result depends on the place of a state in its
+    block nor on the block size."""
     model = HybridModel(general_spacecraft(damping=0.01))
-    B = kernels.PARALLEL_MIN_BATCH + 3 * kernels.BLOCK + 5
     X = _states(model, rng, B)
     T = rng.normal(size=(B, 3))
     for fn in (model.rhs, model.step, lambda x, u: model.step(x, u, method="etd2")):
@@ -85,7 +87,7 @@ def test_divergence_in_a_parallel_batch_names_time_member_and_component():
     """A non-finite value in one member of a large (parallel) batch propagates through the
     compiled step and is reported with the time, that member and the component."""
     model = HybridModel(general_spacecraft())
-    B = kernels.PARALLEL_MIN_BATCH + 10
+    B = kernels.PARALLEL_MIN_BATCH + kernels.BLOCK + 10   # member 70 in the second block
     X = np.tile(model.state(), (B, 1))
     X[70, model.sl_eta.start + 7] = np.inf
     out = model.step(X)

@@ -1,12 +1,17 @@
 """The compiled hot path: the state derivative and the exponential control steps as numba kernels.
 
-One code path for one state and a batch: every kernel works on ``(B, nx)`` arrays (a single state
-is a batch of one) and handles one state at a time in :func:`_step_one` (the derivative, one
-ETDRK4 or one ETD2RK step; its only call of the derivative :func:`_rhs_one` sits in the stage
-loop, which keeps the compile time down); the batch drivers loop over states, serially
-(:func:`run`) or, for large batches, with ``prange`` over blocks of states on all cores
-(:func:`run_parallel`).  Nothing here allocates per state: each block of states gets one set of
-work arrays.  :class:`CompiledModel` is the Python entry.
+One code path for one state and a batch: the kernels work on a *block* of states stored as
+columns, ``(nx, L)`` (structure of arrays), and every loop over the states of a block is the
+innermost one, so the compiler vectorises across states.  :func:`_step_blk` is the derivative,
+one ETDRK4 or one ETD2RK step of a block (its only call of the derivative :func:`_rhs_blk` sits
+in the stage loop, which keeps the compile time down).  The block size ``L`` is a compile-time
+constant and the same source is compiled twice: ``L = 1`` (a single state is a block of one: the
+loops over states vanish, the single-env hot path) and ``L = BLOCK``.  The drivers take
+``(B, nx)`` arrays: :func:`run` steps state by state (one state, small batches) and
+:func:`run_parallel` in blocks of ``BLOCK`` (the last one padded), the blocks on all cores
+(``prange``).  Nothing allocates per state: work arrays per call (per
+thread in the parallel driver) and small stack arrays.  :class:`CompiledModel` is the Python
+entry.
 
 The equations are those of :mod:`.equations` (the readable oracle, Eqs. 13–15, 17, 28–34), with
 the exact structure of beams whose two bending directions share the mode shapes (always the case
@@ -39,9 +44,13 @@ the kinematic rows and columns and on the V, omega columns, so every ``phi_k(h L
 ``s_k I`` there; ``props`` (n, nd, 2N) holds the dense rest (rows of the dynamic part, columns
 eta and eta_dot) with the ``s_k I`` part removed, ``pscal`` (n,) the ``s_k``.
 
-Floating point: the kernels may reassociate sums (``fastmath`` reassoc/contract only: results
-differ from the numpy formulation by rounding, ~1e-16 relative); NaN and inf propagate as in
-numpy (no "no-NaN" assumptions), which is what divergence detection relies on.
+Floating point: IEEE semantics, no ``fastmath`` (no reassociation, no implicit contraction),
+and nothing is summed across the states of a block, so a state's result does not depend on the
+block size nor on its place in the block: a batch gives, bit for bit, what stepping its states
+one by one gives (tested).  The propagator products use explicit fused multiply-adds
+(:func:`_fma`, one rounding, in the same order for every state).  Results differ from the numpy
+formulation by rounding (~1e-16 relative); NaN and inf propagate as in numpy, which is what
+divergence detection relies on.
 """
 
 from __future__ import annotations
@@ -56,19 +65,19 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 __all__ = ["CompiledModel", "pack_model", "pack_propagators", "run", "run_parallel", "KIND_RHS", "KIND_ETDRK4",
-           "KIND_ETD2RK", "PARALLEL_MIN_BATCH", "BLOCK", "SMALL_BATCH", "run_blocks", "work_size",
+           "KIND_ETD2RK", "PARALLEL_MIN_BATCH", "BLOCK", "work_size",
            "ETDRK4_SLOTS", "ETD2RK_SLOTS", "THREADING_LAYER"]
 
 #: kernel kinds of :func:`run`
 KIND_RHS, KIND_ETDRK4, KIND_ETD2RK = 0, 1, 2
-#: batches at least this large are stepped on all cores (:func:`run_parallel`)
-PARALLEL_MIN_BATCH = 64
-#: LLVM fast-math flags: reassociation and FMA contraction only (NaN/inf semantics kept)
-_FAST = {"contract"}
+#: batches at least this large are stepped in blocks of BLOCK states on all cores
+#: (:func:`run_parallel`); smaller ones state by state (:func:`run`)
+PARALLEL_MIN_BATCH = 24
+#: LLVM fast-math flags: none (see "Floating point" above: bit-identical results for a state
+#: whatever the block it is stepped in)
+_FAST = set()
 #: states per block: the kernels step a block of states at once, vectorised across them
-BLOCK = 32
-#: batches at least this large are stepped in blocks of BLOCK states (smaller: state by state)
-SMALL_BATCH = 8
+BLOCK = 64
 
 # propagator slots: ETDRK4 uses E, E2, P2, F1, F2, F3 and L; ETD2RK uses E, P1, P2 and L
 ETDRK4_SLOTS = ("E", "E2", "P2", "F1", "F2", "F3", "L")
@@ -152,6 +161,19 @@ def _stack_alloca(typingctx, rows, lanes):
                                    size=context.get_constant(types.intp, n))
 
     return types.CPointer(types.float64)(rows, lanes), codegen
+
+
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` rounded once (the hardware's fused multiply-add): explicit, so that the
+    result does not depend on whether the compiler vectorised the loop."""
+    if not all(isinstance(t, types.Float) for t in (a, b, c)):
+        return None
+
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+
+    return types.float64(types.float64, types.float64, types.float64), codegen
 
 
 # --------------------------------------------------------------------------- the derivative
@@ -532,16 +554,16 @@ def _mv_add(P, sc, v, out, d0, e0, L):
             a0, a1, a2, a3 = out[d0 + i, 0], out[d0 + i + 1, 0], out[d0 + i + 2, 0], out[d0 + i + 3, 0]
             for j in range(ne):
                 vj = v[e0 + j, 0]
-                a0 += P[i, j] * vj
-                a1 += P[i + 1, j] * vj
-                a2 += P[i + 2, j] * vj
-                a3 += P[i + 3, j] * vj
+                a0 = _fma(P[i, j], vj, a0)
+                a1 = _fma(P[i + 1, j], vj, a1)
+                a2 = _fma(P[i + 2, j], vj, a2)
+                a3 = _fma(P[i + 3, j], vj, a3)
             out[d0 + i, 0], out[d0 + i + 1, 0], out[d0 + i + 2, 0], out[d0 + i + 3, 0] = a0, a1, a2, a3
             i += 4
         for r in range(i, nd):
             acc = out[d0 + r, 0]
             for j in range(ne):
-                acc += P[r, j] * v[e0 + j, 0]
+                acc = _fma(P[r, j], v[e0 + j, 0], acc)
             out[d0 + r, 0] = acc
         return
     for i in range(0, nd, 4):
@@ -554,16 +576,16 @@ def _mv_add(P, sc, v, out, d0, e0, L):
                 p30, p31, p32, p33 = P[i + 3, j], P[i + 3, j + 1], P[i + 3, j + 2], P[i + 3, j + 3]
                 for s in range(L):
                     v0, v1, v2, v3 = v[e0 + j, s], v[e0 + j + 1, s], v[e0 + j + 2, s], v[e0 + j + 3, s]
-                    out[d0 + i, s] = out[d0 + i, s] + p00 * v0 + p01 * v1 + p02 * v2 + p03 * v3
-                    out[d0 + i + 1, s] = out[d0 + i + 1, s] + p10 * v0 + p11 * v1 + p12 * v2 + p13 * v3
-                    out[d0 + i + 2, s] = out[d0 + i + 2, s] + p20 * v0 + p21 * v1 + p22 * v2 + p23 * v3
-                    out[d0 + i + 3, s] = out[d0 + i + 3, s] + p30 * v0 + p31 * v1 + p32 * v2 + p33 * v3
+                    out[d0 + i, s] = _fma(p03, v3, _fma(p02, v2, _fma(p01, v1, _fma(p00, v0, out[d0 + i, s]))))
+                    out[d0 + i + 1, s] = _fma(p13, v3, _fma(p12, v2, _fma(p11, v1, _fma(p10, v0, out[d0 + i + 1, s]))))
+                    out[d0 + i + 2, s] = _fma(p23, v3, _fma(p22, v2, _fma(p21, v1, _fma(p20, v0, out[d0 + i + 2, s]))))
+                    out[d0 + i + 3, s] = _fma(p33, v3, _fma(p32, v2, _fma(p31, v1, _fma(p30, v0, out[d0 + i + 3, s]))))
             else:
                 for r in range(i, i + ni):
                     for jj in range(j, min(j + 4, ne)):
                         p = P[r, jj]
                         for s in range(L):
-                            out[d0 + r, s] = out[d0 + r, s] + p * v[e0 + jj, s]
+                            out[d0 + r, s] = _fma(p, v[e0 + jj, s], out[d0 + r, s])
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
@@ -677,22 +699,13 @@ def run(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, flags, prop
                pscal, d0, e0, out, xb, ub, ob, st, rw, rw2, 1)
 
 
-@njit(cache=True, nogil=True, error_model="numpy")
-def run_blocks(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal,
-               d0, e0, out, xb, ub, ob, st, rw, rw2):
-    """:func:`run` in blocks of ``BLOCK`` states, vectorised across the states of a block (work
-    arrays with ``BLOCK`` columns)."""
-    B = X.shape[0]
-    for lo in range(0, B, BLOCK):
-        _block(kind, X, TQ, FF, QQ, lo, min(lo + BLOCK, B), scal, mats, ph, J1, geo, coord, blocks,
-               flags, props, pscal, d0, e0, out, xb, ub, ob, st, rw, rw2, BLOCK)
-
-
 @njit(cache=True, nogil=True, error_model="numpy", parallel=True)
 def run_parallel(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal,
                  d0, e0, out, xb, ub, ob, st, rw, rw2):
-    """:func:`run_blocks` with the blocks on all cores; one set of work arrays per thread
-    (leading axis, ``numba.config.NUMBA_NUM_THREADS`` sets)."""
+    """:func:`run` in blocks of ``BLOCK`` states (vectorised across the states of a block; the
+    last block padded with copies of its last state), the blocks on all cores; one set of work
+    arrays, with ``BLOCK`` columns, per thread (leading axis, ``numba.config.NUMBA_NUM_THREADS``
+    sets)."""
     B = X.shape[0]
     nblk = (B + BLOCK - 1) // BLOCK
     for blk in prange(nblk):
@@ -770,8 +783,6 @@ class CompiledModel:
             _choose_threading_layer()
             with _parallel_lock:
                 run_parallel(*args, *self._work(numba.config.NUMBA_NUM_THREADS, BLOCK))
-        elif B >= SMALL_BATCH:
-            run_blocks(*args, *self._work(0, BLOCK))
         else:
             run(*args, *self._work(0, 1))
         return out

@@ -29,7 +29,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["pack", "reward_params", "clip_action", "take_rows", "actuate", "sense", "post_step",
+__all__ = ["pack", "reward_params", "column_ranges", "clip_action", "take_rows", "actuate", "sense", "post_step",
            "reward_rows",
            "modal_energy", "N_TERMS", "BAD_NONFINITE", "BAD_FAST", "BAD_STRAIN", "BAD_REWARD",
            "STATUS_SHIFT"]
@@ -169,23 +169,38 @@ def actuate(action, max_torque, buffer, torque, alpha, max_delta, sat, out):
             out[e, c] = tq
 
 
+def column_ranges(*mats) -> np.ndarray:
+    """``(len(mats), W, 2)`` int64: for each matrix and column, the first and one past the last
+    row with a non-zero entry (``Mee`` and ``K`` are block diagonal, the strain map nearly so).
+    The kernels' products skip the exact zeros outside, which leaves every sum unchanged."""
+    W = max([m.shape[1] for m in mats] + [1])
+    out = np.zeros((len(mats), W, 2), dtype=np.int64)
+    for k, m in enumerate(mats):
+        for c in range(m.shape[1]):
+            nz = np.flatnonzero(m[:, c])
+            if nz.size:
+                out[k, c] = nz[0], nz[-1] + 1
+    return out
+
+
 @njit(**_OPTS)
-def _quadratic(v, M, lo, n):
-    """``v[lo:lo+n] . (v[lo:lo+n] @ M)``."""
+def _quadratic(v, M, lo, n, cols):
+    """``v[lo:lo+n] . (v[lo:lo+n] @ M)`` (``cols``: the column ranges of ``M``)."""
     s = 0.0
     for i in range(n):
         t = 0.0
-        for j in range(n):
+        for j in range(cols[i, 0], cols[i, 1]):
             t += v[lo + j] * M[j, i]
         s += v[lo + i] * t
     return s
 
 
 @njit(**_OPTS)
-def _modal_energy(x, Mee, K, eta, etad, n):
+def _modal_energy(x, Mee, K, eta, etad, n, cols):
     """Elastic energy 1/2 eta_dot^T Mee eta_dot + 1/2 eta^T K eta [J] of state row ``x``
-    (:func:`flexsat_gym.dynamics.diagnostics.modal_energy`)."""
-    return 0.5 * (_quadratic(x, Mee, etad, n) + _quadratic(x, K, eta, n))
+    (:func:`flexsat_gym.dynamics.diagnostics.modal_energy`); ``cols`` from
+    :func:`column_ranges` ``(smap, Mee, K)``."""
+    return 0.5 * (_quadratic(x, Mee, etad, n, cols[1]) + _quadratic(x, K, eta, n, cols[2]))
 
 
 @njit(**_OPTS)
@@ -193,41 +208,47 @@ def modal_energy(eta, eta_dot, Mee, K, out):
     """Elastic energy [J] of rows ``eta``, ``eta_dot`` (B, N) into ``out`` (B,)."""
     n = eta.shape[1]
     z = np.empty(2 * n)
+    cols = np.zeros((3, n, 2), dtype=np.int64)
+    cols[1:, :, 1] = n                               # dense
     for b in range(eta.shape[0]):
         z[:n] = eta[b]
         z[n:] = eta_dot[b]
-        out[b] = _modal_energy(z, Mee, K, 0, n, n)
+        out[b] = _modal_energy(z, Mee, K, 0, n, n, cols)
 
 
 @njit(**_OPTS)
-def _sense_row(e, o, X, Lt, RN, bias, prev, smap, Mee, K, P, I, obs, err, strain, energy):
+def _row4(L, e, r, x, at):
+    """Row ``r`` of ``L[e] @ x[at:at+4]``."""
+    return L[e, r, 0] * x[at] + L[e, r, 1] * x[at + 1] + L[e, r, 2] * x[at + 2] \
+        + L[e, r, 3] * x[at + 3]
+
+
+@njit(**_OPTS)
+def _sense_row(e, o, X, Lt, RN, bias, prev, smap, Mee, K, cols, P, I, obs, err, strain,
+               energy):
     """Sensors of env ``e`` (state ``X[e]``) into output row ``o``; updates the gyro bias random
     walk ``bias[e]``.  Returns (|attitude error| [rad], |omega| [rad/s])."""
     x = X[e]
     at, om = I[I_ATT], I[I_OMEGA]
     # attitude error: rotvec(q_target* ⊗ q) with L = L(q_target*), the left-product matrix
-    q = np.empty(4)
-    for r in range(4):
-        q[r] = Lt[e, r, 0] * x[at] + Lt[e, r, 1] * x[at + 1] + Lt[e, r, 2] * x[at + 2] \
-            + Lt[e, r, 3] * x[at + 3]
-    if q[0] < 0:                                   # the short way round (rotations.quat_to_rotvec)
-        for r in range(4):
-            q[r] = -q[r]
-    vn = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    ang = 2.0 * math.atan2(vn, q[0])
+    q0 = _row4(Lt, e, 0, x, at)
+    q1, q2, q3 = _row4(Lt, e, 1, x, at), _row4(Lt, e, 2, x, at), _row4(Lt, e, 3, x, at)
+    if q0 < 0:                                     # the short way round (rotations.quat_to_rotvec)
+        q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+    vn = math.sqrt(q1 * q1 + q2 * q2 + q3 * q3)
+    ang = 2.0 * math.atan2(vn, q0)
     k = ang / vn if vn > 1e-12 else 2.0
-    for c in range(3):
-        err[o, c] = k * q[c + 1]
+    err[o, 0], err[o, 1], err[o, 2] = k * q1, k * q2, k * q3
     en = math.sqrt(err[o, 0] * err[o, 0] + err[o, 1] * err[o, 1] + err[o, 2] * err[o, 2])
     rn = math.sqrt(x[om] * x[om] + x[om + 1] * x[om + 1] + x[om + 2] * x[om + 2])
     # gauge strain (linear in eta) and modal elastic energy
     eta, n, ns = I[I_ETA], I[I_N], I[I_NS]
     for g in range(ns):
         s = 0.0
-        for i in range(n):
+        for i in range(cols[0, g, 0], cols[0, g, 1]):
             s += x[eta + i] * smap[i, g]
         strain[o, g] = s
-    energy[o] = _modal_energy(x, Mee, K, eta, I[I_ETAD], n)
+    energy[o] = _modal_energy(x, Mee, K, eta, I[I_ETAD], n, cols)
     # observation channels, each value / scale, clipped
     lim = P[P_OBS_CLIP]
     c0 = I[I_OBS_GYRO]
@@ -269,12 +290,12 @@ def _sense_row(e, o, X, Lt, RN, bias, prev, smap, Mee, K, P, I, obs, err, strain
 
 
 @njit(**_OPTS)
-def sense(envs, rows, X, Lt, RN, bias, prev, smap, Mee, K, P, I, obs, err, strain, energy):
+def sense(envs, rows, X, Lt, RN, bias, prev, smap, Mee, K, cols, P, I, obs, err, strain, energy):
     """Sensors of envs ``envs[j]`` into output rows ``rows[j]`` (random numbers ``RN[rows[j]]``):
     a reset's observation."""
     for j in range(envs.shape[0]):
-        _sense_row(envs[j], rows[j], X, Lt, RN, bias, prev, smap, Mee, K, P, I, obs, err, strain,
-                   energy)
+        _sense_row(envs[j], rows[j], X, Lt, RN, bias, prev, smap, Mee, K, cols, P, I, obs, err,
+                   strain, energy)
 
 
 @njit(**_OPTS)
@@ -317,8 +338,8 @@ def reward_rows(R, err, rate, energy, strain, tq, max_tq, a, a_prev, terminated,
 
 
 @njit(**_OPTS)
-def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, smap, Mee, K, P, I,
-              steps, obs, err, strain, energy, fastest, status, terms, reward):
+def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, smap, Mee, K, cols,
+              P, I, steps, obs, err, strain, energy, fastest, status, terms, reward):
     """Everything after the physics for envs ``envs`` (one model group), in place on ``X``
     (the stepped states, B x nx; ``X0`` the states before):
 
@@ -355,7 +376,7 @@ def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, sma
         if not trusted or not active[e]:
             for c in range(nx):
                 X[e, c] = X0[e, c]
-        en, rn = _sense_row(e, e, X, Lt, RN, bias, action, smap, Mee, K, P, I, obs, err,
+        en, rn = _sense_row(e, e, X, Lt, RN, bias, action, smap, Mee, K, cols, P, I, obs, err,
                             strain, energy)
         # structural limit: max |strain| > max_strain (a NaN strain never triggers it)
         mx = 0.0

@@ -76,9 +76,11 @@ class _ModelEntry:
         self.model = model
         smap, self.gauge_labels = strain_map(model, stations)
         self.strain_map = np.ascontiguousarray(smap, dtype=np.float64)
-        # the kernels' view of the model: strain map and the modal energy's Mee, K (C order)
-        self.arrays = (self.strain_map, np.ascontiguousarray(model.inv.Mee, dtype=np.float64),
-                       np.ascontiguousarray(model.inv.K, dtype=np.float64))
+        # the kernels' view of the model: strain map and the modal energy's Mee, K (C order),
+        # with their column ranges of non-zeros
+        mats = (self.strain_map, np.ascontiguousarray(model.inv.Mee, dtype=np.float64),
+                np.ascontiguousarray(model.inv.K, dtype=np.float64))
+        self.arrays = (*mats, compiled.column_ranges(*mats))
         self.params = params
         # the step's integrator (its matrix exponentials are built now, not on the first step)
         self.integrator = model.integrator(method=method)

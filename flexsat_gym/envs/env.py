@@ -335,9 +335,9 @@ def unbatch_info(info: dict, i: int = 0) -> Info:
     out = Info()
     for k, v in info.items():
         if type(v) is np.ndarray:
-            out[k] = v[i] if v.ndim > 1 else str(v[i]) if k == "reason" else v[i].item()
+            out[k] = v[i] if v.ndim > 1 else str(v[i]) if k == "reason" else v.item(i)
         elif k == "reward_terms":
-            out[k] = {n: t[i].item() for n, t in v.items()}
+            out[k] = {n: t.item(i) for n, t in v.items()}
         elif k == "reason_detail":
             if i in v:
                 out[k] = v[i]

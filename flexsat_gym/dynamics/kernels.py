@@ -535,24 +535,25 @@ def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L)
 
 # --------------------------------------------------------------------------- exponential steps
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def _mv_add(P, sc, v, out, d0, e0, L):
+def _mv_add(P, sc, v, out, d0, e0, L, r0, r1, j0):
     """``out += phi v`` for a block of states (columns) and one propagator
-    ``phi = sc I + [dense block P on rows d0:, columns e0:]``.  Every state gets the same
-    operations in the same order (``out_i + P_i0 v_0 + P_i1 v_1 + ...``, j ascending), whether
-    the block holds one state (j innermost, a register accumulator) or many (4 x 4 tiles of
-    ``P`` with the states innermost, vectorised across states)."""
+    ``phi = sc I + [dense block P on rows d0:, columns e0:]``, using the rows ``r0:r1`` and the
+    columns ``j0:`` of ``P`` only (the caller knows the rest multiplies zeros or is not needed).
+    Every state gets the same operations in the same order (``out_i + P_ij0 v_j0 + ...``, j
+    ascending), whether the block holds one state (j innermost, a register accumulator) or many
+    (4 x 4 tiles of ``P`` with the states innermost, vectorised across states)."""
     numba.literally(L)
     nx = v.shape[0]
-    nd, ne = P.shape
+    ne = P.shape[1]
     if sc != 0.0:
         for i in range(nx):
             for s in range(L):
                 out[i, s] += sc * v[i, s]
     if L == 1:   # four rows at a time: four independent accumulation chains
-        i = 0
-        while i + 4 <= nd:
+        i = r0
+        while i + 4 <= r1:
             a0, a1, a2, a3 = out[d0 + i, 0], out[d0 + i + 1, 0], out[d0 + i + 2, 0], out[d0 + i + 3, 0]
-            for j in range(ne):
+            for j in range(j0, ne):
                 vj = v[e0 + j, 0]
                 a0 = _fma(P[i, j], vj, a0)
                 a1 = _fma(P[i + 1, j], vj, a1)
@@ -560,15 +561,15 @@ def _mv_add(P, sc, v, out, d0, e0, L):
                 a3 = _fma(P[i + 3, j], vj, a3)
             out[d0 + i, 0], out[d0 + i + 1, 0], out[d0 + i + 2, 0], out[d0 + i + 3, 0] = a0, a1, a2, a3
             i += 4
-        for r in range(i, nd):
+        for r in range(i, r1):
             acc = out[d0 + r, 0]
-            for j in range(ne):
+            for j in range(j0, ne):
                 acc = _fma(P[r, j], v[e0 + j, 0], acc)
             out[d0 + r, 0] = acc
         return
-    for i in range(0, nd, 4):
-        ni = min(4, nd - i)
-        for j in range(0, ne, 4):
+    for i in range(r0, r1, 4):
+        ni = min(4, r1 - i)
+        for j in range(j0, ne, 4):
             if ni == 4 and j + 4 <= ne:
                 p00, p01, p02, p03 = P[i, j], P[i, j + 1], P[i, j + 2], P[i, j + 3]
                 p10, p11, p12, p13 = P[i + 1, j], P[i + 1, j + 1], P[i + 1, j + 2], P[i + 1, j + 3]
@@ -607,6 +608,11 @@ def _step_blk(kind, x, u, scal, mats, ph, J1, geo, coord, blocks, flags, props, 
     n_stages = 1 if kind == 0 else (4 if kind == 1 else 2)
     kL = 6 if kind == 1 else 3
     tmp = st[8]
+    N = (nx - e0) // 2
+    nd = nx - d0
+    # the products with a state use all of a propagator; the eta rows of every N_s are exactly
+    # zero (f and L y share them: eta_dot), so the products with an N_s (or a combination of
+    # them) skip the eta columns
     for s in range(n_stages):
         y = st[s]
         if s == 0:
@@ -614,45 +620,49 @@ def _step_blk(kind, x, u, scal, mats, ph, J1, geo, coord, blocks, flags, props, 
         elif kind == 1:
             if s == 1:
                 tmp[:, :] = 0.0
-                _mv_add(props[1], pscal[1], x, tmp, d0, e0, L)          # e^{hL/2} u, kept for y2
+                _mv_add(props[1], pscal[1], x, tmp, d0, e0, L, 0, nd, 0)          # e^{hL/2} u, kept for y2
                 y[:, :] = tmp
-                _mv_add(props[2], pscal[2], st[4], y, d0, e0, L)
+                _mv_add(props[2], pscal[2], st[4], y, d0, e0, L, 0, nd, N)
             elif s == 2:
                 y[:, :] = tmp
-                _mv_add(props[2], pscal[2], st[5], y, d0, e0, L)
+                _mv_add(props[2], pscal[2], st[5], y, d0, e0, L, 0, nd, N)
             else:
                 y[:, :] = 0.0
-                _mv_add(props[1], pscal[1], st[1], y, d0, e0, L)
+                _mv_add(props[1], pscal[1], st[1], y, d0, e0, L, 0, nd, 0)
                 for i in range(nx):
                     for c in range(L):
                         tmp[i, c] = 2.0 * st[6, i, c] - st[4, i, c]
-                _mv_add(props[2], pscal[2], tmp, y, d0, e0, L)
+                _mv_add(props[2], pscal[2], tmp, y, d0, e0, L, 0, nd, N)
         else:
             y[:, :] = 0.0
-            _mv_add(props[0], pscal[0], x, y, d0, e0, L)
-            _mv_add(props[1], pscal[1], st[4], y, d0, e0, L)
+            _mv_add(props[0], pscal[0], x, y, d0, e0, L, 0, nd, 0)
+            _mv_add(props[1], pscal[1], st[4], y, d0, e0, L, 0, nd, N)
         f = st[4 + s]
         _rhs_blk(y, u, scal, mats, ph, J1, geo, coord, blocks, flags, f, rw, rw2, L)
-        if kind != 0:                                            # N(y) = f(y) + (-L) y
-            _mv_add(props[kL], 0.0, y, f, d0, e0, L)
+        if kind != 0:          # N(y) = f(y) + (-L) y; its eta rows: eta_dot - eta_dot = 0
+            _mv_add(props[kL], 0.0, y, f, d0, e0, L, 0, 6, 0)
+            _mv_add(props[kL], 0.0, y, f, d0, e0, L, 6 + N, nd, 0)
+            for i in range(e0, e0 + N):
+                for c in range(L):
+                    f[i, c] = f[i, c] - y[i + N, c]
     if kind == 0:
         out[:, :] = st[4]
         return
     if kind == 1:
         out[:, :] = 0.0
-        _mv_add(props[0], pscal[0], x, out, d0, e0, L)
-        _mv_add(props[3], pscal[3], st[4], out, d0, e0, L)
+        _mv_add(props[0], pscal[0], x, out, d0, e0, L, 0, nd, 0)
+        _mv_add(props[3], pscal[3], st[4], out, d0, e0, L, 0, nd, N)
         for i in range(nx):
             for c in range(L):
                 tmp[i, c] = st[5, i, c] + st[6, i, c]
-        _mv_add(props[4], pscal[4], tmp, out, d0, e0, L)
-        _mv_add(props[5], pscal[5], st[7], out, d0, e0, L)
+        _mv_add(props[4], pscal[4], tmp, out, d0, e0, L, 0, nd, N)
+        _mv_add(props[5], pscal[5], st[7], out, d0, e0, L, 0, nd, N)
     else:
         out[:, :] = st[1]
         for i in range(nx):
             for c in range(L):
                 tmp[i, c] = st[5, i, c] - st[4, i, c]
-        _mv_add(props[2], pscal[2], tmp, out, d0, e0, L)
+        _mv_add(props[2], pscal[2], tmp, out, d0, e0, L, 0, nd, N)
     if flags[0] == 4:   # quaternion attitude: renormalise
         for c in range(L):
             n = np.sqrt(out[3, c] * out[3, c] + out[4, c] * out[4, c] + out[5, c] * out[5, c]

@@ -3,8 +3,9 @@ clipping, the divergence check, the sensors (observation and true quantities) an
 terms, for a batch of envs (the single env is a batch of one).
 
 These kernels *are* the implementation of the formulas documented in :mod:`.sensors` (the
-observation table), :class:`~flexsat_gym.envs.config.RewardConfig` (the reward terms) and
-:meth:`FlexSatCore._check_divergence <flexsat_gym.envs.core.FlexSatCore._check_divergence>`;
+observation table), :class:`~flexsat_gym.envs.config.RewardConfig` (the reward terms),
+:class:`~flexsat_gym.envs.config.ActuatorConfig` (the actuator stages) and
+:data:`~flexsat_gym.envs.core.MAX_ROTATION_PER_STEP` (the divergence check);
 the tests compare them with a readable numpy formulation (``tests/test_envs_compiled.py``).
 Every operation is written in the order of that formulation (no fast-math), so results agree
 with it to the last bit except where numpy sums in another order (matrix products: strain,

@@ -145,9 +145,10 @@ def test_main_job_small_budget(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert f"report: {out / 'report.md'}" in printed
     md = (out / "report.md").read_text()
-    assert "PPO on FlexSat-VibrationActuator-v0" in md and "| vibrationactuator | pd |" in md
-    assert "| vibrationactuator | lqg |" in md and "| vibrationactuator | oracle (privileged" in md
+    task = "vibrationactuatorrandomized"
+    assert "PPO on FlexSat-VibrationActuatorRandomized-v0" in md and f"| {task} | pd |" in md
+    assert f"| {task} | lqg |" in md and f"| {task} | oracle (privileged" in md
     assert "Normalised score" in md and "actuator-aware LQG" in md and str(tmp_path / ".main") not in md
-    assert (out / "learning_curves_vibrationactuator.png").exists()
-    assert (out / "eval" / "vibrationactuator_ppo_s0" / "timeseries.png").exists()
+    assert (out / "learning_curves_vibrationactuatorrandomized.png").exists()
+    assert (out / "eval" / "vibrationactuatorrandomized_ppo_s0" / "timeseries.png").exists()
     assert not list(tmp_path.glob(".*partial*"))

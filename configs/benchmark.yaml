@@ -9,18 +9,26 @@ agents:
     algo: ppo
     hyperparams: {residual: lqg, action_scale: 0.1, learning_rate: 1.0e-4, gamma: 0.995,
                   policy_kwargs: {net_arch: [64, 64], log_std_init: -2.0}}
+  ppo_residual_lqg_first5:    # residual learning on the actuator-aware LQG, acting in the first 5 steps only:
+    algo: ppo                 # env action = LQG + policy there, LQG alone afterwards (docs/benchmark.md)
+    eval_every: 50000
+    hyperparams: {residual: lqg, residual_steps: 5, time_feature: 5, observe_base: true, action_scale: 1.0,
+                  gamma: 0.995, n_steps: 100, batch_size: 400, learning_rate: lin_3.0e-4,
+                  env_kwargs: {max_episode_steps: 100},   # 5 s training episodes (LQG alone after step 5) ...
+                  eval_env_kwargs: {},                    # ... evaluated on the full 30 s episodes
+                  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}}
 seeds: [0, 1, 2]
 tasks:
-  FlexSat-VibrationActuator-v0:          # headroom 7.8 (lqg 92.2; measured, docs/benchmark.md)
+  FlexSat-VibrationActuator-v0:          # headroom 3.5 (lqg 96.5 with its task prior: below the 5-point bar; docs/benchmark.md)
     timesteps: {ppo_residual_lqg: 200000}
     baselines: [zero, pd, lqr, lqg]
-  FlexSat-VibrationRateLimited-v0:       # headroom 11.5 (lqg 88.5)
+  FlexSat-VibrationRateLimited-v0:       # headroom 7.8 (lqg 92.2)
     timesteps: 0
     baselines: [zero, pd, lqr, lqg]
   FlexSat-VibrationActuatorRandomized-v0:   # headroom 7.7 (lqg 92.3)
-    timesteps: {ppo: 500000}
+    timesteps: {ppo: 500000, ppo_residual_lqg_first5: 1000000}
     baselines: [zero, pd, lqr, lqg]
 eval: {episodes: 10, seed: 1000}      # final evaluation: episodes 1000..1009, deterministic, same for every policy
 train: {eval_every: 25000, eval_episodes: 8, checkpoint_every: 0}
 settling: {pointing_tol_deg: 0.01, energy_tol_j: 0.01}
-jobs: 1                               # training processes at a time
+jobs: 1                               # training processes at a time (the measured run used 2)

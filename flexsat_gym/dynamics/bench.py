@@ -7,7 +7,8 @@ batch, RHS evaluations per second, and the error of the env's integrator ("rk4",
 step per control step) against the reference integrator (DOP853, rtol 1e-11) for a 20 s
 three-axis bang-bang slew: hub attitude error [rad] and tip-deflection error as a fraction of
 the tip deflection's RMS.  Plain RK4 is measured alongside at the smallest stable sub-step.
-Timings are the median of ``--repeat`` runs on this machine (wall time); batches of
+Timings are the median of ``--repeat`` runs on this machine, wall time and CPU time of the
+process (all threads; on a shared machine the CPU figure is the steadier one); batches of
 ``kernels.PARALLEL_MIN_BATCH`` or more run on all of numba's threads, and once more on one.
 """
 
@@ -24,17 +25,19 @@ def _limit_threads() -> None:
         os.environ.setdefault(var, "1")
 
 
-def _median_time(fn, n_inner: int, repeat: int) -> float:
+def _median_time(fn, n_inner: int, repeat: int) -> tuple[float, float]:
+    """Median wall time and median CPU time of the process (all threads) per call [s]."""
     import numpy as np
 
     fn()
-    ts = []
+    ts, cs = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(n_inner):
             fn()
         ts.append((time.perf_counter() - t0) / n_inner)
-    return float(np.median(ts))
+        cs.append((time.process_time() - c0) / n_inner)
+    return float(np.median(ts)), float(np.median(cs))
 
 
 def slew_torque(T: float, amplitude=(0.5, 0.5, 1.0)):
@@ -127,9 +130,9 @@ def main(argv: list[str] | None = None) -> int:
     t_c1 = _median_time(lambda: classic_rk4_step(model, x1, tq1, args.dt, nsub), 100, args.repeat)
     rows.append((f"control step (classic RK4, {nsub} sub-steps), one state", t_c1, 1))
     print()
-    print(f"{'what':<52} {'per call':>12} {'per state':>12} {'states/s':>12}")
-    for name, t, n in rows:
-        print(f"{name:<52} {t*1e6:>9.1f} µs {t/n*1e6:>9.2f} µs {n/t:>12,.0f}")
+    print(f"{'what':<52} {'per call':>12} {'per state':>12} {'states/s':>12} {'CPU per state':>14}")
+    for name, (t, c), n in rows:
+        print(f"{name:<52} {t*1e6:>9.1f} µs {t/n*1e6:>9.2f} µs {n/t:>12,.0f} {c/n*1e6:>11.2f} µs")
     if not args.skip_accuracy:
         print()
         print(f"integrator vs reference (DOP853, rtol 1e-11), {args.duration:g} s three-axis bang-bang slew:")

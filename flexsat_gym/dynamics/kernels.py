@@ -24,7 +24,10 @@ diagonal blocks of ``Mee``, which is block diagonal, one block per appendage and
 
 so the ``O(N^2)`` and ``O(N^2 x 9)`` contractions of the generic invariants become block products.
 The tests check every kernel against :mod:`.equations` to rounding.  ``Mee^-1`` is constant, so
-the solve is the 6x6 Schur complement onto the rigid accelerations ``S = M_rr - M_re Mee^-1 M_er``.
+the solve is the 6x6 Schur complement onto the rigid accelerations ``S = M_rr - M_re Mee^-1 M_er``;
+the coupling blocks are a constant part ``A = [P; h]`` plus one outer product per appendage (the
+``e1 gamma`` of ``G``, the stiffening rows of ``M_er``), so ``A Mee^-1 A^T`` and ``A Mee^-1`` are
+packed once and ``S`` needs only a few per-appendage products per state (see :func:`_rhs_blk`).
 
 Compilation is lazy (first call) and cached on disk (``cache=True``): importing the package
 compiles nothing.
@@ -33,10 +36,12 @@ Packed model arrays (built by :func:`pack_model`; layouts are fixed by the ``_I*
 
 * ``scal`` (13,): ``[m, c0 (3), J0 (9, row-major)]``
 * ``mats`` (6, N, N): ``Mee, Mee^-1, K, C, G1, G2`` (all block diagonal)
-* ``ph`` (2, 3, N): ``P, h``;  ``J1`` (N, 3, 3)
+* ``ph`` (2, 3, N): ``P, h``;  ``cpl`` (6, 6 + N): ``[A Mee^-1 A^T, A Mee^-1]``, ``A = [P; h]``;
+  ``J1`` (N, 3, 3)
 * ``geo`` (n_app, 4, 3): ``e1, e2, e3, r_k`` per appendage
 * ``coord`` (3, N) int: appendage, direction (0: e2, 1: e3), partner coordinate (same mode,
-  other direction) of each elastic coordinate;  ``blocks`` (n_blocks + 1,) int: block starts
+  other direction) of each elastic coordinate;  ``blocks`` (2 n_app + 1,) int: block starts
+  (appendage k owns blocks 2k, 2k + 1: its two directions)
 * ``flags`` (2,) int: ``[attitude size (4 quaternion, 3 angles), geometric stiffening]``
 
 Propagators of an exponential step (:func:`pack_propagators`): the linear part ``L`` vanishes on
@@ -116,7 +121,14 @@ def pack_model(model) -> tuple:
         raise ValueError("pack_model: the modal matrices are not block diagonal per appendage and direction")
     flags = np.array([model.sl_att.stop - model.sl_att.start, int(model.geometric_stiffening and N > 0)],
                      dtype=np.int64)
-    return scal, mats, ph, J1, geo, coord, blocks, flags
+    # the constant part of the coupling: A = [P; h], cpl = [A Mee^-1 A^T, A Mee^-1] (6, 6 + N)
+    A = ph.reshape(6, N)
+    AMi = A @ Mi
+    cpl = np.ascontiguousarray(np.concatenate([AMi @ A.T, AMi], axis=1), dtype=np.float64)
+    # the kernels rely on each appendage owning two consecutive blocks (its two directions)
+    if len(blocks) != 2 * len(apps) + 1:   # pragma: no cover - guaranteed by the loop above
+        raise ValueError("pack_model: expected two coordinate blocks per appendage")
+    return scal, mats, ph, cpl, J1, geo, coord, blocks, flags
 
 
 def pack_propagators(model, matrices: dict, slots: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -144,7 +156,7 @@ def pack_propagators(model, matrices: dict, slots: tuple[str, ...]) -> tuple[np.
 
 def work_size(model) -> int:
     """Length of the derivative's work array (its temporaries)."""
-    return 10 * model.n_elastic + 6 * len(model.spacecraft.appendages)
+    return 12 * model.n_elastic + 21 * len(model.spacecraft.appendages)
 
 
 # --------------------------------------------------------------------------- stack arrays
@@ -178,7 +190,7 @@ def _fma(typingctx, a, b, c):
 
 # --------------------------------------------------------------------------- the derivative
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L):
+def _rhs_blk(x, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, out, w, L):
     """Derivative of a block of ``L`` states ``x`` (nx, L) into ``out`` (nx, L); inputs ``u``
     (6 + N, L): torque (rows 0-2), force (3-5), modal forces ``Q`` (6:).
 
@@ -190,8 +202,7 @@ def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L)
     then stored: the compiler knows those alias nothing, so the loops vectorise without
     run-time overlap checks and, for one state, the accumulators stay in registers.
 
-    Work arrays (rows by offset, no views): ``w`` (work_size, L) and ``w2`` (18, N, L) holding
-    ``M_re = [P; G]`` (rows 0-5), ``M_er^T`` (6-11) and ``(Mee^-1 M_er)^T`` (12-17)."""
+    Work array (rows by offset, no views): ``w`` (work_size, L)."""
     numba.literally(L)
     na = flags[0]
     stiff = flags[1] != 0
@@ -204,7 +215,9 @@ def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L)
     # row offsets into w
     oMe, oMd, oKe, oCe, og1, og2 = 0, N, 2 * N, 3 * N, 4 * N, 5 * N
     ogam, ogamd, ofe, oy = 6 * N, 7 * N, 8 * N, 9 * N
-    oq = 10 * N             # per appendage s_aa, s_bb, s_ab and their rates (6 rows each)
+    ou, ov = 10 * N, 11 * N  # Mee^-1 gamma, Mee^-1 g
+    oq = 12 * N             # per appendage s_aa, s_bb, s_ab and their rates (6 rows each)
+    ok = oq + 6 * nap       # per appendage T_k, R_k, c_k, d_k, gamma_k.y (15 rows each)
     acc = numba.carray(_stack_alloca(27, L), (27, L))   # accumulators of the sections below
     # rig rows: c (0-2), P eta_dot (3-5), h eta_dot (6-8), J (9-17), J_dot (18-26),
     # p (27-29), H (30-32), rigid right-hand side f_r (33-38)
@@ -374,100 +387,129 @@ def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L)
             cen = w[oMe + j, s] * (wsq - we * we) - w[oMe + pj, s] * we2 * we3
             f = (u[6 + j, s] - w[oKe + j, s] - w[oCe + j, s] - 2.0 * we1 * w[ogamd + j, s]
                  + P0 * vw0 + P1 * vw1 + P2 * vw2 + 0.5 * j1 + cen)
-            # the coupling blocks M_re = [P; G] and M_er = M_re^T - g [e1^T, (r_k x e1)^T]
-            gam = w[ogam + j, s]
-            acc[1, s] = h0 + e10 * gam
-            acc[2, s] = h1 + e11 * gam
-            acc[3, s] = h2 + e12 * gam
             if stiff:
                 wr = w0 * r0 + w1 * r1 + w2_ * r2
                 # alpha0 without the accelerations: e1.(omega x V + omega x (omega x r_k))
                 alpha0 = -(e10 * vw0 + e11 * vw1 + e12 * vw2) + we1 * wr - wsq * e1r
                 alpha1 = we1 * we1 - wsq
-                gj = w[og1 + j, s]
-                f += alpha0 * gj + alpha1 * w[og2 + j, s]
-                acc[4, s] = P0 - gj * e10
-                acc[5, s] = P1 - gj * e11
-                acc[6, s] = P2 - gj * e12
-                acc[7, s] = acc[1, s] - gj * (r1 * e12 - r2 * e11)
-                acc[8, s] = acc[2, s] - gj * (r2 * e10 - r0 * e12)
-                acc[9, s] = acc[3, s] - gj * (r0 * e11 - r1 * e10)
-            else:
-                acc[4, s] = P0
-                acc[5, s] = P1
-                acc[6, s] = P2
-                acc[7, s] = acc[1, s]
-                acc[8, s] = acc[2, s]
-                acc[9, s] = acc[3, s]
+                f += alpha0 * w[og1 + j, s] + alpha1 * w[og2 + j, s]
             acc[0, s] = f
         for s in range(L):
             w[ofe + j, s] = acc[0, s]
-            w2[0, j, s] = P0
-            w2[1, j, s] = P1
-            w2[2, j, s] = P2
-            w2[3, j, s] = acc[1, s]
-            w2[4, j, s] = acc[2, s]
-            w2[5, j, s] = acc[3, s]
-            w2[6, j, s] = acc[4, s]
-            w2[7, j, s] = acc[5, s]
-            w2[8, j, s] = acc[6, s]
-            w2[9, j, s] = acc[7, s]
-            w2[10, j, s] = acc[8, s]
-            w2[11, j, s] = acc[9, s]
-    # y = Mee^-1 f_e, Z = Mee^-1 M_er (block diagonal)
+    # The coupling blocks are a constant part plus one outer product per appendage k:
+    #   M_re = A + sum_k a_k gamma_k^T,   M_er = A^T + sum_k (gamma_k a_k^T - g_k b_k^T),
+    #   A = [P; h],  a_k = [0; e1_k],  b_k = [e1_k; r_k x e1_k],  g = G1 eta (stiffening, else 0),
+    # gamma_k, g_k: gamma, g on appendage k's coordinates.  With y = Mee^-1 f_e, u = Mee^-1 gamma,
+    # v = Mee^-1 g (Mee^-1 block diagonal, so u_k, v_k stay on appendage k), T_k = A u_k,
+    # R_k = A v_k, c_k = gamma_k.u_k, d_k = gamma_k.v_k, and Mee^-1 symmetric:
+    #   S = M_rr - M_re Mee^-1 M_er = M_rr - A Mee^-1 A^T
+    #       - sum_k (T_k a_k^T + a_k T_k^T - R_k b_k^T + c_k a_k a_k^T - d_k a_k b_k^T)
+    #   r = f_r - M_re y = f_r - A y - sum_k a_k (gamma_k.y)
+    #   eta_ddot = y - Mee^-1 M_er acc = y - (Mee^-1 A^T) acc - sum_k (u_k (a_k.acc) - v_k (b_k.acc))
+    # (A Mee^-1 A^T and A Mee^-1 are constant: cpl)
     for b in range(blocks.shape[0] - 1):
         s0, s1 = blocks[b], blocks[b + 1]
         for i in range(s0, s1):
-            for r in range(7):
+            for r in range(3):
                 for s in range(L):
                     acc[r, s] = 0.0
             for j in range(s0, s1):
                 mi = mats[1, i, j]
                 for s in range(L):
                     acc[0, s] += mi * w[ofe + j, s]
-                    acc[1, s] += mi * w2[6, j, s]
-                    acc[2, s] += mi * w2[7, j, s]
-                    acc[3, s] += mi * w2[8, j, s]
-                    acc[4, s] += mi * w2[9, j, s]
-                    acc[5, s] += mi * w2[10, j, s]
-                    acc[6, s] += mi * w2[11, j, s]
+                    acc[1, s] += mi * w[ogam + j, s]
+                    acc[2, s] += mi * w[og1 + j, s]
             for s in range(L):
                 w[oy + i, s] = acc[0, s]
-                w2[12, i, s] = acc[1, s]
-                w2[13, i, s] = acc[2, s]
-                w2[14, i, s] = acc[3, s]
-                w2[15, i, s] = acc[4, s]
-                w2[16, i, s] = acc[5, s]
-                w2[17, i, s] = acc[6, s]
-    # Schur complement S = M_rr - M_re Z (rows 0-35 of sr), right side r = f_r - M_re y (36-41),
-    # elimination factor (42)
-    sr = numba.carray(_stack_alloca(43, L), (43, L))
-    for k in range(36):
+                w[ou + i, s] = acc[1, s]
+                w[ov + i, s] = acc[2, s] if stiff else 0.0
+    # A y (acc rows 0-5, over all coordinates); per appendage T_k (rows 6-11), R_k (12-17),
+    # c_k, d_k, gamma_k.y (18-20), stored at rows ok + 15 k
+    for r in range(6):
         for s in range(L):
-            sr[k, s] = 0.0
+            acc[r, s] = 0.0
+    for k in range(nap):
+        for r in range(6, 21):
+            for s in range(L):
+                acc[r, s] = 0.0
+        for j in range(blocks[2 * k], blocks[2 * k + 2]):
+            A0, A1, A2 = ph[0, 0, j], ph[0, 1, j], ph[0, 2, j]
+            A3, A4, A5 = ph[1, 0, j], ph[1, 1, j], ph[1, 2, j]
+            for s in range(L):
+                yj = w[oy + j, s]
+                uj = w[ou + j, s]
+                vj = w[ov + j, s]
+                gj = w[ogam + j, s]
+                acc[0, s] += A0 * yj
+                acc[1, s] += A1 * yj
+                acc[2, s] += A2 * yj
+                acc[3, s] += A3 * yj
+                acc[4, s] += A4 * yj
+                acc[5, s] += A5 * yj
+                acc[6, s] += A0 * uj
+                acc[7, s] += A1 * uj
+                acc[8, s] += A2 * uj
+                acc[9, s] += A3 * uj
+                acc[10, s] += A4 * uj
+                acc[11, s] += A5 * uj
+                acc[12, s] += A0 * vj
+                acc[13, s] += A1 * vj
+                acc[14, s] += A2 * vj
+                acc[15, s] += A3 * vj
+                acc[16, s] += A4 * vj
+                acc[17, s] += A5 * vj
+                acc[18, s] += gj * uj
+                acc[19, s] += gj * vj
+                acc[20, s] += gj * yj
+        for r in range(15):
+            for s in range(L):
+                w[ok + 15 * k + r, s] = acc[6 + r, s]
+    # Schur complement S (rows 0-35 of sr), right side r (36-41), elimination factor (42)
+    sr = numba.carray(_stack_alloca(43, L), (43, L))
+    for a in range(6):
+        for bb in range(6):
+            for s in range(L):
+                sr[6 * a + bb, s] = -cpl[a, bb]
     for a in range(3):
         for s in range(L):
-            sr[7 * a, s] = m
+            sr[7 * a, s] += m
         for bb in range(3):
             for s in range(L):
-                sr[6 * (3 + a) + 3 + bb, s] = rig[9 + 3 * a + bb, s]
+                sr[6 * (3 + a) + 3 + bb, s] += rig[9 + 3 * a + bb, s]
     for s in range(L):
         c0, c1, c2 = rig[0, s], rig[1, s], rig[2, s]
         # -c~ in the upper right, c~ in the lower left (c~ b = c x b)
-        sr[4, s], sr[5, s], sr[9, s] = c2, -c1, -c2
-        sr[11, s], sr[15, s], sr[16, s] = c0, c1, -c0
-        sr[24, s], sr[30, s], sr[19, s] = c2, -c1, -c2
-        sr[31, s], sr[20, s], sr[26, s] = c0, c1, -c0
+        sr[4, s] += c2
+        sr[5, s] -= c1
+        sr[9, s] -= c2
+        sr[11, s] += c0
+        sr[15, s] += c1
+        sr[16, s] -= c0
+        sr[24, s] += c2
+        sr[30, s] -= c1
+        sr[19, s] -= c2
+        sr[31, s] += c0
+        sr[20, s] += c1
+        sr[26, s] -= c0
     for a in range(6):
         for s in range(L):
-            sr[36 + a, s] = rig[33 + a, s]
-    for j in range(N):
-        for s in range(L):
-            for a in range(6):
-                ma = w2[a, j, s]
-                sr[36 + a, s] -= ma * w[oy + j, s]
-                for bb in range(6):
-                    sr[6 * a + bb, s] -= ma * w2[12 + bb, j, s]
+            sr[36 + a, s] = rig[33 + a, s] - acc[a, s]
+    for k in range(nap):
+        q = ok + 15 * k
+        e10, e11, e12 = geo[k, 0, 0], geo[k, 0, 1], geo[k, 0, 2]
+        r0, r1, r2 = geo[k, 3, 0], geo[k, 3, 1], geo[k, 3, 2]
+        av = (0.0, 0.0, 0.0, e10, e11, e12)
+        bv = (e10, e11, e12, r1 * e12 - r2 * e11, r2 * e10 - r0 * e12, r0 * e11 - r1 * e10)
+        for a in range(6):
+            for bb in range(6):
+                ak_a, ak_b, bk_b = av[a], av[bb], bv[bb]
+                for s in range(L):
+                    sr[6 * a + bb, s] -= (w[q + a, s] * ak_b + ak_a * w[q + bb, s] - w[q + 6 + a, s] * bk_b
+                                          + w[q + 12, s] * ak_a * ak_b - w[q + 13, s] * ak_a * bk_b)
+        for a in range(3, 6):
+            ak_a = av[a]
+            for s in range(L):
+                sr[36 + a, s] -= ak_a * w[q + 14, s]
     # 6x6 solve: Gaussian elimination without pivoting, the same operations in every state
     # (S is the rigid block of the mass matrix less its elastic part: close to symmetric
     # positive definite, its diagonal m, J dominates; the tests compare with a pivoted solve)
@@ -491,11 +533,20 @@ def _rhs_blk(x, u, scal, mats, ph, J1, geo, coord, blocks, flags, out, w, w2, L)
         for s in range(L):
             out[o + a, s] = sr[36 + a, s]
     for j in range(N):
+        k = coord[0, j]
+        e10, e11, e12 = geo[k, 0, 0], geo[k, 0, 1], geo[k, 0, 2]
+        r0, r1, r2 = geo[k, 3, 0], geo[k, 3, 1], geo[k, 3, 2]
+        b3, b4, b5 = r1 * e12 - r2 * e11, r2 * e10 - r0 * e12, r0 * e11 - r1 * e10
+        z0, z1, z2, z3, z4, z5 = (cpl[0, 6 + j], cpl[1, 6 + j], cpl[2, 6 + j], cpl[3, 6 + j],
+                                  cpl[4, 6 + j], cpl[5, 6 + j])
         for s in range(L):
+            ar = e10 * sr[39, s] + e11 * sr[40, s] + e12 * sr[41, s]
+            br = (e10 * sr[36, s] + e11 * sr[37, s] + e12 * sr[38, s]
+                  + b3 * sr[39, s] + b4 * sr[40, s] + b5 * sr[41, s])
             out[ie + j, s] = x[idd + j, s]
-            out[idd + j, s] = (w[oy + j, s] - w2[12, j, s] * sr[36, s] - w2[13, j, s] * sr[37, s]
-                               - w2[14, j, s] * sr[38, s] - w2[15, j, s] * sr[39, s]
-                               - w2[16, j, s] * sr[40, s] - w2[17, j, s] * sr[41, s])
+            out[idd + j, s] = (w[oy + j, s] - z0 * sr[36, s] - z1 * sr[37, s] - z2 * sr[38, s]
+                               - z3 * sr[39, s] - z4 * sr[40, s] - z5 * sr[41, s]
+                               - w[ou + j, s] * ar + w[ov + j, s] * br)
     # kinematics (Eq. 17a-b)
     if na == 4:
         for s in range(L):
@@ -590,8 +641,8 @@ def _mv_add(P, sc, v, out, d0, e0, L, r0, r1, j0):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def _step_blk(kind, x, u, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal,
-              d0, e0, out, st, rw, rw2, L):
+def _step_blk(kind, x, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, props, pscal,
+              d0, e0, out, st, rw, L):
     """Kernel ``kind`` for a block of states ``x`` (nx, L) (one state per column) with inputs
     ``u`` (6 + N, L) held: the derivative (kind 0) or one exponential step, into ``out`` (nx, L).
 
@@ -638,7 +689,7 @@ def _step_blk(kind, x, u, scal, mats, ph, J1, geo, coord, blocks, flags, props, 
             _mv_add(props[0], pscal[0], x, y, d0, e0, L, 0, nd, 0)
             _mv_add(props[1], pscal[1], st[4], y, d0, e0, L, 0, nd, N)
         f = st[4 + s]
-        _rhs_blk(y, u, scal, mats, ph, J1, geo, coord, blocks, flags, f, rw, rw2, L)
+        _rhs_blk(y, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, f, rw, L)
         if kind != 0:          # N(y) = f(y) + (-L) y; its eta rows: eta_dot - eta_dot = 0
             _mv_add(props[kL], 0.0, y, f, d0, e0, L, 0, 6, 0)
             _mv_add(props[kL], 0.0, y, f, d0, e0, L, 6 + N, nd, 0)
@@ -672,8 +723,8 @@ def _step_blk(kind, x, u, scal, mats, ph, J1, geo, coord, blocks, flags, props, 
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def _block(kind, X, TQ, FF, QQ, lo, hi, scal, mats, ph, J1, geo, coord, blocks, flags, props,
-           pscal, d0, e0, out, xb, ub, ob, st, rw, rw2, L):
+def _block(kind, X, TQ, FF, QQ, lo, hi, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, props,
+           pscal, d0, e0, out, xb, ub, ob, st, rw, L):
     """States ``lo:hi`` of ``X`` through :func:`_step_blk` as one block of ``L = xb.shape[1]``
     columns (transposed into ``xb``, inputs into ``ub``; a short last block is padded with
     copies of its last state, whose results are dropped)."""
@@ -689,29 +740,28 @@ def _block(kind, X, TQ, FF, QQ, lo, hi, scal, mats, ph, J1, geo, coord, blocks, 
             ub[3 + k, c] = FF[i, k]
         for k in range(N):
             ub[6 + k, c] = QQ[i, k]
-    _step_blk(kind, xb, ub, scal, mats, ph, J1, geo, coord, blocks, flags,
-              props, pscal, d0, e0, ob, st, rw, rw2, L)
+    _step_blk(kind, xb, ub, scal, mats, ph, cpl, J1, geo, coord, blocks, flags,
+              props, pscal, d0, e0, ob, st, rw, L)
     for c in range(hi - lo):
         for k in range(nx):
             out[lo + c, k] = ob[k, c]
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
-def run(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal, d0, e0,
-        out, xb, ub, ob, st, rw, rw2):
+def run(kind, X, TQ, FF, QQ, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, props, pscal, d0, e0,
+        out, xb, ub, ob, st, rw):
     """Apply kernel ``kind`` (KIND_RHS, KIND_ETDRK4, KIND_ETD2RK) to every row of ``X`` (B, nx)
     with inputs ``TQ``, ``FF`` (B, 3), ``QQ`` (B, N), writing ``out`` (B, nx), one state at a
     time (blocks of one: the single-state path).  Work arrays, reused from state to state:
-    ``xb``, ``ob`` (nx, 1), ``ub`` (6 + N, 1), ``st`` (9, nx, 1), ``rw`` (work_size, 1), ``rw2``
-    (18, N, 1)."""
+    ``xb``, ``ob`` (nx, 1), ``ub`` (6 + N, 1), ``st`` (9, nx, 1), ``rw`` (work_size, 1)."""
     for i in range(X.shape[0]):
-        _block(kind, X, TQ, FF, QQ, i, i + 1, scal, mats, ph, J1, geo, coord, blocks, flags, props,
-               pscal, d0, e0, out, xb, ub, ob, st, rw, rw2, 1)
+        _block(kind, X, TQ, FF, QQ, i, i + 1, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, props,
+               pscal, d0, e0, out, xb, ub, ob, st, rw, 1)
 
 
 @njit(cache=True, nogil=True, error_model="numpy", parallel=True)
-def run_parallel(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, flags, props, pscal,
-                 d0, e0, out, xb, ub, ob, st, rw, rw2):
+def run_parallel(kind, X, TQ, FF, QQ, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, props, pscal,
+                 d0, e0, out, xb, ub, ob, st, rw):
     """:func:`run` in blocks of ``BLOCK`` states (vectorised across the states of a block; the
     last block padded with copies of its last state), the blocks on all cores; one set of work
     arrays, with ``BLOCK`` columns, per thread (leading axis, ``numba.config.NUMBA_NUM_THREADS``
@@ -721,8 +771,8 @@ def run_parallel(kind, X, TQ, FF, QQ, scal, mats, ph, J1, geo, coord, blocks, fl
     for blk in prange(nblk):
         t = numba.get_thread_id()
         lo = blk * BLOCK
-        _block(kind, X, TQ, FF, QQ, lo, min(lo + BLOCK, B), scal, mats, ph, J1, geo, coord, blocks,
-               flags, props, pscal, d0, e0, out, xb[t], ub[t], ob[t], st[t], rw[t], rw2[t], BLOCK)
+        _block(kind, X, TQ, FF, QQ, lo, min(lo + BLOCK, B), scal, mats, ph, cpl, J1, geo, coord, blocks,
+               flags, props, pscal, d0, e0, out, xb[t], ub[t], ob[t], st[t], rw[t], BLOCK)
 
 
 #: numba threading layer asked for before the first parallel launch, unless the user chose one
@@ -771,8 +821,7 @@ class CompiledModel:
         lead = () if sets == 0 else (sets,)
         nx, N = self.nx, self.n_elastic
         return (np.empty(lead + (nx, L)), np.empty(lead + (6 + N, L)), np.empty(lead + (nx, L)),
-                np.empty(lead + (9, nx, L)), np.empty(lead + (self.work, L)),
-                np.empty(lead + (18, N, L)))
+                np.empty(lead + (9, nx, L)), np.empty(lead + (self.work, L)))
 
     def run(self, kind: int, X: np.ndarray, torque: np.ndarray, force: np.ndarray, Q=None,
             propagators=None) -> np.ndarray:

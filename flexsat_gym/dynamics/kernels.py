@@ -809,6 +809,9 @@ class CompiledModel:
         self.work = work_size(model)
         self.no_propagators = (np.zeros((1, self.nx - self.d0, 2 * self.n_elastic)), np.zeros(1))
         self._q0 = np.zeros((1, self.n_elastic))
+        # the state-by-state driver's work arrays (a few kB), kept per thread (by thread id) so
+        # a single-env step allocates nothing and threads stepping one model never share them
+        self._work1: dict = {}
 
     def _zeros_q(self, B: int) -> np.ndarray:
         if self._q0.shape[0] < B:
@@ -843,5 +846,8 @@ class CompiledModel:
             with _parallel_lock:
                 run_parallel(*args, *self._work(numba.config.NUMBA_NUM_THREADS, BLOCK))
         else:
-            run(*args, *self._work(0, 1))
+            work = self._work1.get(threading.get_ident())
+            if work is None:
+                work = self._work1[threading.get_ident()] = self._work(0, 1)
+            run(*args, *work)
         return out

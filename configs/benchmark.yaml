@@ -17,6 +17,12 @@ agents:
                   env_kwargs: {max_episode_steps: 100},   # 5 s training episodes (LQG alone after step 5) ...
                   eval_env_kwargs: {},                    # ... evaluated on the full 30 s episodes
                   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}}
+  tqc_residual_lqg_first5:    # the same residual (first 5 steps) learned by TQC (sb3-contrib), off-policy
+    algo: tqc
+    eval_every: 20000
+    hyperparams: {residual: lqg, residual_steps: 5, time_feature: 5, observe_base: true, action_scale: 1.0,
+                  gamma: 0.995, gradient_steps: 1, policy_kwargs: {net_arch: [64, 64], n_critics: 2},
+                  env_kwargs: {max_episode_steps: 100}, eval_env_kwargs: {}}
 seeds: [0, 1, 2]
 tasks:
   FlexSat-VibrationActuator-v0:          # headroom 3.5 (lqg 96.5 with its task prior: below the 5-point bar; docs/benchmark.md)
@@ -26,7 +32,7 @@ tasks:
     timesteps: 0
     baselines: [zero, pd, lqr, lqg]
   FlexSat-VibrationActuatorRandomized-v0:   # headroom 7.7 (lqg 92.3)
-    timesteps: {ppo: 500000, ppo_residual_lqg_first5: 1000000}
+    timesteps: {ppo: 500000, ppo_residual_lqg_first5: 1000000, tqc_residual_lqg_first5: 60000}
     baselines: [zero, pd, lqr, lqg]
 eval: {episodes: 10, seed: 1000}      # final evaluation: episodes 1000..1009, deterministic, same for every policy
 train: {eval_every: 25000, eval_episodes: 8, checkpoint_every: 0}

@@ -156,3 +156,31 @@ def test_parallel_driver_survives_fork_and_concurrent_threads():
     exitcode, same, n, all_same, layer = out.stdout.split()
     assert (exitcode, same, n, all_same) == ("0", "True", "40", "True"), out.stdout
     assert layer in ("tbb", "workqueue"), layer
+
+
+def test_threads_stepping_one_model_state_by_state_get_their_own_results(rng):
+    """The kernels release the GIL and the state-by-state driver keeps its work arrays per
+    thread: two threads stepping one model at once get, bit for bit, what each gets alone
+    (shared work arrays would mix the two trajectories)."""
+    import threading
+
+    model = HybridModel(default_spacecraft())
+    xs = [model.state(omega=rng.normal(size=3) * 0.1, eta=rng.normal(size=model.n_elastic) * 1e-2)
+          for _ in range(2)]
+
+    def trajectory(x, out, i):
+        for _ in range(300):
+            x = model.step(x, [0.1, -0.05, 0.02])
+        out[i] = x
+
+    alone = [None, None]
+    for i in range(2):
+        trajectory(xs[i], alone, i)
+    together = [None, None]
+    ts = [threading.Thread(target=trajectory, args=(xs[i], together, i)) for i in range(2)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    for a, b in zip(alone, together):
+        np.testing.assert_array_equal(a, b)

@@ -187,14 +187,18 @@ class FlexSatCore:
                       cfg.sensors.strain_stations, cfg.integrator)
             entry = _SHARED_MODELS.get(shared)
             if entry is None:
-                sc = cfg.spacecraft.to_spacecraft(
-                    stiffness_scale=full["bending_stiffness_scale"],
-                    mass_scale=full["mass_per_length_scale"],
-                    inertia_scale=full["hub_inertia_scale"], damping_ratio=full["damping_ratio"])
-                model = HybridModel(sc, geometric_stiffening=cfg.geometric_stiffening, dt=cfg.dt)
-                if full["damping_ratio"] is None:
-                    full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
-                entry = _ModelEntry(model, cfg.sensors.strain_stations, full, cfg.integrator)
+                try:   # finite scales can still overflow the beam data (e.g. 1e304 x stiffness)
+                    sc = cfg.spacecraft.to_spacecraft(
+                        stiffness_scale=full["bending_stiffness_scale"],
+                        mass_scale=full["mass_per_length_scale"],
+                        inertia_scale=full["hub_inertia_scale"], damping_ratio=full["damping_ratio"])
+                    model = HybridModel(sc, geometric_stiffening=cfg.geometric_stiffening, dt=cfg.dt)
+                    if full["damping_ratio"] is None:
+                        full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
+                    entry = _ModelEntry(model, cfg.sensors.strain_stations, full, cfg.integrator)
+                except (ValueError, FloatingPointError) as exc:
+                    raise ValueError(f"reset options['physics']: {dict(params)!r} gives no usable "
+                                     f"spacecraft: {exc}") from exc
                 _SHARED_MODELS[shared] = entry
             self._entries.append(entry)
             self._keys[key] = len(self._entries) - 1

@@ -156,8 +156,7 @@ def test_lqg_tracks_lqr_on_vibration():
 def test_lqg_start_prior_is_the_tasks_and_closes_the_start_up_gap_to_lqr():
     """The Kalman filter starts from the task's own initial-state covariance (a broad diagonal
     guess cost ~0.8 per episode on VibrationActuator, all of it in the first steps, where the
-    first commands often had the wrong sign); with domain randomisation it keeps the broad
-    one (the nominal model's prior is over-confident there)."""
+    first commands often had the wrong sign), with domain randomisation too."""
     env = gym.make("FlexSat-VibrationActuator-v0")
     task, broad = make_baseline("lqg", env), make_baseline("lqg", env, prior="broad")
     assert task.prior == "task" and broad.prior == "broad"
@@ -170,6 +169,6 @@ def test_lqg_start_prior_is_the_tasks_and_closes_the_start_up_gap_to_lqr():
     assert r["task"] - r["broad"] > 0.3, r
     assert abs(r["task"] - r["lqr"]) < 0.1, r
     rand = gym.make("FlexSat-VibrationActuatorRandomized-v0")
-    assert make_baseline("lqg", rand).prior == "broad"
+    assert make_baseline("lqg", rand).prior == "task"
     with pytest.raises(ValueError, match="prior: expected 'task' or 'broad', found 'tight'"):
         make_baseline("lqg", env, prior="tight")

@@ -36,8 +36,7 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
   standing error).  Each episode starts from a zero estimate and uses the time-varying gains of
   that start (computed once: all envs share them) until they reach the steady-state gain.  The
   start covariance is the task's own (the second moment of its initial states, sampled once
-  from a fixed seed) without domain randomisation, and a broad diagonal one with it
-  (``prior``).
+  from a fixed seed; ``prior="broad"``: a broad diagonal guess).
 * ``shaped`` — rest-to-rest slew: a bang–bang rigid feed-forward about the eigen-axis of the
   initial error, convolved with a ZV or ZVD shaper on the first flexible mode that the axis
   excites, plus PD tracking of the shaped reference.
@@ -346,15 +345,16 @@ class LQGController(LQRController):
         # Time-varying gains for the start of an episode: every env shares the model and the
         # measurement schedule, so the Riccati recursion from the initial uncertainty P0 is the
         # same for all of them; it is run once here and indexed by each env's step count.
-        # P0 of z: "task" (default without domain randomisation): the second moment of the
-        # task's own initial states (PRIOR_SAMPLES draws of the nominal model from PRIOR_SEED,
-        # never an evaluation seed): the start state is correlated across modes and
-        # velocities, which a diagonal guess ignores.  "broad" (default with randomisation,
-        # where the nominal model's prior is over-confident about a randomised structure):
-        # attitude (0.2 rad)², rate (0.02 rad/s)², modal amplitudes (5 cm)², velocities
-        # (0.3 m/s)².  Then the gyro bias and the torque bias as configured.
+        # P0 of z: "task" (default): the second moment of the task's own initial states
+        # (PRIOR_SAMPLES draws of the nominal model from PRIOR_SEED, never an evaluation seed):
+        # the start state is correlated across modes and velocities, which a diagonal guess
+        # ignores.  Measured on training seeds (32 episodes from seed 0, lqg return): broad ->
+        # task prior, VibrationActuator -28.61 -> -27.83, VibrationActuatorRandomized -32.84 ->
+        # -31.49 (also with the randomised structure).  "broad": attitude (0.2 rad)², rate
+        # (0.02 rad/s)², modal amplitudes (5 cm)², velocities (0.3 m/s)².  Then the gyro bias
+        # and the torque bias as configured.
         if prior is None:
-            prior = "broad" if cfg.randomization.enabled else "task"
+            prior = "task"
         if prior not in ("task", "broad"):
             raise ValueError(f"prior: expected 'task' or 'broad', found {prior!r}")
         self.prior = prior

@@ -183,9 +183,9 @@ def test_flexsat_run_shows_progress_in_a_terminal_and_ctrl_c_keeps_the_runs(tmp_
     kept = tmp_path / "main-interrupted" / "runs"
     assert "2 interrupted run(s), model saved" in text, text[-3000:]
     for seed in (0, 1):
-        run = json.loads((kept / f"vibrationactuatorrandomized_ppo_s{seed}" / "run.json").read_text())
+        run = json.loads((kept / f"vibrationratelimited_ppo_s{seed}" / "run.json").read_text())
         assert run["status"] == "interrupted" and 0 < run["trained_timesteps"] < 5_000_000
-        assert (kept / f"vibrationactuatorrandomized_ppo_s{seed}" / "model.zip").exists()
+        assert (kept / f"vibrationratelimited_ppo_s{seed}" / "model.zip").exists()
         assert str(tmp_path / ".main") not in json.dumps(run)
     assert not (tmp_path / "main").exists() and not list(tmp_path.glob(".main.partial*"))
     print(f"board after {seen_board:.1f} s, worker steps/s after {seen_rate:.1f} s")

@@ -145,10 +145,10 @@ def test_main_job_small_budget(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert f"report: {out / 'report.md'}" in printed
     md = (out / "report.md").read_text()
-    task = "vibrationactuatorrandomized"
-    assert "PPO on FlexSat-VibrationActuatorRandomized-v0" in md and f"| {task} | pd |" in md
+    task = "vibrationratelimited"
+    assert "PPO on FlexSat-VibrationRateLimited-v0" in md and f"| {task} | pd |" in md
     assert f"| {task} | lqg |" in md and f"| {task} | oracle (privileged" in md
     assert "Normalised score" in md and "actuator-aware LQG" in md and str(tmp_path / ".main") not in md
-    assert (out / "learning_curves_vibrationactuatorrandomized.png").exists()
-    assert (out / "eval" / "vibrationactuatorrandomized_ppo_s0" / "timeseries.png").exists()
+    assert (out / "learning_curves_vibrationratelimited.png").exists()
+    assert (out / "eval" / "vibrationratelimited_ppo_s0" / "timeseries.png").exists()
     assert not list(tmp_path.glob(".*partial*"))

@@ -1,6 +1,6 @@
-"""The main job (``flexsat run``): train PPO on FlexSat-VibrationActuatorRandomized-v0 (a benchmark
-task with headroom: Vibration with actuator lag, rate limit and delay, on a randomised structure)
-with embedded defaults for a budget
+"""The main job (``flexsat run``): train PPO on FlexSat-VibrationRateLimited-v0 (a benchmark task
+with headroom: Vibration with actuator lag, a 0.5 N m/s rate limit and a 2-step delay, more
+initial energy) with embedded defaults for a budget
 that fits in fifteen minutes on two CPU cores (two seeds, one per core), evaluate the policies
 against the classical baselines and the privileged oracle, and write a short report (normalised
 table, learning curves, time histories, a rerun recording); prints where the report is."""
@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 #: embedded defaults of the main job (measured: see README "Results")
-ENV_ID = "FlexSat-VibrationActuatorRandomized-v0"
+ENV_ID = "FlexSat-VibrationRateLimited-v0"
 TIMESTEPS = 1_500_000
 SEEDS = (0, 1)
 EPISODES = 10

@@ -166,3 +166,26 @@ def test_normalized_score_in_metrics(tmp_path, monkeypatch):
     want = 100 * (m["mean_return"] - mz["mean_return"]) / (mo["mean_return"] - mz["mean_return"])
     assert m["normalized_score"] == pytest.approx(want, rel=1e-9)
     assert len(list((tmp_path / "cache").iterdir())) == 1
+
+
+def test_oracle_retries_a_failed_solve_at_the_solvers_defaults(monkeypatch):
+    """Clarabel at the oracle's tight tolerances failed on one Slew episode (seed 1009); the
+    solve is retried once at the solver's own defaults, counted in ``retries``."""
+    import cvxpy as cp
+
+    venv = vec("FlexSat-VibrationActuator-v0", 1, max_episode_steps=20)
+    orc = make_baseline("oracle", venv, replan_every=20)
+    calls = []
+    real = cp.Problem.solve
+
+    def first_fails(self, *args, **kwargs):
+        calls.append(dict(kwargs))
+        if len(calls) == 1:
+            raise cp.error.SolverError("tight tolerances stalled")
+        return real(self, *args, **kwargs)
+
+    monkeypatch.setattr(cp.Problem, "solve", first_fails)
+    ret, _ = run(venv, orc, 1000)
+    assert np.isfinite(ret).all() and orc.solves == 1
+    assert "tol_feas" in calls[0] and "tol_feas" not in calls[1]       # defaults the second time
+    assert orc.solve_retries == 1

@@ -84,6 +84,7 @@ class _Problem:
         self.dm = dm = design_model(model, dt)
         self.am = am = actuated_model(dm, cfg.actuator, dt)
         self.H, self.solver, self.options = H, solver, options
+        self.retries = 0     # solves that needed the fallback attempt (see solve)
         rc, ac = cfg.reward, cfg.actuator
         N, nz, ns = dm.n_elastic, dm.nz, am.ns
         tmax = np.asarray(ac.max_torque, dtype=float)
@@ -134,16 +135,24 @@ class _Problem:
 
         self.s0.value, self.W.value, self.u_prev.value = s0, W, u_prev
         t0 = time.perf_counter()
-        try:
-            with warnings.catch_warnings():   # "may be inaccurate": the status says so (counted)
-                warnings.simplefilter("ignore", UserWarning)
-                self.prob.solve(solver=self.solver, **self.options)
-            status = self.prob.status
-        except cp.error.SolverError as exc:
-            status = f"solver error: {exc}"
+        # the configured solver at its tolerances; where that fails (Clarabel's tight settings
+        # stall on a few badly scaled slews), the same solver at its own defaults: the status
+        # and the count of such retries say so
+        attempts = [(self.solver, self.options)] + ([(self.solver, {})] if self.options else [])
+        for n, (solver, options) in enumerate(attempts):
+            try:
+                with warnings.catch_warnings():   # "may be inaccurate": the status says so
+                    warnings.simplefilter("ignore", UserWarning)
+                    self.prob.solve(solver=solver, **options)
+                status = self.prob.status
+            except cp.error.SolverError as exc:
+                status = f"solver error: {exc}"
+            ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.U.value is not None \
+                and np.all(np.isfinite(self.U.value))
+            if ok:
+                self.retries += n
+                break
         dt = time.perf_counter() - t0
-        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.U.value is not None \
-            and np.all(np.isfinite(self.U.value))
         return (self.U.value.copy() if ok else None), status, dt
 
 
@@ -237,6 +246,12 @@ class OracleController(Controller):
         rn, ru = np.array(rowsN), np.array(rowsU)
         bias = np.tile(core.dist_bias[i], (n, 1))
         return core.task.disturbance(rn[:, core._rn["task"]], ru, bias, core.dt)
+
+    @property
+    def solve_retries(self) -> int:
+        """Solves that failed at the configured tolerances and succeeded at the solver's
+        defaults (see :meth:`_Problem.solve`)."""
+        return sum(pb.retries for pb in self._problems.values())
 
     def _problem(self, i: int) -> _Problem:
         model = self.core.model_of(i)

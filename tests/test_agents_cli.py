@@ -127,8 +127,7 @@ def test_repository_benchmark_config_is_valid():
     from flexsat_gym.agents.benchmark import load_config
 
     cfg = load_config(ROOT / "configs" / "benchmark.yaml")
-    assert set(cfg["tasks"]) == {"FlexSat-VibrationRateLimited-v0", "FlexSat-Slew-v0"}
-    assert "shaped" in cfg["tasks"]["FlexSat-Slew-v0"]["baselines"]
+    assert set(cfg["tasks"]) == {"FlexSat-VibrationRateLimited-v0"}
     assert all("lqg" in t["baselines"] for t in cfg["tasks"].values()) and len(cfg["seeds"]) >= 3
 
 

@@ -35,4 +35,4 @@ tasks:
 eval: {episodes: 10, seed: 1000}      # final evaluation: episodes 1000..1009, deterministic, same for every policy
 train: {eval_every: 25000, eval_episodes: 8, checkpoint_every: 0}
 settling: {pointing_tol_deg: 0.01, energy_tol_j: 0.01}
-jobs: 1                               # training processes at a time (the measured run used 2)
+jobs: 2                               # training processes at a time (the measured run used 2)

@@ -13,6 +13,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from _need import need
 
 pytestmark = pytest.mark.integration
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,6 +21,7 @@ RLLIB_PATH = os.environ.get("FLEXSAT_RLLIB_PATH", "/work/venvs/rllib-gym122")
 
 
 def _env() -> dict:
+    need("ray", "pip install flexsat-gym[ray]")      # RLlib's own code comes from the venv
     if not Path(RLLIB_PATH, "gymnasium").is_dir():
         msg = f"no RLlib environment at {RLLIB_PATH} (FLEXSAT_RLLIB_PATH; see .ci/run)"
         if os.environ.get("FLEXSAT_CI") == "1":

@@ -188,4 +188,33 @@ def test_oracle_retries_a_failed_solve_at_the_solvers_defaults(monkeypatch):
     ret, _ = run(venv, orc, 1000)
     assert np.isfinite(ret).all() and orc.solves == 1
     assert "tol_feas" in calls[0] and "tol_feas" not in calls[1]       # defaults the second time
+    assert calls[0]["warm_start"] is False and calls[1]["warm_start"] is False   # fresh solvers
     assert orc.solve_retries == 1
+
+
+def test_oracle_plan_does_not_depend_on_what_was_solved_before():
+    """Each solve starts a fresh solver, so env 1's plan is the same, bit for bit, solved alone
+    or right after env 0's problem.  cvxpy's default (warm_start=True) reuses the previous
+    Clarabel solver object with the new data: its plans depend on what it solved before (and it
+    failed on Slew episode seed 1009 after seed 1008: the next test)."""
+    venv = vec("FlexSat-Slew-v0", 2, max_episode_steps=40)
+    venv.reset(seed=[1008, 1009])
+    alone = make_baseline("oracle", venv, plan_horizon=20).plan(1)[0]
+    orc = make_baseline("oracle", venv, plan_horizon=20)
+    orc.plan(0)
+    np.testing.assert_array_equal(orc.plan(1)[0], alone)
+
+
+def test_oracle_solves_slew_seed_1009_after_1008():
+    """The Slew evaluation episodes 1000..1009 in one batch: the full 300-step problem of episode
+    seed 1009 at step 0, solved right after seed 1008's, is solved at the configured tolerances
+    (a reused Clarabel solver stopped there with NumericalError at iteration 3, and its retry
+    kept the tight settings)."""
+    venv = vec("FlexSat-Slew-v0", 2)
+    venv.reset(seed=[1008, 1009])
+    orc = make_baseline("oracle", venv)
+    orc.plan(0)
+    u, _ = orc.plan(1)
+    pb = orc._problem(1)
+    assert pb.prob.status == "optimal" and orc.solve_retries == 0 and orc.inaccurate_solves == 0
+    assert np.all(np.abs(u) <= orc.max_torque + 1e-6)

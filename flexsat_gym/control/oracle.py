@@ -29,7 +29,9 @@ exact quadratics, so the reward is modelled exactly up to the linearisation.  Th
 (receding horizon of fixed length ``H``, so one compiled problem per model: ``cvxpy``
 Parameters hold the initial state and the disturbance; past the episode end the horizon holds no
 disturbance), which removes what the linearisation misses (geometric stiffening, large slews).
-``replan_every >= H`` is open-loop replay of the first plan.
+``replan_every >= H`` is open-loop replay of the first plan.  Every solve starts a fresh
+solver, so a plan depends on its problem's data only, not on the episodes solved before it in
+the same batch (:meth:`_Problem.solve`).
 
 It needs the ``oracle`` extra (cvxpy with the Clarabel solver).  Build it with
 ``make_oracle(env)`` or ``make_baseline("oracle", env)``; it has the SB3 ``predict`` signature.
@@ -135,15 +137,22 @@ class _Problem:
 
         self.s0.value, self.W.value, self.u_prev.value = s0, W, u_prev
         t0 = time.perf_counter()
-        # the configured solver at its tolerances; where that fails (Clarabel's tight settings
-        # stall on a few badly scaled slews), the same solver at its own defaults: the status
-        # and the count of such retries say so
+        # Every solve starts a fresh solver (warm_start=False), so a plan is a function of this
+        # problem's data alone, whatever was solved before it.  cvxpy's default (warm_start=True)
+        # keeps the Clarabel solver object of the previous solve and overwrites its data
+        # (Clarabel starts from its own initial point either way); that reused solver stopped
+        # with NumericalError at iteration 3 on Slew episode seed 1009 right after seed 1008's
+        # problem, where a fresh solver on the same data converges in 25 iterations; it also
+        # kept the tight settings on the retry below.  The fresh setup costs a symbolic
+        # factorisation per solve (small against the interior-point iterations).
+        # The configured tolerances first; where that fails, the solver's own defaults: the
+        # status and the count of such retries (solve_retries) say so.
         attempts = [(self.solver, self.options)] + ([(self.solver, {})] if self.options else [])
         for n, (solver, options) in enumerate(attempts):
             try:
                 with warnings.catch_warnings():   # "may be inaccurate": the status says so
                     warnings.simplefilter("ignore", UserWarning)
-                    self.prob.solve(solver=solver, **options)
+                    self.prob.solve(solver=solver, warm_start=False, **options)
                 status = self.prob.status
             except cp.error.SolverError as exc:
                 status = f"solver error: {exc}"

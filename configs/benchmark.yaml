@@ -27,11 +27,13 @@ seeds: [0, 1, 2]
 tasks:
   # Left out (registered, measured in docs/benchmark.md): FlexSat-VibrationActuator-v0 (headroom
   # 3.5, lqg 96.5) and FlexSat-VibrationActuatorRandomized-v0 (headroom 4.9, lqg 95.1) are below
-  # the 5-point bar since the LQG starts from the task's prior; FlexSat-Slew-v0 (headroom over
-  # lqg, 5 episodes: 19.3) until the oracle solves every episode (Clarabel fails on seed 1009).
+  # the 5-point bar since the LQG starts from the task's prior.
   FlexSat-VibrationRateLimited-v0:       # headroom 7.8 (lqg 92.2)
     timesteps: {ppo: 1500000}            # the main job's budget
     baselines: [zero, pd, lqr, lqg]
+  FlexSat-Slew-v0:                       # headroom 5.7 (shaped 94.3, lqg 84.6); classical baselines only
+    timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0}
+    baselines: [zero, pd, lqr, lqg, shaped]
 eval: {episodes: 10, seed: 1000}      # final evaluation: episodes 1000..1009, deterministic, same for every policy
 train: {eval_every: 25000, eval_episodes: 8, checkpoint_every: 0}
 settling: {pointing_tol_deg: 0.01, energy_tol_j: 0.01}

@@ -127,7 +127,8 @@ def test_repository_benchmark_config_is_valid():
     from flexsat_gym.agents.benchmark import load_config
 
     cfg = load_config(ROOT / "configs" / "benchmark.yaml")
-    assert set(cfg["tasks"]) == {"FlexSat-VibrationRateLimited-v0"}
+    assert set(cfg["tasks"]) == {"FlexSat-VibrationRateLimited-v0", "FlexSat-Slew-v0"}
+    assert not any(cfg["tasks"]["FlexSat-Slew-v0"]["timesteps"].values())   # classical baselines only
     assert all("lqg" in t["baselines"] for t in cfg["tasks"].values()) and len(cfg["seeds"]) >= 3
 
 

@@ -23,13 +23,18 @@ agents:
     hyperparams: {residual: lqg, residual_steps: 5, time_feature: 5, observe_base: true, action_scale: 1.0,
                   gamma: 0.995, gradient_steps: 1, policy_kwargs: {net_arch: [64, 64], n_critics: 2},
                   env_kwargs: {max_episode_steps: 100}, eval_env_kwargs: {}}
+  ars_residual_lqg:           # ARS (random search, paired episodes: flexsat_gym.agents.ars) of a linear residual on the
+    algo: ars                 # LQG, observing the env's sensors, the LQG's command and the LQG's estimate (not privileged)
+    eval_every: 4608000       # every 30 iterations (153,600 env steps each)
+    hyperparams: {residual: lqg, observe_base: true, observe_estimate: true}
 seeds: [0, 1, 2]
 tasks:
   # Left out (registered, measured in docs/benchmark.md): FlexSat-VibrationActuator-v0 (headroom
   # 3.5, lqg 96.5) and FlexSat-VibrationActuatorRandomized-v0 (headroom 4.9, lqg 95.1) are below
   # the 5-point bar since the LQG starts from the task's prior.
   FlexSat-VibrationRateLimited-v0:       # headroom 7.8 (lqg 92.2)
-    timesteps: {ppo: 1500000}            # the main job's budget
+    timesteps: {ppo: 1500000,            # the main job's budget
+                ars_residual_lqg: 46080000}   # 300 iterations: ~6 min per seed here
     baselines: [zero, pd, lqr, lqg]
   FlexSat-Slew-v0:                       # headroom 5.7 (shaped 94.3, lqg 84.6); classical baselines only
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0}

@@ -99,7 +99,7 @@ def test_unknown_hyperparameter_names_file_and_line(tmp_path, capsys):
 def test_repository_hyperparameter_files_are_valid():
     from flexsat_gym.agents.common import flexsat_env_ids, resolve_hyperparams
 
-    for algo in ("ppo", "sac", "td3", "recurrent_ppo", "tqc"):
+    for algo in ("ppo", "sac", "td3", "recurrent_ppo", "tqc", "ars"):
         for env_id in flexsat_env_ids():
             hp = resolve_hyperparams(algo, env_id, ROOT / "configs" / "hyperparams" / f"{algo}.yml")
             assert hp["n_envs"] >= 1 and hp["n_timesteps"] >= 1

@@ -22,8 +22,9 @@ from flexsat_gym._files import check_writable  # noqa: F401  (re-exported for th
 from flexsat_gym._yaml import MAX_BYTES, YamlError
 from flexsat_gym._yaml import load as load_yaml
 
-#: algorithms of `flexsat train` (stable-baselines3; recurrent_ppo and tqc from sb3-contrib)
-ALGOS = ("ppo", "sac", "td3", "recurrent_ppo", "tqc")
+#: algorithms of `flexsat train` (stable-baselines3; recurrent_ppo, tqc and ars from sb3-contrib,
+#: ars with paired, batched episodes: agents.ars)
+ALGOS = ("ppo", "sac", "td3", "recurrent_ppo", "tqc", "ars")
 #: rl-baselines3-zoo's names for the same algorithms
 ALGO_ALIASES = {"ppo_lstm": "recurrent_ppo"}
 BASELINE_POLICIES = ("zero", "pd", "lqr", "lqg", "shaped")
@@ -65,6 +66,8 @@ SCRIPT_KEYS = {
                     "limit, or the integer given; agents.wrappers)",
     "residual_steps": "with residual: the correction acts in the first N steps of an episode only",
     "observe_base": "with residual: append the baseline's command to the observation",
+    "observe_estimate": "with residual: lqg: append the LQG's state estimate, actuator copy and command clip "
+                        "to the observation (scaled; from the env's sensors only)",
     "frame_stack": "stack the last N observations (SB3 VecFrameStack, after VecNormalize, as rl-zoo3)",
 }
 
@@ -165,18 +168,30 @@ def hyperparams_file(algo: str, path: str | os.PathLike | None = None) -> Path:
 def _algo_params(algo: str) -> set[str]:
     import inspect
 
-    cls = algo_class(algo)
-    return {p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "env", "policy")}
+    out: set[str] = set()
+    for c in algo_class(algo).__mro__:     # a subclass passing **kwargs on: its bases' too
+        if "__init__" not in vars(c):
+            continue
+        params = inspect.signature(c.__init__).parameters
+        out |= {p for p, v in params.items() if v.kind not in (v.VAR_KEYWORD, v.VAR_POSITIONAL)}
+        if not any(v.kind is v.VAR_KEYWORD for v in params.values()):
+            break
+    # env_id, env_kwargs and io_hyperparams of agents.ars come from the run, not from a file
+    return out - {"self", "env", "policy", "env_id", "env_kwargs", "io_hyperparams"}
 
 
 def algo_class(algo: str):
     import stable_baselines3 as sb3
 
-    if algo in ("recurrent_ppo", "tqc"):
+    if algo in ("recurrent_ppo", "tqc", "ars"):
         try:
             import sb3_contrib
         except ImportError:
             raise AgentsError(f"--algo {algo}: needs sb3-contrib (pip install 'flexsat-gym[train]')") from None
+        if algo == "ars":
+            from .ars import PairedARS
+
+            return PairedARS
         return {"recurrent_ppo": sb3_contrib.RecurrentPPO, "tqc": sb3_contrib.TQC}[algo]
     return {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
 

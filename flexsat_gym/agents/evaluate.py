@@ -75,11 +75,11 @@ examples:
 # (model files are read by .policies, the one loader: safe, with normalisation and transforms)
 
 
-def check_spaces(policy: TrainedPolicy, env_id: str, obs_space, act_space) -> None:
+def check_spaces(policy: TrainedPolicy, env_id: str, obs_space, act_space, env=None) -> None:
     from .policies import policy_observation_space
 
     ms, ma = policy.model.observation_space, policy.model.action_space
-    obs_space = policy_observation_space(obs_space, policy.io_spec)
+    obs_space = policy_observation_space(obs_space, policy.io_spec, env)
     if tuple(ms.shape) != tuple(obs_space.shape):
         other = f" (trained on {policy.env_id})" if policy.env_id else ""
         raise AgentsError(f"the model{other} expects observations of shape {tuple(ms.shape)}, but {env_id} "
@@ -114,7 +114,7 @@ def resolve(policy: Any, venv, env_id: str, algo: str | None = None):
     """(policy object, name): a baseline name, a model path, or an object with ``predict``."""
     if hasattr(policy, "predict"):
         if isinstance(policy, TrainedPolicy):
-            check_spaces(policy, env_id, venv.single_observation_space, venv.single_action_space)
+            check_spaces(policy, env_id, venv.single_observation_space, venv.single_action_space, venv)
             policy.bind(venv)
             if policy.env_id and policy.env_id != env_id:
                 print(f"flexsat evaluate: note: the model was trained on {policy.env_id}, "

@@ -240,7 +240,7 @@ def _zip_data(path: Path) -> dict:
 
 
 def model_algo(path: str | os.PathLike) -> str | None:
-    """``ppo``, ``sac``, ``td3``, ``recurrent_ppo`` or ``tqc``: the algorithm that saved a
+    """``ppo``, ``sac``, ``td3``, ``recurrent_ppo``, ``tqc`` or ``ars``: the algorithm that saved a
     model, from the readable part of its ``data`` JSON (None when it cannot be told)."""
     try:
         data = _zip_data(Path(path))
@@ -249,6 +249,8 @@ def model_algo(path: str | os.PathLike) -> str | None:
     module = str((data.get("policy_class") or {}).get("__module__", ""))
     if module.startswith("sb3_contrib.ppo_recurrent."):
         return "recurrent_ppo"
+    if module.startswith("sb3_contrib.ars."):
+        return "ars"
     for name in ("sac", "td3", "tqc"):
         if f".{name}." in module:
             return name
@@ -388,7 +390,7 @@ def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, 
 # --------------------------------------------------------------------------- policies
 #: hyperparameters that shape a trained policy's inputs and outputs (agents.wrappers)
 IO_KEYS = ("action_scale", "residual", "time_feature", "observe_base", "frame_stack",
-           "residual_steps")
+           "residual_steps", "observe_estimate")
 
 
 class TrainedPolicy:
@@ -421,6 +423,8 @@ class TrainedPolicy:
             name += f"(x{scale:g})"
         if spec.get("observe_base"):
             name += "+base_obs"
+        if spec.get("observe_estimate"):
+            name += "+estimate"
         if spec.get("time_feature"):
             name += "+time"
         if int(spec.get("frame_stack") or 1) > 1:
@@ -469,13 +473,17 @@ class TrainedPolicy:
         return action, state
 
 
-def policy_observation_space(space, io: dict | None):
+def policy_observation_space(space, io: dict | None, env=None):
     """The observation space the policy network sees for an env observation ``space``: with
-    the time feature and base command of ``io`` appended, times ``frame_stack``."""
-    from .wrappers import augmented_space, extra_dims
+    the time feature, base command and base estimate of ``io`` appended, times
+    ``frame_stack`` (``env``: needed with ``observe_estimate``, whose size depends on it)."""
+    from .wrappers import augmented_space, estimate_size, extra_dims
 
     io = io or {}
-    return augmented_space(space, extra_dims(io), int(io.get("frame_stack") or 1))
+    if io.get("observe_estimate") and env is None:
+        raise ValueError("observe_estimate: the observation size depends on the env; pass env")
+    n = estimate_size(io, env) if io.get("observe_estimate") else 0
+    return augmented_space(space, extra_dims(io, n), int(io.get("frame_stack") or 1))
 
 
 def _max_steps(env) -> int | None:
@@ -534,7 +542,7 @@ def load_trained(path: str | os.PathLike, algo: str | None = None, *, env=None,
     obs_space = act_space = None
     if env is not None:
         obs_space = policy_observation_space(
-            getattr(env, "single_observation_space", env.observation_space), hp)
+            getattr(env, "single_observation_space", env.observation_space), hp, env)
         act_space = getattr(env, "single_action_space", env.action_space)
     model = load_model(p, name, obs_space=obs_space, act_space=act_space, hyperparams=hp,
                        trust_pickle=trust_pickle)

@@ -81,7 +81,7 @@ examples:
 """
 
 #: the policy class when the hyperparameters name none
-DEFAULT_POLICY = {"recurrent_ppo": "MlpLstmPolicy"}
+DEFAULT_POLICY = {"recurrent_ppo": "MlpLstmPolicy", "ars": "LinearPolicy"}
 
 #: held-out evaluation seeds: episode i of every periodic evaluation uses EVAL_SEED + i
 EVAL_SEED = 100_000
@@ -91,7 +91,7 @@ def build_algo_kwargs(algo: str, hp: dict, n_actions: int) -> dict:
     from .common import SCRIPT_KEYS
 
     kw = {k: v for k, v in hp.items() if k not in SCRIPT_KEYS and not k.startswith("_")}
-    for k in ("learning_rate", "clip_range"):
+    for k in ("learning_rate", "clip_range", "delta_std"):
         if k in kw:
             kw[k] = schedule(kw[k])
     if "policy_kwargs" in kw:
@@ -263,6 +263,9 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
             venv = VecFrameStack(venv, n_stack)
         cls = algo_class(algo)
         kw = build_algo_kwargs(algo, hp, venv.action_space.shape[0])
+        if algo == "ars":    # its paired, batched episodes are built from these (agents.ars)
+            kw.update(env_id=env_id, env_kwargs=env_kwargs,
+                      io_hyperparams={k: v for k, v in hp.items() if not k.startswith("_")})
         policy = hp.get("policy", DEFAULT_POLICY.get(algo, "MlpPolicy"))
         try:
             if resume_path is not None:

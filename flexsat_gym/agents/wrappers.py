@@ -14,11 +14,17 @@ share :class:`AgentIO`).
   ``time_feature: N`` (an integer): the same with T = N steps (clipped at 0 after N steps).
 * ``observe_base`` (with ``residual``): the observation also holds the base controller's
   command for this step (3 entries, in action units [-1, 1]) — what the residual corrects.
+* ``observe_estimate`` (with ``residual: lqg``): the observation also holds what the LQG knows
+  after its command — its Kalman estimate of the state, its copy of the actuator (lag state and
+  delay buffer) and how far the torque bound and the rate limit clipped its linear command —
+  each group scaled to O(1) (:meth:`~flexsat_gym.control.baselines.LQGController.estimate_features`).
+  Computed from the env's sensors only: not privileged.
 * ``residual_steps`` N (with ``residual``): the correction acts in the first N steps of each
   episode only; afterwards the env gets the base command alone (a learned start-up correction
   of a classical controller).
 
-Order of the policy's observation: raw env observation, [time feature], [base command];
+Order of the policy's observation: raw env observation, [time feature], [base command],
+[base estimate];
 then (outside this module) VecNormalize, then frame stacking.
 """
 
@@ -29,9 +35,21 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 
-def extra_dims(io: dict) -> int:
-    """Entries the ``time_feature`` and ``observe_base`` settings add to the observation."""
-    return int(bool(io.get("time_feature"))) + (3 if io.get("observe_base") else 0)
+def extra_dims(io: dict, n_estimate: int = 0) -> int:
+    """Entries the ``time_feature``, ``observe_base`` and ``observe_estimate`` settings add to the
+    observation (``n_estimate``: the base controller's number of estimate features)."""
+    return (int(bool(io.get("time_feature"))) + (3 if io.get("observe_base") else 0)
+            + (int(n_estimate) if io.get("observe_estimate") else 0))
+
+
+def estimate_size(io: dict, env) -> int:
+    """Number of estimate features ``observe_estimate`` adds for ``env`` (0 without it)."""
+    if not io.get("observe_estimate"):
+        return 0
+    from flexsat_gym.control import make_baseline
+
+    base = make_baseline(io.get("residual") or "lqg", env)
+    return int(sum(base.feature_sizes().values()))
 
 
 def augmented_space(space: spaces.Box, extra: int, n_stack: int = 1) -> spaces.Box:
@@ -52,11 +70,16 @@ class AgentIO:
 
     def __init__(self, scale: float = 1.0, residual: str | None = None, env=None, *,
                  time_feature: bool | int = False, observe_base: bool = False,
-                 max_steps: int | None = None, residual_steps: int | None = None) -> None:
+                 max_steps: int | None = None, residual_steps: int | None = None,
+                 observe_estimate: bool = False) -> None:
         self.scale, self.residual = float(scale), residual or None
         self.time_feature, self.observe_base = bool(time_feature), bool(observe_base)
+        self.observe_estimate = bool(observe_estimate)
         if self.observe_base and not self.residual:
             raise ValueError("observe_base: needs a residual base controller (residual: NAME)")
+        if self.observe_estimate and self.residual != "lqg":
+            raise ValueError(f"observe_estimate: needs residual: lqg (the estimate is the LQG's), "
+                             f"found residual: {self.residual!r}")
         if residual_steps is not None and (not self.residual or isinstance(residual_steps, bool)
                                            or not isinstance(residual_steps, int) or residual_steps < 1):
             raise ValueError(f"residual_steps: expected an integer >= 1 with a residual base "
@@ -78,6 +101,7 @@ class AgentIO:
             from flexsat_gym.control import make_baseline
 
             self.base = make_baseline(self.residual, env)
+        self.n_estimate = int(sum(self.base.feature_sizes().values())) if self.observe_estimate else 0
 
     @property
     def identity(self) -> bool:
@@ -86,17 +110,20 @@ class AgentIO:
     @property
     def extra_dims(self) -> int:
         """Entries added to the observation."""
-        return extra_dims({"time_feature": self.time_feature, "observe_base": self.observe_base})
+        return extra_dims({"time_feature": self.time_feature, "observe_base": self.observe_base,
+                           "observe_estimate": self.observe_estimate}, self.n_estimate)
 
     def observation_space(self, space: spaces.Box) -> spaces.Box:
         return augmented_space(space, self.extra_dims)
 
-    def _features(self, raw, steps, cmd):
+    def _features(self, raw, steps, cmd, state=None):
         parts = [np.asarray(raw, dtype=np.float32)]
         if self.time_feature:
             parts.append((1.0 - np.minimum(steps, self.max_steps) / self.max_steps)[:, None])
         if self.observe_base:
             parts.append(cmd)
+        if self.observe_estimate:
+            parts.append(self.base.estimate_features(state))
         return np.concatenate(parts, axis=1).astype(np.float32)
 
     def observe(self, raw: np.ndarray, episode_start: np.ndarray) -> np.ndarray:
@@ -116,7 +143,7 @@ class AgentIO:
                                                       deterministic=True)
             self._cmd = np.asarray(self._cmd, dtype=np.float32).reshape(B, -1)
         return raw.astype(np.float32) if not self.extra_dims else \
-            self._features(raw, self.steps, self._cmd)
+            self._features(raw, self.steps, self._cmd, self.state)
 
     def peek(self, raw: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """The observation for ``raw`` at ``steps`` without advancing any state (for SB3's
@@ -124,12 +151,12 @@ class AgentIO:
         raw = np.asarray(raw)
         if not self.extra_dims:
             return raw.astype(np.float32)
-        cmd = None
-        if self.observe_base:
-            cmd, _ = self.base.predict(raw, state=self.state, episode_start=np.zeros(len(raw), bool),
-                                       deterministic=True)
+        cmd = st = None
+        if self.observe_base or self.observe_estimate:
+            cmd, st = self.base.predict(raw, state=self.state, episode_start=np.zeros(len(raw), bool),
+                                        deterministic=True)
             cmd = np.asarray(cmd, dtype=np.float32).reshape(len(raw), -1)
-        return self._features(raw, np.asarray(steps), cmd)
+        return self._features(raw, np.asarray(steps), cmd, st)
 
     def act(self, a: np.ndarray) -> np.ndarray:
         """The env's action for the policy's action ``a`` (B, 3) at the last observation."""
@@ -143,11 +170,12 @@ class AgentIO:
 
 def agent_io_from_hyperparams(hp: dict, env, max_steps: int | None) -> AgentIO:
     """The :class:`AgentIO` of a run's hyperparameters (``action_scale``, ``residual``,
-    ``time_feature``, ``observe_base``, ``residual_steps``)."""
+    ``time_feature``, ``observe_base``, ``observe_estimate``, ``residual_steps``)."""
     return AgentIO(float(hp.get("action_scale", 1.0)), hp.get("residual") or None, env,
                    time_feature=hp.get("time_feature") or False,
                    observe_base=bool(hp.get("observe_base", False)), max_steps=max_steps,
-                   residual_steps=hp.get("residual_steps"))
+                   residual_steps=hp.get("residual_steps"),
+                   observe_estimate=bool(hp.get("observe_estimate", False)))
 
 
 class AgentIOVecEnv(VecEnvWrapper):

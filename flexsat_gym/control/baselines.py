@@ -369,6 +369,7 @@ class LQGController(LQRController):
             p0.append(np.full(3, max(task.bias_torque_std, 1e-3) ** 2))
         P = np.zeros((na, na))
         P[:nz, :nz] = Pz
+        self.gains_prior = P.copy()                         # P0 (na, na) of the estimate
         P[nz:, nz:] = np.diag(np.concatenate(p0))
         gains = []
         for _ in range(max_startup_steps):
@@ -398,6 +399,76 @@ class LQGController(LQRController):
 
     def _measure(self, obs):
         return np.concatenate([_physical(obs, ch) for ch in self._slices], axis=1)
+
+    # ------------------------------------------------- what a residual policy may observe
+    #: groups of :meth:`estimate_features`, in order (each scaled by one number)
+    FEATURE_GROUPS = ("attitude_error", "rate", "modal_amplitude", "modal_velocity", "lag_torque",
+                      "delay_buffer", "clip_deficit", "attitude_sign", "clip_sign")
+
+    def feature_sizes(self) -> dict[str, int]:
+        """Entries per group of :meth:`estimate_features`."""
+        N, d = self.dm.n_elastic, self.am.delay
+        return dict(zip(self.FEATURE_GROUPS, (3, 3, N, N, 3, 3 * d, 3, 3, 3)))
+
+    def feature_scales(self) -> np.ndarray:
+        """One scale per feature (F,): each group's largest RMS over an episode of the linear
+        closed loop s+ = (A - B K) s from the task's start prior (the LQG's own P0 of z; the
+        actuator at rest), so a feature of size one is a typical excursion.  Deterministic: no
+        episode is simulated.  A group that stays at zero (an axis the task never moves) gets
+        the scale of its largest sibling group, never a tiny one: a tiny scale turns a small
+        policy weight into a large gain."""
+        if getattr(self, "_scales", None) is not None:
+            return self._scales
+        am, sizes = self.am, self.feature_sizes()
+        ns, nz = am.A.shape[0], self.dm.nz
+        P = np.zeros((ns, ns))
+        P[:nz, :nz] = self.gains_prior[:nz, :nz]
+        Acl = am.A - am.B @ self.K
+        steps = int(getattr(_base(self.env), "max_episode_steps", None) or 600)
+        S = np.zeros(ns)
+        U = np.zeros(3)
+        for _ in range(steps):
+            S += np.diag(P)
+            U += np.diag(self.K @ P @ self.K.T)
+            P = Acl @ P @ Acl.T
+        rms_s, rms_u = np.sqrt(S / steps), np.sqrt(U / steps)
+        d_ref = (self.max_delta / am.alpha) if self.max_delta is not None else 0.05 * float(np.max(self.max_torque))
+        per_group = []
+        i = 0
+        for g in self.FEATURE_GROUPS:
+            n = sizes[g]
+            if g in ("attitude_sign", "clip_sign"):
+                v = 1.0
+            elif g == "clip_deficit":
+                v = rms_u.max()
+            else:
+                v = rms_s[i:i + n].max() if n else 1.0
+                i += n
+            per_group.append(np.full(n, v))
+        scales = np.concatenate(per_group)
+        floor = np.max(scales[np.isfinite(scales)]) if np.isfinite(scales).any() else 1.0
+        scales = np.where(np.isfinite(scales) & (scales > 1e-9 * floor), scales, floor)
+        self._e_ref, self._d_ref = 0.1 * float(scales[0]), float(d_ref)
+        self._scales = scales
+        return scales
+
+    def estimate_features(self, state: _LQGState) -> np.ndarray:
+        """(B, F) of what this controller knows after its last command, scaled by
+        :meth:`feature_scales` (agents.wrappers ``observe_estimate``): the Kalman estimate
+        z = [e, omega, eta, eta_dot], its copy of the actuator (lag state T, delay buffer), the
+        clip deficit d = u_linear - u [N m] (how far the torque bound and the rate limit moved
+        the linear command: where the linear law is least right), and the smooth signs
+        tanh(e / e_ref), tanh(d / d_ref) (e_ref a tenth of the closed loop's attitude RMS, d_ref
+        the command range the rate limit allows in one step).  Only the env's sensors enter."""
+        scales = self.feature_scales()
+        B, nz = state.z.shape[0], self.dm.nz
+        s = np.concatenate([state.z[:, :nz], state.before.torque, state.before.buffer.reshape(B, -1)], axis=1)
+        lin = -s @ self.K.T
+        if self.nw:
+            lin = lin - state.z[:, nz + 3:]
+        d = lin - state.cmd
+        f = np.concatenate([s, d, np.tanh(state.z[:, :3] / self._e_ref), np.tanh(d / self._d_ref)], axis=1)
+        return f / scales
 
     def torque(self, obs, state, episode_start):
         B = obs.shape[0]

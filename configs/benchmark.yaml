@@ -23,10 +23,10 @@ agents:
     hyperparams: {residual: lqg, residual_steps: 5, time_feature: 5, observe_base: true, action_scale: 1.0,
                   gamma: 0.995, gradient_steps: 1, policy_kwargs: {net_arch: [64, 64], n_critics: 2},
                   env_kwargs: {max_episode_steps: 100}, eval_env_kwargs: {}}
-  ars_residual_lqg:           # ARS (random search, paired episodes: flexsat_gym.agents.ars) of a linear residual on the
-    algo: ars                 # LQG, observing the env's sensors, the LQG's command and the LQG's estimate (not privileged)
-    eval_every: 4608000       # every 30 iterations (153,600 env steps each)
-    hyperparams: {residual: lqg, observe_base: true, observe_estimate: true}
+  ars_residual_lqg:           # ARS (random search over linear policies, paired episodes: flexsat_gym.agents.ars): a
+    algo: ars                 # residual on the LQG that observes the LQG's command and its estimate from the sensors
+    eval_every: 3072000       # every 20 iterations (153,600 env steps each)
+    hyperparams: {residual: lqg, observe_base: true, observe_estimate: true, observe_sensors: false}
 seeds: [0, 1, 2]
 tasks:
   # Left out (registered, measured in docs/benchmark.md): FlexSat-VibrationActuator-v0 (headroom
@@ -34,7 +34,7 @@ tasks:
   # the 5-point bar since the LQG starts from the task's prior.
   FlexSat-VibrationRateLimited-v0:       # headroom 7.8 (lqg 92.2)
     timesteps: {ppo: 1500000,            # the main job's budget
-                ars_residual_lqg: 46080000}   # 300 iterations: ~6 min per seed here
+                ars_residual_lqg: 18432000}   # 120 iterations: 2.5 min per seed on an idle core
     baselines: [zero, pd, lqr, lqg]
   FlexSat-Slew-v0:                       # headroom 5.7 (shaped 94.3, lqg 84.6); classical baselines only
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0}

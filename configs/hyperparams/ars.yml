@@ -5,7 +5,7 @@
 # episodes, 2 x 16 x 8 x 600 = 153,600 env steps per iteration.
 default: &default
   n_envs: 1                  # the SB3 env is not stepped; the batch is built per iteration
-  n_timesteps: 46080000      # 300 iterations of 600-step episodes
+  n_timesteps: 18432000      # 120 iterations of 600-step episodes
   policy: LinearPolicy
   normalize: false
   n_delta: 16

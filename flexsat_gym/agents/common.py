@@ -68,6 +68,7 @@ SCRIPT_KEYS = {
     "observe_base": "with residual: append the baseline's command to the observation",
     "observe_estimate": "with residual: lqg: append the LQG's state estimate, actuator copy and command clip "
                         "to the observation (scaled; from the env's sensors only)",
+    "observe_sensors": "false: with observe_estimate, the policy observes the estimate, not the raw sensor channels",
     "frame_stack": "stack the last N observations (SB3 VecFrameStack, after VecNormalize, as rl-zoo3)",
 }
 

@@ -390,7 +390,7 @@ def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, 
 # --------------------------------------------------------------------------- policies
 #: hyperparameters that shape a trained policy's inputs and outputs (agents.wrappers)
 IO_KEYS = ("action_scale", "residual", "time_feature", "observe_base", "frame_stack",
-           "residual_steps", "observe_estimate")
+           "residual_steps", "observe_estimate", "observe_sensors")
 
 
 class TrainedPolicy:
@@ -405,6 +405,8 @@ class TrainedPolicy:
         self.observation_space = model.observation_space
         io = dict(io or {})
         self.io_spec = {k: io[k] for k in IO_KEYS if io.get(k) not in (None, False)}
+        if io.get("observe_sensors") is False:
+            self.io_spec["observe_sensors"] = False
         self.io_spec["action_scale"] = float(io.get("action_scale", 1.0))
         self._io = None
         self._stack = None
@@ -424,7 +426,7 @@ class TrainedPolicy:
         if spec.get("observe_base"):
             name += "+base_obs"
         if spec.get("observe_estimate"):
-            name += "+estimate"
+            name += "+estimate" if spec.get("observe_sensors", True) else "+estimate_only"
         if spec.get("time_feature"):
             name += "+time"
         if int(spec.get("frame_stack") or 1) > 1:
@@ -483,7 +485,8 @@ def policy_observation_space(space, io: dict | None, env=None):
     if io.get("observe_estimate") and env is None:
         raise ValueError("observe_estimate: the observation size depends on the env; pass env")
     n = estimate_size(io, env) if io.get("observe_estimate") else 0
-    return augmented_space(space, extra_dims(io, n), int(io.get("frame_stack") or 1))
+    return augmented_space(space, extra_dims(io, n), int(io.get("frame_stack") or 1), n_estimate=n,
+                           sensors=io.get("observe_sensors", True) is not False)
 
 
 def _max_steps(env) -> int | None:

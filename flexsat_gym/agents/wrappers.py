@@ -19,11 +19,15 @@ share :class:`AgentIO`).
   delay buffer) and how far the torque bound and the rate limit clipped its linear command —
   each group scaled to O(1) (:meth:`~flexsat_gym.control.baselines.LQGController.estimate_features`).
   Computed from the env's sensors only: not privileged.
+* ``observe_sensors: false`` (with ``observe_estimate``): the policy observes the estimate (and
+  the other additions) only, not the env's raw sensor channels — the LQG's estimate already
+  holds what the sensors say, filtered; a linear policy on raw rates would also feel the gyro
+  bias, which the estimate removes.
 * ``residual_steps`` N (with ``residual``): the correction acts in the first N steps of each
   episode only; afterwards the env gets the base command alone (a learned start-up correction
   of a classical controller).
 
-Order of the policy's observation: raw env observation, [time feature], [base command],
+Order of the policy's observation: [raw env observation], [time feature], [base command],
 [base estimate];
 then (outside this module) VecNormalize, then frame stacking.
 """
@@ -52,12 +56,16 @@ def estimate_size(io: dict, env) -> int:
     return int(sum(base.feature_sizes().values()))
 
 
-def augmented_space(space: spaces.Box, extra: int, n_stack: int = 1) -> spaces.Box:
-    """``space`` with ``extra`` entries in [-1, 1] appended, stacked ``n_stack`` times."""
-    if not extra and n_stack == 1:
+def augmented_space(space: spaces.Box, extra: int, n_stack: int = 1, n_estimate: int = 0,
+                    sensors: bool = True) -> spaces.Box:
+    """``space`` (dropped if not ``sensors``) with ``extra`` entries appended — in [-1, 1], the
+    last ``n_estimate`` of them (estimate features) unbounded — stacked ``n_stack`` times."""
+    if not extra and n_stack == 1 and sensors:
         return space
-    lo = np.concatenate([space.low, np.full(extra, -1.0, space.dtype)])
-    hi = np.concatenate([space.high, np.full(extra, 1.0, space.dtype)])
+    small = extra - n_estimate
+    keep_lo, keep_hi = (space.low, space.high) if sensors else (space.low[:0], space.high[:0])
+    lo = np.concatenate([keep_lo, np.full(small, -1.0, space.dtype), np.full(n_estimate, -np.inf, space.dtype)])
+    hi = np.concatenate([keep_hi, np.full(small, 1.0, space.dtype), np.full(n_estimate, np.inf, space.dtype)])
     return spaces.Box(np.tile(lo, n_stack), np.tile(hi, n_stack), dtype=space.dtype)
 
 
@@ -71,8 +79,9 @@ class AgentIO:
     def __init__(self, scale: float = 1.0, residual: str | None = None, env=None, *,
                  time_feature: bool | int = False, observe_base: bool = False,
                  max_steps: int | None = None, residual_steps: int | None = None,
-                 observe_estimate: bool = False) -> None:
+                 observe_estimate: bool = False, observe_sensors: bool = True) -> None:
         self.scale, self.residual = float(scale), residual or None
+        self.observe_sensors = bool(observe_sensors)
         self.time_feature, self.observe_base = bool(time_feature), bool(observe_base)
         self.observe_estimate = bool(observe_estimate)
         if self.observe_base and not self.residual:
@@ -80,6 +89,9 @@ class AgentIO:
         if self.observe_estimate and self.residual != "lqg":
             raise ValueError(f"observe_estimate: needs residual: lqg (the estimate is the LQG's), "
                              f"found residual: {self.residual!r}")
+        if not self.observe_sensors and not self.observe_estimate:
+            raise ValueError("observe_sensors: false needs observe_estimate: true (the policy "
+                             "would observe no state)")
         if residual_steps is not None and (not self.residual or isinstance(residual_steps, bool)
                                            or not isinstance(residual_steps, int) or residual_steps < 1):
             raise ValueError(f"residual_steps: expected an integer >= 1 with a residual base "
@@ -105,7 +117,7 @@ class AgentIO:
 
     @property
     def identity(self) -> bool:
-        return self.base is None and self.scale == 1.0 and not self.time_feature
+        return self.base is None and self.scale == 1.0 and not self.time_feature and self.observe_sensors
 
     @property
     def extra_dims(self) -> int:
@@ -114,10 +126,15 @@ class AgentIO:
                            "observe_estimate": self.observe_estimate}, self.n_estimate)
 
     def observation_space(self, space: spaces.Box) -> spaces.Box:
-        return augmented_space(space, self.extra_dims)
+        return augmented_space(space, self.extra_dims, n_estimate=self.n_estimate,
+                               sensors=self.observe_sensors)
+
+    @property
+    def changes_observation(self) -> bool:
+        return bool(self.extra_dims) or not self.observe_sensors
 
     def _features(self, raw, steps, cmd, state=None):
-        parts = [np.asarray(raw, dtype=np.float32)]
+        parts = [np.asarray(raw, dtype=np.float32)] if self.observe_sensors else []
         if self.time_feature:
             parts.append((1.0 - np.minimum(steps, self.max_steps) / self.max_steps)[:, None])
         if self.observe_base:
@@ -142,14 +159,14 @@ class AgentIO:
             self._cmd, self.state = self.base.predict(raw, state=self.state, episode_start=start,
                                                       deterministic=True)
             self._cmd = np.asarray(self._cmd, dtype=np.float32).reshape(B, -1)
-        return raw.astype(np.float32) if not self.extra_dims else \
+        return raw.astype(np.float32) if not self.changes_observation else \
             self._features(raw, self.steps, self._cmd, self.state)
 
     def peek(self, raw: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """The observation for ``raw`` at ``steps`` without advancing any state (for SB3's
         ``terminal_observation``: the value of a truncated episode's last state)."""
         raw = np.asarray(raw)
-        if not self.extra_dims:
+        if not self.changes_observation:
             return raw.astype(np.float32)
         cmd = st = None
         if self.observe_base or self.observe_estimate:
@@ -170,12 +187,14 @@ class AgentIO:
 
 def agent_io_from_hyperparams(hp: dict, env, max_steps: int | None) -> AgentIO:
     """The :class:`AgentIO` of a run's hyperparameters (``action_scale``, ``residual``,
-    ``time_feature``, ``observe_base``, ``observe_estimate``, ``residual_steps``)."""
+    ``time_feature``, ``observe_base``, ``observe_estimate``, ``observe_sensors``,
+    ``residual_steps``)."""
     return AgentIO(float(hp.get("action_scale", 1.0)), hp.get("residual") or None, env,
                    time_feature=hp.get("time_feature") or False,
                    observe_base=bool(hp.get("observe_base", False)), max_steps=max_steps,
                    residual_steps=hp.get("residual_steps"),
-                   observe_estimate=bool(hp.get("observe_estimate", False)))
+                   observe_estimate=bool(hp.get("observe_estimate", False)),
+                   observe_sensors=bool(hp.get("observe_sensors", True)))
 
 
 class AgentIOVecEnv(VecEnvWrapper):
@@ -195,7 +214,7 @@ class AgentIOVecEnv(VecEnvWrapper):
     def step_wait(self):
         raw, rew, done, infos = self.venv.step_wait()
         done = np.asarray(done, dtype=bool)
-        if self.io.extra_dims and done.any():
+        if self.io.changes_observation and done.any():
             idx = np.flatnonzero(done)
             term = np.array(raw, copy=True)
             for i in idx:

@@ -144,3 +144,23 @@ def test_estimate_features_are_scaled_and_from_the_lqg():
     assert clipped > 0 and free > 0
     with pytest.raises(ValueError, match="observe_estimate"):
         AgentIO(1.0, "pd", venv, observe_estimate=True)
+
+
+def test_observe_sensors_false_leaves_only_the_additions():
+    """Without the raw channels the policy sees [base command, estimate] and nothing else: the
+    training wrapper's space, the loader's space and the observation agree; asking for no
+    sensors and no estimate is an error naming the key."""
+    from flexsat_gym.agents.policies import policy_observation_space
+
+    venv = make_vec(ENV, 2, SHORT)
+    hp = {**IO, "observe_sensors": False}
+    io = AgentIO(1.0, "lqg", venv, observe_base=True, observe_estimate=True, observe_sensors=False)
+    full = AgentIO(1.0, "lqg", venv, observe_base=True, observe_estimate=True)
+    raw, _ = venv.reset(seed=[1, 2])
+    o, f = io.observe(raw, np.ones(2, bool)), full.observe(raw, np.ones(2, bool))
+    n = venv.single_observation_space.shape[0]
+    assert o.shape == (2, 3 + io.n_estimate) and np.array_equal(o, f[:, n:])
+    space = policy_observation_space(venv.single_observation_space, hp, venv)
+    assert space.shape == io.observation_space(venv.single_observation_space).shape == (3 + io.n_estimate,)
+    with pytest.raises(ValueError, match="observe_sensors"):
+        AgentIO(1.0, "lqg", venv, observe_base=True, observe_sensors=False)

@@ -141,12 +141,15 @@ def test_tiny_benchmark(tmp_path, capsys):
 def test_main_job_small_budget(tmp_path, capsys):
     """`flexsat run` (the README's first command) end to end with a tiny budget."""
     out = tmp_path / "main"
-    assert main(["run", "--timesteps", "64", "--seeds", "0", "--episodes", "1", "--out", str(out)]) == 0
+    assert main(["run", "--timesteps", "64", "--ars-timesteps", "1", "--seeds", "0", "--episodes", "1",
+                 "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert f"report: {out / 'report.md'}" in printed
     md = (out / "report.md").read_text()
     task = "vibrationratelimited"
-    assert "PPO on FlexSat-VibrationRateLimited-v0" in md and f"| {task} | pd |" in md
+    assert "ppo, ars_residual_lqg on FlexSat-VibrationRateLimited-v0" in md and f"| {task} | pd |" in md
+    assert "**`ars_residual_lqg`** (1 steps per seed" in md and "- `ars_residual_lqg` " in md
+    assert (out / "runs" / f"{task}_ars_residual_lqg_s0" / "model.zip").exists()
     assert f"| {task} | lqg |" in md and f"| {task} | oracle (privileged" in md
     assert "Normalised score" in md and "actuator-aware LQG" in md and str(tmp_path / ".main") not in md
     assert (out / "learning_curves_vibrationratelimited.png").exists()

@@ -1,9 +1,11 @@
-"""The main job (``flexsat run``): train PPO on FlexSat-VibrationRateLimited-v0 (a benchmark task
-with headroom: Vibration with actuator lag, a 0.5 N m/s rate limit and a 2-step delay, more
-initial energy) with embedded defaults for a budget
-that fits in fifteen minutes on two CPU cores (two seeds, one per core), evaluate the policies
-against the classical baselines and the privileged oracle, and write a short report (normalised
-table, learning curves, time histories, a rerun recording); prints where the report is."""
+"""The main job (``flexsat run``): on FlexSat-VibrationRateLimited-v0 (a benchmark task with
+headroom: Vibration with actuator lag, a 0.5 N m/s rate limit and a 2-step delay, more initial
+energy) train two learners with embedded defaults, for a budget that fits in fifteen minutes on
+two CPU cores (two seeds each, two runs at a time) — PPO from scratch, and ARS (random search with
+paired episodes, :mod:`.ars`) of a linear residual on the actuator-aware LQG that observes the
+LQG's command and estimate — evaluate them against the classical baselines and the privileged
+oracle, and write a short report (normalised table, learning curves, time histories, a rerun
+recording); prints where the report is."""
 
 from __future__ import annotations
 
@@ -26,12 +28,22 @@ PPO = {
     "learning_rate": 3.0e-4, "clip_range": 0.2, "ent_coef": 0.0, "max_grad_norm": 0.5,
     "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0},
 }
+#: the residual learner of the main job: ARS (agents.ars) of a linear residual on the LQG, observing
+#: the LQG's command and estimate (as configs/benchmark.yaml's ars_residual_lqg)
+ARS_NAME = "ars_residual_lqg"
+ARS_TIMESTEPS = 18_432_000          # 120 iterations of 2 x 16 candidates x 8 paired 600-step episodes
+ARS = {
+    "n_envs": 1, "policy": "LinearPolicy", "normalize": False, "n_delta": 16, "n_top": 8,
+    "n_eval_episodes": 8, "delta_std": 0.002, "learning_rate": 0.002, "zero_policy": True,
+}
+ARS_IO = {"residual": "lqg", "observe_base": True, "observe_estimate": True, "observe_sensors": False}
 BASELINES = ("zero", "pd", "lqr", "lqg")     # + the privileged oracle (always, as the 100)
 
 
 def config(timesteps: int = TIMESTEPS, seeds=SEEDS, episodes: int = EPISODES, residual: bool = False,
-           jobs: int | None = None) -> dict:
-    """The benchmark config of the main job (see :func:`flexsat_gym.agents.benchmark.load_config`)."""
+           jobs: int | None = None, ars_timesteps: int = ARS_TIMESTEPS) -> dict:
+    """The benchmark config of the main job (see :func:`flexsat_gym.agents.benchmark.load_config`);
+    ``ars_timesteps`` 0 leaves the ARS residual out."""
     import numpy as np
 
     name = "ppo_residual_pd" if residual else "ppo"
@@ -41,20 +53,26 @@ def config(timesteps: int = TIMESTEPS, seeds=SEEDS, episodes: int = EPISODES, re
             jobs = max(1, min(len(os.sched_getaffinity(0)), len(seeds)))
         except AttributeError:
             jobs = 1
-    return {"tasks": {ENV_ID: {"timesteps": {name: int(timesteps)}, "baselines": list(BASELINES)}},
-            "algos": [name], "agents": {name: {"algo": "ppo", "hyperparams": hp, "eval_every": None}},
+    agents = {name: {"algo": "ppo", "hyperparams": hp, "eval_every": None}}
+    budget = {name: int(timesteps)}
+    if ars_timesteps > 0:
+        agents[ARS_NAME] = {"algo": "ars", "hyperparams": dict(ARS_IO),
+                            "eval_every": max(int(ars_timesteps) // 6, 1)}
+        budget[ARS_NAME] = int(ars_timesteps)
+    return {"tasks": {ENV_ID: {"timesteps": budget, "baselines": list(BASELINES)}},
+            "algos": list(agents), "agents": agents,
             "seeds": list(seeds), "eval": {"episodes": int(episodes), "seed": EVAL_SEED},
             "train": {"eval_every": max(int(timesteps) // 20, 10_000), "eval_episodes": min(8, int(episodes)),
                       "checkpoint_every": 0},
             "settling": {"pointing_tol_rad": float(np.radians(0.01)), "energy_tol_j": 1e-2},
-            "hyperparams": {"ppo": dict(PPO)}, "jobs": int(jobs),
+            "hyperparams": {"ppo": dict(PPO), "ars": dict(ARS)}, "jobs": int(jobs),
             "source": "embedded defaults (flexsat_gym.agents.report)",
             "hp_resolved": True}
 
 
 def main_job(out: str | os.PathLike = "runs/main", timesteps: int = TIMESTEPS, seeds=SEEDS,
              episodes: int = EPISODES, residual: bool = False, rerun: bool = True, force: bool = False,
-             log=print) -> Path:
+             log=print, ars_timesteps: int = ARS_TIMESTEPS) -> Path:
     from .benchmark import group, run_benchmark
     from .common import AgentsError, atomic_dir
     from .evaluate import record
@@ -63,14 +81,14 @@ def main_job(out: str | os.PathLike = "runs/main", timesteps: int = TIMESTEPS, s
     out = Path(out)
     if out.exists() and not force:
         raise AgentsError(f"output folder {str(out)!r} exists; choose another --out or pass --force")
-    cfg = config(timesteps, seeds, episodes, residual)
+    cfg = config(timesteps, seeds, episodes, residual, ars_timesteps=ars_timesteps)
     t0 = time.perf_counter()
     with atomic_dir(out, force=force) as tmp:
         try:
             summary = run_benchmark(cfg, tmp, log=log)
         except Interrupted as exc:      # Ctrl-C: keep the trained runs, say where
             raise Interrupted(_keep_interrupted(tmp, out, str(exc))) from None
-        name = cfg["algos"][0]
+        names = cfg["algos"]
         best = min(summary["results"], key=lambda r: -r["metrics"]["mean_return"] if r["seed"] is not None
                    else float("inf"))
         rec = None
@@ -79,7 +97,7 @@ def main_job(out: str | os.PathLike = "runs/main", timesteps: int = TIMESTEPS, s
                 rec = record(ENV_ID, str(Path(best["run"]) / "model.zip"), 1, EVAL_SEED, tmp / "recording.rrd")
             except Exception as exc:  # noqa: BLE001  (rerun missing: the report still stands)
                 log(f"main job: no rerun recording ({exc})")
-        report = _report(summary, group(summary["results"]), name, tmp, best, rec, time.perf_counter() - t0)
+        report = _report(summary, group(summary["results"]), names, tmp, best, rec, time.perf_counter() - t0)
         (tmp / "report.md").write_text(report, encoding="utf-8")
         _relocate(tmp, out)
     return out / "report.md"
@@ -106,28 +124,39 @@ def _relocate(tmp: Path, out: Path) -> None:
             f.write_text(s.replace(str(tmp), str(out)), encoding="utf-8")
 
 
-def _report(summary, rows, name, tmp: Path, best, rec, wall) -> str:
+def _report(summary, rows, names, tmp: Path, best, rec, wall) -> str:
     from .benchmark import _short, markdown_table
 
     by = {r["policy"]: r for r in rows}
-    rl, pd_, lqr, lqg = by.get(name), by.get("pd"), by.get("lqr"), by.get("lqg")
+    pd_, lqr, lqg, orc = by.get("pd"), by.get("lqr"), by.get("lqg"), by.get("oracle")
 
     def fmt_settle(r):
         s = r["mean_settling_time_s"]
         return "never settles" if s is None else f"{s:.2f} s ({r['settled_fraction']:.0%} of episodes settle)"
 
-    lines = [f"# FlexSat main job: PPO on {ENV_ID}", "",
+    lines = [f"# FlexSat main job: {', '.join(names)} on {ENV_ID}", "",
              f"Total wall time {wall / 60:.1f} min on {summary['hardware']}.", ""]
-    orc = by.get("oracle")
-    if rl and rl.get("normalized_score") is not None and lqg and lqg.get("normalized_score") is not None:
-        d = rl["normalized_score"] - lqg["normalized_score"]
-        sd = rl.get("std_normalized_score") or 0.0
-        verdict = ("beats" if d > sd else "does not beat (by more than the std over seeds)")
-        lines += [f"**Normalised score** (zero torque 0, privileged oracle 100 = {orc['mean_return']:.2f}): "
-                  f"`{name}` {rl['normalized_score']:.1f} ± {sd:.1f} over seeds {rl['seeds']}; it {verdict} "
-                  f"the actuator-aware LQG on the env's sensors ({lqg['normalized_score']:.1f}); full-state LQR "
-                  f"{lqr['normalized_score']:.1f}, PD {pd_['normalized_score']:.1f}." if orc and lqr and pd_ else "", ""]
-    if rl and pd_:
+    if orc and lqr and pd_ and lqg and lqg.get("normalized_score") is not None:
+        lines += [f"**Normalised score** (zero torque 0, privileged oracle 100 = {orc['mean_return']:.2f}; "
+                  f"mean ± std over seeds): the actuator-aware LQG on the env's sensors "
+                  f"{lqg['normalized_score']:.1f}, full-state LQR {lqr['normalized_score']:.1f}, "
+                  f"PD {pd_['normalized_score']:.1f}.", ""]
+    for name in names:
+        rl = by.get(name)
+        if not rl:
+            continue
+        if rl.get("normalized_score") is not None and lqg and lqg.get("normalized_score") is not None:
+            d = rl["normalized_score"] - lqg["normalized_score"]
+            sd = rl.get("std_normalized_score") or 0.0
+            verdict = ("beats" if d > sd else "does not beat (by more than the std over seeds)")
+            lines += [f"- `{name}` {rl['normalized_score']:.1f} ± {sd:.1f} over seeds {rl['seeds']} "
+                      f"(per seed {', '.join(f'{v:.1f}' for v in rl['per_seed_normalized_score'])}): it "
+                      f"{verdict} the LQG ({d:+.1f})."]
+    lines.append("")
+    for name in names:
+        rl = by.get(name)
+        if not (rl and pd_):
+            continue
         verdict_r = "beats" if rl["mean_return"] > pd_["mean_return"] else "does not beat"
         rs, ps = rl["mean_settling_time_s"], pd_["mean_settling_time_s"]
         if rs is not None and (ps is None or rs < ps):
@@ -136,7 +165,7 @@ def _report(summary, rows, name, tmp: Path, best, rec, wall) -> str:
             verdict_s = "does not settle, unlike" if ps is not None else "does not settle, like"
         else:
             verdict_s = "settles slower than"
-        lines += [f"**Result.** `{name}` ({rl['timesteps']} steps per seed, seeds {rl['seeds']}) returns "
+        lines += [f"**`{name}`** ({rl['timesteps']} steps per seed, seeds {rl['seeds']}) returns "
                   f"{rl['mean_return']:.2f} ± {rl['std_return']:.2f} (mean ± std over seeds) and {verdict_r} the "
                   f"rigid-body PD baseline ({pd_['mean_return']:.2f}) on return; it {verdict_s} PD "
                   f"(policy: {fmt_settle(rl)}; PD: {fmt_settle(pd_)})."]
@@ -164,7 +193,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default=None, metavar="DIR",
                    help="report folder (default runs/main, or runs/main-2, -3, ... if that exists)")
     p.add_argument("--timesteps", type=int, default=TIMESTEPS, metavar="N",
-                   help=f"training budget per seed (default {TIMESTEPS}: fits the 15-minute main job on two cores)")
+                   help=f"PPO's training budget per seed (default {TIMESTEPS}: fits the 15-minute main job on two cores)")
+    p.add_argument("--ars-timesteps", type=int, default=ARS_TIMESTEPS, metavar="N",
+                   help=f"the ARS residual's budget per seed in env steps (default {ARS_TIMESTEPS:,}: 120 "
+                        f"iterations of 2 x 16 candidates x 8 paired episodes); 0 leaves it out")
     p.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS), metavar="S",
                    help=f"training seeds, trained in parallel, one per core (default {' '.join(map(str, SEEDS))})")
     p.add_argument("--episodes", type=int, default=EPISODES, metavar="N",
@@ -179,6 +211,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.timesteps < 1 or args.episodes < 1:
         raise AgentsError("--timesteps and --episodes: expected >= 1")
+    if args.ars_timesteps < 0:
+        raise AgentsError(f"--ars-timesteps: expected >= 0 (0: no ARS residual), found {args.ars_timesteps}")
     out = args.out
     if out is None:
         out, k = Path("runs/main"), 1
@@ -186,7 +220,7 @@ def run(args: argparse.Namespace) -> int:
             k += 1
             out = Path(f"runs/main-{k}")
     path = main_job(out, args.timesteps, args.seeds, args.episodes, args.residual, not args.no_rerun,
-                    args.force)
+                    args.force, ars_timesteps=args.ars_timesteps)
     print(f"report: {path}")
     return 0
 

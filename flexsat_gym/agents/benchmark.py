@@ -479,8 +479,18 @@ def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    # right panel, where the zero and oracle lines exist: the normalised score on the same
+    # episodes, zoomed onto the top of the scale (the best classical controller and above)
+    zoom = "zero" in baselines and any(b in PRIVILEGED_POLICIES for b in baselines)
+    if zoom:
+        fig, (ax, az) = plt.subplots(1, 2, figsize=(12.5, 4.5), gridspec_kw={"width_ratios": [3, 2]})
+        r0 = baselines["zero"]
+        r100 = next(v for b, v in baselines.items() if b in PRIVILEGED_POLICIES)
+        zoom = r100 > r0
+    else:
+        fig, ax = plt.subplots(figsize=(7.5, 4.5))
     any_curve, top, bottom = False, -np.inf, np.inf
+    zoom_curves = []
     colors = iter(f"C{i}" for i in range(10))
     for algo in cfg["algos"]:
         curves = []
@@ -502,6 +512,7 @@ def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path 
         y = np.stack([cv[1][:n] for cv in curves])
         ax.plot(x, y.mean(0), color=c, marker=".", ms=3, label=f"{algo} (mean of {len(curves)} seeds, range shaded)")
         ax.fill_between(x, y.min(0), y.max(0), color=c, alpha=0.2)
+        zoom_curves.append((algo, c, x, y))
         top = max(top, float(y.max()))
         bottom = min(bottom, float(y.mean(0).min()))
     styles = iter([(0, (4, 2)), (0, (1, 1)), (0, (6, 2, 1, 2)), (0, (2, 3)), (0, (8, 3))])
@@ -526,6 +537,29 @@ def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path 
         ax.set_ylim(max(min(bottom, 1.5 * lo), 3.0 * lo), max(top, lo) + 0.1 * span + 1e-9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
+    if zoom:
+        def score(v):
+            return 100.0 * (np.asarray(v) - r0) / (r100 - r0)
+
+        classical = [score(v) for b, v in baselines.items() if b not in PRIVILEGED_POLICIES and b != "zero"]
+        best = max([c for c in classical if c < 100.0] or [90.0])
+        for algo, c, x, y in zoom_curves:
+            az.plot(x, score(y.mean(0)), color=c, marker=".", ms=3, label=algo)
+            az.fill_between(x, score(y.min(0)), score(y.max(0)), color=c, alpha=0.2)
+        styles = iter([(0, (4, 2)), (0, (1, 1)), (0, (6, 2, 1, 2)), (0, (2, 3)), (0, (8, 3))])
+        for b, v in baselines.items():
+            if b in PRIVILEGED_POLICIES:
+                az.axhline(100.0, color="k", ls="-", lw=1.5, label=f"{b} (privileged) 100")
+            else:
+                az.axhline(float(score(v)), color="0.35" if b != "zero" else "0.7", ls=next(styles), lw=1.2,
+                           label=f"{b} {float(score(v)):.1f}")
+        az.set_ylim(best - 2.0 * (100.0 - best), 100.0 + 0.25 * (100.0 - best))
+        az.set_xscale("log")
+        az.set_xlabel("environment steps (log scale)")
+        az.set_ylabel("normalised score (same episodes)")
+        az.set_title("top of the scale: zero torque 0, oracle 100", fontsize=10)
+        az.grid(True, alpha=0.3)
+        az.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     path = out / f"learning_curves_{_short(env_id)}.png"
     fig.savefig(path, dpi=110)

@@ -37,7 +37,8 @@ tasks:
                 ars_residual_lqg: 18432000}   # 120 iterations: 2.5 min per seed on an idle core
     baselines: [zero, pd, lqr, lqg]
   FlexSat-Slew-v0:                       # headroom 5.7 (shaped 94.3, lqg 84.6); classical baselines only
-    timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0}
+    timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
+                ars_residual_lqg: 0}
     baselines: [zero, pd, lqr, lqg, shaped]
 eval: {episodes: 10, seed: 1000}      # final evaluation: episodes 1000..1009, deterministic, same for every policy
 train: {eval_every: 25000, eval_episodes: 8, checkpoint_every: 0}

@@ -151,7 +151,7 @@ def _report(summary, rows, names, tmp: Path, best, rec, wall) -> str:
             verdict = ("beats" if d > sd else "does not beat (by more than the std over seeds)")
             lines += [f"- `{name}` {rl['normalized_score']:.1f} ± {sd:.1f} over seeds {rl['seeds']} "
                       f"(per seed {', '.join(f'{v:.1f}' for v in rl['per_seed_normalized_score'])}): it "
-                      f"{verdict} the LQG ({d:+.1f})."]
+                      f"{verdict} the LQG ({lqg['normalized_score']:.1f}; {d:+.1f} points)."]
     lines.append("")
     for name in names:
         rl = by.get(name)

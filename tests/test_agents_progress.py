@@ -189,3 +189,71 @@ def test_flexsat_run_shows_progress_in_a_terminal_and_ctrl_c_keeps_the_runs(tmp_
         assert str(tmp_path / ".main") not in json.dumps(run)
     assert not (tmp_path / "main").exists() and not list(tmp_path.glob(".main.partial*"))
     print(f"board after {seen_board:.1f} s, worker steps/s after {seen_rate:.1f} s")
+
+
+def _children(pid: int) -> list[int]:
+    """The live child processes of ``pid`` (Linux /proc), pool workers only."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            cmd = (d / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid and "spawn_main" in cmd and "resource_tracker" not in cmd:
+            out.append(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc to find the worker processes")
+def test_workers_stop_and_save_when_the_main_process_is_killed(tmp_path):
+    """`flexsat benchmark` killed outright (SIGKILL: no handler runs in it) while its worker
+    trains: the worker notices that its main process is gone, saves its run as interrupted
+    and exits, instead of training on for nobody."""
+    pytest.importorskip("stable_baselines3")
+    cfg = tmp_path / "bench.yaml"
+    cfg.write_text("agents: [ppo]\nseeds: [0, 1]\njobs: 2\ntasks:\n  FlexSat-Vibration-v0:\n"
+                   "    timesteps: {ppo: 5000000}\n    baselines: [zero]\n"
+                   "train: {eval_every: 10000000, eval_episodes: 1, checkpoint_every: 0}\n")
+    out = tmp_path / "b"
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "FLEXSAT_PROGRESS_INTERVAL": "1"}
+    p = subprocess.Popen([sys.executable, "-m", "flexsat_gym.cli", "benchmark", "--config", str(cfg),
+                          "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                         cwd=tmp_path, env=env, start_new_session=True)
+    workers: list[int] = []
+    try:
+        deadline = time.monotonic() + 150
+        line = b""
+        while time.monotonic() < deadline:    # until the worker reports training steps
+            line = p.stdout.readline()
+            if re.search(rb"s[01] +\[#* *\] +[\d,]*[1-9][\d,]*/5,000,000 steps", line) or p.poll() is not None:
+                break
+        assert p.poll() is None, line
+        workers = _children(p.pid)
+        assert len(workers) == 2, f"expected the 2 pool workers, found {workers}"
+        p.kill()
+        p.wait(timeout=10)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and any(_alive(w) for w in workers):
+            time.sleep(0.5)
+        assert not any(_alive(w) for w in workers), "a worker kept running after its main process died"
+    finally:
+        for w in workers:
+            if _alive(w):
+                os.kill(w, signal.SIGKILL)
+        if p.poll() is None:
+            p.kill()
+    for seed in (0, 1):
+        run = json.loads((out / "runs" / f"vibration_ppo_s{seed}" / "run.json").read_text())
+        assert run["status"] == "interrupted" and 0 < run["trained_timesteps"] < 5_000_000

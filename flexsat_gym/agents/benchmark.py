@@ -157,6 +157,15 @@ def _short(env_id: str) -> str:
 
 
 def _train_job(job: dict) -> dict:
+    from .progress import exit_if_orphaned
+
+    try:
+        return _train_job_body(job)
+    finally:
+        exit_if_orphaned()      # the main process was killed: the run is saved, stop here
+
+
+def _train_job_body(job: dict) -> dict:
     from .progress import stop_requested
     from .train import train
 
@@ -186,9 +195,14 @@ def _evaluate_job(job: tuple) -> dict:
     """One evaluation of the benchmark (a trained run or a baseline) into its eval folder."""
     from .evaluate import evaluate
 
+    from .progress import exit_if_orphaned
+
     env_id, policy, episodes, seed, out, st = job
-    return evaluate(env_id, policy, episodes, seed, out, pointing_tol=st["pointing_tol_rad"],
-                    energy_tol=st["energy_tol_j"], force=True, progress=True)
+    try:
+        return evaluate(env_id, policy, episodes, seed, out, pointing_tol=st["pointing_tol_rad"],
+                        energy_tol=st["energy_tol_j"], force=True, progress=True)
+    finally:
+        exit_if_orphaned()
 
 
 def _interrupted_run(run_dir: Path) -> dict:

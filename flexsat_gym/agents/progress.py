@@ -41,12 +41,37 @@ class Interrupted(KeyboardInterrupt):
     """Ctrl-C during a long job; ``str(exc)`` says what was kept."""
 
 
+#: the process that started this worker (recorded by :func:`ignore_sigint`, the initializer of
+#: the worker pool); None outside a worker
+_PARENT_PID: int | None = None
+
+
 def ignore_sigint() -> None:
     """Initializer of worker processes: Ctrl-C reaches the main process only, which stops the
-    workers through the board's stop file (so each saves its run and exits cleanly)."""
+    workers through the board's stop file (so each saves its run and exits cleanly).  It also
+    records the main process, so a worker stops in the same way when the main process is gone
+    (killed by SIGTERM or SIGKILL, its terminal closed): see :func:`parent_gone`."""
     import signal
 
+    global _PARENT_PID
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _PARENT_PID = os.getppid()
+
+
+def parent_gone() -> bool:
+    """Whether the main process that started this worker has exited (the worker has been
+    adopted by another process).  Always False outside a worker."""
+    return _PARENT_PID is not None and os.getppid() != _PARENT_PID
+
+
+def exit_if_orphaned() -> None:
+    """End this worker now if its main process is gone: nobody will collect its result, and
+    the pool's queues (whose ends every worker holds) would keep it waiting for ever.  Called
+    by a worker after each job, once its files are written."""
+    if parent_gone():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(0)
 
 
 def _write_json(path: Path, data: dict) -> None:
@@ -56,8 +81,10 @@ def _write_json(path: Path, data: dict) -> None:
 
 
 def stop_requested(progress_path: str | os.PathLike | None) -> bool:
-    """Whether the board that owns ``progress_path`` asked its workers to stop."""
-    return progress_path is not None and (Path(progress_path).parent / STOP_FILE).exists()
+    """Whether the board that owns ``progress_path`` asked its workers to stop, or the main
+    process that owns the board is gone (then nobody would collect the work)."""
+    return progress_path is not None and ((Path(progress_path).parent / STOP_FILE).exists()
+                                          or parent_gone())
 
 
 def training_callback(progress_path: str | os.PathLike, label: str, total: int, every_s: float = 1.0):
@@ -88,7 +115,8 @@ def training_callback(progress_path: str | os.PathLike, label: str, total: int, 
                 self.last = now
                 self._report()
                 if stop_requested(path):
-                    raise KeyboardInterrupt(f"{label}: stop requested")
+                    why = "the main process is gone" if parent_gone() else "stop requested"
+                    raise KeyboardInterrupt(f"{label}: {why}")
             return True
 
         def _on_training_end(self) -> None:

@@ -44,6 +44,10 @@ def test_candidates_share_their_episodes_and_zero_is_the_lqg():
     lqg = [sum(t.reward) for s in seeds for t in rollout(ENV, "lqg", 1, seed=int(s), env_kwargs=SHORT)[0]]
     np.testing.assert_allclose(R[2], lqg, rtol=1e-12, atol=0)
     assert np.abs(R[0] - R[2]).max() > 1e-6
+    # the next iteration reuses the batch: nothing of the last one carries over
+    R2, _ = m.candidate_returns(th.stack([th.zeros(n), w, w]), seeds)
+    assert np.array_equal(R2[0], R[2]) and np.array_equal(R2[1], R[0]) and np.array_equal(R2[2], R[0])
+    m.close_batch()
 
 
 def test_batched_linear_policies_act_as_the_saved_policy():

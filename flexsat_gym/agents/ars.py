@@ -51,12 +51,38 @@ class PairedARS(ARS):
         self.io_hyperparams = dict(io_hyperparams or {})
         self.episode_seed = episode_seed
         self._episode_rng = None
+        self._batch = None           # (venv, AgentIO) of the last iteration, reused while n holds
         super().__init__(policy, env, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         # the batch is rebuilt from these by whoever resumes training; a saved policy needs none
         return [*super()._excluded_save_params(), "env_id", "env_kwargs", "io_hyperparams",
-                "episode_seed", "_episode_rng", "weights", "delta_std_schedule"]
+                "episode_seed", "_episode_rng", "_batch", "weights", "delta_std_schedule"]
+
+    def _batch_for(self, n: int):
+        """The native vector env of ``n`` episodes and its agent-side transforms, built once and
+        reused by later iterations (every episode is reset with its seed, and the transforms'
+        base controller restarts at each episode start): building the LQG again per iteration
+        cost ~0.2 s of a ~1.1 s iteration."""
+        from .evaluate import make_vec
+        from .wrappers import agent_io_from_hyperparams
+
+        if self._batch is not None and self._batch[0].num_envs == n:
+            return self._batch
+        self.close_batch()
+        venv = make_vec(self.env_id, n, self.env_kwargs)
+        steps = getattr(getattr(venv, "unwrapped", venv), "max_episode_steps", None)
+        if not steps:
+            venv.close()
+            raise ValueError("ars: the batched evaluation needs episodes with a step limit "
+                             "(env_kwargs max_episode_steps)")
+        self._batch = (venv, agent_io_from_hyperparams(self.io_hyperparams, venv, steps))
+        return self._batch
+
+    def close_batch(self) -> None:
+        if getattr(self, "_batch", None) is not None:
+            self._batch[0].close()
+            self._batch = None
 
     def _linear_maps(self, candidate_weights):
         """(K, a, F) weights and (K, a) biases of the candidates' linear policies."""
@@ -79,41 +105,30 @@ class PairedARS(ARS):
 
     def candidate_returns(self, candidate_weights, seeds) -> np.ndarray:
         """(K, E) undiscounted returns of candidate k on episode seed e (one batched rollout)."""
-        from .evaluate import make_vec
-        from .wrappers import agent_io_from_hyperparams
-
         if self.env_id is None:
             raise ValueError("ars: env_id is needed to build the batched evaluation")
         W, b = self._linear_maps(candidate_weights)
         K, E = len(W), len(seeds)
         n = K * E
-        venv = make_vec(self.env_id, n, self.env_kwargs)
-        try:
-            steps = getattr(getattr(venv, "unwrapped", venv), "max_episode_steps", None)
-            if not steps:
-                raise ValueError("ars: the batched evaluation needs episodes with a step limit "
-                                 "(env_kwargs max_episode_steps)")
-            io = agent_io_from_hyperparams(self.io_hyperparams, venv, steps)
-            Wn, bn = np.repeat(W, E, axis=0), np.repeat(b, E, axis=0)
-            vn = self.get_vec_normalize_env()
-            raw, _ = venv.reset(seed=[int(s) for s in np.tile(seeds, K)])
-            start = np.ones(n, dtype=bool)
-            alive = np.ones(n, dtype=bool)
-            ret = np.zeros(n)
-            length = np.zeros(n, dtype=np.int64)
-            while alive.any():
-                obs = io.observe(raw, start)
-                if vn is not None:
-                    vn.obs_rms.update(obs[alive])
-                    obs = vn.normalize_obs(obs)
-                a = np.clip(np.einsum("nij,nj->ni", Wn, obs.astype(np.float64)) + bn, -1.0, 1.0)
-                raw, r, te, tr, _ = venv.step(io.act(a.astype(np.float32)))
-                ret += np.where(alive, r, 0.0)
-                length += alive
-                alive &= ~(te | tr)
-                start = np.zeros(n, dtype=bool)
-        finally:
-            venv.close()
+        venv, io = self._batch_for(n)
+        Wn, bn = np.repeat(W, E, axis=0), np.repeat(b, E, axis=0)
+        vn = self.get_vec_normalize_env()
+        raw, _ = venv.reset(seed=[int(s) for s in np.tile(seeds, K)])
+        start = np.ones(n, dtype=bool)
+        alive = np.ones(n, dtype=bool)
+        ret = np.zeros(n)
+        length = np.zeros(n, dtype=np.int64)
+        while alive.any():
+            obs = io.observe(raw, start)
+            if vn is not None:
+                vn.obs_rms.update(obs[alive])
+                obs = vn.normalize_obs(obs)
+            a = np.clip(np.einsum("nij,nj->ni", Wn, obs.astype(np.float64)) + bn, -1.0, 1.0)
+            raw, r, te, tr, _ = venv.step(io.act(a.astype(np.float32)))
+            ret += np.where(alive, r, 0.0)
+            length += alive
+            alive &= ~(te | tr)
+            start = np.zeros(n, dtype=bool)
         return ret.reshape(K, E), length.reshape(K, E)
 
     def evaluate_candidates(self, candidate_weights, callback, async_eval):
@@ -143,4 +158,7 @@ class PairedARS(ARS):
         # a loaded model (resumed training) rebuilds its search point from its policy
         if self.weights is None or len(self.weights) != sum(p.numel() for p in self.policy.parameters()):
             self.weights = th.nn.utils.parameters_to_vector(self.policy.parameters()).detach()
-        return super().learn(total_timesteps, *args, **kwargs)
+        try:
+            return super().learn(total_timesteps, *args, **kwargs)
+        finally:
+            self.close_batch()

@@ -168,3 +168,21 @@ def test_observe_sensors_false_leaves_only_the_additions():
     assert space.shape == io.observation_space(venv.single_observation_space).shape == (3 + io.n_estimate,)
     with pytest.raises(ValueError, match="observe_sensors"):
         AgentIO(1.0, "lqg", venv, observe_base=True, observe_sensors=False)
+
+
+def test_feature_scales_are_never_tiny():
+    """No group gets a scale far below the others (a tiny scale turns a small weight into a
+    large gain): on a task that starts with elastic energy each group's scale is its closed-loop
+    RMS, within 1e-9 of the largest; on a task that starts at rest (Disturbance: the prior is
+    zero) every scale is 1, not the 1e-20 the zero prior would give."""
+    import gymnasium as gym
+
+    from flexsat_gym.control import make_baseline
+
+    for env_id in (ENV, "FlexSat-Disturbance-v0"):
+        s = make_baseline("lqg", gym.make(env_id)).feature_scales()
+        assert np.isfinite(s).all() and s.min() >= 1e-9 * s.max(), env_id
+    rl = make_baseline("lqg", gym.make(ENV)).feature_scales()
+    assert rl.min() < 1e-2 and rl.max() == 1.0      # real RMS values (rad, m, N m), signs at 1
+    assert np.array_equal(make_baseline("lqg", gym.make("FlexSat-Disturbance-v0")).feature_scales(),
+                          np.ones_like(s))

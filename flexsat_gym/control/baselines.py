@@ -369,7 +369,7 @@ class LQGController(LQRController):
             p0.append(np.full(3, max(task.bias_torque_std, 1e-3) ** 2))
         P = np.zeros((na, na))
         P[:nz, :nz] = Pz
-        self.gains_prior = P.copy()                         # P0 (na, na) of the estimate
+        self.start_cov_z = Pz                               # P0 of z (nz, nz): the start prior
         P[nz:, nz:] = np.diag(np.concatenate(p0))
         gains = []
         for _ in range(max_startup_steps):
@@ -413,44 +413,37 @@ class LQGController(LQRController):
     def feature_scales(self) -> np.ndarray:
         """One scale per feature (F,): each group's largest RMS over an episode of the linear
         closed loop s+ = (A - B K) s from the task's start prior (the LQG's own P0 of z; the
-        actuator at rest), so a feature of size one is a typical excursion.  Deterministic: no
-        episode is simulated.  A group that stays at zero (an axis the task never moves) gets
-        the scale of its largest sibling group, never a tiny one: a tiny scale turns a small
-        policy weight into a large gain."""
+        actuator at rest), so a feature of size one is a typical excursion; the smooth signs
+        are already of size one.  Deterministic: no episode is simulated.  A group that stays
+        at zero gets the largest scale of the others, never a tiny one (a tiny scale turns a
+        small policy weight into a large gain); a task that starts at rest gets scale 1."""
         if getattr(self, "_scales", None) is not None:
             return self._scales
-        am, sizes = self.am, self.feature_sizes()
-        ns, nz = am.A.shape[0], self.dm.nz
-        P = np.zeros((ns, ns))
-        P[:nz, :nz] = self.gains_prior[:nz, :nz]
+        am, nz = self.am, self.dm.nz
+        P = np.zeros_like(am.A)
+        P[:nz, :nz] = self.start_cov_z
         Acl = am.A - am.B @ self.K
         steps = int(getattr(_base(self.env), "max_episode_steps", None) or 600)
-        S = np.zeros(ns)
-        U = np.zeros(3)
+        S, U = np.zeros(len(P)), np.zeros(3)
         for _ in range(steps):
             S += np.diag(P)
             U += np.diag(self.K @ P @ self.K.T)
             P = Acl @ P @ Acl.T
         rms_s, rms_u = np.sqrt(S / steps), np.sqrt(U / steps)
-        d_ref = (self.max_delta / am.alpha) if self.max_delta is not None else 0.05 * float(np.max(self.max_torque))
-        per_group = []
-        i = 0
-        for g in self.FEATURE_GROUPS:
-            n = sizes[g]
-            if g in ("attitude_sign", "clip_sign"):
-                v = 1.0
-            elif g == "clip_deficit":
-                v = rms_u.max()
-            else:
-                v = rms_s[i:i + n].max() if n else 1.0
-                i += n
-            per_group.append(np.full(n, v))
-        scales = np.concatenate(per_group)
-        floor = np.max(scales[np.isfinite(scales)]) if np.isfinite(scales).any() else 1.0
-        scales = np.where(np.isfinite(scales) & (scales > 1e-9 * floor), scales, floor)
-        self._e_ref, self._d_ref = 0.1 * float(scales[0]), float(d_ref)
-        self._scales = scales
-        return scales
+        sizes = self.feature_sizes()
+        ends = np.cumsum([sizes[g] for g in self.FEATURE_GROUPS[:6]])   # the groups of s, in order
+        rms = {g: rms_s[e - sizes[g]:e].max(initial=0.0) for g, e in zip(self.FEATURE_GROUPS, ends)}
+        rms["clip_deficit"] = rms_u.max()
+        top = max(rms.values())
+        if top < 1e-12:        # the task starts at rest (Disturbance): no excursion to scale by
+            rms, top = dict.fromkeys(rms, 1.0), 1.0
+        scale = {g: (v if v > 1e-9 * top else top) for g, v in rms.items()}
+        scale["attitude_sign"] = scale["clip_sign"] = 1.0
+        self._scales = np.concatenate([np.full(sizes[g], scale[g]) for g in self.FEATURE_GROUPS])
+        self._e_ref = 0.1 * scale["attitude_error"]
+        self._d_ref = (self.max_delta / am.alpha if self.max_delta is not None
+                       else 0.05 * float(np.max(self.max_torque)))
+        return self._scales
 
     def estimate_features(self, state: _LQGState) -> np.ndarray:
         """(B, F) of what this controller knows after its last command, scaled by

@@ -148,10 +148,12 @@ def _report(summary, rows, names, tmp: Path, best, rec, wall) -> str:
         if rl.get("normalized_score") is not None and lqg and lqg.get("normalized_score") is not None:
             d = rl["normalized_score"] - lqg["normalized_score"]
             sd = rl.get("std_normalized_score") or 0.0
-            verdict = ("beats" if d > sd else "does not beat (by more than the std over seeds)")
+            verdict = ("is above" if d > sd else "is not above (by more than the std over seeds)")
             lines += [f"- `{name}` {rl['normalized_score']:.1f} ± {sd:.1f} over seeds {rl['seeds']} "
                       f"(per seed {', '.join(f'{v:.1f}' for v in rl['per_seed_normalized_score'])}): it "
-                      f"{verdict} the LQG ({lqg['normalized_score']:.1f}; {d:+.1f} points)."]
+                      f"{verdict} the LQG ({lqg['normalized_score']:.1f}; {d:+.1f} points). The LQG is "
+                      f"not the best classical controller: MPC on its Kalman estimate scores higher on "
+                      f"this task (docs/benchmark.md), so this is not a win over classical control."]
     lines.append("")
     for name in names:
         rl = by.get(name)

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from flexsat_gym._progress import Meter, duration, format_row
 from flexsat_gym.agents.progress import STOP_FILE, Board, stop_requested
+from flexsat_gym.util.progress import Meter, duration, format_row
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -14,16 +14,15 @@ from flexsat_gym.dynamics import HybridModel, default_spacecraft, kane_spacecraf
 from flexsat_gym.envs import ConfigError, FlexSatEnv, env_presets, load_config, spacecraft_presets
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PKG = ROOT / "flexsat_gym" / "envs" / "presets"
+PKG = ROOT / "flexsat_gym" / "configs"
 
 
-def test_presets_listed_and_copied_to_configs():
+def test_presets_listed_from_the_one_configs_folder():
     assert {"default", "kane", "two_arrays_antenna"} <= set(spacecraft_presets())
     assert "slew_randomized" in env_presets()
-    for kind, sub in (("spacecraft", "spacecraft"), ("env", "env")):
-        for p in (PKG / kind).glob("*.yaml"):
-            copy = ROOT / "configs" / sub / p.name
-            assert copy.read_text() == p.read_text(), f"configs/{sub}/{p.name} differs"
+    assert (ROOT / "configs").resolve() == PKG          # the checkout's configs/ is the package's
+    assert set(spacecraft_presets()) == {p.stem for p in (PKG / "spacecraft").glob("*.yaml")}
+    assert set(env_presets()) == {p.stem for p in (PKG / "env").glob("*.yaml")}
 
 
 def test_default_preset_is_the_dynamics_default_spacecraft():

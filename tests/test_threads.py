@@ -1,4 +1,4 @@
-"""The BLAS thread policy applied on import (flexsat_gym/_threads.py)."""
+"""The BLAS thread policy applied on import (flexsat_gym/util/threads.py)."""
 
 import json
 import os

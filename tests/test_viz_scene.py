@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flexsat_gym.dynamics import HybridModel, default_spacecraft
-from flexsat_gym.naming import appendage_names, entity_name, gauge_label
+from flexsat_gym.envs.naming import appendage_names, entity_name, gauge_label
 from flexsat_gym.viz import scene
 
 

@@ -1,4 +1,4 @@
-"""The YAML loader of every config (flexsat_gym._yaml.load): duplicate keys, alias expansion and
+"""The YAML loader of every config (flexsat_gym.util.yaml_io.load): duplicate keys, alias expansion and
 size are errors with the line(s) (issue cases S4, S5)."""
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from flexsat_gym.envs.config import ConfigError, load_config
 
 
 def _yaml():
-    from flexsat_gym import _yaml
+    from flexsat_gym.util import yaml_io as _yaml
 
     return _yaml
 

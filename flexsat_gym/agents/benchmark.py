@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flexsat_gym.util.resources import config_path
+
 from .common import (
     ALGOS,
     BASELINE_POLICIES,
@@ -18,7 +20,6 @@ from .common import (
     YamlFile,
     check_algo,
     check_env_id,
-    find_config,
     git_state,
     hardware,
     suggest,
@@ -70,7 +71,7 @@ _SETTLING = {"pointing_tol_deg", "energy_tol_j"}
 
 def load_config(path: str | os.PathLike) -> dict:
     """Read and check a benchmark file: unknown keys and bad values name the file and line."""
-    f = YamlFile(find_config(path))   # configs/benchmark.yaml: also from an installed package
+    f = YamlFile(config_path(path))   # configs/benchmark.yaml: also from an installed package
     d = f.data
 
     def unknown(keys, allowed, *where):
@@ -194,7 +195,6 @@ def _train_job_body(job: dict) -> dict:
 def _evaluate_job(job: tuple) -> dict:
     """One evaluation of the benchmark (a trained run or a baseline) into its eval folder."""
     from .evaluate import evaluate
-
     from .progress import exit_if_orphaned
 
     env_id, policy, episodes, seed, out, st = job

@@ -18,9 +18,10 @@ from typing import Any
 import numpy as np
 import yaml
 
-from flexsat_gym._files import check_writable  # noqa: F401  (re-exported for the scripts)
-from flexsat_gym._yaml import MAX_BYTES, YamlError
-from flexsat_gym._yaml import load as load_yaml
+from flexsat_gym.util.files import check_writable  # noqa: F401  (re-exported for the scripts)
+from flexsat_gym.util.resources import config_path
+from flexsat_gym.util.yaml_io import MAX_BYTES, YamlError
+from flexsat_gym.util.yaml_io import load as load_yaml
 
 #: algorithms of `flexsat train` (stable-baselines3; recurrent_ppo, tqc and ars from sb3-contrib,
 #: ars with paired, batched episodes: agents.ars)
@@ -31,24 +32,6 @@ BASELINE_POLICIES = ("zero", "pd", "lqr", "lqg", "shaped")
 #: privileged reference policies (flexsat_gym.control.oracle): the 100 of the normalised score,
 #: never ranked as controllers
 PRIVILEGED_POLICIES = ("oracle",)
-
-#: the repository's configs folder (hyperparameters, benchmark), when run from a checkout
-REPO_CONFIGS = Path(__file__).resolve().parents[2] / "configs"
-#: the same files as installed with the package (a wheel ships configs/ as flexsat_gym/configs)
-PACKAGE_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
-
-
-def find_config(path: str | os.PathLike) -> Path:
-    """``path`` if it exists; else a ``configs/...`` path is looked up in the checkout's and then
-    the installed package's configs (so the defaults work from a wheel install, anywhere)."""
-    p = Path(path)
-    if p.exists() or p.is_absolute() or not p.parts or p.parts[0] != "configs":
-        return p
-    rest = Path(*p.parts[1:])
-    for base in (REPO_CONFIGS, PACKAGE_CONFIGS):
-        if (base / rest).exists():
-            return base / rest
-    return p
 
 #: hyperparameter keys handled by the scripts rather than passed to the SB3 algorithm
 SCRIPT_KEYS = {
@@ -159,7 +142,7 @@ def hyperparams_file(algo: str, path: str | os.PathLike | None = None) -> Path:
     the installed package."""
     if path is not None:
         return Path(path)
-    f = find_config(Path("configs") / "hyperparams" / f"{algo}.yml")
+    f = config_path(Path("configs") / "hyperparams" / f"{algo}.yml")
     if f.exists():
         return f
     raise AgentsError(f"no hyperparameter file configs/hyperparams/{algo}.yml here, in the checkout or "

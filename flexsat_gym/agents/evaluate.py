@@ -148,7 +148,7 @@ def rollout(env_id: str, policy: Any, episodes: int, seed: int = 0, env_kwargs: 
     oracle), and ``privileged``."""
     import gymnasium as gym
 
-    from flexsat_gym._progress import Meter
+    from flexsat_gym.util.progress import Meter
 
     trajs: list[Trajectory] = []
     name, labels = str(policy), []

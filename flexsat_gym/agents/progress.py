@@ -11,7 +11,7 @@ Two pieces, joined by small JSON files (so they work for any process backend on 
   (default 25, or ``FLEXSAT_PROGRESS_INTERVAL``) when the output is not a terminal (a log
   file, CI).
 
-:class:`~flexsat_gym._progress.Meter` (re-exported here) is the same display for one loop in
+:class:`~flexsat_gym.util.progress.Meter` (re-exported here) is the same display for one loop in
 the current process (an evaluation's or a recording's steps); it stays silent for work that ends
 within two seconds.
 """
@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-from flexsat_gym._progress import Meter, duration, format_row
+from flexsat_gym.util.progress import Meter, duration, format_row
 
 __all__ = ["Board", "Meter", "Interrupted", "training_callback", "stop_requested", "format_row",
            "ignore_sigint"]

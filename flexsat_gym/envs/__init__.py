@@ -41,7 +41,7 @@ ENV_IDS = {
     "FlexSat-VibrationActuatorRandomized-v0": ("vibration", 600, -16.0),
 }
 
-#: id -> env preset (flexsat_gym/envs/presets/env/<name>.yaml, copied in configs/env/) that the
+#: id -> env preset (configs/env/<name>.yaml) that the
 #: id is registered with
 ENV_PRESETS = {
     "FlexSat-VibrationActuator-v0": "vibration_realistic_actuator",

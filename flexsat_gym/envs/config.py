@@ -2,8 +2,8 @@
 
 Every setting of an environment lives in one of the frozen dataclasses below; together they form
 an :class:`EnvConfig`.  The defaults are Python defaults (an installed wheel needs no file); the
-spacecraft presets ship as package data (``flexsat_gym/envs/presets/``, copied readable to the
-repository's ``configs/``).
+spacecraft and env presets ship as package data (``flexsat_gym/configs/spacecraft/`` and
+``flexsat_gym/configs/env/``, the checkout's ``configs/``).
 
 Sources, merged in this order (later wins, nested mappings merged key by key):
 
@@ -20,7 +20,7 @@ and what was found, plus the file and line when it came from YAML::
     actuator.max_torque: expected a positive finite number [N m], found -1.0 (slew.yaml:7)
 
 Unknown keys are rejected the same way (with the list of known ones).  YAML is read with
-``yaml.safe_load`` after the checks of :func:`flexsat_gym._yaml.load` (size, alias expansion,
+``yaml.safe_load`` after the checks of :func:`flexsat_gym.util.yaml_io.load` (size, alias expansion,
 duplicate keys); line numbers come from ``yaml.compose`` of the same text.
 """
 
@@ -31,14 +31,14 @@ import math
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, is_dataclass
-from importlib import resources
 from typing import Any, get_args, get_origin, get_type_hints
 
 import numpy as np
 
-from flexsat_gym._yaml import MAX_BYTES, YamlError
-from flexsat_gym._yaml import load as load_yaml
 from flexsat_gym.dynamics import Appendage, Hub, Spacecraft
+from flexsat_gym.util.resources import shipped_config
+from flexsat_gym.util.yaml_io import MAX_BYTES, YamlError
+from flexsat_gym.util.yaml_io import load as load_yaml
 
 __all__ = [
     "ConfigError", "HubConfig", "AppendageConfig", "SpacecraftConfig", "VibrationTaskConfig",
@@ -620,7 +620,7 @@ def _merge(base: dict, over: Mapping) -> dict:
 
 # --------------------------------------------------------------------------- YAML and presets
 def read_yaml(path: str | os.PathLike, text: str | None = None) -> tuple[Any, _Where]:
-    """Load a YAML file (or its ``text``) with :func:`flexsat_gym._yaml.load`, with the key ->
+    """Load a YAML file (or its ``text``) with :func:`flexsat_gym.util.yaml_io.load`, with the key ->
     line map for errors."""
     name = os.fspath(path)
     if text is None:
@@ -643,7 +643,7 @@ def read_yaml(path: str | os.PathLike, text: str | None = None) -> tuple[Any, _W
 
 
 def _preset_dir(kind: str):
-    return resources.files("flexsat_gym.envs").joinpath("presets", kind)
+    return shipped_config(kind)
 
 
 def spacecraft_presets() -> list[str]:
@@ -666,7 +666,7 @@ def _resolve(kind: str, ref: str) -> tuple[Any, _Where]:
         names = spacecraft_presets() if kind == "spacecraft" else env_presets()
         raise ConfigError(f"{kind}: expected a preset name ({', '.join(names)}) or a YAML "
                           f"path, found {ref!r}")
-    return read_yaml(f"presets/{kind}/{ref}.yaml", p.read_text(encoding="utf-8"))
+    return read_yaml(f"configs/{kind}/{ref}.yaml", p.read_text(encoding="utf-8"))
 
 
 def load_spacecraft(ref: str | Mapping | SpacecraftConfig = "default") -> SpacecraftConfig:

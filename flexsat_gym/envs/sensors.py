@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsat_gym.dynamics import HybridModel
-from flexsat_gym.naming import BENDING_DIRECTIONS, appendage_names, gauge_label
+from flexsat_gym.envs.naming import BENDING_DIRECTIONS, appendage_names, gauge_label
 
 from .config import SensorConfig
 

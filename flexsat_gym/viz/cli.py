@@ -139,7 +139,7 @@ def _cmd_viz(args: argparse.Namespace) -> int:
     if out is None and not args.spawn:
         from pathlib import Path
 
-        from flexsat_gym.naming import entity_name
+        from flexsat_gym.envs.naming import entity_name
 
         pol = Path(args.policy).stem if args.policy not in ("zero", "pd", "lqr", "lqg",
                                                             "shaped") else args.policy
@@ -147,7 +147,7 @@ def _cmd_viz(args: argparse.Namespace) -> int:
               f"_seed{args.seed}.rrd"
     from pathlib import Path
 
-    from flexsat_gym._files import check_writable
+    from flexsat_gym.util.files import check_writable
 
     existed = out is not None and Path(out).exists()
     try:

@@ -1,7 +1,7 @@
 """Log a flexible spacecraft's episodes to rerun: :class:`RerunRecorder`.
 
 What gets logged (entity paths are fixed; the tests read them back; ``<a>`` is the appendage's
-:func:`~flexsat_gym.naming.entity_name`, e.g. ``wing_px`` for ``wing_+x``)::
+:func:`~flexsat_gym.envs.naming.entity_name`, e.g. ``wing_px`` for ``wing_+x``)::
 
     world                                   ViewCoordinates (right-handed, z up)      static
     world/inertial_axes                     inertial X, Y, Z arrows (labelled)        static
@@ -62,7 +62,7 @@ from typing import Any
 import numpy as np
 
 from flexsat_gym.dynamics.rotations import quat_to_matrix
-from flexsat_gym.naming import BENDING_DIRECTIONS, appendage_names, entity_name, gauge_label
+from flexsat_gym.envs.naming import BENDING_DIRECTIONS, appendage_names, entity_name, gauge_label
 
 from . import scene
 from ._rerun import check_display, require_rerun
@@ -175,7 +175,7 @@ class RerunRecorder:
 
     Attributes:
         appendage_names: display names of the appendages (``wing_+x``; see
-            :mod:`flexsat_gym.naming`).
+            :mod:`flexsat_gym.envs.naming`).
         appendage_paths: their entity-path parts (``wing_px``).
         exaggerations: the factor used in each episode so far.
     """

@@ -218,7 +218,7 @@ def record_rollouts(env, policy="zero", *, episodes: int = 1, seed: int | None =
         ``{"path", "returns", "lengths", "policy", "exaggerations", "peak_times", "dt"}``:
         ``peak_times`` [s] of the largest tip deflection, from each episode's start.
     """
-    from flexsat_gym._progress import Meter
+    from flexsat_gym.util.progress import Meter
 
     from .recorder import RerunRecorder
 

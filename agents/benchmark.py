@@ -2,7 +2,7 @@
 
 import sys
 
-from flexsat_gym.agents.benchmark import main
+from flexsat_gym.cli.agents import run_main
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(run_main("benchmark"))

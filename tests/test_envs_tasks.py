@@ -73,7 +73,7 @@ def test_noise_off_gives_exact_sensors_and_gyro_bias_when_on():
 def test_cli_envs_lists_ids_and_layout(capsys):
     import argparse
 
-    from flexsat_gym.envs.cli import add_commands
+    from flexsat_gym.cli.envs import add_commands
 
     parser = argparse.ArgumentParser()
     add_commands(parser.add_subparsers(dest="command"))

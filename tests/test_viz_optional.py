@@ -38,7 +38,7 @@ def test_import_flexsat_gym_without_rerun_installed():
                 return None
 
         sys.meta_path.insert(0, Block())
-        import flexsat_gym, flexsat_gym.viz, flexsat_gym.viz.cli
+        import flexsat_gym, flexsat_gym.viz, flexsat_gym.cli.viz
         from flexsat_gym.cli import build_parser
         build_parser()
         from flexsat_gym.dynamics import HybridModel, kane_spacecraft

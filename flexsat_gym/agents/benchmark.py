@@ -604,10 +604,6 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    from .cli import run_main
-
-    return run_main("benchmark", argv)
 
 
 __all__ = ["load_config", "run_benchmark", "markdown_table", "group", "headroom", "to_plain",

@@ -514,7 +514,3 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
-    from .cli import run_main
-
-    return run_main("evaluate", argv)

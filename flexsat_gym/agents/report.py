@@ -225,11 +225,3 @@ def run(args: argparse.Namespace) -> int:
                     args.force, ars_timesteps=args.ars_timesteps)
     print(f"report: {path}")
     return 0
-
-
-def cmd_run(args: argparse.Namespace) -> int:
-    """``flexsat run`` (wired in flexsat_gym/cli.py)."""
-    from .cli import _guarded_call
-
-    return _guarded_call("run", run, args)
-

@@ -1,4 +1,4 @@
-"""``flexsat`` sub-commands contributed by the envs (see :mod:`flexsat_gym.cli`).
+"""``flexsat envs``: the registered ids, presets and one env's observation layout.
 
 * ``flexsat envs [ID] [--config PATH_OR_PRESET] [--yaml]``: the registered ids, and for one id
   its observation layout table (and, with ``--yaml``, its full configuration as YAML).

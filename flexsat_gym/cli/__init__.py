@@ -1,4 +1,4 @@
-"""The ``flexsat`` command line: one entry point with sub-commands (``flexsat --help``).
+"""The ``flexsat`` command line, the top layer: one entry point with sub-commands (``flexsat --help``).
 
 ``run``, ``physics`` and ``bench`` are defined here; the other parts of the package contribute
 theirs through a function ``add_commands(subparsers)`` in the modules listed in ``_PLUGINS``
@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+
+from .errors import call_guarded
 
 
 def _cmd_physics(args: argparse.Namespace) -> int:
@@ -108,12 +110,12 @@ def _add_run_arguments(p: argparse.ArgumentParser) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     try:
-        from flexsat_gym.agents.report import cmd_run
+        from flexsat_gym.agents.report import run
     except ImportError as exc:
         print(f"flexsat run: error: the main job needs the agents package and the train extra ({exc}); "
               f"pip install -e '.[all]'", file=sys.stderr)
         return 2
-    return cmd_run(args)
+    return call_guarded("run", run, args, extra="train")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -184,44 +186,14 @@ example:
 #: modules that add sub-commands (``add_commands(subparsers)``); they must import their
 #: optional dependencies lazily, inside the command functions.
 _PLUGINS = (                     # in the order `flexsat --help` lists them
-    "flexsat_gym.envs.cli",      # envs
-    "flexsat_gym.agents.cli",    # train, evaluate, benchmark
-    "flexsat_gym.viz.cli",       # viz, replay
+    "flexsat_gym.cli.envs",      # envs
+    "flexsat_gym.cli.agents",    # train, evaluate, benchmark
+    "flexsat_gym.cli.viz",       # viz, replay
 )
-
-
-def user_error_line(exc: BaseException) -> str | None:
-    """The one-line message of a user error (a bad file, path, value or env id), or None for
-    anything else (a bug, which keeps its traceback).  ``FLEXSAT_TRACEBACK=1`` shows tracebacks
-    of user errors too."""
-    import os
-
-    if os.environ.get("FLEXSAT_TRACEBACK"):
-        return None
-    user = [ValueError, OSError]
-    for mod, name in (("gymnasium.error", "Error"), ("yaml", "YAMLError"), ("pickle", "UnpicklingError"),
-                      ("zipfile", "BadZipFile"), ("flexsat_gym.agents.common", "AgentsError")):
-        m = sys.modules.get(mod)
-        if m is not None:
-            user.append(getattr(m, name))
-    if not isinstance(exc, tuple(user)):
-        return None
-    msg = " ".join(str(exc).split()) or type(exc).__name__
-    return msg if isinstance(exc, (ValueError, OSError)) or "Agents" in type(exc).__name__ \
-        else f"{type(exc).__name__}: {msg}"
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except Exception as exc:
-        line = user_error_line(exc)
-        if line is None:
-            raise
-        print(f"flexsat {args.command}: error: {line}", file=sys.stderr)
-        return 2
+    return call_guarded(args.command, args.func, args)
 
 
-if __name__ == "__main__":
-    sys.exit(main())

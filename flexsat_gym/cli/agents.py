@@ -1,13 +1,14 @@
 """``flexsat train``, ``flexsat evaluate``, ``flexsat benchmark`` (and the ``agents/*.py`` scripts).
 
+The commands' arguments and ``run`` functions live with the work in :mod:`flexsat_gym.agents`.
+
 Heavy dependencies (stable-baselines3, torch, matplotlib) are imported inside the commands."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 
-from .common import AgentsError
+from .errors import call_guarded
 
 COMMANDS = {
     "train": ("train an SB3 agent (ppo, sac, td3) on a FlexSat env", "train"),
@@ -22,37 +23,10 @@ def _module(name: str):
     return importlib.import_module(f"flexsat_gym.agents.{COMMANDS[name][1]}")
 
 
-def _guarded_call(name: str, fn, args: argparse.Namespace) -> int:
-    """``fn(args)`` with user errors printed as one line (exit status 2)."""
-    try:
-        return int(fn(args) or 0)
-    except AgentsError as exc:
-        print(f"flexsat {name}: error: {' '.join(str(exc).split())}", file=sys.stderr)
-        return 2
-    except ImportError as exc:
-        print(f"flexsat {name}: error: {exc}; install the train extra: pip install 'flexsat-gym[train]'",
-              file=sys.stderr)
-        return 2
-    except Exception as exc:
-        from flexsat_gym.cli import user_error_line
-
-        line = user_error_line(exc)
-        if line is None:
-            raise
-        print(f"flexsat {name}: error: {line}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt as exc:
-        from .progress import Interrupted
-
-        detail = f": {exc}" if isinstance(exc, Interrupted) and str(exc) else ""
-        print(f"\nflexsat {name}: interrupted{detail}", file=sys.stderr)
-        return 130
-
-
 def _guarded(name: str):
-    def func(args: argparse.Namespace) -> int:
-        return _guarded_call(name, _module(name).run, args)
-    return func
+    def command(args: argparse.Namespace) -> int:
+        return call_guarded(name, _module(name).run, args, extra="train")
+    return command
 
 
 def add_commands(subparsers) -> None:

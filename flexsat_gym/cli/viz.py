@@ -1,11 +1,12 @@
-"""``flexsat viz`` and ``flexsat replay`` (rerun and gymnasium are imported inside the commands)."""
+"""``flexsat viz`` and ``flexsat replay`` (rerun-sdk, the ``viz`` extra, and gymnasium are imported
+inside the commands)."""
 
 from __future__ import annotations
 
 import argparse
 import sys
 
-from .recorder import DEFAULT_EXAGGERATION
+from flexsat_gym.viz.recorder import DEFAULT_EXAGGERATION
 
 VIZ_HELP = "run a policy or baseline on a FlexSat env and record it with rerun"
 VIZ_DESCRIPTION = """\
@@ -120,7 +121,7 @@ def add_commands(subparsers) -> None:
 
 
 def _cmd_viz(args: argparse.Namespace) -> int:
-    from ._rerun import NoDisplayError, RerunNotInstalledError, check_display, require_rerun
+    from flexsat_gym.viz._rerun import NoDisplayError, RerunNotInstalledError, check_display, require_rerun
 
     if args.spawn:
         try:
@@ -133,7 +134,7 @@ def _cmd_viz(args: argparse.Namespace) -> int:
     except RerunNotInstalledError as exc:
         print(f"flexsat viz: {exc}", file=sys.stderr)
         return 2
-    from .rollout import record_rollouts
+    from flexsat_gym.viz.rollout import record_rollouts
 
     out = args.out
     if out is None and not args.spawn:
@@ -173,7 +174,7 @@ def _cmd_viz(args: argparse.Namespace) -> int:
 def _cmd_replay(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ._rerun import RerunNotInstalledError, require_rerun
+    from flexsat_gym.viz._rerun import RerunNotInstalledError, require_rerun
 
     path = Path(args.file)
     if not path.is_file():
@@ -197,7 +198,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.info:
         import warnings
 
-        from .readback import read_rrd
+        from flexsat_gym.viz.readback import read_rrd
 
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -221,7 +222,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     if args.verify:
         return _verify(path, rr.__version__)
     if args.web:
-        from .web import WebViewer
+        from flexsat_gym.viz.web import WebViewer
 
         web = WebViewer(path, web_port=args.web_port)
         try:
@@ -233,7 +234,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(f"  open {web.url}")
         print("  (listening on 127.0.0.1 only; Ctrl-C stops it)", flush=True)
         return web.wait()
-    from ._rerun import NoDisplayError, check_display
+    from flexsat_gym.viz._rerun import NoDisplayError, check_display
 
     try:
         check_display()

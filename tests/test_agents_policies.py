@@ -72,11 +72,14 @@ def test_the_run_holds_plain_statistics(run_dir):
 def test_viz_and_evaluate_give_the_same_return(run_dir):
     pytest.importorskip("rerun")
     from flexsat_gym.agents.evaluate import evaluate
-    from flexsat_gym.viz.rollout import record_rollouts
+    from flexsat_gym.agents.policies import resolve_policy
+    from flexsat_gym.viz.rollout import make_env, record_rollouts
 
     seed = 1000
     m = evaluate(ENV, str(run_dir / "model.zip"), episodes=1, seed=seed)
-    v = record_rollouts(ENV, str(run_dir / "model.zip"), episodes=1, seed=seed,
+    env = make_env(ENV)
+    pol, name = resolve_policy(str(run_dir / "model.zip"), env)
+    v = record_rollouts(env, pol, name=name, episodes=1, seed=seed,
                         out=str(run_dir.parent / "viz.rrd"))
     assert v["lengths"] == [600]
     # float32 observations, same physics: the same return to 1e-4 relative; without the
@@ -125,7 +128,7 @@ def _rewrite_data(src: Path, dst: Path, edit) -> None:
 @pytest.mark.parametrize("where", ["policy_class", "observation_space", "extra_entry"])
 def test_p2_crafted_model_entries_do_not_run(run_dir, tmp_path, where):
     from flexsat_gym.agents.evaluate import evaluate
-    from flexsat_gym.viz.rollout import resolve_policy
+    from flexsat_gym.agents.policies import resolve_policy
 
     run = _copy(run_dir, tmp_path)
     marker = tmp_path / "P2_ran"

@@ -44,12 +44,13 @@ def _fractions(img, box):
 
 def test_web_viewer_shows_the_3d_view_and_the_plots(tmp_path):
     _need_browser()
+    from flexsat_gym.agents.policies import resolve_policy
     from flexsat_gym.viz.browser import Regions, capture, region_stats
     from flexsat_gym.viz.readback import read_rrd
     from flexsat_gym.viz.screenshots import record_task
 
     rrd = tmp_path / "slew.rrd"
-    t = record_task("slew", rrd, max_steps=400)  # up to the peak: the viewer opens at the end
+    t = record_task("slew", rrd, resolve_policy, max_steps=400)  # up to the peak: the viewer opens at the end
     assert 10.0 < t < 20.0                     # the PD slew's peak tip deflection (16.15 s)
     props = read_rrd(rrd).properties
     assert 0.10 <= props["exaggeration"] * 1.63e-3 / 10.0 <= 0.15    # peak 1.63 mm, 10 m wing

@@ -109,16 +109,16 @@ def test_replay_starts_its_own_viewer(tmp_path, monkeypatch, capsys):
     pytest.importorskip("rerun")
     import subprocess
 
-    from flexsat_gym.viz import _rerun
+    from flexsat_gym.viz import rerun_sdk
 
     path = _small_recording(tmp_path / "k.rrd")
     calls = []
     monkeypatch.setattr(subprocess, "call", lambda cmd, **kw: calls.append(cmd) or 0)
-    monkeypatch.setattr(_rerun, "display_problem", lambda: None)
+    monkeypatch.setattr(rerun_sdk, "display_problem", lambda: None)
     assert main(["replay", str(path)]) == 0
     assert calls and calls[0][-2:] == ["--new", str(path)]
     assert "new rerun" in capsys.readouterr().err
-    monkeypatch.setattr(_rerun, "display_problem", lambda: "no display: test")
+    monkeypatch.setattr(rerun_sdk, "display_problem", lambda: "no display: test")
     assert main(["replay", str(path)]) == 2
     err = capsys.readouterr().err
     assert "no display" in err and "--web" in err and len(calls) == 1

@@ -122,13 +122,15 @@ def test_saved_sb3_model_as_policy(tmp_path):
     """--policy PATH: the SB3 algorithm is read from the file; the logged actions are the
     model's deterministic actions on the env's observations."""
     sb3 = pytest.importorskip("stable_baselines3")
+    from flexsat_gym.agents.policies import resolve_policy
     from flexsat_gym.viz import record_rollouts
 
     env = gym.make(ENV, max_episode_steps=6)
     model = sb3.SAC("MlpPolicy", env, buffer_size=10, device="cpu",
                     policy_kwargs={"net_arch": [8]}, seed=0)
     model.save(tmp_path / "tiny_sac")
-    res = record_rollouts(env, str(tmp_path / "tiny_sac.zip"), seed=2, out=tmp_path / "s.rrd")
+    pol, name = resolve_policy(str(tmp_path / "tiny_sac.zip"), env)
+    res = record_rollouts(env, pol, name=name, seed=2, out=tmp_path / "s.rrd")
     assert res["policy"] == "tiny_sac" and res["lengths"] == [6]
     data = read_rrd(tmp_path / "s.rrd")
     _, acts = data.column("/plots/extras/action", "Scalars:scalars")

@@ -58,7 +58,7 @@ def test_viz_extra_pins_the_verified_rerun_range():
     import re
     from pathlib import Path
 
-    from flexsat_gym.viz._rerun import SUPPORTED
+    from flexsat_gym.viz.rerun_sdk import SUPPORTED
 
     text = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
     m = re.search(r'^viz = \["rerun-sdk([^"]+)"\]', text, re.M)

@@ -12,7 +12,8 @@ pytest.importorskip("rerun")
 import rerun as rr  # noqa: E402
 
 from flexsat_gym.dynamics import HybridModel, default_spacecraft  # noqa: E402
-from flexsat_gym.viz import RerunRecorder, appendage_centerline, read_rrd, scene  # noqa: E402
+from flexsat_gym.envs import scene  # noqa: E402
+from flexsat_gym.viz import RerunRecorder, appendage_centerline, read_rrd  # noqa: E402
 
 DURATION = 2.0
 SHORT = 6          # samples of the second episode

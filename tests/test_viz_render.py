@@ -8,8 +8,8 @@ import pytest
 
 gym = pytest.importorskip("gymnasium")
 import flexsat_gym  # noqa: E402,F401
+from flexsat_gym.envs import scene  # noqa: E402
 from flexsat_gym.envs.render import DEFAULT_SIZE, FrameRenderer, render_rgb  # noqa: E402
-from flexsat_gym.viz import scene  # noqa: E402
 
 
 def _frames(env_id, n, seed=0, **kw):
@@ -48,12 +48,15 @@ def test_default_size_and_text_on_the_frame():
 def test_same_exaggeration_as_the_rerun_recording(tmp_path):
     """Vibration: the recorder (peak over the episode) and rgb_array (predicted at reset) agree."""
     pytest.importorskip("rerun")
+    from flexsat_gym.control import make_baseline
     from flexsat_gym.viz import read_rrd, record_rollouts
 
     env, _ = _frames("FlexSat-Vibration-v0", 0)
-    res = record_rollouts("FlexSat-Vibration-v0", "zero", seed=0, out=tmp_path / "v.rrd",
-                          max_steps=40)
-    assert res["lengths"] == [40]
+    rec_env = gym.make("FlexSat-Vibration-v0")
+    res = record_rollouts(rec_env, make_baseline("zero", rec_env), seed=0,
+                          out=tmp_path / "v.rrd", max_steps=40)
+    rec_env.close()
+    assert res["lengths"] == [40] and res["policy"] == "zero"
     assert read_rrd(tmp_path / "v.rrd").properties["exaggeration"] == \
         env.unwrapped._frames.exaggeration
 

@@ -1,4 +1,4 @@
-"""What the pictures show (flexsat_gym.viz.scene, numpy only): exaggeration, panels, strain
+"""What the pictures show (flexsat_gym.envs.scene, numpy only): exaggeration, panels, strain
 colours, camera; and the one naming helper."""
 
 from __future__ import annotations
@@ -9,8 +9,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from flexsat_gym.dynamics import HybridModel, default_spacecraft
+from flexsat_gym.envs import scene
 from flexsat_gym.envs.naming import appendage_names, entity_name, gauge_label
-from flexsat_gym.viz import scene
 
 
 @pytest.fixture(scope="module")

@@ -104,9 +104,18 @@ def test_one_sub_env_of_a_vector_env(tmp_path):
     assert len(data.column("/plots/body_rates", "Scalars:scalars")[0]) == N_STEPS + 1
 
 
+class _Zero:
+    """No torque (a policy object for record_rollouts, named "zero")."""
+
+    name = "zero"
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return np.zeros(3, np.float32), state
+
+
 def test_record_rollouts_episodes_end_to_end(tmp_path):
     out = tmp_path / "roll.rrd"
-    res = record_rollouts(_StandIn(), "zero", episodes=2, seed=4, out=out)
+    res = record_rollouts(_StandIn(), _Zero(), episodes=2, seed=4, out=out)
     assert res["lengths"] == [N_STEPS, N_STEPS] and res["policy"] == "zero"
     data = read_rrd(out)
     t, _ = data.column("/plots/body_rates", "Scalars:scalars")
@@ -118,30 +127,44 @@ def test_record_rollouts_episodes_end_to_end(tmp_path):
         "episode 0 start (seed 4)", "episode 0 end", "episode 1 start (seed 5)", "episode 1 end"]
 
 
-def test_record_rollouts_policy_errors(tmp_path):
-    with pytest.raises(ValueError, match="expected 'zero'"):
-        record_rollouts(_StandIn(), "no-such-policy.zip", out=tmp_path / "a.rrd")
+def test_record_rollouts_takes_a_policy_object_and_options(tmp_path):
+    from flexsat_gym.viz import RolloutOptions
+
+    with pytest.raises(TypeError, match="expected an object with predict"):
+        record_rollouts(_StandIn(), "zero", out=tmp_path / "a.rrd")
+    with pytest.raises(ValueError, match="episodes: expected >= 1"):
+        RolloutOptions(episodes=0)
+    with pytest.raises(TypeError, match="not both"):
+        record_rollouts(_StandIn(), _Zero(), RolloutOptions(), seed=1)
+    assert not (tmp_path / "a.rrd").exists()
+    opts = RolloutOptions(seed=7, max_steps=3, out=tmp_path / "b.rrd")
+    res = record_rollouts(_StandIn(), _Zero(), opts, name="none at all")
+    assert res["lengths"] == [3] and res["policy"] == "none at all"
+    assert read_rrd(tmp_path / "b.rrd").properties["seed"] == 7
 
 
-def test_baselines_resolve_through_control_make_baseline(tmp_path, monkeypatch):
-    import sys
-    import types
-
-    from flexsat_gym.viz import resolve_policy
-
-    monkeypatch.setitem(sys.modules, "flexsat_gym.control", None)     # not installed
-    with pytest.raises(ValueError, match="make_baseline"):
-        resolve_policy("lqr", _StandIn())
-    calls = []
-
+def test_record_rollouts_logs_what_the_policy_returns(tmp_path):
     class _Const:
+        label = "const"
+
         def predict(self, obs, state=None, episode_start=None, deterministic=True):
             return np.array([0.0, 0.0, 1.0], np.float32), state
 
-    fake = types.ModuleType("flexsat_gym.control")
-    fake.make_baseline = lambda name, env: calls.append(name) or _Const()
-    monkeypatch.setitem(sys.modules, "flexsat_gym.control", fake)
-    res = record_rollouts(_StandIn(), "pd", out=tmp_path / "pd.rrd")
-    assert calls == ["pd"] and res["policy"] == "pd"
-    _, tau = read_rrd(tmp_path / "pd.rrd").column("/plots/torque", "Scalars:scalars")
+    res = record_rollouts(_StandIn(), _Const(), out=tmp_path / "c.rrd")
+    assert res["policy"] == "const" and res["lengths"] == [N_STEPS]
+    _, tau = read_rrd(tmp_path / "c.rrd").column("/plots/torque", "Scalars:scalars")
     np.testing.assert_allclose(tau[-1], [0.0, 0.0, 0.5])
+
+
+def test_wrapper_options_object_or_keywords(tmp_path):
+    from flexsat_gym.viz.wrapper import EpisodeRecordingOptions
+
+    opts = EpisodeRecordingOptions(every=2, name_prefix="opt")
+    env = RecordEpisodes(_StandIn(), tmp_path, opts)
+    _run(env, 3)
+    env.close()
+    assert [p.name for p in env.recorded_paths] == ["opt-episode-0.rrd", "opt-episode-2.rrd"]
+    with pytest.raises(TypeError, match="not both"):
+        RecordEpisodes(_StandIn(), tmp_path, opts, every=3)
+    with pytest.raises(ValueError, match="exaggeration"):
+        RecordEpisodes(_StandIn(), tmp_path, exaggeration=-1.0)

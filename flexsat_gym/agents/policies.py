@@ -559,3 +559,34 @@ def load_trained(path: str | os.PathLike, algo: str | None = None, *, env=None,
                               f"model's observations {tuple(model.observation_space.shape)}")
     pol = TrainedPolicy(model, norm, name, run.get("env_id"), io=hp)
     return pol.bind(env) if env is not None else pol
+
+
+# --------------------------------------------------------------------------- policy specs
+from flexsat_gym.control import make_baseline  # noqa: E402
+from flexsat_gym.envs.episodes import policy_name  # noqa: E402
+
+#: Policy names :func:`resolve_policy` accepts besides ``zero`` and a model path (the baselines of
+#: flexsat_gym.control and its privileged ``oracle``).
+POLICY_NAMES = ("pd", "lqr", "lqg", "shaped", "oracle")
+
+
+def resolve_policy(spec, env, algo: str | None = None) -> tuple[Any, str]:
+    """``(policy, name)`` for a policy spec: ``"zero"`` or a baseline name (built by
+    ``flexsat_gym.control.make_baseline(name, env)``), a saved model's path (``.zip`` or its run
+    folder; :func:`load_trained`, bound to ``env``), or an object with ``predict`` (returned as
+    is, named by :func:`~flexsat_gym.envs.episodes.policy_name`). A spec that is none of these
+    raises ``ValueError``."""
+    if hasattr(spec, "predict"):
+        return spec, policy_name(spec)
+    s = str(spec)
+    if s == "zero" or s in POLICY_NAMES:
+        pol = make_baseline(s, env)
+        return pol, str(getattr(pol, "label", s)) if s == "oracle" else s   # "oracle (privileged)"
+    p = Path(s)
+    if p.exists() or p.with_suffix(".zip").exists():
+        try:
+            return load_trained(p, algo, env=env), p.stem
+        except AgentsError as exc:
+            raise ValueError(str(exc)) from None
+    raise ValueError(f"policy {s!r}: expected 'zero', one of {', '.join(POLICY_NAMES)}, or the "
+                     f"path of a saved Stable-Baselines3 model (no such file)")

@@ -121,7 +121,12 @@ def add_commands(subparsers) -> None:
 
 
 def _cmd_viz(args: argparse.Namespace) -> int:
-    from flexsat_gym.viz._rerun import NoDisplayError, RerunNotInstalledError, check_display, require_rerun
+    from flexsat_gym.viz.rerun_sdk import (
+        NoDisplayError,
+        RerunNotInstalledError,
+        check_display,
+        require_rerun,
+    )
 
     if args.spawn:
         try:
@@ -134,30 +139,16 @@ def _cmd_viz(args: argparse.Namespace) -> int:
     except RerunNotInstalledError as exc:
         print(f"flexsat viz: {exc}", file=sys.stderr)
         return 2
-    from flexsat_gym.viz.rollout import record_rollouts
-
-    out = args.out
-    if out is None and not args.spawn:
-        from pathlib import Path
-
-        from flexsat_gym.envs.naming import entity_name
-
-        pol = Path(args.policy).stem if args.policy not in ("zero", "pd", "lqr", "lqg",
-                                                            "shaped") else args.policy
-        out = f"flexsat_{entity_name(args.env_id, 'env')}_{entity_name(pol, 'policy')}" \
-              f"_seed{args.seed}.rrd"
     from pathlib import Path
 
     from flexsat_gym.util.files import check_writable
 
+    out = _default_out(args)
     existed = out is not None and Path(out).exists()
     try:
         if out is not None:
             check_writable(out, "--out", directory_ok=False)
-        res = record_rollouts(args.env_id, args.policy, episodes=args.episodes, seed=args.seed,
-                              out=out, spawn=args.spawn, exaggeration=args.exaggeration,
-                              algo=args.algo, max_steps=args.max_steps,
-                              deterministic=not args.stochastic, progress=True)
+        res = _record(args, out)
     except (ValueError, ImportError, RuntimeError, OSError) as exc:   # rerun raises RuntimeError
         if out is not None and not existed and Path(out).is_file():
             Path(out).unlink()   # no half-written recording
@@ -171,24 +162,47 @@ def _cmd_viz(args: argparse.Namespace) -> int:
     return 0
 
 
+def _default_out(args: argparse.Namespace) -> str | None:
+    """``--out``, or without it and without ``--spawn``
+    ``flexsat_<ENV_ID>_<policy>_seed<S>.rrd``."""
+    if args.out is not None or args.spawn:
+        return args.out
+    from pathlib import Path
+
+    from flexsat_gym.envs.naming import entity_name
+
+    pol = Path(args.policy).stem if args.policy not in ("zero", "pd", "lqr", "lqg",
+                                                        "shaped") else args.policy
+    return f"flexsat_{entity_name(args.env_id, 'env')}_{entity_name(pol, 'policy')}" \
+           f"_seed{args.seed}.rrd"
+
+
+def _record(args: argparse.Namespace, out: str | None) -> dict:
+    """Make the env, resolve ``--policy`` on it and record the episodes
+    (:func:`flexsat_gym.viz.record_rollouts`)."""
+    from flexsat_gym.agents.policies import resolve_policy
+    from flexsat_gym.viz.rollout import RolloutOptions, make_env, record_rollouts
+
+    env = make_env(args.env_id)
+    try:
+        policy, name = resolve_policy(args.policy, env, algo=args.algo)
+        opts = RolloutOptions(episodes=args.episodes, seed=args.seed, out=out, spawn=args.spawn,
+                              exaggeration=args.exaggeration, max_steps=args.max_steps,
+                              deterministic=not args.stochastic, progress=True)
+        return record_rollouts(env, policy, opts, name=name)
+    finally:
+        env.close()
+
+
 def _cmd_replay(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from flexsat_gym.viz._rerun import RerunNotInstalledError, require_rerun
+    from flexsat_gym.viz.rerun_sdk import RerunNotInstalledError, require_rerun
 
     path = Path(args.file)
-    if not path.is_file():
-        print(f"flexsat replay: no such file: {path}", file=sys.stderr)
-        return 2
-    try:
-        with open(path, "rb") as f:
-            head = f.read(4)
-    except OSError as exc:
-        print(f"flexsat replay: error: {path}: cannot be read ({exc.strerror})", file=sys.stderr)
-        return 2
-    if not head.startswith(b"RRF"):   # rerun's file header (FourCC "RRF2")
-        what = "empty" if not head else f"not a rerun recording (header {head!r}, expected b'RRF2')"
-        print(f"flexsat replay: error: {path}: {what}", file=sys.stderr)
+    problem = _rrd_problem(path)
+    if problem is not None:
+        print(f"flexsat replay: {problem}", file=sys.stderr)
         return 2
     try:
         rr, _ = require_rerun()
@@ -196,45 +210,76 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         print(f"flexsat replay: {exc}", file=sys.stderr)
         return 2
     if args.info:
-        import warnings
-
-        from flexsat_gym.viz.readback import read_rrd
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                data = read_rrd(path)
-            except (RuntimeError, ValueError, OSError) as exc:   # truncated or corrupt
-                print(f"flexsat replay: error: {path}: cannot be read as a recording "
-                      f"({' '.join(str(exc).split())})", file=sys.stderr)
-                return 2
-        t, _ = data.column("/plots/body_rates", "Scalars:scalars")
-        print(f"{path}: application {data.application_id}, recording {data.recording_id}")
-        print(f"  name: {data.recording_name}")
-        for k, val in sorted(data.properties.items()):
-            print(f"  {k}: {val}")
-        span = f"{t[0]:.3f} .. {t[-1]:.3f} s" if len(t) else "empty"
-        print(f"  sim_time: {len(t)} samples, {span}")
-        print(f"  entities: {len([e for e in data.entity_paths if 'properties' not in e])}")
-        return 0
-    import subprocess
-
+        return _print_info(path)
     if args.verify:
         return _verify(path, rr.__version__)
     if args.web:
-        from flexsat_gym.viz.web import WebViewer
+        return _serve_web(path, args.web_port, rr.__version__)
+    return _open_viewer(path, rr.__version__)
 
-        web = WebViewer(path, web_port=args.web_port)
+
+def _rrd_problem(path) -> str | None:
+    """Why ``path`` is no rerun recording that can be opened (missing, unreadable, another
+    format), or None."""
+    if not path.is_file():
+        return f"no such file: {path}"
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4)
+    except OSError as exc:
+        return f"error: {path}: cannot be read ({exc.strerror})"
+    if not head.startswith(b"RRF"):   # rerun's file header (FourCC "RRF2")
+        what = "empty" if not head else f"not a rerun recording (header {head!r}, expected b'RRF2')"
+        return f"error: {path}: {what}"
+    return None
+
+
+def _print_info(path) -> int:
+    """``flexsat replay --info``: the recording's properties, entities and time span."""
+    import warnings
+
+    from flexsat_gym.viz.readback import read_rrd
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         try:
-            web.start()
-        except RuntimeError as exc:
-            print(f"flexsat replay: error: {exc}", file=sys.stderr)
+            data = read_rrd(path)
+        except (RuntimeError, ValueError, OSError) as exc:   # truncated or corrupt
+            print(f"flexsat replay: error: {path}: cannot be read as a recording "
+                  f"({' '.join(str(exc).split())})", file=sys.stderr)
             return 2
-        print(f"flexsat replay: serving {path} with the web viewer of rerun {rr.__version__}")
-        print(f"  open {web.url}")
-        print("  (listening on 127.0.0.1 only; Ctrl-C stops it)", flush=True)
-        return web.wait()
-    from flexsat_gym.viz._rerun import NoDisplayError, check_display
+    t, _ = data.column("/plots/body_rates", "Scalars:scalars")
+    print(f"{path}: application {data.application_id}, recording {data.recording_id}")
+    print(f"  name: {data.recording_name}")
+    for k, val in sorted(data.properties.items()):
+        print(f"  {k}: {val}")
+    span = f"{t[0]:.3f} .. {t[-1]:.3f} s" if len(t) else "empty"
+    print(f"  sim_time: {len(t)} samples, {span}")
+    print(f"  entities: {len([e for e in data.entity_paths if 'properties' not in e])}")
+    return 0
+
+
+def _serve_web(path, port: int | None, version: str) -> int:
+    """``flexsat replay --web``: serve the web viewer until Ctrl-C."""
+    from flexsat_gym.viz.web import WebViewer
+
+    web = WebViewer(path, web_port=port)
+    try:
+        web.start()
+    except RuntimeError as exc:
+        print(f"flexsat replay: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"flexsat replay: serving {path} with the web viewer of rerun {version}")
+    print(f"  open {web.url}")
+    print("  (listening on 127.0.0.1 only; Ctrl-C stops it)", flush=True)
+    return web.wait()
+
+
+def _open_viewer(path, version: str) -> int:
+    """``flexsat replay``: a new native rerun viewer of its own, where there is a display."""
+    import subprocess
+
+    from flexsat_gym.viz.rerun_sdk import NoDisplayError, check_display
 
     try:
         check_display()
@@ -244,8 +289,7 @@ def _cmd_replay(args: argparse.Namespace) -> int:
     # --new: always a viewer of its own (without it, rerun hands the file to any viewer already
     # listening on port 9876 and exits)
     cmd = [sys.executable, "-m", "rerun_cli", "--new", str(path)]
-    print(f"flexsat replay: opening {path} in a new rerun {rr.__version__} viewer",
-          file=sys.stderr)
+    print(f"flexsat replay: opening {path} in a new rerun {version} viewer", file=sys.stderr)
     return subprocess.call(cmd)
 
 

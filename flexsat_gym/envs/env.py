@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import importlib.util
 from dataclasses import fields
 from typing import Any
 
@@ -16,6 +15,7 @@ from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
 from .info_format import check_info_format, flat_info
 from .render import FrameRenderer
+from .render_plugins import load_plugin, plugin_modes
 
 __all__ = ["FlexSatEnv", "Info", "unbatch_info", "check_keywords", "render_modes"]
 
@@ -35,9 +35,10 @@ def check_keywords(owner: str, kwargs: dict) -> None:
 
 
 def render_modes() -> list[str]:
-    """The render modes this installation supports: ``"rgb_array"``, and ``"rerun"`` where
-    rerun-sdk (the ``viz`` extra) is installed."""
-    return ["rgb_array"] + (["rerun"] if importlib.util.find_spec("rerun") is not None else [])
+    """The render modes this installation supports: ``"rgb_array"``, and the plugin modes that
+    can work here (:mod:`flexsat_gym.envs.render_plugins`): ``"rerun"`` where rerun-sdk (the
+    ``viz`` extra) is installed."""
+    return ["rgb_array"] + plugin_modes()
 
 
 class FlexSatEnv(DesignAPI, gym.Env):
@@ -217,13 +218,12 @@ class FlexSatEnv(DesignAPI, gym.Env):
                              f"{self.metadata['render_modes']}, found {render_mode!r}")
         self.metadata["render_modes"] = render_modes()
         self.render_mode = render_mode
-        self._recorder = None
         self._frames = None        # rgb_array frame renderer, made at the first render()
-        self._rerun_args = (rerun_path, rerun_spawn)
-        self._seed: int | None = None
+        self._seed: int | None = None    # the last reset seed given (the recording's seed)
         self._has_reset = False   # step() before reset() raises, as gymnasium's OrderEnforcing
-        if render_mode == "rerun":
-            _rerun_recorder_class()   # fail now, with the install hint
+        self._plugin = None        # the render-mode plugin (render_mode="rerun": viz's recorder)
+        if render_mode not in (None, "rgb_array"):   # fails now, with the install hint
+            self._plugin = load_plugin(render_mode)(self, path=rerun_path, spawn=rerun_spawn)
 
     # --------------------------------------------------------------- controller-design API
     @property
@@ -239,9 +239,8 @@ class FlexSatEnv(DesignAPI, gym.Env):
             self._seed = seed
         obs, info = self.core.reset([0], [self.np_random], options)
         self._has_reset = True
-        if self.render_mode == "rerun":
-            self._rerun_reset()
-            self._rerun_log(obs[0], self._nested(info), None)
+        if self._plugin is not None:
+            self._plugin.reset(obs[0], self._nested(info), self._seed)
         return obs[0], self._nested(info) if self.info_format == "nested" else self._flat(info)
 
     def step(self, action):
@@ -250,8 +249,8 @@ class FlexSatEnv(DesignAPI, gym.Env):
         a = validate_action(action, (3,))
         obs, reward, terminated, info = self.core.step(a[None], [self.np_random])
         out = unbatch_info(info) if self.info_format == "nested" else self._flat(info)
-        if self._recorder is not None:
-            self._rerun_log(obs[0], out if self.info_format == "nested" else unbatch_info(info), a)
+        if self._plugin is not None:
+            self._plugin.step(obs[0], out if self.info_format == "nested" else unbatch_info(info), a)
         return obs[0], float(reward[0]), bool(terminated[0]), False, out
 
     def _nested(self, reset_info: dict) -> dict:
@@ -272,37 +271,8 @@ class FlexSatEnv(DesignAPI, gym.Env):
         return None
 
     def close(self) -> None:
-        if self._recorder is not None:
-            self._recorder.close()
-            self._recorder = None
-
-    def _rerun_reset(self) -> None:
-        if self._recorder is None:
-            cls = _rerun_recorder_class()
-            path, spawn = self._rerun_args
-            self._recorder = cls(self.model, env_id=self.spec.id if self.spec else "FlexSat",
-                                 task=self.config.task.kind, seed=self._seed, policy=None,
-                                 path=path, spawn=spawn,
-                                 observation_layout=self.observation_layout(),
-                                 strain_limit=self.config.reward.max_strain)
-            self._recorder.log_static()
-        else:
-            self._recorder.end_episode()
-
-    def _rerun_log(self, obs, info, action) -> None:
-        from flexsat_gym.viz.rollout import sample_from_info
-
-        self._recorder.log_step(**sample_from_info(obs, info, action, unwrapped=self))
-
-
-def _rerun_recorder_class():
-    try:
-        from flexsat_gym.viz import RerunRecorder
-    except ImportError as exc:
-        raise gym.error.DependencyNotInstalled(
-            'render_mode="rerun" needs the visualisation extra: pip install "flexsat-gym[viz]" '
-            f"(flexsat_gym.viz.RerunRecorder could not be imported: {exc})") from exc
-    return RerunRecorder
+        if self._plugin is not None:
+            self._plugin.close()
 
 
 class Info(dict):
@@ -313,7 +283,7 @@ class Info(dict):
 
     __slots__ = ()
 
-    def __deepcopy__(self, memo: dict) -> "Info":
+    def __deepcopy__(self, memo: dict) -> Info:
         out = Info(self)
         memo[id(self)] = out
         for k, v in self.items():

@@ -1,6 +1,6 @@
 """A small numpy-only picture of the spacecraft (for ``render_mode="rgb_array"``).
 
-The same scene as the rerun recording (:mod:`flexsat_gym.viz.scene`, numpy only): seen from the
+The same scene as the rerun recording (:mod:`flexsat_gym.envs.scene`, numpy only): seen from the
 same camera (both wing tips in view), each appendage a panel of its real width deformed along
 both bending directions with the elastic deflection exaggerated, coloured on the env's fixed
 strain scale (from its structural limit), the target attitude as an orange outline of the
@@ -9,9 +9,9 @@ colour legend in µε.
 
 A frame must be drawn as the episode runs, before its peak deflection is known, so the
 exaggeration of an episode is chosen at its first frame from
-:func:`~flexsat_gym.viz.scene.predicted_peak_tip` (initial deflection, or twice the
+:func:`~flexsat_gym.envs.scene.predicted_peak_tip` (initial deflection, or twice the
 quasi-static deflection under the actuator's full torque) with the recorder's rule
-(:func:`~flexsat_gym.viz.scene.exaggeration_for`); it stays fixed for the episode.
+(:func:`~flexsat_gym.envs.scene.exaggeration_for`); it stays fixed for the episode.
 Painter's algorithm over triangles; 480 x 480 by default."""
 
 from __future__ import annotations
@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 
 from flexsat_gym.dynamics.rotations import quat_to_matrix
-from flexsat_gym.viz import scene
+
+from . import scene
 
 __all__ = ["FrameRenderer", "render_rgb", "DEFAULT_SIZE"]
 
@@ -142,7 +143,7 @@ def _hull(p: np.ndarray) -> np.ndarray:
 
 
 class _Camera:
-    """Perspective projection from :func:`flexsat_gym.viz.scene.camera`, scaled so that the
+    """Perspective projection from :func:`flexsat_gym.envs.scene.camera`, scaled so that the
     undeformed spacecraft fills about 80 % of the frame's width."""
 
     def __init__(self, spacecraft, size: int) -> None:

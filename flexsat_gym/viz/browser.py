@@ -1,5 +1,5 @@
 """Open a recording in the bundled rerun web viewer inside headless Chromium and take a
-screenshot (the browser test and ``python -m flexsat_gym.viz.screenshots`` use it).
+screenshot (the browser test and ``python -m flexsat_gym.cli.screenshots`` use it).
 
 Needs the ``playwright`` Python package and a Chromium binary (Debian: ``apt-get install
 chromium``; found as ``chromium``/``chromium-browser`` on PATH, or ``FLEXSAT_CHROMIUM``). WebGL

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._rerun import require_rerun
+from .rerun_sdk import require_rerun
 
 __all__ = ["read_rrd", "RrdContents"]
 

@@ -39,11 +39,11 @@ name carry the env id, task, seed, policy, the exaggeration of each episode and 
 
 The deformed panel of appendage k in body axes is
 ``r(s, w) = root + s e1 + a (d2(s) e2 + d3(s) e3) + w e2`` with the exaggeration factor ``a``
-(:mod:`flexsat_gym.viz.scene`). With ``exaggeration="auto"`` (the default) ``a`` is chosen per
+(:mod:`flexsat_gym.envs.scene`). With ``exaggeration="auto"`` (the default) ``a`` is chosen per
 episode, once it has ended, so that the peak tip deflection shows at 10-15 % of the wing length:
 the 3-D geometry of an episode is then logged at its end (the plots stream live). ``a`` is stated
 in the 3-D view's title and in the properties. Strain colours use a fixed logarithmic scale from
-the env's structural limit (:func:`~flexsat_gym.viz.scene.strain_colors`), shown by the legend.
+the env's structural limit (:func:`~flexsat_gym.envs.scene.strain_colors`), shown by the legend.
 
 The layout (blueprint): the 3-D view with the episode log beside tabs of at most three plots,
 each plot of one unit, legends in the top-right corner (episodes settle towards their end), the
@@ -53,23 +53,25 @@ changed (new plots, a new exaggeration); the viewer shows the last one.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import uuid
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from flexsat_gym.dynamics.rotations import quat_to_matrix
+from flexsat_gym.envs import scene
 from flexsat_gym.envs.naming import BENDING_DIRECTIONS, appendage_names, entity_name, gauge_label
 
-from . import scene
-from ._rerun import check_display, require_rerun
+from .rerun_sdk import check_display, require_rerun
 
 __all__ = [
-    "RerunRecorder", "DEFAULT_EXAGGERATION", "appendage_centerline", "strain_colors",
-    "entity_name",
+    "RerunRecorder", "RecorderOptions", "DEFAULT_EXAGGERATION", "parse_exaggeration",
+    "appendage_centerline", "strain_colors",
 ]
 
 #: Default exaggeration of elastic deflections in the 3-D view: chosen per episode.
@@ -83,13 +85,13 @@ _FLUSH_TIMEOUT_S = 10.0     # a viewer that died must not hang the program
 
 def appendage_centerline(model, x, k: int, stations, exaggeration: float = 1.0):
     """Deformed centre line and surface strain of appendage ``k`` (see
-    :func:`flexsat_gym.viz.scene.centerline`): ``(points (n, 3) [m], strain (n, 2) [m/m])``."""
+    :func:`flexsat_gym.envs.scene.centerline`): ``(points (n, 3) [m], strain (n, 2) [m/m])``."""
     return scene.centerline(model, x, k, stations, exaggeration)
 
 
 def strain_colors(magnitude, limit: float = scene.DEFAULT_STRAIN_LIMIT) -> np.ndarray:
     """RGB ``uint8`` colours of strain magnitudes [m/m] on the fixed log scale of an env whose
-    structural limit is ``limit`` [m/m] (:func:`flexsat_gym.viz.scene.strain_colors`)."""
+    structural limit is ``limit`` [m/m] (:func:`flexsat_gym.envs.scene.strain_colors`)."""
     return scene.strain_colors(magnitude, limit)
 
 
@@ -122,8 +124,9 @@ def _plot_range(lo: float, hi: float, n_series: int) -> tuple[float, float]:
     return lo - 0.04 * d, hi + d * frac / (1.0 - frac)
 
 
-def _parse_exaggeration(value) -> float | None:
-    """None for ``"auto"``/None, else a finite number >= 0."""
+def parse_exaggeration(value) -> float | None:
+    """An exaggeration setting checked: None for ``"auto"``/None (chosen per episode), else the
+    number (finite, >= 0); anything else raises ``ValueError``."""
     if value is None or (isinstance(value, str) and value.strip().lower() == "auto"):
         return None
     ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
@@ -133,20 +136,21 @@ def _parse_exaggeration(value) -> float | None:
     return float(value)
 
 
-class RerunRecorder:
-    """Record episodes of a flexible spacecraft to rerun (a file, a spawned viewer, or both).
+@dataclass(frozen=True)
+class RecorderOptions:
+    """What a :class:`RerunRecorder` records and where (checked at construction).
 
-    Args:
-        model: the :class:`~flexsat_gym.dynamics.HybridModel` being simulated.
+    Attributes:
         env_id, task, seed, policy: what is recorded; they name the recording and are stored as
             recording properties (``/__properties/flexsat``).
         path: write an ``.rrd`` file there (parent folders are created). Flushed at the end of
-            every episode, finalised by :meth:`close`.
+            every episode, finalised by :meth:`RerunRecorder.close`.
         spawn: start a rerun viewer and stream to it live (needs a display: without one,
             :class:`~flexsat_gym.viz.NoDisplayError` is raised at once).
             With neither ``path`` nor ``spawn``, a file ``flexsat_<env>_<UTC time>.rrd`` is written
-            in the current folder (headless default), opened at the first :meth:`log_step` (no
-            step, no file); :attr:`path` says where.
+            in the current folder (headless default), opened at the first
+            :meth:`~RerunRecorder.log_step` (no step, no file); :attr:`RerunRecorder.path` says
+            where.
         exaggeration: factor on elastic deflections in the 3-D view, or ``"auto"`` (default):
             chosen per episode so that its peak tip deflection shows at 10-15 % of the wing
             length (the 3-D geometry is then logged when the episode ends).
@@ -160,6 +164,44 @@ class RerunRecorder:
             ``.labels`` (a FlexSat env's ``observation_layout()``): the observation is then
             logged per channel in physical units (``observation/<name>``; m/m as µε) instead
             of as one raw vector (``observation``).
+    """
+
+    env_id: str | None = None
+    task: str | None = None
+    seed: int | None = None
+    policy: str | None = None
+    path: str | Path | None = None
+    spawn: bool = False
+    exaggeration: float | str | None = DEFAULT_EXAGGERATION
+    application_id: str = "flexsat_gym"
+    n_stations: int = 21
+    boresight: Any = (0.0, 0.0, 1.0)
+    strain_limit: float = scene.DEFAULT_STRAIN_LIMIT
+    recording_id: str | None = None
+    observation_layout: Mapping | None = None
+
+    def __post_init__(self) -> None:
+        parse_exaggeration(self.exaggeration)
+        n = self.n_stations
+        if not (isinstance(n, (int, np.integer)) and n >= 2):
+            raise ValueError(f"RerunRecorder.n_stations: expected an integer >= 2, found {n!r}")
+        b = np.asarray(self.boresight, dtype=float).reshape(-1)
+        if b.shape != (3,) or not np.all(np.isfinite(b)) or np.linalg.norm(b) == 0:
+            raise ValueError(f"RerunRecorder.boresight: expected a non-zero 3-vector, "
+                             f"found {self.boresight!r}")
+        lim = self.strain_limit
+        if not (isinstance(lim, (int, float, np.floating)) and np.isfinite(lim) and lim > 0):
+            raise ValueError(f"RerunRecorder.strain_limit: expected a positive number [m/m], "
+                             f"found {lim!r}")
+
+
+class RerunRecorder(contextlib.AbstractContextManager):
+    """Record episodes of a flexible spacecraft to rerun (a file, a spawned viewer, or both).
+
+    Args:
+        model: the :class:`~flexsat_gym.dynamics.HybridModel` being simulated.
+        options: a :class:`RecorderOptions` (what is recorded, where, how it is drawn); or its
+            fields as keywords (``env_id=..., path=...``).
 
     Use::
 
@@ -180,49 +222,51 @@ class RerunRecorder:
         exaggerations: the factor used in each episode so far.
     """
 
-    def __init__(
-        self,
-        model,
-        *,
-        env_id: str | None = None,
-        task: str | None = None,
-        seed: int | None = None,
-        policy: str | None = None,
-        path: str | Path | None = None,
-        spawn: bool = False,
-        exaggeration: float | str | None = DEFAULT_EXAGGERATION,
-        application_id: str = "flexsat_gym",
-        n_stations: int = 21,
-        boresight=(0.0, 0.0, 1.0),
-        strain_limit: float = scene.DEFAULT_STRAIN_LIMIT,
-        recording_id: str | None = None,
-        observation_layout: Mapping | None = None,
-    ) -> None:
+    def __init__(self, model, options: RecorderOptions | None = None, **keywords: Any) -> None:
         rr, rrb = require_rerun()
         self._rr, self._rrb = rr, rrb
-        fixed = _parse_exaggeration(exaggeration)
-        if not (isinstance(n_stations, (int, np.integer)) and n_stations >= 2):
-            raise ValueError(f"RerunRecorder.n_stations: expected an integer >= 2, "
-                             f"found {n_stations!r}")
-        b = np.asarray(boresight, dtype=float).reshape(-1)
-        if b.shape != (3,) or not np.all(np.isfinite(b)) or np.linalg.norm(b) == 0:
-            raise ValueError(f"RerunRecorder.boresight: expected a non-zero 3-vector, "
-                             f"found {boresight!r}")
-        if not (isinstance(strain_limit, (int, float, np.floating)) and np.isfinite(strain_limit)
-                and strain_limit > 0):
-            raise ValueError(f"RerunRecorder.strain_limit: expected a positive number [m/m], "
-                             f"found {strain_limit!r}")
-        if spawn:
+        if options is not None and keywords:
+            raise TypeError("RerunRecorder: give options or their keywords, not both")
+        opts = options if options is not None else RecorderOptions(**keywords)
+        if opts.spawn:
             check_display()             # fail now, with what to do instead
+        self.options = opts
         self.model = model
-        self.env_id, self.task, self.seed, self.policy = env_id, task, seed, policy
+        self.env_id, self.task, self.seed, self.policy = opts.env_id, opts.task, opts.seed, \
+            opts.policy
         #: the fixed factor, or None for "auto" (per episode)
-        self.fixed_exaggeration = fixed
+        self.fixed_exaggeration = parse_exaggeration(opts.exaggeration)
         self.exaggerations: list[float] = []
-        self.application_id = application_id
+        self.application_id = opts.application_id
+        b = np.asarray(opts.boresight, dtype=float).reshape(-1)
         self.boresight = b / np.linalg.norm(b)
-        self.strain_limit = float(strain_limit)
-        sc = model.spacecraft
+        self.strain_limit = float(opts.strain_limit)
+        self.observation_layout = None if opts.observation_layout is None else dict(
+            opts.observation_layout)
+        self._init_geometry(model.spacecraft, int(opts.n_stations))
+        self._init_state(bool(opts.spawn))
+        self.recording = rr.RecordingStream(
+            opts.application_id, recording_id=opts.recording_id or uuid.uuid4().hex)
+        self.recording.set_log_time_enabled(False)   # deterministic files: sim_time, step
+        self.blueprint = self._blueprint()
+        # a viewer gets the layout at once (and again when it changes); a file gets it when the
+        # first episode ends (or at close), so that it usually holds a single, final layout
+        self._blueprint_key = self._layout_key() if opts.spawn else None
+        # the default file is opened at the first step only (a recorder that never logs a step,
+        # e.g. gymnasium's render-mode check, leaves no file behind)
+        path = opts.path
+        self._deferred_file = path is None and not opts.spawn
+        if self._deferred_file:
+            stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
+            name = entity_name(opts.env_id or model.spacecraft.name or "model", "model")
+            path = f"flexsat_{name}_{stamp}.rrd"
+        #: the ``.rrd`` file written (None when only streaming to a viewer)
+        self.path = None if path is None else Path(path)
+        if not self._deferred_file:
+            self._open_sinks(opts.spawn)
+
+    def _init_geometry(self, sc, n_stations: int) -> None:
+        """The appendages' names, entity paths and stations, and the drawing's sizes."""
         self._apps = list(sc.appendages)
         self.appendage_names = appendage_names(sc)
         paths: list[str] = []
@@ -230,22 +274,23 @@ class RerunRecorder:
             e = entity_name(n, f"appendage_{k}")
             paths.append(e if e not in paths else f"{e}_{k}")
         self.appendage_paths = paths
-        self._stations = [np.linspace(0.0, a.length, int(n_stations)) for a in self._apps]
+        self._stations = [np.linspace(0.0, a.length, n_stations) for a in self._apps]
         self._L = max([a.length for a in self._apps], default=1.0)
         self._span = scene.span(sc)
         self._r_hub = float(sc.hub.radius)
         self._arrow_len = max(3.0 * self._r_hub, 0.6 * self._L, 1.0)
+
+    def _init_state(self, spawn: bool) -> None:
+        """What the recorder keeps track of while it records (none of it logged yet)."""
         self._peak_torque = 0.0
         self._static_done = False
         self._closed = False
-        self._spawned = bool(spawn)
+        self._spawned = spawn
         self._reward_names: set[str] = set()
         self._extra_names: dict[str, str] = {}        # entity -> caller's key
         self._obs_channels: list[tuple[str, str]] = []  # (entity, unit)
         self._obs_n: int | None = None
         self._has_target = False
-        self.observation_layout = None if observation_layout is None else dict(
-            observation_layout)
         #: series names for array-valued extras, by key (default ``key[i]``)
         self.series_names: dict[str, list[str]] = {}
         self.episode = -1              # index of the current (or last) episode
@@ -260,24 +305,6 @@ class RerunRecorder:
         #: sim_time [s] of the largest tip deflection of each episode ended so far
         self.peak_times: list[float] = []
         self._peak = (-1.0, 0.0)       # (tip deflection [m], sim_time) of the current episode
-
-        self.recording = rr.RecordingStream(
-            application_id, recording_id=recording_id or uuid.uuid4().hex)
-        self.recording.set_log_time_enabled(False)   # deterministic files: sim_time, step
-        self.blueprint = self._blueprint()
-        # a viewer gets the layout at once (and again when it changes); a file gets it when the
-        # first episode ends (or at close), so that it usually holds a single, final layout
-        self._blueprint_key = self._layout_key() if spawn else None
-        # the default file is opened at the first step only (a recorder that never logs a step,
-        # e.g. gymnasium's render-mode check, leaves no file behind)
-        self._deferred_file = path is None and not spawn
-        if self._deferred_file:
-            stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%d-%H%M%S")
-            path = f"flexsat_{entity_name(env_id or sc.name or 'model', 'model')}_{stamp}.rrd"
-        #: the ``.rrd`` file written (None when only streaming to a viewer)
-        self.path = None if path is None else Path(path)
-        if not self._deferred_file:
-            self._open_sinks(spawn)
 
     def _open_sinks(self, spawn: bool = False) -> None:
         rr = self._rr
@@ -541,7 +568,7 @@ class RerunRecorder:
             self._open_sinks()          # what was logged so far is buffered, and goes there too
         if not self._in_episode:
             self.start_episode()
-        rr, rec, model = self._rr, self.recording, self.model
+        model = self.model
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.shape != (model.nx,):
             raise ValueError(f"RerunRecorder.log_step x: expected a state of {model.nx} numbers, "
@@ -551,13 +578,28 @@ class RerunRecorder:
         self._rr_time(self._offset + float(t))
         self._step += 1
         self._episode_samples += 1
-
         q = np.asarray(model.quaternion(x), dtype=float).reshape(4)
-        R = x[model.sl_R]
-        rec.log("world/spacecraft", rr.Transform3D(
-            translation=R, quaternion=rr.Quaternion(xyzw=[q[1], q[2], q[3], q[0]])))
-        C = _quat_to_matrix(q)
+        self._log_structure(x, q)
+        w = x[model.sl_omega]
+        self.recording.log("plots/body_rates", self._rr.Scalars(np.degrees(w)))
+        self._grow("plots/body_rates", np.degrees(w))
+        if target_quaternion is not None:
+            self._log_target(x, q, target_quaternion)
+        if torque is not None:
+            self._log_torque(torque)
+        if observation is not None:
+            self._log_observation(np.asarray(observation, dtype=float).reshape(-1))
+        if reward_terms:
+            self._log_reward_terms(reward_terms)
+        if extras:
+            self._log_extras(extras)
 
+    def _log_structure(self, x: np.ndarray, q: np.ndarray) -> None:
+        """The hub pose, the 3-D geometry (or its buffering until the episode's end), and each
+        appendage's root strain and tip deflection."""
+        rr, rec, model = self._rr, self.recording, self.model
+        rec.log("world/spacecraft", rr.Transform3D(
+            translation=x[model.sl_R], quaternion=rr.Quaternion(xyzw=[q[1], q[2], q[3], q[0]])))
         if self.fixed_exaggeration is not None:
             self._log_geometry(x, self.fixed_exaggeration)
         else:
@@ -573,67 +615,66 @@ class RerunRecorder:
             self._grow("plots/strain", root_eps * 1e6, n2)
             self._grow("plots/tip_deflection", tip * 1e3, n2)
 
-        w = x[model.sl_omega]
-        rec.log("plots/body_rates", rr.Scalars(np.degrees(w)))
-        self._grow("plots/body_rates", np.degrees(w))
+    def _log_target(self, x: np.ndarray, q: np.ndarray, target_quaternion) -> None:
+        """The target: a ghost of the spacecraft at the target attitude, and the attitude and
+        pointing errors."""
+        rr, rec = self._rr, self.recording
+        qt = np.asarray(target_quaternion, dtype=float).reshape(4)
+        qt = qt / np.linalg.norm(qt)
+        if not self._has_target:
+            self._has_target = True
+            self._log_target_ghost()
+        rec.log("world/target", rr.Transform3D(
+            translation=x[self.model.sl_R],
+            quaternion=rr.Quaternion(xyzw=[qt[1], qt[2], qt[3], qt[0]])))
+        bore = _quat_to_matrix(q) @ self.boresight
+        tgt = _quat_to_matrix(qt) @ self.boresight
+        att = _quat_angle_deg(q, qt)
+        rec.log("plots/attitude_error", rr.Scalars(att))
+        cosang = float(np.clip(bore @ tgt, -1.0, 1.0))
+        pe = float(np.degrees(np.arccos(cosang)))
+        rec.log("plots/pointing_error", rr.Scalars(pe))
+        self._grow("plots", [att, pe])
 
-        # target: a ghost of the spacecraft at the target attitude
-        if target_quaternion is not None:
-            qt = np.asarray(target_quaternion, dtype=float).reshape(4)
-            qt = qt / np.linalg.norm(qt)
-            if not self._has_target:
-                self._has_target = True
-                self._log_target_ghost()
-            rec.log("world/target", rr.Transform3D(
-                translation=R, quaternion=rr.Quaternion(xyzw=[qt[1], qt[2], qt[3], qt[0]])))
-            bore = C @ self.boresight
-            tgt = _quat_to_matrix(qt) @ self.boresight
-            att = _quat_angle_deg(q, qt)
-            rec.log("plots/attitude_error", rr.Scalars(att))
-            cosang = float(np.clip(bore @ tgt, -1.0, 1.0))
-            pe = float(np.degrees(np.arccos(cosang)))
-            rec.log("plots/pointing_error", rr.Scalars(pe))
-            self._grow("plots", [att, pe])
+    def _log_torque(self, torque) -> None:
+        """The commanded torque: an arrow scaled to the largest so far, and its plot."""
+        rr, rec = self._rr, self.recording
+        tau = np.asarray(torque, dtype=float).reshape(3)
+        mag = float(np.linalg.norm(tau))
+        self._peak_torque = max(self._peak_torque, mag)
+        scale = self._arrow_len / max(self._peak_torque, 1e-12)
+        rec.log("world/spacecraft/torque", rr.Arrows3D(
+            vectors=[tau * scale], colors=[[255, 0, 255]], radii=0.05))
+        rec.log("plots/torque", rr.Scalars(tau))
+        self._grow("plots/torque", tau)
 
-        # torque
-        if torque is not None:
-            tau = np.asarray(torque, dtype=float).reshape(3)
-            mag = float(np.linalg.norm(tau))
-            self._peak_torque = max(self._peak_torque, mag)
-            scale = self._arrow_len / max(self._peak_torque, 1e-12)
-            rec.log("world/spacecraft/torque", rr.Arrows3D(
-                vectors=[tau * scale], colors=[[255, 0, 255]], radii=0.05))
-            rec.log("plots/torque", rr.Scalars(tau))
-            self._grow("plots/torque", tau)
+    def _log_reward_terms(self, reward_terms: Mapping[str, float]) -> None:
+        rr, rec = self._rr, self.recording
+        for key, v in reward_terms.items():
+            name = entity_name(key, "term")
+            if name not in self._reward_names:
+                self._reward_names.add(name)
+                rec.log(f"plots/reward/{name}", rr.SeriesLines(names=[str(key)]), static=True)
+            rec.log(f"plots/reward/{name}", rr.Scalars(float(v)))
+            self._grow("plots/reward", [float(v)], len(self._reward_names))
 
-        if observation is not None:
-            self._log_observation(np.asarray(observation, dtype=float).reshape(-1))
-
-        if reward_terms:
-            for key, v in reward_terms.items():
-                name = entity_name(key, "term")
-                if name not in self._reward_names:
-                    self._reward_names.add(name)
-                    rec.log(f"plots/reward/{name}", rr.SeriesLines(names=[str(key)]),
-                            static=True)
-                rec.log(f"plots/reward/{name}", rr.Scalars(float(v)))
-                self._grow("plots/reward", [float(v)], len(self._reward_names))
-        if extras:
-            for key, v in extras.items():
-                arr = np.asarray(v, dtype=float).reshape(-1)
-                if key == "strain_gauges":
-                    ent, arr = "plots/strain_gauges", arr * 1e6     # m/m -> µε
-                else:
-                    ent = f"plots/extras/{entity_name(key, 'extra')}"
-                if ent not in self._extra_names:
-                    self._extra_names[ent] = str(key)
-                    names = self.series_names.get(key)
-                    if names is None or len(names) != arr.size:
-                        names = [str(key)] if arr.size == 1 else [f"{key}[{i}]"
-                                                                  for i in range(arr.size)]
-                    rec.log(ent, rr.SeriesLines(names=list(names)), static=True)
-                rec.log(ent, rr.Scalars(arr))
-                self._grow(ent, arr)
+    def _log_extras(self, extras: dict) -> None:
+        rr, rec = self._rr, self.recording
+        for key, v in extras.items():
+            arr = np.asarray(v, dtype=float).reshape(-1)
+            if key == "strain_gauges":
+                ent, arr = "plots/strain_gauges", arr * 1e6     # m/m -> µε
+            else:
+                ent = f"plots/extras/{entity_name(key, 'extra')}"
+            if ent not in self._extra_names:
+                self._extra_names[ent] = str(key)
+                names = self.series_names.get(key)
+                if names is None or len(names) != arr.size:
+                    names = [str(key)] if arr.size == 1 else [f"{key}[{i}]"
+                                                              for i in range(arr.size)]
+                rec.log(ent, rr.SeriesLines(names=list(names)), static=True)
+            rec.log(ent, rr.Scalars(arr))
+            self._grow(ent, arr)
 
     def _grow(self, plot: str, values, n_series: int | None = None) -> None:
         """Widen the y range of ``plot`` (a view origin) to hold ``values``."""
@@ -739,9 +780,6 @@ class RerunRecorder:
             self._flush()
         self.recording.disconnect()
         self._closed = True
-
-    def __enter__(self) -> RerunRecorder:
-        return self
 
     def __exit__(self, *exc) -> None:
         self.close()

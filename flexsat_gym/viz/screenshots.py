@@ -5,7 +5,7 @@ baseline) up to the time of the screenshot (a Slew's peak tip deflection; a Vibr
 after the first second), serves each with the web viewer bundled in rerun-sdk, opens it in
 headless Chromium and saves the screenshots::
 
-    python -m flexsat_gym.viz.screenshots --out docs/images
+    python -m flexsat_gym.cli.screenshots --out docs/images
 
 Needs the ``viz`` extra, the ``playwright`` package and Chromium (see
 :mod:`flexsat_gym.viz.browser`). Takes one to two minutes per task on a laptop CPU.
@@ -13,11 +13,15 @@ Needs the ``viz`` extra, the ``playwright`` package and Chromium (see
 
 from __future__ import annotations
 
-import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-__all__ = ["TASKS", "record_task", "main"]
+__all__ = ["TASKS", "PolicyResolver", "record_task", "take_screenshots"]
+
+#: ``resolve(policy name, env) -> (policy object, name)``: how the caller builds a policy.
+PolicyResolver = Callable[[str, Any], tuple[Any, str]]
 
 #: (env id, policy, file stem, earliest time [s] of the screenshot) of each screenshot: the
 #: screenshot shows the largest tip deflection from that time on (a free vibration's largest is
@@ -46,57 +50,53 @@ def _peak_time(rrd: Path, after: float) -> float:
     return best_t
 
 
-def record_task(task: str, out: Path, seed: int = 0, max_steps: int | None = None) -> float:
+def record_task(task: str, out: Path, resolve: PolicyResolver, seed: int = 0,
+                max_steps: int | None = None) -> float:
     """Record one episode of ``task`` (a key of :data:`TASKS`) to ``out`` (.rrd), ending at the
     time of the screenshot (the viewer opens a recording at its end); returns that time [s].
-    The episode is run twice: once to find the time."""
-    from .rollout import record_rollouts
+    ``resolve(name, env) -> (policy, name)`` builds the task's policy on the env (e.g.
+    ``flexsat_gym.agents.policies.resolve_policy``). The episode is run twice: once to find the
+    time."""
+    from .rollout import RolloutOptions, make_env, record_rollouts
 
     env_id, policy, _, after = TASKS[task]
-    first = record_rollouts(env_id, policy, seed=seed, out=out, max_steps=max_steps)
+
+    def run(n: int | None) -> dict:
+        env = make_env(env_id)
+        try:
+            pol, name = resolve(policy, env)
+            return record_rollouts(env, pol, RolloutOptions(seed=seed, out=out, max_steps=n),
+                                   name=name)
+        finally:
+            env.close()
+
+    first = run(max_steps)
     dt = first["dt"]
     n = min(first["lengths"][0], max(1, int(round(_peak_time(Path(out), after) / dt))))
-    record_rollouts(env_id, policy, seed=seed, out=out, max_steps=n)
+    run(n)
     return n * dt
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m flexsat_gym.viz.screenshots",
-        description="Record a Vibration and a Slew episode and save screenshots of them in the "
-                    "rerun web viewer (headless Chromium), time cursor at the peak tip "
-                    "deflection.")
-    p.add_argument("--out", type=Path, default=Path("docs/images"), metavar="DIR",
-                   help="folder for the PNGs and the recordings (default docs/images)")
-    p.add_argument("--tasks", nargs="+", choices=sorted(TASKS), default=["vibration", "slew"],
-                   help="which screenshots (default: both)")
-    p.add_argument("--seed", type=int, default=0, help="reset seed of the episode (default 0)")
-    p.add_argument("--size", type=int, nargs=2, default=(1600, 900), metavar=("W", "H"),
-                   help="page size in pixels (default 1600 900)")
-    p.add_argument("--keep-rrd", action="store_true",
-                   help="keep the recordings next to the PNGs (default: deleted)")
-    args = p.parse_args(argv)
+def take_screenshots(tasks, out: Path, resolve: PolicyResolver, seed: int = 0,
+                     size: tuple[int, int] = (1600, 900), keep_rrd: bool = False) -> int:
+    """Record each task of ``tasks`` and save its screenshot ``<out>/<stem>.png`` (progress on
+    stdout); 0, or 2 when no browser can be driven (the reason on stderr)."""
     from .browser import BrowserUnavailable, capture
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    for task in args.tasks:
+    out.mkdir(parents=True, exist_ok=True)
+    for task in tasks:
         env_id, policy, stem, _ = TASKS[task]
-        rrd = args.out / f"{stem}.rrd"
-        print(f"[{task}] recording {env_id} with policy {policy} (seed {args.seed}) ...",
-              flush=True)
-        t = record_task(task, rrd, seed=args.seed)
-        png = args.out / f"{stem}.png"
+        rrd = out / f"{stem}.rrd"
+        print(f"[{task}] recording {env_id} with policy {policy} (seed {seed}) ...", flush=True)
+        t = record_task(task, rrd, resolve, seed=seed)
+        png = out / f"{stem}.png"
         print(f"[{task}] screenshot at sim_time {t:.2f} s ...", flush=True)
         try:
-            capture(rrd, png, width=args.size[0], height=args.size[1])
+            capture(rrd, png, width=size[0], height=size[1])
         except BrowserUnavailable as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
-        if not args.keep_rrd:
+        if not keep_rrd:
             rrd.unlink()
         print(f"[{task}] saved {png}", flush=True)
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

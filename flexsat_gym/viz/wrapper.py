@@ -20,16 +20,23 @@ of a ``SyncVectorEnv`` / ``AsyncVectorEnv``::
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from .recorder import DEFAULT_EXAGGERATION, entity_name
-from .rollout import env_meta, env_sample, recorder_limits, sample_from_info
+from flexsat_gym.envs.naming import entity_name
 
-__all__ = ["RecordEpisodes", "RecordSubEnv", "record_sub_env", "capped_cubic_schedule"]
+from .recorder import DEFAULT_EXAGGERATION, RerunRecorder, parse_exaggeration
+from .rerun_sdk import require_rerun
+from .samples import env_meta, env_sample, has_time, recorder_limits, sample_from_info
+
+__all__ = ["RecordEpisodes", "RecordSubEnv", "EpisodeRecordingOptions", "record_sub_env",
+           "capped_cubic_schedule"]
 
 
 def capped_cubic_schedule(episode: int) -> bool:
@@ -39,13 +46,11 @@ def capped_cubic_schedule(episode: int) -> bool:
     return episode % 1000 == 0
 
 
-class RecordEpisodes(gym.Wrapper):
-    """Record chosen episodes of a FlexSat env with rerun, one ``.rrd`` file per episode.
+@dataclass(frozen=True)
+class EpisodeRecordingOptions:
+    """Which episodes the recording wrappers record, and how (checked by the wrapper).
 
-    Args:
-        env: a FlexSat env (``env.unwrapped.model`` is its HybridModel; ``info["state"]`` the
-            true state).
-        folder: where the files go (created): ``<folder>/<prefix>-episode-<i>.rrd``.
+    Attributes:
         every: record every k-th episode (0, k, 2k, ...).
         episodes: record exactly these episode indices (0-based, counted from the first reset).
         episode_trigger: ``f(episode_index) -> bool``. At most one of every / episodes /
@@ -54,26 +59,48 @@ class RecordEpisodes(gym.Wrapper):
         policy: a label stored in the recordings.
         exaggeration: deflection factor in the 3-D view (``"auto"``: chosen per episode).
         spawn: also stream each recorded episode to a (spawned) viewer.
+    """
+
+    every: int | None = None
+    episodes: Iterable[int] | None = None
+    episode_trigger: Callable[[int], bool] | None = None
+    name_prefix: str | None = None
+    policy: str | None = None
+    exaggeration: float | str = DEFAULT_EXAGGERATION
+    spawn: bool = False
+
+
+def _options(owner: str, options: EpisodeRecordingOptions | None,
+             keywords: dict) -> EpisodeRecordingOptions:
+    """``options``, or the options given as keywords."""
+    if options is not None and keywords:
+        raise TypeError(f"{owner}: give options or their keywords, not both")
+    return options if options is not None else EpisodeRecordingOptions(**keywords)
+
+
+class RecordEpisodes(gym.Wrapper):
+    """Record chosen episodes of a FlexSat env with rerun, one ``.rrd`` file per episode.
+
+    Args:
+        env: a FlexSat env (``env.unwrapped.model`` is its HybridModel; ``info["state"]`` the
+            true state).
+        folder: where the files go (created): ``<folder>/<prefix>-episode-<i>.rrd``.
+        options: an :class:`EpisodeRecordingOptions` (which episodes, file prefix, policy label,
+            exaggeration, spawn); or its fields as keywords (``every=10``, ...).
 
     Attributes:
         episode_index: index of the current episode (-1 before the first reset).
         recorded_paths: the files written so far (complete once the episode ended).
     """
 
-    def __init__(self, env: gym.Env, folder: str | Path = "recordings", *,
-                 every: int | None = None, episodes: Iterable[int] | None = None,
-                 episode_trigger: Callable[[int], bool] | None = None,
-                 name_prefix: str | None = None, policy: str | None = None,
-                 exaggeration: float | str = DEFAULT_EXAGGERATION, spawn: bool = False) -> None:
+    def __init__(self, env: gym.Env, folder: str | Path = "recordings",
+                 options: EpisodeRecordingOptions | None = None, **keywords: Any) -> None:
         super().__init__(env)
-        from ._rerun import require_rerun
-
         require_rerun()   # fail now, not at the first recorded episode
         if not hasattr(env.unwrapped, "model"):
             raise ValueError("RecordEpisodes: expected a FlexSat env (env.unwrapped.model), "
                              f"found {type(env.unwrapped).__name__}")
-        self._episodes = _EpisodeFiles(env, folder, every, episodes, episode_trigger,
-                                       name_prefix, policy, exaggeration, spawn,
+        self._episodes = _EpisodeFiles(env, folder, _options("RecordEpisodes", options, keywords),
                                        "RecordEpisodes")
         self._n = 0
 
@@ -89,7 +116,7 @@ class RecordEpisodes(gym.Wrapper):
         self._n = 0
         rec = self._episodes.begin(self.env.unwrapped.model, seed)
         if rec is not None:
-            rec.log_step(**env_sample(self, obs, info, t=None if _has_t(info) else 0.0))
+            rec.log_step(**env_sample(self, obs, info, t=None if has_time(info) else 0.0))
         return obs, info
 
     def step(self, action):
@@ -97,7 +124,7 @@ class RecordEpisodes(gym.Wrapper):
         self._n += 1
         rec = self._episodes.rec
         if rec is not None:
-            t = None if _has_t(info) else self._n * float(self.env.unwrapped.model.dt)
+            t = None if has_time(info) else self._n * float(self.env.unwrapped.model.dt)
             rec.log_step(**env_sample(self, obs, info, action, t=t))
             if terminated or truncated:
                 self._episodes.finish(terminated=bool(terminated))
@@ -111,11 +138,9 @@ class RecordEpisodes(gym.Wrapper):
 class _EpisodeFiles:
     """Which episodes to record, and the recorder of the current one (shared by the wrappers)."""
 
-    def __init__(self, env, folder, every, episodes, episode_trigger, name_prefix, policy,
-                 exaggeration, spawn, owner: str) -> None:
-        from ._rerun import require_rerun
-
+    def __init__(self, env, folder, options: EpisodeRecordingOptions, owner: str) -> None:
         require_rerun()   # fail now, not at the first recorded episode
+        every, episodes, episode_trigger = options.every, options.episodes, options.episode_trigger
         if sum(v is not None for v in (every, episodes, episode_trigger)) > 1:
             raise ValueError(f"{owner}: give at most one of every, episodes, episode_trigger")
         if every is not None:
@@ -130,13 +155,13 @@ class _EpisodeFiles:
         else:
             trigger = capped_cubic_schedule
         self.trigger = trigger
-        from .recorder import _parse_exaggeration
-
-        _parse_exaggeration(exaggeration)            # a bad value fails now, not at an episode
+        parse_exaggeration(options.exaggeration)    # a bad value fails now, not at an episode
         self.folder = Path(folder)
         self.meta = env_meta(env)
-        self.prefix = name_prefix or entity_name(self.meta["env_id"] or "flexsat", "flexsat")
-        self.policy, self.exaggeration, self.spawn = policy, exaggeration, bool(spawn)
+        self.prefix = options.name_prefix or entity_name(self.meta["env_id"] or "flexsat",
+                                                         "flexsat")
+        self.policy, self.exaggeration = options.policy, options.exaggeration
+        self.spawn = bool(options.spawn)
         self.index = -1
         self.paths: list[Path] = []
         self.rec = None
@@ -147,8 +172,6 @@ class _EpisodeFiles:
         self.index += 1
         if not self.trigger(self.index):
             return None
-        from .recorder import RerunRecorder
-
         path = self.folder / f"{self.prefix}-episode-{self.index}.rrd"
         m = self.meta
         self.rec = RerunRecorder(model, env_id=m["env_id"], task=m["task"], seed=seed,
@@ -173,29 +196,27 @@ class RecordSubEnv(gym.vector.VectorWrapper):
 
     Works with the native ``FlexSatVectorEnv`` (both autoreset modes) and with gymnasium's
     ``SyncVectorEnv`` of FlexSat envs (batched infos with ``state``, ``time``, ...). The other
-    arguments are those of :class:`RecordEpisodes`; the recorded episode's seed is the sub-env's
-    reset seed (``seed + index`` for an int seed) for the first episode, None after autoresets.
+    arguments are those of :class:`RecordEpisodes` (``options``, or its fields as keywords);
+    the recorded episode's seed is the sub-env's reset seed (``seed + index`` for an int seed)
+    for the first episode, None after autoresets.
     Files: ``<folder>/<prefix>-episode-<i>.rrd``, the prefix defaulting to ``<env id>-env<index>``.
     """
 
-    def __init__(self, env: gym.vector.VectorEnv, folder: str | Path = "recordings", *,
-                 index: int = 0, every: int | None = None,
-                 episodes: Iterable[int] | None = None,
-                 episode_trigger: Callable[[int], bool] | None = None,
-                 name_prefix: str | None = None, policy: str | None = None,
-                 exaggeration: float | str = DEFAULT_EXAGGERATION, spawn: bool = False) -> None:
+    def __init__(self, env: gym.vector.VectorEnv, folder: str | Path = "recordings",
+                 options: EpisodeRecordingOptions | None = None, *, index: int = 0,
+                 **keywords: Any) -> None:
         super().__init__(env)
+        opts = _options("RecordSubEnv", options, keywords)
         n = env.num_envs
         if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or \
                 not 0 <= index < n:
             raise ValueError(f"RecordSubEnv.index: expected 0 <= index < {n}, found {index!r}")
         self.index = int(index)
-        if name_prefix is None:
+        if opts.name_prefix is None:
             spec = getattr(env, "spec", None) or getattr(env.unwrapped, "spec", None)
             base = entity_name(getattr(spec, "id", None) or "flexsat", "flexsat")
-            name_prefix = f"{base}-env{self.index}"
-        self._episodes = _EpisodeFiles(env, folder, every, episodes, episode_trigger,
-                                       name_prefix, policy, exaggeration, spawn, "RecordSubEnv")
+            opts = dataclasses.replace(opts, name_prefix=f"{base}-env{self.index}")
+        self._episodes = _EpisodeFiles(env, folder, opts, "RecordSubEnv")
         mode = env.metadata.get("autoreset_mode", gym.vector.AutoresetMode.NEXT_STEP)
         self._same_step = mode == gym.vector.AutoresetMode.SAME_STEP
         self._pending_reset = False
@@ -214,7 +235,7 @@ class RecordSubEnv(gym.vector.VectorWrapper):
     def _begin(self, obs, info, seed) -> None:
         rec = self._episodes.begin(self._model(), seed)
         if rec is not None:
-            rec.log_step(**sample_from_info(obs, info, t=None if _has_t(info) else 0.0))
+            rec.log_step(**sample_from_info(obs, info, t=None if has_time(info) else 0.0))
 
     def reset(self, *, seed=None, options=None):
         obs, infos = self.env.reset(seed=seed, options=options)
@@ -272,10 +293,6 @@ def _unbatch(info: dict, i: int) -> dict:
         else:
             out[k] = v
     return out
-
-
-def _has_t(info: dict) -> bool:
-    return any(info.get(k) is not None for k in ("t", "time", "sim_time"))
 
 
 def record_sub_env(env_fns: Sequence[Callable[[], gym.Env]], folder: str | Path = "recordings",

@@ -222,22 +222,33 @@ def render_rgb(model, x, q_target, size: int = DEFAULT_SIZE, deflection_scale: f
 
 
 def _draw(model, x, q_target, t, a, limit, cam: _Camera, size: int) -> np.ndarray:
+    """The frame: the target outline, the panels and hub (far triangles first), the text."""
     img = np.empty((size, size, 3), np.uint8)
     img[:] = _BG
-    sc = model.spacecraft
-    C = model.body_to_inertial(x)
     R = x[model.sl_R]
-    Ct = quat_to_matrix(np.asarray(q_target, float) / np.linalg.norm(q_target))
-    r_hub = float(sc.hub.radius)
+    _draw_target(img, model.spacecraft, q_target, R, cam)
+    _draw_spacecraft(img, model, x, a, limit, cam)
+    _draw_annotations(img, model.spacecraft, t, a, limit, cam, size)
+    return img
 
-    # the target: an outline of the undeformed spacecraft at the target attitude
+
+def _draw_target(img, sc, q_target, R, cam: _Camera) -> None:
+    """The target: an outline of the undeformed spacecraft at the target attitude."""
+    Ct = quat_to_matrix(np.asarray(q_target, float) / np.linalg.norm(q_target))
     for app in sc.appendages:
         half = 0.5 * scene.panel_width(app) * app.bending_axis
         p0, p1 = app.root, app.root + app.length * app.axis
         ring = np.stack([p0 - half, p1 - half, p1 + half, p0 + half, p0 - half]) @ Ct.T + R
         _polyline(img, cam.project(ring)[0], _GHOST, width=2)
 
-    # triangles of the panels and the hub, far ones first
+
+def _draw_spacecraft(img, model, x, a, limit, cam: _Camera) -> None:
+    """Triangles of the panels (strain colours, deflection exaggerated by ``a``) and the hub,
+    far ones first."""
+    sc = model.spacecraft
+    C = model.body_to_inertial(x)
+    R = x[model.sl_R]
+    r_hub = float(sc.hub.radius)
     tris: list[tuple[float, np.ndarray, np.ndarray]] = []
     for k, app in enumerate(sc.appendages):
         s = np.linspace(0.0, app.length, _N_STATIONS)
@@ -259,7 +270,9 @@ def _draw(model, x, q_target, t, a, limit, cam: _Camera, size: int) -> np.ndarra
         _fill_triangle(img, p[0], p[1], p[2], c)
     _polyline(img, np.vstack([hull, hull[:1]]), (_HUB * 0.6).astype(np.uint8), width=1)
 
-    # text: time and exaggeration; a length scale bar; the strain legend
+
+def _draw_annotations(img, sc, t, a, limit, cam: _Camera, size: int) -> None:
+    """Time and exaggeration; a length scale bar; the strain legend."""
     sc_ = max(1, size // 240)
     _text(img, 8, 8, f"t = {t:.2f} s", scale=sc_)
     _text(img, 8, 8 + 10 * sc_, f"deflection x{a:g}", scale=sc_)
@@ -281,7 +294,6 @@ def _draw(model, x, q_target, t, a, limit, cam: _Camera, size: int) -> np.ndarra
     hi = stops[-1][0].replace(" limit", "")
     _text(img, x0, y - 10 * sc_, lo, scale=sc_)
     _text(img, x0 + w_bar - _text_width(hi, sc_), y - 10 * sc_, hi, scale=sc_)
-    return img
 
 
 def _nice_length(v: float) -> float:

@@ -195,6 +195,30 @@ def test_recorder_validation_and_closed(model, tmp_path):
     assert read_rrd(tmp_path / "b.rrd").n_blueprints == 1
 
 
+def test_recorder_options_object_or_keywords(model, tmp_path):
+    from flexsat_gym.viz import RecorderOptions
+
+    opts = RecorderOptions(env_id="FlexSat-Test-v0", seed=5, policy="p", path=tmp_path / "o.rrd",
+                           exaggeration=30.0, boresight=(0.0, 0.0, 2.0))
+    with RerunRecorder(model, opts) as rec:
+        rec.log_step(0.0, model.state(), None)
+    assert rec.options is opts and rec.fixed_exaggeration == 30.0
+    np.testing.assert_allclose(rec.boresight, [0.0, 0.0, 1.0], atol=0)
+    p = read_rrd(tmp_path / "o.rrd").properties
+    assert (p["env_id"], p["seed"], p["policy"], p["exaggeration"]) == ("FlexSat-Test-v0", 5,
+                                                                         "p", 30.0)
+    with pytest.raises(TypeError, match="not both"):
+        RerunRecorder(model, opts, seed=1)
+    with pytest.raises(ValueError, match="n_stations: expected an integer >= 2"):
+        RecorderOptions(n_stations=1)
+    with pytest.raises(ValueError, match="boresight: expected a non-zero 3-vector"):
+        RecorderOptions(boresight=(0.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="strain_limit: expected a positive number"):
+        RecorderOptions(strain_limit=0.0)
+    with pytest.raises(TypeError):
+        RerunRecorder(model, no_such_option=1)
+
+
 def test_default_path_is_a_file_in_cwd(model, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     with RerunRecorder(model, env_id="FlexSat-Vibration-v0") as rec:   # no step: no file

@@ -14,6 +14,7 @@ Importing this package needs no rerun; creating a recorder without rerun-sdk rai
 * :func:`read_rrd` — read a recording back with rerun's reader (tests, scripts).
 """
 
+from .readback import read_rrd
 from .recorder import (
     DEFAULT_EXAGGERATION,
     RecorderOptions,
@@ -30,25 +31,13 @@ from .rerun_sdk import (
     require_rerun,
     rerun_available,
 )
+from .rollout import RolloutOptions, record_rollouts
+from .wrapper import EpisodeRecordingOptions, RecordEpisodes, RecordSubEnv, record_sub_env
 
 __all__ = [
     "RerunRecorder", "RecorderOptions", "DEFAULT_EXAGGERATION", "parse_exaggeration",
     "RerunNotInstalledError", "INSTALL_HINT", "require_rerun", "rerun_available", "NoDisplayError",
     "display_problem", "appendage_centerline", "strain_colors",
-    "RecordEpisodes", "RecordSubEnv", "record_sub_env", "record_rollouts", "RolloutOptions",
-    "read_rrd",
+    "RecordEpisodes", "RecordSubEnv", "EpisodeRecordingOptions", "record_sub_env",
+    "record_rollouts", "RolloutOptions", "read_rrd",
 ]
-
-_LAZY = {
-    "RecordEpisodes": ".wrapper", "RecordSubEnv": ".wrapper", "record_sub_env": ".wrapper",
-    "record_rollouts": ".rollout", "RolloutOptions": ".rollout",
-    "read_rrd": ".readback",
-}
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

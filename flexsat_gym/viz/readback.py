@@ -79,7 +79,7 @@ class RrdContents:
 def read_rrd(path: str | Path) -> RrdContents:
     """Read the (first) recording of an ``.rrd`` file into :class:`RrdContents`."""
     rr, _ = require_rerun()
-    import pyarrow as pa
+    import pyarrow as pa  # comes with rerun-sdk (the viz extra)
 
     reader = rr.chunk.RrdReader(str(path))
     recs = reader.recordings()

@@ -63,6 +63,7 @@ from typing import Any
 
 import numpy as np
 
+from flexsat_gym import __version__
 from flexsat_gym.dynamics.rotations import quat_to_matrix
 from flexsat_gym.envs import scene
 from flexsat_gym.envs.naming import BENDING_DIRECTIONS, appendage_names, entity_name, gauge_label
@@ -419,8 +420,6 @@ class RerunRecorder(contextlib.AbstractContextManager):
 
     def _send_properties(self) -> None:
         rr = self._rr
-        from flexsat_gym import __version__
-
         ex: Any = self.fixed_exaggeration
         if ex is None:
             ex = (self.exaggerations[0] if len(self.exaggerations) == 1

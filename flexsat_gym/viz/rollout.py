@@ -9,9 +9,12 @@ name (``zero``, ``pd``, ...) or a saved model's path into one is the caller's bu
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import gymnasium as gym
 
 from flexsat_gym.envs.episodes import policy_name, run_episode
 from flexsat_gym.util.progress import Meter
@@ -53,10 +56,6 @@ class RolloutOptions:
 def make_env(env_id: str, **kwargs):
     """``gymnasium.make(env_id, **kwargs)`` after importing flexsat_gym (and its envs), so that
     a bare ``FlexSat-...`` id is registered."""
-    import importlib
-
-    import gymnasium as gym
-
     if ":" not in env_id:
         importlib.import_module("flexsat_gym")
         try:

@@ -18,6 +18,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from .readback import read_rrd
+from .rollout import RolloutOptions, make_env, record_rollouts
+
 __all__ = ["TASKS", "PolicyResolver", "record_task", "take_screenshots"]
 
 #: ``resolve(policy name, env) -> (policy object, name)``: how the caller builds a policy.
@@ -34,10 +39,6 @@ TASKS = {
 
 def _peak_time(rrd: Path, after: float) -> float:
     """sim_time [s] of the largest tip deflection at or after ``after`` in a recording."""
-    import numpy as np
-
-    from .readback import read_rrd
-
     data = read_rrd(rrd)
     best_t, best = after, -1.0
     for e in sorted(data.entity_paths):
@@ -57,8 +58,6 @@ def record_task(task: str, out: Path, resolve: PolicyResolver, seed: int = 0,
     ``resolve(name, env) -> (policy, name)`` builds the task's policy on the env (e.g.
     ``flexsat_gym.agents.policies.resolve_policy``). The episode is run twice: once to find the
     time."""
-    from .rollout import RolloutOptions, make_env, record_rollouts
-
     env_id, policy, _, after = TASKS[task]
 
     def run(n: int | None) -> dict:
@@ -81,7 +80,7 @@ def take_screenshots(tasks, out: Path, resolve: PolicyResolver, seed: int = 0,
                      size: tuple[int, int] = (1600, 900), keep_rrd: bool = False) -> int:
     """Record each task of ``tasks`` and save its screenshot ``<out>/<stem>.png`` (progress on
     stdout); 0, or 2 when no browser can be driven (the reason on stderr)."""
-    from .browser import BrowserUnavailable, capture
+    from .browser import BrowserUnavailable, capture  # needs playwright (optional)
 
     out.mkdir(parents=True, exist_ok=True)
     for task in tasks:

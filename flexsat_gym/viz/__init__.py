@@ -4,15 +4,26 @@ Importing this package needs no rerun; creating a recorder without rerun-sdk rai
 :class:`RerunNotInstalledError` ("install flexsat-gym[viz]").
 
 * :class:`RerunRecorder` — log a spacecraft's episodes (3-D view + time series on ``sim_time``)
-  to an ``.rrd`` file or a live viewer; what ``render_mode="rerun"`` uses.
+  to an ``.rrd`` file or a live viewer (:class:`RecorderOptions`); what ``render_mode="rerun"``
+  uses (:class:`~flexsat_gym.viz.render_mode.RerunRenderMode`).
 * :class:`RecordEpisodes` — a gymnasium wrapper recording chosen episodes of a FlexSat env
   (every k-th, or a list) to one ``.rrd`` file each; :class:`RecordSubEnv` /
   :func:`record_sub_env` for one sub-env of a vector env.
-* :func:`record_rollouts` — run a policy or baseline and record it (``flexsat viz``).
+* :func:`record_rollouts` — run a policy object and record it (``flexsat viz``), with
+  :class:`RolloutOptions`.
 * :func:`read_rrd` — read a recording back with rerun's reader (tests, scripts).
 """
 
-from ._rerun import (
+from .readback import read_rrd
+from .recorder import (
+    DEFAULT_EXAGGERATION,
+    RecorderOptions,
+    RerunRecorder,
+    appendage_centerline,
+    parse_exaggeration,
+    strain_colors,
+)
+from .rerun_sdk import (
     INSTALL_HINT,
     NoDisplayError,
     RerunNotInstalledError,
@@ -20,25 +31,13 @@ from ._rerun import (
     require_rerun,
     rerun_available,
 )
-from .recorder import DEFAULT_EXAGGERATION, RerunRecorder, appendage_centerline, strain_colors
+from .rollout import RolloutOptions, record_rollouts
+from .wrapper import EpisodeRecordingOptions, RecordEpisodes, RecordSubEnv, record_sub_env
 
 __all__ = [
-    "RerunRecorder", "DEFAULT_EXAGGERATION", "RerunNotInstalledError", "INSTALL_HINT",
-    "require_rerun", "rerun_available", "NoDisplayError", "display_problem", "appendage_centerline", "strain_colors",
-    "RecordEpisodes", "RecordSubEnv", "record_sub_env", "record_rollouts", "resolve_policy",
-    "read_rrd",
+    "RerunRecorder", "RecorderOptions", "DEFAULT_EXAGGERATION", "parse_exaggeration",
+    "RerunNotInstalledError", "INSTALL_HINT", "require_rerun", "rerun_available", "NoDisplayError",
+    "display_problem", "appendage_centerline", "strain_colors",
+    "RecordEpisodes", "RecordSubEnv", "EpisodeRecordingOptions", "record_sub_env",
+    "record_rollouts", "RolloutOptions", "read_rrd",
 ]
-
-_LAZY = {
-    "RecordEpisodes": ".wrapper", "RecordSubEnv": ".wrapper", "record_sub_env": ".wrapper",
-    "record_rollouts": ".rollout", "resolve_policy": ".rollout",
-    "read_rrd": ".readback",
-}
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name], __name__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

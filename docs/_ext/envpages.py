@@ -117,11 +117,11 @@ def _preset_comment(name) -> str:
     if not isinstance(name, str):
         return ""
     try:
-        from flexsat_gym.envs.config import _preset_dir, env_presets
+        from flexsat_gym.envs.config import env_presets, preset_dir
 
         if name not in env_presets():
             return ""
-        text = (_preset_dir("env") / f"{name}.yaml").read_text(encoding="utf-8")
+        text = (preset_dir("env") / f"{name}.yaml").read_text(encoding="utf-8")
     except (ImportError, OSError):
         return ""
     out = []

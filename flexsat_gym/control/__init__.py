@@ -6,7 +6,6 @@ each has the stable-baselines3 ``predict(obs, state, episode_start, deterministi
 
 from .baselines import (
     BASELINES,
-    Controller,
     LQGController,
     LQRController,
     PDController,
@@ -15,6 +14,7 @@ from .baselines import (
     make_baseline,
     shaper_impulses,
 )
+from .controller import Controller
 from .design import DesignModel, design_model, dlqr, first_flexible_mode, kalman_gain
 
 __all__ = ["BASELINES", "Controller", "LQGController", "LQRController", "PDController",

@@ -44,12 +44,14 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 
 import numpy as np
 
-from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
+from flexsat_gym.envs.sensors import strain_map
 
+from .controller import Controller, base_env, design_state, physical
 from .design import (
     actuated_model,
     design_model,
@@ -58,64 +60,10 @@ from .design import (
     kalman_gain,
     reward_weights,
 )
+from .oracle import make_oracle
 
 __all__ = ["Controller", "ZeroController", "PDController", "LQRController", "LQGController",
            "ShapedSlewController", "make_baseline", "BASELINES"]
-
-_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def _base(env):
-    """The FlexSat env under any wrappers (single or vector)."""
-    return getattr(env, "unwrapped", env)
-
-
-def _channels(env) -> dict:
-    return _base(env).observation_layout()
-
-
-def _physical(obs: np.ndarray, ch) -> np.ndarray:
-    return obs[:, ch.slice].astype(float) * ch.scale
-
-
-class Controller:
-    """Base class: batching, clipping to the action box and the SB3 ``predict`` signature."""
-
-    name = "controller"
-
-    def __init__(self, env) -> None:
-        base = _base(env)
-        self.env = env
-        self.layout = _channels(env)
-        self.max_torque = np.asarray(base.max_torque, dtype=float)
-        self.model = base.nominal_model if hasattr(base, "nominal_model") else base.model
-        self.dt = float(base.config.dt)
-
-    def torque(self, obs: np.ndarray, state, episode_start: np.ndarray):
-        """Body torque [N m] (B, 3) and the new state, for a batch of observations."""
-        raise NotImplementedError
-
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        obs = np.asarray(obs)
-        single = obs.ndim == 1
-        O = obs[None] if single else obs
-        B = O.shape[0]
-        if episode_start is None:
-            start = np.full(B, state is None)
-        else:
-            start = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,)).copy()
-        if state is None:
-            start[:] = True
-        tau, state = self.torque(O, state, start)
-        act = np.clip(tau / self.max_torque, -1.0, 1.0).astype(np.float32)
-        return (act[0] if single else act), state
-
-    def _need(self, *names):
-        for n in names:
-            if n not in self.layout:
-                raise ValueError(f"{self.name} baseline: the observation has no {n!r} channel "
-                                 f"(has {sorted(self.layout)}); enable it in sensors.sensors")
-
 
 class ZeroController(Controller):
     name = "zero"
@@ -141,8 +89,8 @@ class PDController(Controller):
         self.Kd = J0 * (2.0 * damping * self.bandwidth)
 
     def torque(self, obs, state, episode_start):
-        e = _physical(obs, self.layout["attitude"])
-        w = _physical(obs, self.layout["gyro"])
+        e = physical(obs, self.layout["attitude"])
+        w = physical(obs, self.layout["gyro"])
         return -(e @ self.Kp.T + w @ self.Kd.T), None
 
 
@@ -172,7 +120,7 @@ class LQRController(Controller):
 
     def __init__(self, env, pointing_ref: float | None = None, rate_weight: float = 0.01) -> None:
         super().__init__(env)
-        base = _base(env)
+        base = base_env(env)
         cfg = base.config
         self.actuator_cfg = ac = cfg.actuator
         self.dm = design_model(self.model, self.dt)
@@ -183,8 +131,6 @@ class LQRController(Controller):
         self.pointing_ref = float(pointing_ref)
         strain = None
         if cfg.reward.vibration == "strain":
-            from flexsat_gym.envs.sensors import strain_map
-
             strain, _ = strain_map(self.model, cfg.sensors.strain_stations)
         self.Q, self.R, self.N = reward_weights(
             cfg.reward, self.model, self.dm, self.am, self.max_torque, strain, self.pointing_ref,
@@ -256,13 +202,9 @@ class LQRController(Controller):
         """z = [e, omega, eta, eta_dot] (B, nz), from the true_state channel or the env."""
         if "true_state" in self.layout:
             return obs[:, self.layout["true_state"].slice].astype(float)[:, self.dm.idx]
-        base = _base(self.env)
-        m = self.model
-        X = np.atleast_2d(base.state)
-        qt = np.atleast_2d(base.target_attitude)
-        q = X[:, m.sl_att]
-        e = quat_to_rotvec(quat_multiply(qt * _CONJ, q))
-        return np.concatenate([e, X[:, m.sl_omega], X[:, m.sl_eta], X[:, m.sl_eta_dot]], axis=1)
+        base = base_env(self.env)
+        return design_state(self.model, np.atleast_2d(base.state),
+                            np.atleast_2d(base.target_attitude))
 
     def torque(self, obs, state, episode_start):
         act = self.actuator_after_last(obs, state, episode_start)
@@ -289,7 +231,7 @@ class LQGController(LQRController):
                  prior: str | None = None) -> None:
         super().__init__(env, pointing_ref, rate_weight)
         self._need("gyro", "attitude")
-        base = _base(env)
+        base = base_env(env)
         cfg = base.config
         dm, m = self.dm, self.model
         N, nz = dm.n_elastic, dm.nz
@@ -316,8 +258,6 @@ class LQGController(LQRController):
                 Ca[:, 0:3] = np.eye(3)
                 rows.append(Ca)
             elif name == "strain":
-                from flexsat_gym.envs.sensors import strain_map
-
                 S, _ = strain_map(m, cfg.sensors.strain_stations)
                 Cs = np.zeros((S.shape[1], na))
                 Cs[:, 6:6 + N] = S.T
@@ -392,13 +332,12 @@ class LQGController(LQRController):
         Z = np.empty((self.PRIOR_SAMPLES, self.dm.nz))
         for i in range(self.PRIOR_SAMPLES):
             x0, qt, _ = base.core.task.initial(rng, m)
-            e = quat_to_rotvec(quat_multiply(qt * _CONJ, x0[m.sl_att]))
-            Z[i] = np.concatenate([e, x0[m.sl_omega], x0[m.sl_eta], x0[m.sl_eta_dot]])
+            Z[i] = design_state(m, x0, qt)
         P = Z.T @ Z / len(Z)
         return P + np.eye(len(P)) * 1e-12 * max(np.trace(P) / len(P), 1e-30)   # keep it > 0
 
     def _measure(self, obs):
-        return np.concatenate([_physical(obs, ch) for ch in self._slices], axis=1)
+        return np.concatenate([physical(obs, ch) for ch in self._slices], axis=1)
 
     # ------------------------------------------------- what a residual policy may observe
     #: groups of :meth:`estimate_features`, in order (each scaled by one number)
@@ -423,7 +362,7 @@ class LQGController(LQRController):
         P = np.zeros_like(am.A)
         P[:nz, :nz] = self.start_cov_z
         Acl = am.A - am.B @ self.K
-        steps = int(getattr(_base(self.env), "max_episode_steps", None) or 600)
+        steps = int(getattr(base_env(self.env), "max_episode_steps", None) or 600)
         S, U = np.zeros(len(P)), np.zeros(3)
         for _ in range(steps):
             S += np.diag(P)
@@ -557,8 +496,8 @@ class ShapedSlewController(Controller):
 
     def torque(self, obs, state, episode_start):
         B = obs.shape[0]
-        e = _physical(obs, self.layout["attitude"])
-        w = _physical(obs, self.layout["gyro"])
+        e = physical(obs, self.layout["attitude"])
+        w = physical(obs, self.layout["gyro"])
         if state is None or state.t.shape[0] != B:
             state = _ShapeState(np.zeros(B), np.tile([0.0, 0.0, 1.0], (B, 1)), np.zeros(B), np.ones(B))
         st = _ShapeState(state.t.copy(), state.axis.copy(), state.angle.copy(), state.T.copy())
@@ -588,12 +527,8 @@ BASELINES = {"zero": ZeroController, "pd": PDController, "lqr": LQRController,
 def make_baseline(name: str, env, **kwargs) -> Controller:
     """A baseline controller for ``env`` (single or vector FlexSat env) by name."""
     if name == "oracle":   # privileged (flexsat_gym.control.oracle); never ranked as a controller
-        from .oracle import make_oracle
-
         return make_oracle(env, **kwargs)
     if name not in BASELINES:
-        import difflib
-
         hint = difflib.get_close_matches(name, [*BASELINES, "oracle"], n=1)
         extra = f"; did you mean {hint[0]!r}?" if hint else ""
         raise ValueError(f"baseline: expected one of {sorted(BASELINES)}, found {name!r}{extra}")

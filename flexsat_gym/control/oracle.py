@@ -41,25 +41,24 @@ the episode's seed); it never returns NaN.
 
 from __future__ import annotations
 
-import copy
 import time
 import warnings
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solve_discrete_are
 
-from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
+from flexsat_gym.envs import ENV_IDS
+from flexsat_gym.envs.core import FlexSatCore
+from flexsat_gym.envs.sensors import strain_map
 
-from .baselines import Controller, _base
+from .controller import Controller, base_env, design_state
 from .design import actuated_model, design_model, reward_weights
 
 __all__ = ["OracleController", "OracleError", "make_oracle", "PRIVILEGED"]
 
 #: names of the privileged policies (never ranked as controllers)
 PRIVILEGED = ("oracle",)
-
-_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
-
 
 class OracleError(ValueError):
     """The oracle cannot model the env, or a solve failed (``env_index``: which env)."""
@@ -81,7 +80,7 @@ class _Problem:
 
     def __init__(self, model, cfg, dt: float, H: int, solver: str, terminal: bool,
                  options: dict) -> None:
-        import cvxpy as cp
+        import cvxpy as cp  # the optional 'oracle' extra
 
         self.dm = dm = design_model(model, dt)
         self.am = am = actuated_model(dm, cfg.actuator, dt)
@@ -105,8 +104,6 @@ class _Problem:
         cons.append(cp.abs(T[1:]) <= np.tile(sat, (H, 1)))
         if ac.rate_limit is not None:
             cons.append(cp.abs(T[1:] - T[:-1]) <= ac.rate_limit * dt)
-        from flexsat_gym.envs.sensors import strain_map
-
         Smap, _ = strain_map(model, cfg.sensors.strain_stations)
         eta = S[1:, 6:6 + N]
         cons.append(cp.abs(eta @ Smap) <= rc.max_strain)
@@ -120,8 +117,6 @@ class _Problem:
             cost += rc.vibration_weight / (Smap.shape[1] * rc.strain_scale**2) * cp.sum_squares(eta @ Smap)
         cost += rc.effort_weight / 3.0 * cp.sum_squares(T[1:] @ np.diag(1.0 / tmax))
         if terminal:   # cost-to-go beyond the horizon: the reward-matched LQR's (unconstrained)
-            from scipy.linalg import solve_discrete_are
-
             Q, R, Nx = reward_weights(rc, model, dm, am, tmax, Smap, 1e-3)
             P = solve_discrete_are(am.A, am.B, Q, R, s=Nx)
             Lp = np.linalg.cholesky(0.5 * (P + P.T) + 1e-12 * np.eye(ns))
@@ -133,7 +128,7 @@ class _Problem:
         self.prob = cp.Problem(cp.Minimize(cost), cons)
 
     def solve(self, s0, W, u_prev):
-        import cvxpy as cp
+        import cvxpy as cp  # the optional 'oracle' extra
 
         self.s0.value, self.W.value, self.u_prev.value = s0, W, u_prev
         t0 = time.perf_counter()
@@ -176,17 +171,15 @@ class OracleController(Controller):
     def __init__(self, env, replan_every: int = 200, plan_horizon: int = 300,
                  horizon: int | None = None, solver: str = "CLARABEL",
                  solver_options: dict | None = None) -> None:
-        base = _base(env)
+        base = base_env(env)
         core = getattr(base, "core", None)
-        from flexsat_gym.envs.core import FlexSatCore
-
         if not isinstance(core, FlexSatCore):
             raise OracleError(f"oracle: needs a FlexSat env (FlexSatEnv or FlexSatVectorEnv, under "
                               f"any wrappers) to read its true state, model and random streams; "
                               f"{type(base).__name__} has no FlexSat core")
         super().__init__(env)
         try:
-            import cvxpy as cp  # noqa: F401
+            import cvxpy as cp  # noqa: F401  (the optional 'oracle' extra)
         except ImportError as exc:
             raise OracleError(f"oracle: needs the 'oracle' extra (pip install "
                               f"'flexsat-gym[oracle]': cvxpy, clarabel): {exc}") from None
@@ -206,8 +199,6 @@ class OracleController(Controller):
             if horizon is None and spec is not None:
                 horizon = spec.max_episode_steps
             if horizon is None:
-                from flexsat_gym.envs import ENV_IDS
-
                 horizon = {t: s for t, s, _ in ENV_IDS.values()}[cfg.task.kind]
         self.H = int(horizon)
         self.plan_horizon = min(int(plan_horizon), self.H)
@@ -226,35 +217,15 @@ class OracleController(Controller):
 
     # ------------------------------------------------------------------ privileged reads
     def _rng(self, i: int) -> np.random.Generator:
-        base = _base(self.env)
+        base = base_env(self.env)
         if hasattr(base, "sub_env_rngs"):
             return base.sub_env_rngs[i]
         return base.np_random
 
     def _disturbance(self, i: int, n: int) -> np.ndarray:
-        """The disturbance torque (n, 3) [N m] of env ``i``'s next ``n`` steps, replayed from a
-        copy of its random stream (what :meth:`FlexSatCore.step` will draw)."""
-        from flexsat_gym.envs.core import NOISE_BLOCK
-
-        core = self.core
-        if core.task.n_normal + core.task.n_uniform == 0:
-            return np.zeros((n, 3))
-        rng = copy.deepcopy(self._rng(i))
-        bN, bU, p = core._blockN[i].copy(), core._blockU[i].copy(), int(core._ptr[i])
-        rowsN, rowsU = [], []
-        for _ in range(n):
-            if p >= NOISE_BLOCK:   # as FlexSatCore._refill
-                if core.n_normal:
-                    bN = rng.standard_normal((NOISE_BLOCK, core.n_normal))
-                if core.n_uniform:
-                    bU = rng.random((NOISE_BLOCK, core.n_uniform))
-                p = 0
-            rowsN.append(bN[p])
-            rowsU.append(bU[p])
-            p += 1
-        rn, ru = np.array(rowsN), np.array(rowsU)
-        bias = np.tile(core.dist_bias[i], (n, 1))
-        return core.task.disturbance(rn[:, core._rn["task"]], ru, bias, core.dt)
+        """The disturbance torque (n, 3) [N m] of env ``i``'s next ``n`` steps (what
+        :meth:`FlexSatCore.step` will draw)."""
+        return self.core.upcoming_disturbances(i, n, self._rng(i))
 
     @property
     def solve_retries(self) -> int:
@@ -273,8 +244,7 @@ class OracleController(Controller):
     def _initial(self, i: int, pb: _Problem) -> np.ndarray:
         core, m = self.core, self.core.model_of(i)
         x = core.x[i]
-        e = quat_to_rotvec(quat_multiply(core.q_target[i] * _CONJ, x[m.sl_att]))
-        z = np.concatenate([e, x[m.sl_omega], x[m.sl_eta], x[m.sl_eta_dot]])
+        z = design_state(m, x, core.q_target[i])
         act = core.actuator
         return np.concatenate([z, act.torque[i], act.buffer[i].reshape(-1)])
 

@@ -44,7 +44,7 @@ __all__ = [
     "ConfigError", "HubConfig", "AppendageConfig", "SpacecraftConfig", "VibrationTaskConfig",
     "SlewTaskConfig", "DisturbanceTaskConfig", "SensorConfig", "ActuatorConfig", "RewardConfig",
     "RandomizationConfig", "EnvConfig", "TASKS", "load_config", "default_config",
-    "load_spacecraft", "spacecraft_presets", "env_presets", "read_yaml",
+    "load_spacecraft", "spacecraft_presets", "env_presets", "preset_dir", "read_yaml",
 ]
 
 TASKS = ("vibration", "slew", "disturbance")
@@ -642,26 +642,28 @@ def read_yaml(path: str | os.PathLike, text: str | None = None) -> tuple[Any, _W
     return data, _Where(os.path.basename(name), lines)
 
 
-def _preset_dir(kind: str):
+def preset_dir(kind: str):
+    """The folder of the shipped presets of ``kind`` (``"spacecraft"`` or ``"env"``): a
+    :mod:`importlib.resources` traversable holding one ``NAME.yaml`` per preset."""
     return shipped_config(kind)
 
 
 def spacecraft_presets() -> list[str]:
     """Names of the spacecraft presets shipped in the package."""
-    return sorted(p.name[:-5] for p in _preset_dir("spacecraft").iterdir()
+    return sorted(p.name[:-5] for p in preset_dir("spacecraft").iterdir()
                   if p.name.endswith(".yaml"))
 
 
 def env_presets() -> list[str]:
     """Names of the full environment presets shipped in the package."""
-    return sorted(p.name[:-5] for p in _preset_dir("env").iterdir() if p.name.endswith(".yaml"))
+    return sorted(p.name[:-5] for p in preset_dir("env").iterdir() if p.name.endswith(".yaml"))
 
 
 def _resolve(kind: str, ref: str) -> tuple[Any, _Where]:
     """A preset name of ``kind`` or a YAML file path."""
     if ref.endswith((".yaml", ".yml")) or os.sep in ref or "/" in ref:
         return read_yaml(ref)
-    p = _preset_dir(kind).joinpath(ref + ".yaml")
+    p = preset_dir(kind).joinpath(ref + ".yaml")
     if not p.is_file():
         names = spacecraft_presets() if kind == "spacecraft" else env_presets()
         raise ConfigError(f"{kind}: expected a preset name ({', '.join(names)}) or a YAML "

@@ -22,6 +22,7 @@ same trajectories, and the hot path draws no random numbers per env.
 
 from __future__ import annotations
 
+import copy
 import weakref
 from collections.abc import Mapping, Sequence
 
@@ -301,11 +302,43 @@ class FlexSatCore:
         return v
 
     def _refill(self, i: int, rng: np.random.Generator) -> None:
-        if self.n_normal:
-            self._blockN[i] = rng.standard_normal((NOISE_BLOCK, self.n_normal))
-        if self.n_uniform:
-            self._blockU[i] = rng.random((NOISE_BLOCK, self.n_uniform))
+        bN, bU = self._draw_block(rng)
+        if bN is not None:
+            self._blockN[i] = bN
+        if bU is not None:
+            self._blockU[i] = bU
         self._ptr[i] = 0
+
+    def _draw_block(self, rng: np.random.Generator):
+        """A fresh block of random numbers from ``rng``: (normals (NOISE_BLOCK, n_normal) or
+        None, uniforms (NOISE_BLOCK, n_uniform) or None), in the order the env draws them."""
+        bN = rng.standard_normal((NOISE_BLOCK, self.n_normal)) if self.n_normal else None
+        bU = rng.random((NOISE_BLOCK, self.n_uniform)) if self.n_uniform else None
+        return bN, bU
+
+    def upcoming_disturbances(self, i: int, n: int, rng: np.random.Generator) -> np.ndarray:
+        """The disturbance torque [N m], shape (n, 3), that the task applies to env ``i`` over its
+        next ``n`` steps, exactly as :meth:`step` will draw it: the rest of the env's current
+        block of random numbers, then the blocks a copy of its generator ``rng`` (the one passed
+        to :meth:`step` for env ``i``) will give.  Nothing of the env is consumed or changed.
+        Zeros for a task without random disturbances.  A privileged read (the oracle's)."""
+        if self.task.n_normal + self.task.n_uniform == 0:
+            return np.zeros((n, 3))
+        rng = copy.deepcopy(rng)
+        bN, bU, p = self._blockN[i], self._blockU[i], int(self._ptr[i])
+        rowsN, rowsU = [], []
+        for _ in range(n):
+            if p >= NOISE_BLOCK:
+                newN, newU = self._draw_block(rng)
+                bN = bN if newN is None else newN
+                bU = bU if newU is None else newU
+                p = 0
+            rowsN.append(bN[p])
+            rowsU.append(bU[p])
+            p += 1
+        rn, ru = np.array(rowsN), np.array(rowsU)
+        bias = np.tile(self.dist_bias[i], (n, 1))
+        return self.task.disturbance(rn[:, self._rn["task"]], ru, bias, self.dt)
 
     def _rows(self, idx, rngs=None):
         """Consume one row of random numbers for envs ``idx`` (refilling used-up blocks)."""

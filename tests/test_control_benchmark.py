@@ -11,7 +11,7 @@ from flexsat_gym.control import make_baseline
 from flexsat_gym.control.design import actuated_model, design_model, reward_weights
 from flexsat_gym.envs import ActuatorConfig, RewardConfig
 from flexsat_gym.envs.actuator import Actuator
-from flexsat_gym.envs.rewards import reward_terms
+from flexsat_gym.envs.rewards import RewardInputs, reward_terms
 from flexsat_gym.envs.vector import FlexSatVectorEnv
 
 if os.environ.get("FLEXSAT_CI"):        # CI: the oracle extra must be there
@@ -71,8 +71,9 @@ def test_reward_weights_reproduce_the_quadratic_reward_terms():
     s = rng.normal(size=am.ns) * 1e-2
     N = m.n_elastic
     eta, ed, T = s[6:6 + N], s[6 + N:dm.nz], s[am.sl_T]
-    t = reward_terms(rc, np.zeros(1), np.zeros(1), m.modal_energy(eta[None], ed[None]), np.zeros((1, 2)),
-                     T[None], np.zeros((1, 3)), np.zeros((1, 3)), np.zeros(1, bool))
+    t = reward_terms(rc, RewardInputs(np.zeros(1), np.zeros(1), m.modal_energy(eta[None], ed[None]),
+                                      np.zeros((1, 2)), T[None], np.zeros((1, 3)), np.zeros((1, 3)),
+                                      np.zeros(1, bool)))
     np.testing.assert_allclose(-(s @ Q @ s), t["vibration"][0] + t["effort"][0], rtol=1e-10)
 
 

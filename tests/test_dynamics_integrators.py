@@ -5,7 +5,7 @@ import pytest
 from conftest import general_spacecraft
 
 from flexsat_gym.dynamics import HybridModel, SimulationDivergedError, default_spacecraft
-from flexsat_gym.dynamics.bench import integrator_error
+from flexsat_gym.dynamics.speed import integrator_error
 
 
 @pytest.fixture(scope="module")

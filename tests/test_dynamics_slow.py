@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from flexsat_gym.dynamics import Hub, HybridModel, Spacecraft, default_spacecraft, kane_beam
-from flexsat_gym.dynamics.bench import integrator_error
+from flexsat_gym.dynamics.speed import integrator_error
 
 pytestmark = pytest.mark.slow
 

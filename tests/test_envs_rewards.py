@@ -10,7 +10,7 @@ import pytest
 
 from flexsat_gym.envs import FlexSatEnv
 from flexsat_gym.envs.config import RewardConfig
-from flexsat_gym.envs.rewards import reward_terms
+from flexsat_gym.envs.rewards import RewardInputs, reward_terms
 
 W = {"pointing_weight": 0.3, "pointing_scale": 0.02, "vibration_weight": 0.7, "energy_scale": 0.005,
      "effort_weight": 0.05, "action_rate_weight": 0.2, "settle_bonus": 0.0, "termination_penalty": 50.0}
@@ -110,12 +110,13 @@ def test_reward_terms_function_with_hand_values():
     cfg = RewardConfig(pointing_weight=0.1, pointing_scale=0.5, vibration_weight=2.0, energy_scale=4.0,
                        effort_weight=0.3, action_rate_weight=0.6, settle_bonus=1.5, settle_angle=0.1,
                        settle_rate=0.1, settle_energy=0.1, termination_penalty=7.0)
-    t = reward_terms(cfg, err=np.array([1.0, 0.05]), rate=np.array([0.0, 0.01]),
-                     energy=np.array([2.0, 0.01]), strain=np.zeros((2, 4)),
-                     torque_frac=np.array([[1.0, 0.0, 0.0], [0.5, 0.5, 1.0]]),
-                     action=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]),
-                     prev_action=np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 1.0]]),
-                     terminated=np.array([True, False]))
+    t = reward_terms(cfg, RewardInputs(
+        err=np.array([1.0, 0.05]), rate=np.array([0.0, 0.01]),
+        energy=np.array([2.0, 0.01]), strain=np.zeros((2, 4)),
+        torque_frac=np.array([[1.0, 0.0, 0.0], [0.5, 0.5, 1.0]]),
+        action=np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]]),
+        prev_action=np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 1.0]]),
+        terminated=np.array([True, False])))
     np.testing.assert_allclose(t["pointing"], [-0.2, -0.01], rtol=1e-15)       # -0.1 e / 0.5
     np.testing.assert_allclose(t["vibration"], [-1.0, -0.005], rtol=1e-15)     # -2 E / 4
     np.testing.assert_allclose(t["effort"], [-0.1, -0.15], rtol=1e-15)         # -0.3 mean(u²)

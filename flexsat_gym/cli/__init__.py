@@ -48,15 +48,15 @@ def _cmd_physics(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    """The physics table (flexsat_gym.dynamics.bench), then the env table (flexsat_gym.envs.bench)."""
-    from flexsat_gym.dynamics import bench
+    """The physics table (flexsat_gym.dynamics.speed), then the env table (flexsat_gym.envs.speed)."""
+    from flexsat_gym.dynamics import speed as bench
 
     rc = 0
     if args.part in ("all", "physics"):
         rc |= bench.main(args.physics_args.split() if args.physics_args else [])
         print()
     if args.part in ("all", "envs"):
-        from flexsat_gym.envs import bench as env_bench
+        from flexsat_gym.envs import speed as env_bench
 
         rc |= env_bench.main(args.env_args.split() if args.env_args else [])
     return rc

@@ -3,8 +3,8 @@
 * ``flexsat envs [ID] [--config PATH_OR_PRESET] [--yaml]``: the registered ids, and for one id
   its observation layout table (and, with ``--yaml``, its full configuration as YAML).
 
-The env speed benchmark is :func:`flexsat_gym.envs.bench.main` (``python -m
-flexsat_gym.envs.bench``); ``flexsat bench`` runs it next to the physics benchmark.
+The env speed benchmark is :func:`flexsat_gym.envs.speed.main` (``python -m
+flexsat_gym.envs.speed``); ``flexsat bench`` runs it next to the physics benchmark.
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import compiled
+from . import step_kernels
 from .config import ActuatorConfig
 
 __all__ = ["Actuator", "validate_action"]
@@ -26,7 +26,7 @@ def validate_action(action, shape: tuple[int, ...]) -> np.ndarray:
     if raw.shape != shape:
         raise ValueError(f"action: expected shape {shape} in [-1, 1], found shape {raw.shape}")
     a = raw.astype(np.float64, order="C")
-    first = compiled.clip_action(a)      # clips in place unless an entry is NaN/inf
+    first = step_kernels.clip_action(a)      # clips in place unless an entry is NaN/inf
     if first >= 0:
         bad = [int(i) for i in np.unravel_index(first, shape)]
         raise ValueError(f"action: expected finite values in [-1, 1], found {a[tuple(bad)]!r} "
@@ -59,9 +59,9 @@ class Actuator:
 
     def apply(self, action: np.ndarray) -> np.ndarray:
         """The applied torque (B, 3) [N m] for validated actions (B, 3) (float64, C order); the
-        stages are compiled (:func:`flexsat_gym.envs.compiled.actuate`)."""
+        stages are compiled (:func:`flexsat_gym.envs.step_kernels.actuate`)."""
         out = np.empty_like(self.torque)
-        compiled.actuate(action, self.max_torque, self.buffer, self.torque, float(self.alpha),
+        step_kernels.actuate(action, self.max_torque, self.buffer, self.torque, float(self.alpha),
                          -1.0 if self.max_delta is None else float(self.max_delta), self.sat, out)
         self.torque = out
         return out

@@ -32,7 +32,7 @@ from flexsat_gym.dynamics import HybridModel
 from flexsat_gym.dynamics.integrators import SimulationDivergedError, describe_component
 from flexsat_gym.dynamics.rotations import quat_multiply
 
-from . import compiled
+from . import step_kernels
 from .actuator import Actuator
 from .config import PHYSICS_KEYS, EnvConfig
 from .rewards import REWARD_TERMS
@@ -81,7 +81,7 @@ class _ModelEntry:
         # with their column ranges of non-zeros
         mats = (self.strain_map, np.ascontiguousarray(model.inv.Mee, dtype=np.float64),
                 np.ascontiguousarray(model.inv.K, dtype=np.float64))
-        self.arrays = (*mats, compiled.column_ranges(*mats))
+        self.arrays = (*mats, step_kernels.column_ranges(*mats))
         self.params = params
         # the step's integrator (its matrix exponentials are built now, not on the first step)
         self.integrator = model.integrator(method=method)
@@ -129,7 +129,7 @@ class FlexSatCore:
         self.n_normal = o + self.task.n_normal
         self.n_uniform = self.task.n_uniform
         # packed parameters of the compiled sensors, divergence check and reward terms
-        self._P, self._I = compiled.pack(cfg, self.layout, m, self._rn, MAX_ROTATION_PER_STEP)
+        self._P, self._I = step_kernels.pack(cfg, self.layout, m, self._rn, MAX_ROTATION_PER_STEP)
         # batch state
         self.x = np.tile(m.state(), (B, 1))
         self.model_idx = np.zeros(B, dtype=np.intp)
@@ -147,6 +147,14 @@ class FlexSatCore:
         self._all = np.arange(B)
         self._active_all = np.ones(B, dtype=np.bool_)
         self._no_reason = np.full(B, "", dtype=object)
+
+    @property
+    def noise_columns(self) -> dict[str, slice]:
+        """Columns of an env's row of standard-normal random numbers (one row per step) that
+        each noise source reads: ``"gyro"``, ``"bias"`` (the gyro bias random walk),
+        ``"attitude"``, ``"strain"`` (present only with ``sensors.noise`` on and the channel
+        observed) and ``"task"`` (the task's disturbance draws)."""
+        return dict(self._rn)
 
     # ----------------------------------------------------------------- models
     @property
@@ -344,7 +352,7 @@ class FlexSatCore:
         """Consume one row of random numbers for envs ``idx`` (refilling used-up blocks)."""
         if idx is self._all and rngs is not None:     # every env steps (no autoresets)
             rn, ru = np.empty((self.B, self.n_normal)), np.empty((self.B, self.n_uniform))
-            while (i := compiled.take_rows(self._ptr, self._blockN, self._blockU, rn, ru)) >= 0:
+            while (i := step_kernels.take_rows(self._ptr, self._blockN, self._blockU, rn, ru)) >= 0:
                 self._refill(i, rngs[i])               # once per NOISE_BLOCK steps per env
             return rn, ru
         p = self._ptr[idx]
@@ -364,7 +372,7 @@ class FlexSatCore:
         next-step autoreset: their random streams are left untouched).  Returns
         ``(obs, reward, terminated, info)`` for the whole batch.
 
-        After the physics, one compiled call per model group (:func:`compiled.post_step`) checks
+        After the physics, one compiled call per model group (:func:`step_kernels.post_step`) checks
         for divergence, senses and computes the reward terms; only the wording of the reasons
         of ended episodes is Python."""
         B = self.B
@@ -391,11 +399,11 @@ class FlexSatCore:
         err, strain = np.empty((B, 3)), np.empty((B, self.layout.n_strain))
         energy, fastest, reward = np.empty(B), np.empty(B), np.empty(B)
         status = np.empty(B, dtype=np.int64)
-        terms = np.empty((compiled.N_TERMS, B))
+        terms = np.empty((step_kernels.N_TERMS, B))
         act = self._active_all if active is None else active
         flagged = 0
         for k, g in groups:
-            flagged += compiled.post_step(
+            flagged += step_kernels.post_step(
                 self._all if isinstance(g, slice) else g, xn, x, act, self._Lt, rn,
                 self.gyro_bias, self.prev_action, prev, tq, self.actuator.max_torque,
                 *self._entries[k].arrays, self._P, self._I, self.steps, obs, err, strain,
@@ -406,8 +414,8 @@ class FlexSatCore:
         detail: dict = {}
         if flagged:                   # an episode ends, or a reward came out non-finite
             terminated = self._reasons(status, fastest, strain, reason, detail)
-            if (status & compiled.BAD_REWARD).any():   # a non-finite reward never leaves the env
-                reward = self._finite_reward(terms, (status & compiled.BAD_REWARD) != 0,
+            if (status & step_kernels.BAD_REWARD).any():   # a non-finite reward never leaves the env
+                reward = self._finite_reward(terms, (status & step_kernels.BAD_REWARD) != 0,
                                              terminated, reason, detail)
                 obs = np.nan_to_num(obs, nan=0.0, posinf=self.cfg.sensors.obs_clip,
                                     neginf=-self.cfg.sensors.obs_clip)
@@ -440,7 +448,7 @@ class FlexSatCore:
 
     def _reasons(self, status: np.ndarray, fastest: np.ndarray, strain: np.ndarray,
                  reason: np.ndarray, detail: dict) -> np.ndarray:
-        """``reason`` / ``detail`` of the envs whose ``status`` (from :func:`compiled.post_step`)
+        """``reason`` / ``detail`` of the envs whose ``status`` (from :func:`step_kernels.post_step`)
         ends the episode; returns ``terminated`` (B,).
 
         Numerical divergence of the fixed-step integrator, reason ``"integrator_unstable"``
@@ -449,7 +457,7 @@ class FlexSatCore:
         exponential integrator is unstable (measured in docs/reliability.md); the env keeps its
         last trusted state.  Structural limit, reason ``"structural_limit"``: the true strain
         at a gauge exceeds ``reward.max_strain``."""
-        C = compiled
+        C = step_kernels
         for i in np.flatnonzero(status & (C.BAD_NONFINITE | C.BAD_FAST)):
             t = self.steps[i] * self.dt     # self.steps already counts this step
             reason[i] = "integrator_unstable"
@@ -493,14 +501,14 @@ class FlexSatCore:
     # ----------------------------------------------------------------- sensing
     def _measure(self, idx: np.ndarray, rn: np.ndarray) -> dict:
         """Observation and true quantities of envs ``idx`` in their current states (random
-        numbers ``rn``, a row per env): :func:`compiled.sense` per model group."""
+        numbers ``rn``, a row per env): :func:`step_kernels.sense` per model group."""
         n = len(idx)
         obs = np.empty((n, self.layout.size), dtype=np.float32)
         err, strain, energy = np.empty((n, 3)), np.empty((n, self.layout.n_strain)), np.empty(n)
         mi = self.model_idx[idx]
         for k in np.unique(mi):
             rows = np.flatnonzero(mi == k)
-            compiled.sense(idx[rows], rows, self.x, self._Lt, rn, self.gyro_bias,
+            step_kernels.sense(idx[rows], rows, self.x, self._Lt, rn, self.gyro_bias,
                            self.prev_action, *self._entries[k].arrays, self._P, self._I, obs,
                            err, strain, energy)
         return {"obs": obs, "err": err, "strain": strain, "energy": energy}

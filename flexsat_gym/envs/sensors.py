@@ -18,6 +18,11 @@ channel                        size       unit    value
 
 :meth:`ObservationLayout.describe` prints this table for a concrete configuration (slices and
 scales), and the envs expose it as ``observation_layout()``.
+
+The functions under "the sensor model" below are these formulas in numpy, channel by channel.
+The env's step does not call them: it runs the compiled kernel
+:func:`flexsat_gym.envs.step_kernels.sense` (also inside ``post_step``), and
+``tests/test_envs_reward_oracle.py`` checks that kernel against them.
 """
 
 from __future__ import annotations
@@ -27,11 +32,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from flexsat_gym.dynamics import HybridModel
+from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
 from flexsat_gym.envs.naming import BENDING_DIRECTIONS, appendage_names, gauge_label
 
 from .config import SensorConfig
 
-__all__ = ["Channel", "ObservationLayout", "strain_map"]
+__all__ = ["Channel", "ObservationLayout", "strain_map", "SensorInputs", "attitude_error",
+           "gauge_strain", "gyro_reading", "star_tracker_reading", "strain_gauge_reading",
+           "true_state_reading", "sensors_reference", "TRUE_STATE_CLIP"]
+
+#: bound of the unscaled ``true_state`` channel (its entries are clipped to +-1e6, SI units)
+TRUE_STATE_CLIP = 1e6
+_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 
 
 @dataclass(frozen=True)
@@ -135,3 +147,92 @@ class ObservationLayout:
             rows.append(f"{c.name:<16} {c.slice.start:>3}:{c.slice.stop:<6} {c.unit:<6} "
                         f"{c.scale[0]:<10.3g} {c.noise_std[0]:<10.3g} {c.description}")
         return "\n".join(rows)
+
+
+# --------------------------------------------------------------------------- the sensor model
+@dataclass(frozen=True)
+class SensorInputs:
+    """What the sensors read, for a batch of ``B`` envs on one model.
+
+    x: true states (B, nx) (layout: :mod:`flexsat_gym.dynamics.model`); q_target: target
+    attitudes (B, 4), scalar first; gyro_bias: the gyro bias before this measurement (B, 3)
+    [rad/s]; prev_action: the last clipped action (B, 3); noise: standard-normal samples per
+    noise source, ``"gyro"`` (B, 3), ``"bias"`` (B, 3, the bias random walk), ``"attitude"``
+    (B, 3), ``"strain"`` (B, n_gauges): a source that is absent adds no noise (the env draws a
+    source only when ``sensors.noise`` is on and its channel is observed)."""
+
+    x: np.ndarray
+    q_target: np.ndarray
+    gyro_bias: np.ndarray
+    prev_action: np.ndarray
+    noise: dict
+
+
+def attitude_error(q_target: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The attitude error [rad] (B, 3): the rotation vector of ``q_target* ⊗ q`` (body axes, the
+    short way round)."""
+    return quat_to_rotvec(quat_multiply(q_target * _CONJ, q))
+
+
+def gauge_strain(smap: np.ndarray, eta: np.ndarray) -> np.ndarray:
+    """True surface strain [m/m] (B, n_gauges) at the gauges: ``eta @ smap`` (:func:`strain_map`),
+    strain being linear in the modal amplitudes ``eta`` (B, N)."""
+    return eta @ smap
+
+
+def gyro_reading(cfg: SensorConfig, dt: float, omega: np.ndarray, bias: np.ndarray,
+                 noise: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The gyro's rate [rad/s] (B, 3) and its new bias [rad/s]: with noise, the bias first takes
+    a random-walk step ``gyro_bias_walk sqrt(dt) n_b`` [rad/s/sqrt(s) * sqrt(s)], then the
+    reading is ``omega + bias + gyro_noise_std n_g``; without noise it is ``omega``."""
+    if "bias" not in noise:
+        return omega, bias
+    bias = bias + cfg.gyro_bias_walk * np.sqrt(dt) * noise["bias"]
+    return omega + bias + cfg.gyro_noise_std * noise["gyro"], bias
+
+
+def star_tracker_reading(cfg: SensorConfig, err: np.ndarray, noise: dict) -> np.ndarray:
+    """The star tracker's attitude error [rad] (B, 3): ``e + attitude_noise_std n_a``."""
+    return err + cfg.attitude_noise_std * noise["attitude"] if "attitude" in noise else err
+
+
+def strain_gauge_reading(cfg: SensorConfig, strain: np.ndarray, noise: dict) -> np.ndarray:
+    """The gauges' strain [m/m] (B, n_gauges): ``eps + strain_noise_std n_s``."""
+    return strain + cfg.strain_noise_std * noise["strain"] if "strain" in noise else strain
+
+
+def true_state_reading(model: HybridModel, x: np.ndarray, err: np.ndarray) -> np.ndarray:
+    """The ``true_state`` channel (B, 12 + 2N): ``[R, e, V, omega, eta, eta_dot]`` (SI units,
+    the ``model.linearize`` layout), clipped to +-:data:`TRUE_STATE_CLIP`."""
+    ts = np.concatenate([x[:, model.sl_R], err, x[:, model.sl_V], x[:, model.sl_omega],
+                         x[:, model.sl_eta], x[:, model.sl_eta_dot]], axis=1)
+    return np.clip(ts, -TRUE_STATE_CLIP, TRUE_STATE_CLIP)
+
+
+def sensors_reference(layout: ObservationLayout, model: HybridModel, dt: float,
+                      s: SensorInputs) -> dict[str, np.ndarray]:
+    """The sensors by the formulas above (a test oracle of the compiled kernel): ``obs`` (B,
+    size) float32, each channel ``reading / scale`` clipped to +-obs_clip (``previous_action``
+    unscaled, ``true_state`` by :func:`true_state_reading`); the true ``attitude_error`` (B, 3)
+    [rad], ``strain`` (B, n_gauges) [m/m], ``elastic_energy`` (B,) [J]
+    (:meth:`HybridModel.modal_energy`) and the new ``gyro_bias`` (B, 3) [rad/s]."""
+    cfg = layout.cfg
+    x, eta = s.x, s.x[:, model.sl_eta]
+    err = attitude_error(s.q_target, x[:, model.sl_att])
+    strain = gauge_strain(strain_map(model, cfg.strain_stations)[0], eta)
+    bias = s.gyro_bias
+    obs = np.zeros((len(x), layout.size))
+    if "gyro" in layout:
+        rate, bias = gyro_reading(cfg, dt, x[:, model.sl_omega], bias, s.noise)
+        obs[:, layout["gyro"].slice] = rate / cfg.rate_scale
+    if "attitude" in layout:
+        obs[:, layout["attitude"].slice] = star_tracker_reading(cfg, err, s.noise) / cfg.attitude_scale
+    if "strain" in layout:
+        obs[:, layout["strain"].slice] = strain_gauge_reading(cfg, strain, s.noise) / cfg.strain_scale
+    if "previous_action" in layout:
+        obs[:, layout["previous_action"].slice] = s.prev_action
+    obs = np.clip(obs, -cfg.obs_clip, cfg.obs_clip)
+    if "true_state" in layout:
+        obs[:, layout["true_state"].slice] = true_state_reading(model, x, err)
+    return {"obs": obs.astype(np.float32), "attitude_error": err, "strain": strain,
+            "elastic_energy": model.modal_energy(eta, x[:, model.sl_eta_dot]), "gyro_bias": bias}

@@ -1,6 +1,6 @@
 """Speed and accuracy benchmark of the physics core (prints; no assertions).
 
-    python -m flexsat_gym.dynamics.bench [--modes 4] [--dt 0.05] [--batch 1024] [--repeat 5]
+    python -m flexsat_gym.dynamics.speed [--modes 4] [--dt 0.05] [--batch 1024] [--repeat 5]
 
 For the default spacecraft it prints: control steps per second for one state and per env in a
 batch, RHS evaluations per second, and the error of the env's integrator ("rk4", ETDRK4, one
@@ -76,7 +76,7 @@ def integrator_error(model, duration: float = 20.0, dt: float = 0.05, method: st
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m flexsat_gym.dynamics.bench", description=__doc__,
+    p = argparse.ArgumentParser(prog="python -m flexsat_gym.dynamics.speed", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--modes", type=int, default=4, help="assumed modes per bending direction (default 4)")
     p.add_argument("--dt", type=float, default=0.05, help="control step [s] (default 0.05)")

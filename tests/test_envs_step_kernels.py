@@ -1,4 +1,4 @@
-"""The compiled per-step work of the core (flexsat_gym.envs.compiled) against a readable numpy
+"""The compiled per-step work of the core (flexsat_gym.envs.step_kernels) against a readable numpy
 formulation of the same formulas (the oracle below: the numpy code the kernels replaced), for
 one env and a batch, every sensor switch, both vibration rewards and the divergence check; the
 single env's fast info copy; lazy compilation."""
@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 
 from flexsat_gym.dynamics.rotations import quat_from_rotvec, quat_to_rotvec
-from flexsat_gym.envs import FlexSatEnv, compiled
+from flexsat_gym.envs import FlexSatEnv, step_kernels
 from flexsat_gym.envs.actuator import validate_action
 from flexsat_gym.envs.config import RewardConfig
 from flexsat_gym.envs.core import MAX_ROTATION_PER_STEP, left_product_matrix
-from flexsat_gym.envs.rewards import REWARD_TERMS, elastic_energy, reward_terms
+from flexsat_gym.envs.rewards import REWARD_TERMS, RewardInputs, elastic_energy, reward_terms
 from flexsat_gym.envs.vector import FlexSatVectorEnv
 
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
@@ -124,7 +124,7 @@ def test_compiled_reward_terms_equal_the_formulas(vibration, rng):
     args = (rng.uniform(0, 1, B), rng.uniform(0, 1, B), rng.uniform(0, 1, B),
             rng.normal(0, 1e-5, (B, 8)), rng.uniform(-1, 1, (B, 3)), rng.uniform(-1, 1, (B, 3)),
             rng.uniform(-1, 1, (B, 3)), rng.random(B) < 0.3)
-    got, want = reward_terms(cfg, *args), oracle_terms(cfg, *args)
+    got, want = reward_terms(cfg, RewardInputs(*args)), oracle_terms(cfg, *args)
     assert list(got) == list(REWARD_TERMS)
     for k in REWARD_TERMS:
         np.testing.assert_allclose(got[k], want[k], rtol=1e-14, atol=0, err_msg=k)
@@ -181,18 +181,18 @@ def test_divergence_check_restores_the_state_and_names_the_component():
     B, ns = 3, core.layout.n_strain
     out = dict(obs=np.empty((B, core.layout.size), np.float32), err=np.empty((B, 3)),
                strain=np.empty((B, ns)), energy=np.empty(B), fastest=np.empty(B),
-               status=np.empty(B, np.int64), terms=np.empty((compiled.N_TERMS, B)),
+               status=np.empty(B, np.int64), terms=np.empty((step_kernels.N_TERMS, B)),
                reward=np.empty(B))
     a = np.zeros((B, 3))
-    n = compiled.post_step(np.arange(B), X, X0, np.ones(B, bool), core._Lt,
+    n = step_kernels.post_step(np.arange(B), X, X0, np.ones(B, bool), core._Lt,
                            np.zeros((B, core.n_normal)), core.gyro_bias.copy(), a, a, a,
                            core.actuator.max_torque, *core._entries[0].arrays, core._P, core._I,
                            steps := np.array([4, 5, 6]), *out.values())
     st = out["status"]
     assert n == 2
     np.testing.assert_array_equal(steps, [5, 6, 7])
-    assert st[0] & compiled.BAD_NONFINITE and st[0] >> compiled.STATUS_SHIFT == 17
-    assert st[1] == compiled.BAD_FAST and st[2] == 0
+    assert st[0] & step_kernels.BAD_NONFINITE and st[0] >> step_kernels.STATUS_SHIFT == 17
+    assert st[1] == step_kernels.BAD_FAST and st[2] == 0
     np.testing.assert_array_equal(X[:2], X0[:2])
     np.testing.assert_array_equal(X[2], X0[2] + 1e-3)
     assert out["fastest"][0] == np.inf
@@ -202,10 +202,10 @@ def test_divergence_check_restores_the_state_and_names_the_component():
 
 def test_clip_action_reports_the_first_non_finite_entry():
     a = np.array([[0.5, 2.0, -3.0], [0.1, np.inf, np.nan]])
-    assert compiled.clip_action(a) == 4
+    assert step_kernels.clip_action(a) == 4
     np.testing.assert_array_equal(a[0], [0.5, 2.0, -3.0])     # nothing clipped then
     b = np.array([0.5, 2.0, -3.0])
-    assert compiled.clip_action(b) == -1
+    assert step_kernels.clip_action(b) == -1
     np.testing.assert_array_equal(b, [0.5, 1.0, -1.0])
     with pytest.raises(ValueError, match=r"found np.float64\(inf\) at index \[1, 1\]"):
         validate_action(a, (2, 3))
@@ -240,7 +240,7 @@ def test_import_compiles_no_env_kernel():
     compile (or load) one signature of each it uses."""
     code = (
         "import gymnasium as gym, flexsat_gym\n"
-        "from flexsat_gym.envs import compiled as c\n"
+        "from flexsat_gym.envs import step_kernels as c\n"
         "ks = (c.post_step, c.sense, c.clip_action)\n"
         "print(*[len(k.signatures) for k in ks])\n"
         "env = gym.make('FlexSat-Vibration-v0'); env.reset(seed=0)\n"

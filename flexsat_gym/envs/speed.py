@@ -24,7 +24,7 @@ are timed in wall-clock time.
 
 Usage::
 
-    python -m flexsat_gym.envs.bench [--task vibration] [--seconds 1.0] [--sizes 1024]
+    python -m flexsat_gym.envs.speed [--task vibration] [--seconds 1.0] [--sizes 1024]
                                      [--ppo-steps 4096] [--rounds 3] [--no-ppo] [--no-startup]
 """
 

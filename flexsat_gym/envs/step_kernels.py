@@ -6,7 +6,9 @@ These kernels *are* the implementation of the formulas documented in :mod:`.sens
 observation table), :class:`~flexsat_gym.envs.config.RewardConfig` (the reward terms),
 :class:`~flexsat_gym.envs.config.ActuatorConfig` (the actuator stages) and
 :data:`~flexsat_gym.envs.core.MAX_ROTATION_PER_STEP` (the divergence check);
-the tests compare them with a readable numpy formulation (``tests/test_envs_compiled.py``).
+the readable numpy formulation of the sensors and the reward is in :mod:`.sensors` and
+:mod:`.rewards` (a test oracle: ``tests/test_envs_reward_oracle.py``,
+``tests/test_envs_step_kernels.py``).
 Every operation is written in the order of that formulation (no fast-math), so results agree
 with it to the last bit except where numpy sums in another order (matrix products: strain,
 modal energy), ~1e-16 relative.

@@ -31,9 +31,9 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
   only: gyro (with the bias as an estimated random-walk state), star tracker, strain gauges
   (the env's own strain map), their noise levels, and the task's disturbance torque as process
   noise; on a task with a constant disturbance torque (Disturbance) the torque bias is an
-  estimated state too and is cancelled by feed-forward (what made LQR lose to PD there:
-  without it, and with a pointing weight about 1000x below the reward's, the bias left a
-  standing error).  Each episode starts from a zero estimate and uses the time-varying gains of
+  estimated state too and is cancelled by feed-forward (without it the constant torque
+  leaves a standing pointing error, since the design's pointing weight is about 1000x below
+  the reward's).  Each episode starts from a zero estimate and uses the time-varying gains of
   that start (computed once: all envs share them) until they reach the steady-state gain.  The
   start covariance is the task's own (the second moment of its initial states, sampled once
   from a fixed seed; ``prior="broad"``: a broad diagonal guess).
@@ -288,9 +288,8 @@ class LQGController(LQRController):
         # P0 of z: "task" (default): the second moment of the task's own initial states
         # (PRIOR_SAMPLES draws of the nominal model from PRIOR_SEED, never an evaluation seed):
         # the start state is correlated across modes and velocities, which a diagonal guess
-        # ignores.  Measured on training seeds (32 episodes from seed 0, lqg return): broad ->
-        # task prior, VibrationActuator -28.61 -> -27.83, VibrationActuatorRandomized -32.84 ->
-        # -31.49 (also with the randomised structure).  "broad": attitude (0.2 rad)², rate
+        # ignores, and the lqg return on training seeds is higher with it than with the
+        # broad guess (also with the randomised structure).  "broad": attitude (0.2 rad)², rate
         # (0.02 rad/s)², modal amplitudes (5 cm)², velocities (0.3 m/s)².  Then the gyro bias
         # and the torque bias as configured.
         if prior is None:

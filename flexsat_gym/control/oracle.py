@@ -135,11 +135,10 @@ class _Problem:
         # Every solve starts a fresh solver (warm_start=False), so a plan is a function of this
         # problem's data alone, whatever was solved before it.  cvxpy's default (warm_start=True)
         # keeps the Clarabel solver object of the previous solve and overwrites its data
-        # (Clarabel starts from its own initial point either way); that reused solver stopped
-        # with NumericalError at iteration 3 on Slew episode seed 1009 right after seed 1008's
-        # problem, where a fresh solver on the same data converges in 25 iterations; it also
-        # kept the tight settings on the retry below.  The fresh setup (a symbolic
-        # factorisation) costs ~0.2 s per 300-step Slew solve of ~1 s, at the same iterations.
+        # (Clarabel starts from its own initial point either way), and such a reused solver can
+        # fail numerically on a problem a fresh one solves; it would also keep the tight
+        # settings on the retry below.  The fresh setup (a symbolic factorisation) costs ~0.2 s
+        # per 300-step Slew solve of ~1 s, at the same iterations.
         # The configured tolerances first; where that fails, the solver's own defaults: the
         # status and the count of such retries (solve_retries) say so.
         attempts = [(self.solver, self.options)] + ([(self.solver, {})] if self.options else [])

@@ -27,15 +27,15 @@ __all__ = [
 ]
 
 #: id -> (task, max_episode_steps, reward_threshold).  The thresholds sit at the mean return of
-#: the classical full-state LQR baseline (flexsat_gym.control, default settings, measured
-#: 2026-12-13 over 16 episodes: Vibration -6.2, Slew -98, Disturbance -4.2; zero torque: -33,
-#: -435, -107), rounded towards easier: an agent above them matches classical control.
+#: the classical full-state LQR baseline (flexsat_gym.control, default settings, over 16
+#: episodes: Vibration -6.2, Slew -98, Disturbance -4.2; zero torque: -33, -435, -107), rounded
+#: towards easier: an agent above them matches classical control.
 ENV_IDS = {
     "FlexSat-Vibration-v0": ("vibration", 600, -10.0),
     "FlexSat-Slew-v0": ("slew", 1000, -120.0),
     "FlexSat-Disturbance-v0": ("disturbance", 600, -5.0),
-    # benchmark tasks with actuator dynamics (issue 9): thresholds at the actuator-aware lqg
-    # baseline (measured 2026-12-15, 10 episodes from seed 1000), rounded towards easier
+    # benchmark tasks with actuator dynamics: thresholds at the mean return of the
+    # actuator-aware lqg baseline (10 episodes from seed 1000), rounded towards easier
     "FlexSat-VibrationActuator-v0": ("vibration", 600, -16.0),
     "FlexSat-VibrationRateLimited-v0": ("vibration", 600, -300.0),
     "FlexSat-VibrationActuatorRandomized-v0": ("vibration", 600, -16.0),

@@ -287,7 +287,7 @@ class FlexSatCore:
             v = np.asarray(options[key], dtype=float).reshape(-1)
         except (TypeError, ValueError):
             v = np.zeros(0)
-        # a target quaternion is normalised: it must be clearly non-zero (a subnormal one gave a
+        # a target quaternion is normalised: it must be clearly non-zero (a subnormal one gives a
         # NaN observation), and it is pre-scaled by its largest element so 1e300s do not overflow
         big = float(np.max(np.abs(v), initial=0.0)) if v.shape == (n,) else 0.0
         if v.shape != (n,) or not np.all(np.isfinite(v)) or (key == "target" and not big > 1e-6):
@@ -298,7 +298,7 @@ class FlexSatCore:
 
     def _check_state(self, v: np.ndarray) -> np.ndarray:
         """A reset state ``options["state"]``: its attitude quaternion is normalised here, so it
-        must be clearly non-zero (a zero quaternion gave a NaN observation)."""
+        must be clearly non-zero (a zero quaternion would give a NaN observation)."""
         sl = self.model.sl_att
         qn = float(np.linalg.norm(v[sl]))
         if not qn > 1e-6:

@@ -216,9 +216,9 @@ def test_docstring_observation_table_matches_default_layout():
 
 
 def test_bench_table_prints(capsys):
-    from flexsat_gym.envs import bench
+    from flexsat_gym.envs import speed
 
-    assert bench.main(["--seconds", "0.01", "--sizes", "2", "--no-ppo", "--no-startup"]) == 0
+    assert speed.main(["--seconds", "0.01", "--sizes", "2", "--no-ppo", "--no-startup"]) == 0
     out = capsys.readouterr().out
     assert "Pendulum-v1" in out and "CartPoleVectorEnv" in out and "ratio" in out
     assert "inline" in out and "presampled" in out and "N = 2" in out

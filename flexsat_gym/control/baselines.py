@@ -53,6 +53,7 @@ from flexsat_gym.envs.sensors import strain_map
 
 from .controller import Controller, base_env, design_state, physical
 from .design import (
+    WeightOptions,
     actuated_model,
     design_model,
     dlqr_cross,
@@ -132,9 +133,10 @@ class LQRController(Controller):
         strain = None
         if cfg.reward.vibration == "strain":
             strain, _ = strain_map(self.model, cfg.sensors.strain_stations)
-        self.Q, self.R, self.N = reward_weights(
-            cfg.reward, self.model, self.dm, self.am, self.max_torque, strain, self.pointing_ref,
-            rate_weight if ac.rate_limit is not None else 0.0, ac.rate_limit)
+        options = WeightOptions(self.pointing_ref,
+                                rate_weight if ac.rate_limit is not None else 0.0, ac.rate_limit)
+        self.Q, self.R, self.N = reward_weights(cfg.reward, self.model, self.dm, self.am,
+                                                self.max_torque, strain, options)
         self.K = dlqr_cross(self.am.A, self.am.B, self.Q, self.R, self.N)
         self.sat = self.max_torque if ac.saturation is None else np.asarray(ac.saturation, float)
         self.max_delta = None if ac.rate_limit is None else float(ac.rate_limit) * self.dt
@@ -233,8 +235,8 @@ class LQGController(LQRController):
         self._need("gyro", "attitude")
         base = base_env(env)
         cfg = base.config
-        dm, m = self.dm, self.model
-        N, nz = dm.n_elastic, dm.nz
+        dm = self.dm
+        nz = dm.nz
         task = cfg.task
         if estimate_disturbance is None:
             estimate_disturbance = getattr(task, "bias_torque_std", 0.0) > 0
@@ -246,6 +248,17 @@ class LQGController(LQRController):
             A[:nz, nz + 3:] = dm.Bd                    # the torque bias acts like the torque
         Bu = np.zeros((na, 3))
         Bu[:nz] = dm.Bd
+        self.C, self.Vn, self._slices = self._measurement_model(cfg, na)
+        Wn_full = self._process_noise(cfg, na, torque_noise, modal_noise)
+        self.Af, self.Bf = A, Bu
+        self.L = kalman_gain(A, self.C, Wn_full, self.Vn)
+        P = self._start_covariance(base, na, prior)
+        self.gains = self._startup_gains(P, Wn_full, max_startup_steps)   # (K, na, ny)
+
+    def _measurement_model(self, cfg, na: int):
+        """(C (ny, na), V (ny, ny), channels): the measured channels of the estimate
+        [e, omega, eta, eta_dot, gyro bias, (w)] and their noise covariance."""
+        nz, N = self.dm.nz, self.dm.n_elastic
         rows, noise, slices = [], [], []
         for name, ch in self.layout.items():
             if name == "gyro":
@@ -258,7 +271,7 @@ class LQGController(LQRController):
                 Ca[:, 0:3] = np.eye(3)
                 rows.append(Ca)
             elif name == "strain":
-                S, _ = strain_map(m, cfg.sensors.strain_stations)
+                S, _ = strain_map(self.model, cfg.sensors.strain_stations)
                 Cs = np.zeros((S.shape[1], na))
                 Cs[:, 6:6 + N] = S.T
                 rows.append(Cs)
@@ -266,8 +279,13 @@ class LQGController(LQRController):
                 continue
             noise.append(np.maximum(ch.noise_std, 1e-3 * ch.scale))   # floor: keeps V > 0
             slices.append(ch)
-        self.C = np.vstack(rows)
-        self.Vn = np.diag(np.concatenate(noise) ** 2)
+        return np.vstack(rows), np.diag(np.concatenate(noise) ** 2), slices
+
+    def _process_noise(self, cfg, na: int, torque_noise, modal_noise: float) -> np.ndarray:
+        """Process noise covariance (na, na): the task's torque disturbance [N m] (or
+        ``torque_noise``), ``modal_noise`` on the elastic states, the gyro bias random walk and
+        (estimated) the torque bias's slow walk."""
+        dm, task, nz = self.dm, cfg.task, self.dm.nz
         if torque_noise is None:
             torque_noise = float(np.hypot(getattr(task, "noise_torque_std", 0.0),
                                           getattr(task, "bias_torque_std", 0.0))) or 1e-3
@@ -278,20 +296,21 @@ class LQGController(LQRController):
         Wn_full = np.zeros((na, na))
         Wn_full[:nz, :nz] = Wn
         Wn_full[nz:nz + 3, nz:nz + 3] = np.eye(3) * max(walk**2 * self.dt, 1e-16)
-        if nw:   # slowly varying torque bias: a random walk of (1 % of its size per step)
+        if self.nw:   # slowly varying torque bias: a random walk of (1 % of its size per step)
             Wn_full[nz + 3:, nz + 3:] = np.eye(3) * (0.01 * max(task.bias_torque_std, 1e-3)) ** 2
-        self.Af, self.Bf = A, Bu
-        self.L = kalman_gain(A, self.C, Wn_full, self.Vn)
-        # Time-varying gains for the start of an episode: every env shares the model and the
-        # measurement schedule, so the Riccati recursion from the initial uncertainty P0 is the
-        # same for all of them; it is run once here and indexed by each env's step count.
-        # P0 of z: "task" (default): the second moment of the task's own initial states
-        # (PRIOR_SAMPLES draws of the nominal model from PRIOR_SEED, never an evaluation seed):
-        # the start state is correlated across modes and velocities, which a diagonal guess
-        # ignores, and the lqg return on training seeds is higher with it than with the
-        # broad guess (also with the randomised structure).  "broad": attitude (0.2 rad)², rate
-        # (0.02 rad/s)², modal amplitudes (5 cm)², velocities (0.3 m/s)².  Then the gyro bias
-        # and the torque bias as configured.
+        return Wn_full
+
+    def _start_covariance(self, base, na: int, prior: str | None) -> np.ndarray:
+        """P0 (na, na), the uncertainty of the zero estimate an episode starts from.
+
+        P0 of z: "task" (default): the second moment of the task's own initial states
+        (PRIOR_SAMPLES draws of the nominal model from PRIOR_SEED, never an evaluation seed):
+        the start state is correlated across modes and velocities, which a diagonal guess
+        ignores, and the lqg return on training seeds is higher with it than with the broad
+        guess (also with the randomised structure).  "broad": attitude (0.2 rad)², rate
+        (0.02 rad/s)², modal amplitudes (5 cm)², velocities (0.3 m/s)².  Then the gyro bias and
+        the torque bias as configured."""
+        cfg, nz, N = base.config, self.dm.nz, self.dm.n_elastic
         if prior is None:
             prior = "task"
         if prior not in ("task", "broad"):
@@ -304,14 +323,22 @@ class LQGController(LQRController):
             Pz = np.diag(np.concatenate([np.full(3, 0.2**2), np.full(3, 0.02**2),
                                          np.full(N, 0.05**2), np.full(N, 0.3**2)]))
         p0 = [np.full(3, max(bias0, 1e-9) ** 2)]
-        if nw:
-            p0.append(np.full(3, max(task.bias_torque_std, 1e-3) ** 2))
+        if self.nw:
+            p0.append(np.full(3, max(cfg.task.bias_torque_std, 1e-3) ** 2))
         P = np.zeros((na, na))
         P[:nz, :nz] = Pz
         self.start_cov_z = Pz                               # P0 of z (nz, nz): the start prior
         P[nz:, nz:] = np.diag(np.concatenate(p0))
+        return P
+
+    def _startup_gains(self, P: np.ndarray, Wn_full: np.ndarray, max_steps: int) -> np.ndarray:
+        """Time-varying gains for the start of an episode (K, na, ny), the last the steady one:
+        every env shares the model and the measurement schedule, so the Riccati recursion from
+        the initial uncertainty ``P`` is the same for all of them; it is run once here and
+        indexed by each env's step count."""
+        A = self.Af
         gains = []
-        for _ in range(max_startup_steps):
+        for _ in range(max_steps):
             Lk = P @ self.C.T @ np.linalg.inv(self.C @ P @ self.C.T + self.Vn)
             gains.append(Lk)
             if np.abs(Lk - self.L).max() <= 1e-3 * np.abs(self.L).max():
@@ -319,8 +346,7 @@ class LQGController(LQRController):
             Pp = P - Lk @ self.C @ P                        # a-posteriori
             P = A @ Pp @ A.T + Wn_full                      # next a-priori
         gains.append(self.L)
-        self.gains = np.stack(gains)                        # (K, na, ny); the last is steady
-        self._slices = slices
+        return np.stack(gains)
 
     #: draws of the task's initial state for the "task" prior, and their seed
     PRIOR_SAMPLES, PRIOR_SEED = 512, 12345

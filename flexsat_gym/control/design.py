@@ -16,7 +16,8 @@ from scipy.linalg import expm, solve_discrete_are
 
 from flexsat_gym.dynamics import HybridModel
 
-__all__ = ["DesignModel", "design_model", "dlqr", "kalman_gain", "first_flexible_mode",
+__all__ = ["DesignModel", "WeightOptions", "reward_weights",
+           "design_model", "dlqr", "kalman_gain", "first_flexible_mode",
            "reachable_response"]
 
 
@@ -168,10 +169,23 @@ def actuated_model(dm: DesignModel, actuator_cfg, dt: float) -> ActuatedModel:
     return ActuatedModel(A, B, nz, d, float(alpha), sl_T, sl_b)
 
 
+@dataclass(frozen=True)
+class WeightOptions:
+    """The design choices of :func:`reward_weights` (the reward itself fixes the rest).
+
+    ``pointing_ref`` [rad]: where the linear pointing term is matched by its tangent quadratic;
+    ``rate_weight`` [-]: soft penalty of the torque rate relative to ``rate_limit`` [N m/s]
+    (off when either is 0 / None); ``command_weight`` [-]: the tiny regularising ``R``."""
+
+    pointing_ref: float = 1e-3
+    rate_weight: float = 0.0
+    rate_limit: float | None = None
+    command_weight: float = 1e-9
+
+
 def reward_weights(reward_cfg, model: HybridModel, dm: DesignModel, am: ActuatedModel,
-                   max_torque, strain_map: np.ndarray | None = None, pointing_ref: float = 1e-3,
-                   rate_weight: float = 0.0, rate_limit: float | None = None,
-                   command_weight: float = 1e-9):
+                   max_torque, strain_map: np.ndarray | None = None,
+                   options: WeightOptions = WeightOptions()):
     """LQR weights ``(Q, R)`` on ``(s, u)`` of ``am`` from the second-order (quadratic)
     approximation of the env's own reward (:class:`flexsat_gym.envs.RewardConfig`), so that
     ``-(s^T Q s + u^T R u)`` approximates one step's reward near the target:
@@ -185,7 +199,7 @@ def reward_weights(reward_cfg, model: HybridModel, dm: DesignModel, am: Actuated
     * pointing ``-w_p |e| / e_s`` is linear in ``|e|``, not quadratic: it is replaced by its
       tangent quadratic at ``|e| = pointing_ref`` (same value and slope there,
       ``|e| ~ (|e|² / e_ref + e_ref) / 2``): ``Q_e = w_p / (2 e_s e_ref)``.  ``pointing_ref``
-      [rad] is the one design choice (the size of the errors the controller should weigh as the
+      [rad] (in ``options``) is the one design choice (the size of the errors the controller should weigh as the
       reward does).
     * action rate ``-w_r |a - a_prev|² / 3``: ``R`` on the command change is not representable
       without the previous command as a state, so it enters as ``R = w_r / (3 T_max²)`` on
@@ -196,6 +210,8 @@ def reward_weights(reward_cfg, model: HybridModel, dm: DesignModel, am: Actuated
       has no cost on the command itself (it pays for the applied torque instead).
     """
     rc = reward_cfg
+    pointing_ref, rate_weight, rate_limit = options.pointing_ref, options.rate_weight, options.rate_limit
+    command_weight = options.command_weight
     N, nz, ns = dm.n_elastic, dm.nz, am.ns
     tmax = np.asarray(max_torque, dtype=float)
     Q = np.zeros((ns, ns))

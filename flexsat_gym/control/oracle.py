@@ -53,7 +53,7 @@ from flexsat_gym.envs.core import FlexSatCore
 from flexsat_gym.envs.sensors import strain_map
 
 from .controller import Controller, base_env, design_state
-from .design import actuated_model, design_model, reward_weights
+from .design import WeightOptions, actuated_model, design_model, reward_weights
 
 __all__ = ["OracleController", "OracleError", "make_oracle", "PRIVILEGED"]
 
@@ -117,7 +117,7 @@ class _Problem:
             cost += rc.vibration_weight / (Smap.shape[1] * rc.strain_scale**2) * cp.sum_squares(eta @ Smap)
         cost += rc.effort_weight / 3.0 * cp.sum_squares(T[1:] @ np.diag(1.0 / tmax))
         if terminal:   # cost-to-go beyond the horizon: the reward-matched LQR's (unconstrained)
-            Q, R, Nx = reward_weights(rc, model, dm, am, tmax, Smap, 1e-3)
+            Q, R, Nx = reward_weights(rc, model, dm, am, tmax, Smap, WeightOptions(pointing_ref=1e-3))
             P = solve_discrete_are(am.A, am.B, Q, R, s=Nx)
             Lp = np.linalg.cholesky(0.5 * (P + P.T) + 1e-12 * np.eye(ns))
             cost += cp.sum_squares(Lp.T @ S[H])

@@ -43,11 +43,13 @@ the attitude rate of :mod:`.rotations`, ``d eta / dt = eta_dot``.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from .invariants import Invariants
 
-__all__ = ["mass_properties", "generalized_accelerations", "kinematics_rates", "state_rate",
+__all__ = ["Motion", "Loads", "mass_properties", "generalized_accelerations", "kinematics_rates", "state_rate",
            "exponential_step",
            "point_force_resultants", "quaternion_matrix"]
 
@@ -69,12 +71,32 @@ def _skew(v: np.ndarray) -> np.ndarray:
                      np.stack([-v[..., 1], v[..., 0], z], -1)], -2)
 
 
-def generalized_accelerations(inv: Invariants, V, omega, eta, eta_dot, F, M, Q,
-                              stiffening: bool = True):
-    """Solve Eqs. (15a–c) for ``[V_dot, omega_dot]`` (..., 6) and ``eta_ddot`` (..., N).
+class Motion(NamedTuple):
+    """The velocities and elastic state of Eqs. (15a–c), body axes: ``V`` [m/s] and ``omega``
+    [rad/s] (..., 3) of the hub frame, modal amplitudes ``eta`` and velocities ``eta_dot``
+    (..., N)."""
 
-    ``F`` / ``M``: body-axis force [N] / torque [N m] at O (..., 3); ``Q``: modal forces [N]
-    (..., N).  One dense solve of the full system per state."""
+    V: np.ndarray
+    omega: np.ndarray
+    eta: np.ndarray
+    eta_dot: np.ndarray
+
+
+class Loads(NamedTuple):
+    """The external loads of Eqs. (15a–c): body-axis force ``F`` [N] and torque ``M`` [N m] at O
+    (..., 3), modal forces ``Q`` [N] (..., N)."""
+
+    F: np.ndarray
+    M: np.ndarray
+    Q: np.ndarray
+
+
+def generalized_accelerations(inv: Invariants, motion: Motion, loads: Loads,
+                              stiffening: bool = True):
+    """Solve Eqs. (15a–c) for ``[V_dot, omega_dot]`` (..., 6) and ``eta_ddot`` (..., N) in the
+    state ``motion`` under ``loads``.  One dense solve of the full system per state."""
+    V, omega, eta, eta_dot = motion
+    F, M, Q = loads
     N = inv.n_elastic
     c, J, G = mass_properties(inv, eta)
     Ped = eta_dot @ inv.P.T
@@ -175,8 +197,8 @@ def state_rate(model, x: np.ndarray, torque=None, force=None, Q=None,
 
     V, w = x[..., model.sl_V], x[..., model.sl_omega]
     eta, ed = x[..., model.sl_eta], x[..., model.sl_eta_dot]
-    a_r, edd = generalized_accelerations(model.inv, V, w, eta, ed, inp(force, 3), inp(torque, 3),
-                                         inp(Q, N), stiff)
+    a_r, edd = generalized_accelerations(model.inv, Motion(V, w, eta, ed),
+                                         Loads(inp(force, 3), inp(torque, 3), inp(Q, N)), stiff)
     Rd, attd = kinematics_rates(x[..., model.sl_att], V, w)
     return np.concatenate([Rd, attd, a_r, ed, edd], -1)
 

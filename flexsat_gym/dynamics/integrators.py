@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import weakref
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -256,7 +258,46 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
 
     Raises:
         SimulationDivergedError: the state turned non-finite (names the time and component).
+
+    The keyword arguments stay separate (users pass them to ``HybridModel.simulate``); inside,
+    the drive (torque, force, progress) travels as one :class:`_Drive`.
     """
+    dt, t = _check_simulate_args(model, method, dt, t)
+    x = np.array(model.check_state(x0), dtype=float)
+    single = x.ndim == 1
+    X = np.atleast_2d(x).copy()
+    check_finite(model, X, float(t[0]))
+    out = np.empty((len(t),) + X.shape)
+    drive = _Drive(torque, force, progress, single)
+    if method != "reference":
+        _run_fixed_step(model, X, t, dt, method, substeps, drive, out)
+    else:
+        _run_reference(model, X, t, dt, (rtol, atol), drive, out)
+    return out[:, 0] if single else out
+
+
+@dataclass(frozen=True)
+class _Drive:
+    """What drives a simulation: torque and force (``None``, constant or ``f(t, x)``), the
+    progress callback, and whether the caller gave a single state (callables see ``(nx,)``)."""
+
+    torque: Any
+    force: Any
+    progress: Callable[[int, int], None] | None
+    single: bool
+
+    def at(self, t: float, X: np.ndarray):
+        """(torque, force) at time ``t`` [s] for the states ``X`` (B, nx)."""
+        x = X[0] if self.single else X
+        return _torque_at(self.torque, t, x), _torque_at(self.force, t, x, "force")
+
+    def report(self, k: int, n: int) -> None:
+        if self.progress is not None:
+            self.progress(k, n)
+
+
+def _check_simulate_args(model, method: str, dt, t):
+    """The validated control step [s] and output times [s] of :func:`simulate`."""
     if method not in ("rk4", "etd2", "classic-rk4", "reference"):
         raise ValueError(f"simulate method: expected 'rk4', 'etd2', 'classic-rk4' or 'reference', "
                          f"found {method!r}")
@@ -266,71 +307,77 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
     t = np.atleast_1d(np.asarray(t, dtype=float))
     if t.ndim != 1 or len(t) < 1 or np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)):
         raise ValueError(f"simulate t: expected increasing finite output times [s], found shape {t.shape}")
-    x = np.array(model.check_state(x0), dtype=float)
-    single = x.ndim == 1
-    X = np.atleast_2d(x).copy()
-    check_finite(model, X, float(t[0]))
+    return dt, t
+
+
+def _n_steps(t: np.ndarray, dt: float) -> int:
+    k_out = (t - t[0]) / dt
+    return int(np.ceil(k_out[-1] - 1e-9)) if len(t) > 1 else 0
+
+
+def _run_fixed_step(model, X, t, dt, method, substeps, drive: _Drive, out) -> None:
+    """The fixed-step methods of :func:`simulate`, writing the states at ``t`` into ``out``."""
     t0 = t[0]
     k_out = (t - t0) / dt
-    n_steps = int(np.ceil(k_out[-1] - 1e-9)) if len(t) > 1 else 0
-    out = np.empty((len(t),) + X.shape)
-    if method != "reference":
-        ki = np.rint(k_out).astype(int)
-        if np.any(np.abs(k_out - ki) > 1e-6):
-            raise ValueError(f"simulate t: with method {method!r} the output times must lie on the "
-                             f"control grid t0 + k*dt (dt = {dt} s)")
-        stepper = None if method == "classic-rk4" else integrator(model, dt / substeps, method)
-        j = 0
-        while j < len(t) and ki[j] == 0:
+    n_steps = _n_steps(t, dt)
+    ki = np.rint(k_out).astype(int)
+    if np.any(np.abs(k_out - ki) > 1e-6):
+        raise ValueError(f"simulate t: with method {method!r} the output times must lie on the "
+                         f"control grid t0 + k*dt (dt = {dt} s)")
+    stepper = None if method == "classic-rk4" else integrator(model, dt / substeps, method)
+    j = 0
+    while j < len(t) and ki[j] == 0:
+        out[j] = X
+        j += 1
+    for k in range(n_steps):
+        tk = t0 + k * dt
+        tq, fo = drive.at(tk, X)
+        if stepper is not None:
+            for _ in range(substeps):
+                X = stepper.step(X, tq, fo)
+        else:
+            X = classic_rk4_step(model, X, tq, dt, substeps, fo)
+        check_finite(model, X, tk + dt)
+        while j < len(t) and ki[j] == k + 1:
             out[j] = X
             j += 1
-        for k in range(n_steps):
-            tk = t0 + k * dt
-            tq = _torque_at(torque, tk, X[0] if single else X)
-            fo = _torque_at(force, tk, X[0] if single else X, "force")
-            if stepper is not None:
-                for _ in range(substeps):
-                    X = stepper.step(X, tq, fo)
-            else:
-                X = classic_rk4_step(model, X, tq, dt, substeps, fo)
-            check_finite(model, X, tk + dt)
-            while j < len(t) and ki[j] == k + 1:
-                out[j] = X
-                j += 1
-            if progress is not None:
-                progress(k + 1, n_steps)
-    else:
-        B, nx = X.shape
-        j = 0
-        while j < len(t) and t[j] <= t0:
-            out[j] = X
-            j += 1
-        for k in range(max(n_steps, 0)):
-            ta = t0 + k * dt
-            tb = min(t0 + (k + 1) * dt, t[-1])
-            tq = model.check_input("torque", _torque_at(torque, ta, X[0] if single else X), B)
-            fo = model.check_input("force", _torque_at(force, ta, X[0] if single else X, "force"), B)
+        drive.report(k + 1, n_steps)
 
-            def fun(_t, y, tq=tq, fo=fo):
-                d = model.rhs(y.reshape(B, nx), tq, fo)
-                if not np.all(np.isfinite(d)):   # fail now: DOP853 would shrink its step forever
-                    check_finite(model, y.reshape(B, nx), _t)
-                    check_finite(model, d, _t)
-                return d.ravel()
 
-            sel = [i for i in range(j, len(t)) if t[i] <= tb + 1e-12]
-            sol = solve_ivp(fun, (ta, tb), X.ravel(), method="DOP853", rtol=rtol, atol=atol,
-                            dense_output=bool(sel))
-            if sol.status < 0:
-                check_finite(model, sol.y[:, -1].reshape(B, nx), float(sol.t[-1]))
-                raise SimulationDivergedError(f"reference integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
-            Xn = sol.y[:, -1].reshape(B, nx).copy()
-            check_finite(model, Xn, tb)
-            for i in sel:
-                out[i] = sol.sol(t[i]).reshape(B, nx) if t[i] < tb else Xn
-            j += len(sel)
-            _renormalise(model, Xn)
-            X = Xn
-            if progress is not None:
-                progress(k + 1, n_steps)
-    return out[:, 0] if single else out
+def _run_reference(model, X, t, dt, tols, drive: _Drive, out) -> None:
+    """DOP853 (``tols`` = (rtol, atol)) over each control step of :func:`simulate`, writing the
+    states at ``t`` into ``out``."""
+    B, nx = X.shape
+    t0 = t[0]
+    n_steps = _n_steps(t, dt)
+    j = 0
+    while j < len(t) and t[j] <= t0:
+        out[j] = X
+        j += 1
+    for k in range(max(n_steps, 0)):
+        ta = t0 + k * dt
+        tb = min(t0 + (k + 1) * dt, t[-1])
+        tq, fo = drive.at(ta, X)
+        tq, fo = model.check_input("torque", tq, B), model.check_input("force", fo, B)
+
+        def fun(_t, y, tq=tq, fo=fo):
+            d = model.rhs(y.reshape(B, nx), tq, fo)
+            if not np.all(np.isfinite(d)):   # fail now: DOP853 would shrink its step forever
+                check_finite(model, y.reshape(B, nx), _t)
+                check_finite(model, d, _t)
+            return d.ravel()
+
+        sel = [i for i in range(j, len(t)) if t[i] <= tb + 1e-12]
+        sol = solve_ivp(fun, (ta, tb), X.ravel(), method="DOP853", rtol=tols[0], atol=tols[1],
+                        dense_output=bool(sel))
+        if sol.status < 0:
+            check_finite(model, sol.y[:, -1].reshape(B, nx), float(sol.t[-1]))
+            raise SimulationDivergedError(f"reference integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+        Xn = sol.y[:, -1].reshape(B, nx).copy()
+        check_finite(model, Xn, tb)
+        for i in sel:
+            out[i] = sol.sol(t[i]).reshape(B, nx) if t[i] < tb else Xn
+        j += len(sel)
+        _renormalise(model, Xn)
+        X = Xn
+        drive.report(k + 1, n_steps)

@@ -138,8 +138,6 @@ def compute_invariants(craft: Spacecraft, n_quad: int | None = None) -> Invarian
         n = a.n_modes
         nq = n_quad or max(64, 8 * n + 48)
         s, mu, phi, M1, K1, g1, g2, tip_phi = _appendage_blocks(a, nq)
-        e1, e2 = a.axis, a.bending_axis
-        e3 = np.cross(e1, e2)
         o = offsets[k]
         for d in range(2):
             sl = slice(o + d * n, o + (d + 1) * n)
@@ -149,26 +147,51 @@ def compute_invariants(craft: Spacecraft, n_quad: int | None = None) -> Invarian
             G1[sl, sl] = g1
             G2[sl, sl] = g2
         app_of[o:o + 2 * n] = k
-        # mass points: beam nodes (+ tip)
-        s_all = np.concatenate([s, [a.length]]) if a.tip_mass > 0 else s
-        mu_all = np.concatenate([mu, [a.tip_mass]]) if a.tip_mass > 0 else mu
-        phi_all = np.vstack([phi, tip_phi[None]]) if a.tip_mass > 0 else phi
-        r = a.root[None, :] + s_all[:, None] * e1[None, :]
-        ph = np.zeros((len(s_all), 3, N))
-        ph[:, :, o:o + n] = e2[None, :, None] * phi_all[:, None, :]
-        ph[:, :, o + n:o + 2 * n] = e3[None, :, None] * phi_all[:, None, :]
+        r, mu_all, ph = _mass_points(a, o, N, (s, mu, phi, tip_phi))
         pts_r.append(r)
         pts_mu.append(mu_all)
         pts_phi.append(ph)
     r = np.vstack(pts_r) if pts_r else np.zeros((0, 3))
     mu = np.concatenate(pts_mu) if pts_mu else np.zeros(0)
     ph = np.concatenate(pts_phi, axis=0) if pts_phi else np.zeros((0, 3, N))
+    nap = len(apps)
+    return Invariants(
+        **_point_integrals(craft.hub, r, mu, ph), Mee=Mee, K=K, C=C,
+        G1=G1, G2=G2, app_of_coord=app_of,
+        roots=np.array([a.root for a in apps]).reshape(nap, 3),
+        axes=np.array([a.axis for a in apps]).reshape(nap, 3),
+        bend2=np.array([a.bending_axis for a in apps]).reshape(nap, 3),
+        bend3=np.array([a.second_bending_axis for a in apps]).reshape(nap, 3),
+        offsets=offsets, points_r=r, points_mu=mu, points_phi=ph,
+    )
 
+
+def _mass_points(a, o: int, N: int, blocks) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The mass points of appendage ``a`` (beam nodes, + the tip mass): positions r (q, 3) [m],
+    masses mu (q,) [kg] and mode shapes Phi (q, 3, N) (its columns at offset ``o``), from its
+    quadrature ``blocks`` = (s, mu, phi, tip_phi) of :func:`_appendage_blocks`."""
+    s, mu, phi, tip_phi = blocks
+    n = a.n_modes
+    e1, e2 = a.axis, a.bending_axis
+    e3 = np.cross(e1, e2)
+    s_all = np.concatenate([s, [a.length]]) if a.tip_mass > 0 else s
+    mu_all = np.concatenate([mu, [a.tip_mass]]) if a.tip_mass > 0 else mu
+    phi_all = np.vstack([phi, tip_phi[None]]) if a.tip_mass > 0 else phi
+    r = a.root[None, :] + s_all[:, None] * e1[None, :]
+    ph = np.zeros((len(s_all), 3, N))
+    ph[:, :, o:o + n] = e2[None, :, None] * phi_all[:, None, :]
+    ph[:, :, o + n:o + 2 * n] = e3[None, :, None] * phi_all[:, None, :]
+    return r, mu_all, ph
+
+
+def _point_integrals(hub, r: np.ndarray, mu: np.ndarray, ph: np.ndarray) -> dict:
+    """The mass integrals of the hub plus the mass points (r, mu, Phi): mass, c0, J0, P, h, w,
+    J1, J2 (the fields of :class:`Invariants` of the same names)."""
     I3 = np.eye(3)
-    mass = craft.hub.mass + mu.sum()
+    mass = hub.mass + mu.sum()
     c0 = mu @ r
-    J0 = craft.hub.inertia + np.einsum("q,qab->ab", mu, np.einsum("qc,qc->q", r, r)[:, None, None] * I3
-                                       - r[:, :, None] * r[:, None, :])
+    J0 = hub.inertia + np.einsum("q,qab->ab", mu, np.einsum("qc,qc->q", r, r)[:, None, None] * I3
+                                 - r[:, :, None] * r[:, None, :])
     P = np.einsum("q,qaj->aj", mu, ph)
     h = np.einsum("q,qaj->aj", mu, np.cross(r[:, :, None], ph, axisa=1, axisb=1, axisc=1))
     # w_ij = sum mu Phi_i x Phi_j
@@ -179,16 +202,7 @@ def compute_invariants(craft: Spacecraft, n_quad: int | None = None) -> Invarian
     pp = np.einsum("qai,qaj->qij", ph, ph)
     J2 = np.einsum("q,qij,ab->ijab", mu, pp, I3) - 0.5 * (
         np.einsum("q,qai,qbj->ijab", mu, ph, ph) + np.einsum("q,qaj,qbi->ijab", mu, ph, ph))
-    nap = len(apps)
-    return Invariants(
-        mass=float(mass), c0=c0, J0=J0, P=P, h=h, w=w, J1=J1, J2=J2, Mee=Mee, K=K, C=C,
-        G1=G1, G2=G2, app_of_coord=app_of,
-        roots=np.array([a.root for a in apps]).reshape(nap, 3),
-        axes=np.array([a.axis for a in apps]).reshape(nap, 3),
-        bend2=np.array([a.bending_axis for a in apps]).reshape(nap, 3),
-        bend3=np.array([a.second_bending_axis for a in apps]).reshape(nap, 3),
-        offsets=offsets, points_r=r, points_mu=mu, points_phi=ph,
-    )
+    return dict(mass=float(mass), c0=c0, J0=J0, P=P, h=h, w=w, J1=J1, J2=J2)
 
 
 def _levi_civita() -> np.ndarray:

@@ -268,8 +268,9 @@ class HybridModel:
         equations (complex-safe, for the complex-step derivative)."""
         N = self.n_elastic
         V, w, eta, ed = dyn[:, 0:3], dyn[:, 3:6], dyn[:, 6:6 + N], dyn[:, 6 + N:]
-        ar, edd = eq.generalized_accelerations(self.inv, V, w, eta, ed, np.zeros_like(V), torque,
-                                               np.zeros_like(eta), self.geometric_stiffening)
+        ar, edd = eq.generalized_accelerations(
+            self.inv, eq.Motion(V, w, eta, ed), eq.Loads(np.zeros_like(V), torque, np.zeros_like(eta)),
+            self.geometric_stiffening)
         return np.concatenate([ar, ed, edd], axis=1)
 
     def linear_part(self) -> np.ndarray:

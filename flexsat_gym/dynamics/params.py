@@ -86,6 +86,45 @@ def _profile(owner: str, name: str, value: Profile, length: float, unit: str) ->
     return _positive(owner, name, value, unit)
 
 
+def _bending_pair(own: str, bs, length: float) -> tuple[Profile, Profile]:
+    """The validated pair (EI2, EI3) [N m²] of numbers or profiles."""
+    if isinstance(bs, (str, bytes)) or not isinstance(bs, Sequence) or len(bs) != 2:
+        if callable(bs) or isinstance(bs, (int, float)):
+            raise ValueError(
+                f"{own}.bending_stiffness: expected a pair (EI2, EI3) [N m²], found {bs!r}"
+            )
+        try:
+            bs = tuple(bs)
+        except TypeError:
+            raise ValueError(
+                f"{own}.bending_stiffness: expected a pair (EI2, EI3) [N m²], found {bs!r}"
+            ) from None
+        if len(bs) != 2:
+            raise ValueError(
+                f"{own}.bending_stiffness: expected a pair (EI2, EI3) [N m²], found {bs!r}"
+            )
+    return (
+        _profile(own, "bending_stiffness[0]", bs[0], length, "N m²"),
+        _profile(own, "bending_stiffness[1]", bs[1], length, "N m²"),
+    )
+
+
+def _beam_frame(own: str, axis, bending_axis) -> tuple[np.ndarray, np.ndarray]:
+    """The unit beam axis e1 and first bending direction e2 (orthogonal to e1), read-only."""
+    e1 = _vector3(own, "axis", axis, "-", unit_norm=True)
+    e2 = _vector3(own, "bending_axis", bending_axis, "-", unit_norm=True)
+    if abs(float(e1 @ e2)) > 1e-9:
+        raise ValueError(
+            f"{own}.bending_axis: expected a direction orthogonal to axis {e1.tolist()}, "
+            f"found {np.asarray(bending_axis).tolist()} (cosine {float(e1 @ e2):.3g})"
+        )
+    e2 = e2 - (e1 @ e2) * e1
+    e2 /= np.linalg.norm(e2)
+    for a in (e1, e2):
+        a.setflags(write=False)
+    return e1, e2
+
+
 @dataclass(frozen=True)
 class Hub:
     """The rigid hub. Its reference point O is the origin of the body frame.
@@ -176,39 +215,9 @@ class Appendage:
         object.__setattr__(
             self, "mass_per_length", _profile(own, "mass_per_length", self.mass_per_length, L, "kg/m")
         )
-        bs = self.bending_stiffness
-        if isinstance(bs, (str, bytes)) or not isinstance(bs, Sequence) or len(bs) != 2:
-            if callable(bs) or isinstance(bs, (int, float)):
-                raise ValueError(
-                    f"{own}.bending_stiffness: expected a pair (EI2, EI3) [N m²], found {bs!r}"
-                )
-            try:
-                bs = tuple(bs)
-            except TypeError:
-                raise ValueError(
-                    f"{own}.bending_stiffness: expected a pair (EI2, EI3) [N m²], found {bs!r}"
-                ) from None
-            if len(bs) != 2:
-                raise ValueError(
-                    f"{own}.bending_stiffness: expected a pair (EI2, EI3) [N m²], found {bs!r}"
-                )
-        bs = (
-            _profile(own, "bending_stiffness[0]", bs[0], L, "N m²"),
-            _profile(own, "bending_stiffness[1]", bs[1], L, "N m²"),
-        )
-        object.__setattr__(self, "bending_stiffness", bs)
+        object.__setattr__(self, "bending_stiffness", _bending_pair(own, self.bending_stiffness, L))
         object.__setattr__(self, "root", _vector3(own, "root", self.root, "m"))
-        e1 = _vector3(own, "axis", self.axis, "-", unit_norm=True)
-        e2 = _vector3(own, "bending_axis", self.bending_axis, "-", unit_norm=True)
-        if abs(float(e1 @ e2)) > 1e-9:
-            raise ValueError(
-                f"{own}.bending_axis: expected a direction orthogonal to axis {e1.tolist()}, "
-                f"found {np.asarray(self.bending_axis).tolist()} (cosine {float(e1 @ e2):.3g})"
-            )
-        e2 = e2 - (e1 @ e2) * e1
-        e2 /= np.linalg.norm(e2)
-        for a in (e1, e2):
-            a.setflags(write=False)
+        e1, e2 = _beam_frame(own, self.axis, self.bending_axis)
         self.root.setflags(write=False)
         object.__setattr__(self, "axis", e1)
         object.__setattr__(self, "bending_axis", e2)

@@ -75,7 +75,7 @@ def integrator_error(model, duration: float = 20.0, dt: float = 0.05, method: st
             "tip_error_rel_rms": err / rms, "reference": reference}
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parse(argv: list[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m flexsat_gym.dynamics.speed", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--modes", type=int, default=4, help="assumed modes per bending direction (default 4)")
@@ -84,14 +84,41 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeat", type=int, default=5, help="timing repeats; the median is printed (default 5)")
     p.add_argument("--duration", type=float, default=20.0, help="slew duration for the accuracy check [s]")
     p.add_argument("--skip-accuracy", action="store_true", help="timings only")
-    args = p.parse_args(argv)
+    return p.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse(argv)
     _limit_threads()
-    import numpy as np
+    import numpy as np  # after the thread limits (they count where numpy is not loaded yet)
 
     from . import HybridModel, default_spacecraft
-    from .integrators import classic_rk4_step
 
     model = HybridModel(default_spacecraft(n_modes=args.modes), dt=args.dt)
+    print(f"flexsat_gym physics benchmark — {platform.processor() or platform.machine()}, "
+          f"python {platform.python_version()}, numpy {np.__version__}")
+    print(f"default spacecraft: {len(model.spacecraft.appendages)} appendages, {args.modes} modes per "
+          f"direction, N = {model.n_elastic}, nx = {model.nx}; control step {args.dt} s")
+    print(f"top free-free frequency {model.natural_frequencies().max():.1f} rad/s "
+          f"(classical RK4 stability limit dt ≈ {2.785 / model.natural_frequencies().max():.4f} s)")
+    rows, nsub = _timing_rows(model, args)
+    print()
+    print(f"{'what':<52} {'per call':>12} {'per state':>12} {'states/s':>12} {'CPU per state':>14}")
+    for name, (t, c), n in rows:
+        print(f"{name:<52} {t*1e6:>9.1f} µs {t/n*1e6:>9.2f} µs {n/t:>12,.0f} {c/n*1e6:>11.2f} µs")
+    if not args.skip_accuracy:
+        _print_accuracy(model, args, nsub)
+    return 0
+
+
+def _timing_rows(model, args: argparse.Namespace):
+    """[(what, (wall, CPU) per call [s], states per call)] of the timed calls, and the classic
+    RK4 sub-steps used."""
+    import numba
+    import numpy as np
+
+    from .integrators import classic_rk4_step
+
     rng = np.random.default_rng(0)
     x1 = model.state(omega=(0.01, -0.02, 0.03), eta=rng.normal(size=model.n_elastic) * 1e-3)
     tq1 = np.array([0.1, -0.2, 0.3])
@@ -100,19 +127,11 @@ def main(argv: list[str] | None = None) -> int:
     TB = np.tile(tq1, (B, 1))
     model.step(x1, tq1)  # build the integrators (matrix exponentials) outside the timing
     model.step(x1, tq1, method="etd2")
-    print(f"flexsat_gym physics benchmark — {platform.processor() or platform.machine()}, "
-          f"python {platform.python_version()}, numpy {np.__version__}")
-    print(f"default spacecraft: {len(model.spacecraft.appendages)} appendages, {args.modes} modes per "
-          f"direction, N = {model.n_elastic}, nx = {model.nx}; control step {args.dt} s")
-    print(f"top free-free frequency {model.natural_frequencies().max():.1f} rad/s "
-          f"(classical RK4 stability limit dt ≈ {2.785 / model.natural_frequencies().max():.4f} s)")
     rows = []
     t_rhs1 = _median_time(lambda: model.rhs(x1, tq1), 2000, args.repeat)
     t_rhsB = _median_time(lambda: model.rhs(XB, TB), 20, args.repeat)
     t_step1 = _median_time(lambda: model.step(x1, tq1), 500, args.repeat)
     t_stepB = _median_time(lambda: model.step(XB, TB), 10, args.repeat)
-    import numba
-
     threads = numba.get_num_threads()
     numba.set_num_threads(1)
     t_stepB1 = _median_time(lambda: model.step(XB, TB), 10, args.repeat)
@@ -129,21 +148,19 @@ def main(argv: list[str] | None = None) -> int:
     nsub = int(np.ceil(args.dt * model.natural_frequencies().max() / 2.0))
     t_c1 = _median_time(lambda: classic_rk4_step(model, x1, tq1, args.dt, nsub), 100, args.repeat)
     rows.append((f"control step (classic RK4, {nsub} sub-steps), one state", t_c1, 1))
+    return rows, nsub
+
+
+def _print_accuracy(model, args: argparse.Namespace, nsub: int) -> None:
     print()
-    print(f"{'what':<52} {'per call':>12} {'per state':>12} {'states/s':>12} {'CPU per state':>14}")
-    for name, (t, c), n in rows:
-        print(f"{name:<52} {t*1e6:>9.1f} µs {t/n*1e6:>9.2f} µs {n/t:>12,.0f} {c/n*1e6:>11.2f} µs")
-    if not args.skip_accuracy:
-        print()
-        print(f"integrator vs reference (DOP853, rtol 1e-11), {args.duration:g} s three-axis bang-bang slew:")
-        ref = None
-        for method, sub in (("rk4", 1), ("etd2", 1), ("classic-rk4", nsub)):
-            r = integrator_error(model, args.duration, args.dt, method, sub, reference=ref)
-            ref = r["reference"]
-            print(f"  {method:<12} x{sub:<2}  attitude error {r['attitude_error_rad']:.2e} rad   "
-                  f"tip error {r['tip_error_m']:.2e} m = {100*r['tip_error_rel_rms']:.3f} % of tip RMS "
-                  f"({r['tip_rms_m']:.2e} m)")
-    return 0
+    print(f"integrator vs reference (DOP853, rtol 1e-11), {args.duration:g} s three-axis bang-bang slew:")
+    ref = None
+    for method, sub in (("rk4", 1), ("etd2", 1), ("classic-rk4", nsub)):
+        r = integrator_error(model, args.duration, args.dt, method, sub, reference=ref)
+        ref = r["reference"]
+        print(f"  {method:<12} x{sub:<2}  attitude error {r['attitude_error_rad']:.2e} rad   "
+              f"tip error {r['tip_error_m']:.2e} m = {100*r['tip_error_rel_rms']:.3f} % of tip RMS "
+              f"({r['tip_rms_m']:.2e} m)")
 
 
 if __name__ == "__main__":

@@ -688,15 +688,8 @@ def default_config(task: str = "vibration") -> EnvConfig:
     return EnvConfig(task=_TASK_CLASSES[task]())
 
 
-def load_config(config: Any = None, task: str | Mapping | None = None, **overrides) -> EnvConfig:
-    """Build an :class:`EnvConfig` (see the module docstring for the merge order).
-
-    Args:
-        config: None, an :class:`EnvConfig`, a mapping, an env preset name or a YAML path.
-        task: a task name or a task mapping (``{"kind": "slew", "angle_range_deg": [5, 20]}``).
-        overrides: section mappings (``sensors={"noise": False}``), ``spacecraft`` as a preset
-            name / path / mapping, ``dt``, ``geometric_stiffening``, ``integrator``.
-    """
+def _config_base(config: Any) -> tuple[dict, _Where]:
+    """The ``config=`` layer of :func:`load_config` as a mapping, and where it came from."""
     where = _Where()
     base: dict = {}
     if isinstance(config, EnvConfig):
@@ -711,6 +704,12 @@ def load_config(config: Any = None, task: str | Mapping | None = None, **overrid
     elif config is not None:
         raise ConfigError(f"config: expected an EnvConfig, mapping, preset name or YAML path, "
                           f"found {config!r}")
+    return base, where
+
+
+def _task_kind(task, base: dict, where: _Where) -> str | None:
+    """The task kind of :func:`load_config`: the requested one, else the config's (a requested
+    task name that conflicts with the config's task is an error)."""
     kind = None
     if task is not None:
         kind = task if isinstance(task, str) else (task.get("kind") if isinstance(task, Mapping)
@@ -725,27 +724,47 @@ def load_config(config: Any = None, task: str | Mapping | None = None, **overrid
         raise ConfigError(f"task: the config's task {base_kind!r} conflicts with the requested "
                           f"task {task!r} (use the env id of that task, or pass task as a "
                           f"mapping to override){where(('task',))}")
-    kind = kind or base_kind
-    dflt = default_config(kind or "vibration")
-    merged = asdict(dflt)
+    return kind or base_kind
+
+
+def _plain_layer(layer: Mapping, merged: dict) -> dict:
+    """A layer of :func:`load_config` as plain mappings (task names, dataclasses and
+    spacecraft presets resolved); drops the default spacecraft from ``merged`` where the layer
+    gives a whole one."""
+    layer = dict(layer)
+    if isinstance(layer.get("task"), str):
+        layer["task"] = {"kind": layer["task"]}
+    elif is_dataclass(layer.get("task")):
+        layer["task"] = asdict(layer["task"])
+    sc = layer.get("spacecraft")
+    if isinstance(sc, (str, SpacecraftConfig)):
+        layer["spacecraft"] = asdict(load_spacecraft(sc))
+        merged.pop("spacecraft", None)
+    elif isinstance(sc, Mapping) and "appendages" in sc:
+        merged.pop("spacecraft", None)   # a full spacecraft replaces the default one
+    for k, v in list(layer.items()):
+        if is_dataclass(v) and not isinstance(v, type):
+            layer[k] = asdict(v)
+    return layer
+
+
+def load_config(config: Any = None, task: str | Mapping | None = None, **overrides) -> EnvConfig:
+    """Build an :class:`EnvConfig` (see the module docstring for the merge order).
+
+    Args:
+        config: None, an :class:`EnvConfig`, a mapping, an env preset name or a YAML path.
+        task: a task name or a task mapping (``{"kind": "slew", "angle_range_deg": [5, 20]}``).
+        overrides: section mappings (``sensors={"noise": False}``), ``spacecraft`` as a preset
+            name / path / mapping, ``dt``, ``geometric_stiffening``, ``integrator``.
+    """
+    base, where = _config_base(config)
+    kind = _task_kind(task, base, where)
+    merged = asdict(default_config(kind or "vibration"))
     # the preset / file wins over the task defaults, explicit arguments over both; a spacecraft
     # given by preset name or path is resolved to a mapping that replaces the default one
     for layer, w in ((base, where), ({"task": task} if task is not None else {}, _Where()),
                      (overrides, _Where())):
-        layer = dict(layer)
-        if isinstance(layer.get("task"), str):
-            layer["task"] = {"kind": layer["task"]}
-        elif is_dataclass(layer.get("task")):
-            layer["task"] = asdict(layer["task"])
-        sc = layer.get("spacecraft")
-        if isinstance(sc, (str, SpacecraftConfig)):
-            layer["spacecraft"] = asdict(load_spacecraft(sc))
-            merged.pop("spacecraft", None)
-        elif isinstance(sc, Mapping) and "appendages" in sc:
-            merged.pop("spacecraft", None)   # a full spacecraft replaces the default one
-        for k, v in list(layer.items()):
-            if is_dataclass(v) and not isinstance(v, type):
-                layer[k] = asdict(v)
+        layer = _plain_layer(layer, merged)
         if layer:
             merged = _merge(merged, layer)
             _build(EnvConfig, merged, (), w)   # validate here: errors name this layer's file

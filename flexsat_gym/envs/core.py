@@ -388,12 +388,7 @@ class FlexSatCore:
         total = tq if dist is None else tq + dist
         x = self.x
         groups = self.groups()
-        if len(groups) == 1:
-            xn = self._step_group(self._entries[groups[0][0]], x, total)
-        else:
-            xn = np.empty_like(x)
-            for k, g in groups:
-                xn[g] = self._step_group(self._entries[k], x[g], total[g])
+        xn = self._step_models(groups, x, total)
         prev, self.prev_action = self.prev_action, action.copy()
         obs = np.empty((B, self.layout.size), dtype=np.float32)
         err, strain = np.empty((B, 3)), np.empty((B, self.layout.n_strain))
@@ -427,6 +422,16 @@ class FlexSatCore:
         if detail:
             info["reason_detail"] = detail
         return obs, reward, terminated, info
+
+    def _step_models(self, groups, x: np.ndarray, total: np.ndarray) -> np.ndarray:
+        """The states after one control step under the body torques ``total`` (B, 3) [N m]:
+        ``model.step`` of each model group."""
+        if len(groups) == 1:
+            return self._step_group(self._entries[groups[0][0]], x, total)
+        xn = np.empty_like(x)
+        for k, g in groups:
+            xn[g] = self._step_group(self._entries[k], x[g], total[g])
+        return xn
 
     # ----------------------------------------------------------------- divergence
     @staticmethod

@@ -112,3 +112,22 @@ def test_env_config_round_trips_through_dict():
     cfg = load_config("slew_randomized")
     assert load_config(cfg.to_dict()) == cfg
     assert load_config(cfg) == cfg
+
+
+def test_spacecraft_config_is_the_dynamics_schema_and_default():
+    """The YAML keys of a spacecraft are the dynamics' field names; the Python defaults, the
+    shipped default preset and dynamics.default_spacecraft() are one spacecraft."""
+    from dataclasses import asdict, fields
+
+    from flexsat_gym.dynamics import Appendage, Hub
+    from flexsat_gym.envs.config import AppendageConfig, HubConfig, SpacecraftConfig, load_spacecraft
+
+    assert [f.name for f in fields(HubConfig)] == [f.name for f in fields(Hub)]
+    assert [f.name for f in fields(AppendageConfig)] == [f.name for f in fields(Appendage)]
+    derived = SpacecraftConfig.from_spacecraft(default_spacecraft())
+    assert asdict(SpacecraftConfig()) == asdict(derived)
+    assert asdict(load_spacecraft("default")) == asdict(SpacecraftConfig())
+    assert AppendageConfig().name == "appendage" and HubConfig().mass == default_spacecraft().hub.mass
+    with pytest.raises(ValueError, match="not a uniform beam"):
+        AppendageConfig.from_appendage(Appendage(length=2.0, mass_per_length=lambda s: 1.0 + s,
+                                                 bending_stiffness=(1.0, 1.0)))

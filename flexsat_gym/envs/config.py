@@ -35,7 +35,7 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 import numpy as np
 
-from flexsat_gym.dynamics import Appendage, Hub, Spacecraft
+from flexsat_gym.dynamics import Appendage, Hub, Spacecraft, default_spacecraft
 from flexsat_gym.util.resources import shipped_config
 from flexsat_gym.util.yaml_io import MAX_BYTES, YamlError
 from flexsat_gym.util.yaml_io import load as load_yaml
@@ -125,13 +125,25 @@ def _set(obj, name, value) -> None:
 
 
 # --------------------------------------------------------------------------- spacecraft
+# The configuration form of the spacecraft: the YAML keys are the fields of the dynamics'
+# Hub / Appendage / Spacecraft (uniform beams only), and the defaults are the values of the
+# dynamics' default spacecraft (:func:`flexsat_gym.dynamics.default_spacecraft`), the one
+# place they are written; configs/spacecraft/default.yaml is checked against it by the tests.
+_DEFAULT_CRAFT = default_spacecraft()
+_DEFAULT_HUB, _DEFAULT_WING = _DEFAULT_CRAFT.hub, _DEFAULT_CRAFT.appendages[0]
+
+
+def _floats(a) -> tuple:
+    return tuple(float(v) for v in np.asarray(a).reshape(-1))
+
+
 @dataclass(frozen=True)
 class HubConfig:
     """Rigid hub.  ``inertia``: 3 principal values or a 3x3 matrix about O, body axes [kg m²]."""
 
-    mass: float = 400.0                      # [kg]
-    inertia: Any = (200.0, 200.0, 200.0)     # [kg m²]
-    radius: float = 1.0                      # [m]
+    mass: float = _DEFAULT_HUB.mass                                  # [kg]
+    inertia: Any = _floats(np.diag(_DEFAULT_HUB.inertia))            # [kg m²]
+    radius: float = _DEFAULT_HUB.radius                              # [m]
 
     def __post_init__(self) -> None:
         _set(self, "mass", _pos("mass", self.mass, "kg"))
@@ -149,6 +161,15 @@ class HubConfig:
         except ValueError as exc:   # not positive definite, or not a real body's (triangle)
             raise _FieldError("inertia", "", J, message=str(exc).split(": ", 1)[-1]) from exc
 
+    @classmethod
+    def from_hub(cls, hub: Hub) -> HubConfig:
+        """The configuration of a dynamics :class:`Hub` (``inertia`` as 3 principal values when
+        the matrix is diagonal, as the presets write it)."""
+        J = np.asarray(hub.inertia)
+        inertia = _floats(np.diag(J)) if np.array_equal(J, np.diag(np.diag(J))) else \
+            tuple(map(tuple, J.tolist()))
+        return cls(mass=hub.mass, inertia=inertia, radius=hub.radius)
+
     def to_hub(self, inertia_scale: float = 1.0) -> Hub:
         return Hub(mass=self.mass, inertia=np.asarray(self.inertia, float) * inertia_scale,
                    radius=self.radius)
@@ -160,17 +181,17 @@ class AppendageConfig:
 
     ``bending_stiffness``: EI [N m²], one number (both directions) or ``[EI2, EI3]``."""
 
-    length: float = 10.0                                  # [m]
-    mass_per_length: float = 1.2                          # [kg/m]
-    bending_stiffness: Any = 14000.0                      # [N m²]
-    root: tuple = (1.0, 0.0, 0.0)                         # [m], body axes
-    axis: tuple = (1.0, 0.0, 0.0)                         # [-]
-    bending_axis: tuple = (0.0, 1.0, 0.0)                 # [-]
-    n_modes: int = 4                                      # assumed modes per bending direction
-    damping_ratio: float = 0.005                          # [-]
-    tip_mass: float = 0.0                                 # [kg]
-    neutral_axis_distance: tuple = (0.01, 0.01)           # [m] (c2, c3) for strain = -c u''
-    name: str = "appendage"
+    length: float = _DEFAULT_WING.length                              # [m]
+    mass_per_length: float = _DEFAULT_WING.mass_per_length            # [kg/m]
+    bending_stiffness: Any = _DEFAULT_WING.bending_stiffness[0]       # [N m²], both directions
+    root: tuple = _floats(_DEFAULT_WING.root)                         # [m], body axes
+    axis: tuple = _floats(_DEFAULT_WING.axis)                         # [-]
+    bending_axis: tuple = _floats(_DEFAULT_WING.bending_axis)         # [-]
+    n_modes: int = _DEFAULT_WING.n_modes                 # assumed modes per bending direction
+    damping_ratio: float = _DEFAULT_WING.damping_ratio                # [-]
+    tip_mass: float = _DEFAULT_WING.tip_mass                          # [kg]
+    neutral_axis_distance: tuple = _DEFAULT_WING.neutral_axis_distance   # [m] (c2, c3), -c u''
+    name: str = Appendage.name                                        # the dynamics' default
 
     def __post_init__(self) -> None:
         _set(self, "length", _pos("length", self.length, "m"))
@@ -200,6 +221,19 @@ class AppendageConfig:
             fld = msg.split(":", 1)[0].split(".")[-1] if ":" in msg else "axis"
             raise _FieldError(fld, "", None, message=msg.split(": ", 1)[-1]) from exc
 
+    @classmethod
+    def from_appendage(cls, a: Appendage) -> AppendageConfig:
+        """The configuration of a uniform dynamics :class:`Appendage` (a configuration holds
+        numbers, not profile callables)."""
+        if not a.is_uniform:
+            raise ValueError(f"AppendageConfig: {a.name!r} is not a uniform beam (profiles are "
+                             f"callables); a configuration holds numbers only")
+        return cls(length=a.length, mass_per_length=a.mass_per_length,
+                   bending_stiffness=tuple(a.bending_stiffness), root=_floats(a.root),
+                   axis=_floats(a.axis), bending_axis=_floats(a.bending_axis), n_modes=a.n_modes,
+                   damping_ratio=a.damping_ratio, tip_mass=a.tip_mass,
+                   neutral_axis_distance=a.neutral_axis_distance, name=a.name)
+
     def to_appendage(self, stiffness_scale: float = 1.0, mass_scale: float = 1.0,
                      damping_ratio: float | None = None) -> Appendage:
         return Appendage(
@@ -215,12 +249,10 @@ class AppendageConfig:
 class SpacecraftConfig:
     """Hub plus appendages.  Default: the ``default`` preset (400 kg hub, two Kane-beam wings)."""
 
-    name: str = "default"
+    name: str = _DEFAULT_CRAFT.name
     hub: HubConfig = field(default_factory=HubConfig)
-    appendages: tuple[AppendageConfig, ...] = (
-        AppendageConfig(name="wing_+x"),
-        AppendageConfig(root=(-1.0, 0.0, 0.0), axis=(-1.0, 0.0, 0.0), name="wing_-x"),
-    )
+    appendages: tuple[AppendageConfig, ...] = tuple(
+        AppendageConfig.from_appendage(a) for a in _DEFAULT_CRAFT.appendages)
 
     def __post_init__(self) -> None:
         if not isinstance(self.hub, HubConfig):
@@ -232,6 +264,12 @@ class SpacecraftConfig:
             if not isinstance(a, AppendageConfig):
                 raise _FieldError(f"appendages[{i}]", "an AppendageConfig or mapping", a)
         _set(self, "appendages", apps)
+
+    @classmethod
+    def from_spacecraft(cls, craft: Spacecraft) -> SpacecraftConfig:
+        """The configuration of a dynamics :class:`Spacecraft` of uniform beams."""
+        return cls(name=craft.name, hub=HubConfig.from_hub(craft.hub),
+                   appendages=tuple(AppendageConfig.from_appendage(a) for a in craft.appendages))
 
     def to_spacecraft(self, stiffness_scale: float = 1.0, mass_scale: float = 1.0,
                       inertia_scale: float = 1.0, damping_ratio: float | None = None) -> Spacecraft:

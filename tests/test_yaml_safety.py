@@ -73,3 +73,21 @@ def test_syntax_error_has_the_line():
     with pytest.raises(y.YamlError) as exc:
         y.load("a: 1\nb: [1, 2\n")
     assert exc.value.syntax and exc.value.line is not None
+
+
+def test_read_text_names_the_file_and_why(tmp_path):
+    from flexsat_gym.util.yaml_io import MAX_BYTES, ConfigFileError, read_text
+
+    ok = tmp_path / "ok.yaml"
+    ok.write_text("a: 1\n", encoding="utf-8")
+    assert read_text(ok) == "a: 1\n"
+    big = tmp_path / "big.yaml"
+    big.write_bytes(b"#" * (MAX_BYTES + 1))
+    with pytest.raises(ConfigFileError, match=rf"config file '.*big.yaml': {MAX_BYTES + 1} bytes"):
+        read_text(big)
+    bad = tmp_path / "bad.yaml"
+    bad.write_bytes(b"a: \xff\n")
+    with pytest.raises(ConfigFileError, match="not a UTF-8 text file"):
+        read_text(bad)
+    with pytest.raises(ConfigFileError, match="cannot be read"):
+        read_text(tmp_path / "missing.yaml")

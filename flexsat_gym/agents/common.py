@@ -20,7 +20,7 @@ import yaml
 
 from flexsat_gym.util.files import check_writable  # noqa: F401  (re-exported for the scripts)
 from flexsat_gym.util.resources import config_path
-from flexsat_gym.util.yaml_io import MAX_BYTES, YamlError
+from flexsat_gym.util.yaml_io import ConfigFileError, YamlError, read_text
 from flexsat_gym.util.yaml_io import load as load_yaml
 
 #: algorithms of `flexsat train` (stable-baselines3; recurrent_ppo, tqc and ars from sb3-contrib,
@@ -107,15 +107,9 @@ class YamlFile:
     def __init__(self, path: str | os.PathLike) -> None:
         self.path = Path(path)
         try:
-            if self.path.stat().st_size > MAX_BYTES:
-                raise AgentsError(f"config file {str(self.path)!r}: {self.path.stat().st_size} bytes; YAML "
-                                  f"configs are limited to {MAX_BYTES}")
-            text = self.path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise AgentsError(f"config file {str(self.path)!r}: cannot be read ({exc.strerror})") from None
-        except UnicodeDecodeError as exc:
-            raise AgentsError(f"config file {str(self.path)!r}: not a UTF-8 text file (byte {exc.start}: "
-                              f"{exc.reason}); expected YAML") from None
+            text = read_text(self.path)
+        except ConfigFileError as exc:
+            raise AgentsError(str(exc)) from None
         try:
             data, lines = load_yaml(text)
         except YamlError as exc:

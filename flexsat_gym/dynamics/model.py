@@ -27,9 +27,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import diagnostics as diag
 from . import equations as eq
 from . import integrators, kernels
+from .diagnostics import StateDiagnostics
 from .invariants import Invariants, compute_invariants
 from .params import Spacecraft
 from .state import State, StateLayout
@@ -40,7 +40,7 @@ __all__ = ["HybridModel", "State", "DEFAULT_DT"]
 DEFAULT_DT = 0.05
 
 
-class HybridModel:
+class HybridModel(StateDiagnostics):
     """Rigid hub + elastic appendages in body-axis quasi-coordinates.
 
     Args:
@@ -171,55 +171,6 @@ class HybridModel:
                              f"found {pf.shape}")
         Fp, Mp, Q = eq.point_force_resultants(self._fs_phi, self._fs_r, eta, pf)   # Eq. (21a-c)
         return F + Fp, tq + Mp, Q
-
-    # ------------------------------------------------------------------ diagnostics (diagnostics.py)
-    def body_to_inertial(self, x):
-        """3x3 rotation matrix (B x 3 x 3 for a batch): v_inertial = C @ v_body."""
-        return diag.body_to_inertial(self, x)
-
-    def quaternion(self, x):
-        """Body-to-inertial unit quaternion of the state (converted from angles if needed)."""
-        return diag.quaternion(self, x)
-
-    def momenta(self, x):
-        """Body-axis momenta (p, H about O, pi) of Eq. (13); any leading batch dimensions."""
-        return diag.momenta(self, x)
-
-    def linear_momentum(self, x):
-        """Total linear momentum, inertial components [kg m/s]."""
-        return diag.linear_momentum(self, x)
-
-    def angular_momentum(self, x):
-        """Total angular momentum about the inertial origin, inertial components [kg m²/s]."""
-        return diag.angular_momentum(self, x)
-
-    def kinetic_energy(self, x):
-        """Kinetic energy T = 1/2 (V.p + omega.H + eta_dot.pi) of Eq. (13) [J]."""
-        return diag.kinetic_energy(self, x)
-
-    def strain_energy(self, x):
-        """Bending strain energy 1/2 eta^T K eta [J] (Eq. 28 without the axial-load term)."""
-        return diag.strain_energy(self, x)
-
-    def modal_energy(self, eta, eta_dot):
-        """Energy of the elastic coordinates alone [J] (vibration relative to the hub)."""
-        return diag.modal_energy(self, eta, eta_dot)
-
-    def energy(self, x):
-        """Kinetic + bending strain energy [J]."""
-        return diag.energy(self, x)
-
-    def deflection(self, x, appendage: int, stations):
-        """Elastic deflection (along e2, along e3) [m] at stations s [m]: shape (..., n_s, 2)."""
-        return diag.deflection(self, x, appendage, stations)
-
-    def tip_deflection(self, x, appendage: int = 0):
-        """Tip deflection (along bending_axis, along axis x bending_axis) [m]; shape (..., 2)."""
-        return diag.tip_deflection(self, x, appendage)
-
-    def strain(self, x, appendage: int, stations):
-        """Surface bending strain -c u''(s) [m/m] at stations s for both directions: (..., n_s, 2)."""
-        return diag.strain(self, x, appendage, stations)
 
     # ------------------------------------------------------------------ linearisation
     @property

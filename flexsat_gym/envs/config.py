@@ -37,7 +37,7 @@ import numpy as np
 
 from flexsat_gym.dynamics import Appendage, Hub, Spacecraft, default_spacecraft
 from flexsat_gym.util.resources import shipped_config
-from flexsat_gym.util.yaml_io import MAX_BYTES, YamlError
+from flexsat_gym.util.yaml_io import ConfigFileError, YamlError, read_text
 from flexsat_gym.util.yaml_io import load as load_yaml
 
 __all__ = [
@@ -663,16 +663,9 @@ def read_yaml(path: str | os.PathLike, text: str | None = None) -> tuple[Any, _W
     name = os.fspath(path)
     if text is None:
         try:
-            if os.path.getsize(name) > MAX_BYTES:
-                raise ConfigError(f"config file {name!r}: {os.path.getsize(name)} bytes; YAML configs "
-                                  f"are limited to {MAX_BYTES}")
-            with open(name, encoding="utf-8") as f:
-                text = f.read()
-        except OSError as exc:
-            raise ConfigError(f"config file {name!r}: cannot be read ({exc.strerror})") from None
-        except UnicodeDecodeError as exc:
-            raise ConfigError(f"config file {name!r}: not a UTF-8 text file (byte {exc.start}: "
-                              f"{exc.reason}); expected YAML") from None
+            text = read_text(name)
+        except ConfigFileError as exc:
+            raise ConfigError(str(exc)) from None
     try:
         data, lines = load_yaml(text)
     except YamlError as exc:

@@ -201,7 +201,7 @@ def _quadratic(v, M, lo, n, cols):
 @njit(**_OPTS)
 def _modal_energy(x, Mee, K, eta, etad, n, cols):
     """Elastic energy 1/2 eta_dot^T Mee eta_dot + 1/2 eta^T K eta [J] of state row ``x``
-    (:func:`flexsat_gym.dynamics.diagnostics.modal_energy`); ``cols`` from
+    (:meth:`HybridModel.modal_energy`); ``cols`` from
     :func:`column_ranges` ``(smap, Mee, K)``."""
     return 0.5 * (_quadratic(x, Mee, etad, n, cols[1]) + _quadratic(x, K, eta, n, cols[2]))
 

@@ -6,6 +6,7 @@ least every ``interval`` seconds. Standard library only, so every sub-package ma
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import time
 from collections.abc import Callable
@@ -42,7 +43,7 @@ def format_row(label: str, done: int, total: int, rate: float | None, status: st
     return f"{head}  {r}  ETA {duration(eta)}"
 
 
-class Meter:
+class Meter(contextlib.AbstractContextManager):
     """Progress of one loop in this process (``update(n)`` after each unit of work).
 
     In a terminal one line is redrawn at most twice a second; otherwise a line is printed every
@@ -60,10 +61,7 @@ class Meter:
         self.last = self.t0
         self.shown = False
 
-    def __enter__(self) -> Meter:
-        return self
-
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc) -> None:     # (``__enter__`` returns the meter)
         self.close()
 
     def line(self) -> str:

@@ -12,11 +12,13 @@
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 import yaml
 
-__all__ = ["MAX_BYTES", "MAX_NODES", "YamlError", "key_lines", "load"]
+__all__ = ["MAX_BYTES", "MAX_NODES", "YamlError", "ConfigFileError", "read_text", "key_lines",
+           "load"]
 
 #: largest YAML text accepted [characters] (configs are a few kB)
 MAX_BYTES = 1_000_000
@@ -31,6 +33,28 @@ class YamlError(ValueError):
     def __init__(self, detail: str, line: int | None = None, syntax: bool = False) -> None:
         super().__init__(f"line {line}: {detail}" if line else detail)
         self.detail, self.line, self.syntax = detail, line, syntax
+
+
+class ConfigFileError(ValueError):
+    """A config file that cannot be read as a YAML text; the message names the file."""
+
+
+def read_text(path: str | os.PathLike) -> str:
+    """The text of the config file ``path``: UTF-8, at most :data:`MAX_BYTES` bytes, else
+    :class:`ConfigFileError` ``"config file 'PATH': ..."`` saying why."""
+    name = os.fspath(path)
+    try:
+        size = os.path.getsize(name)
+        if size > MAX_BYTES:
+            raise ConfigFileError(f"config file {name!r}: {size} bytes; YAML configs "
+                                  f"are limited to {MAX_BYTES}")
+        with open(name, encoding="utf-8") as f:
+            return f.read()
+    except OSError as exc:
+        raise ConfigFileError(f"config file {name!r}: cannot be read ({exc.strerror})") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigFileError(f"config file {name!r}: not a UTF-8 text file (byte {exc.start}: "
+                              f"{exc.reason}); expected YAML") from None
 
 
 def _syntax_error(exc: yaml.YAMLError) -> YamlError:

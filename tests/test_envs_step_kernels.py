@@ -12,12 +12,19 @@ import sys
 import numpy as np
 import pytest
 
-from flexsat_gym.dynamics.rotations import quat_from_rotvec, quat_to_rotvec
+from flexsat_gym.dynamics.rotations import quat_from_rotvec
 from flexsat_gym.envs import FlexSatEnv, step_kernels
 from flexsat_gym.envs.actuator import validate_action
 from flexsat_gym.envs.config import RewardConfig
 from flexsat_gym.envs.core import MAX_ROTATION_PER_STEP, left_product_matrix
-from flexsat_gym.envs.rewards import REWARD_TERMS, RewardInputs, elastic_energy, reward_terms
+from flexsat_gym.envs.rewards import (
+    REWARD_TERMS,
+    RewardInputs,
+    elastic_energy,
+    reward_terms,
+    reward_terms_reference,
+)
+from flexsat_gym.envs.sensors import SensorInputs, sensors_reference
 from flexsat_gym.envs.vector import FlexSatVectorEnv
 
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
@@ -26,51 +33,18 @@ _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 # --------------------------------------------------------------------------- the oracle
 def oracle_measure(core, x, q_target, rn, bias, prev_action):
     """Observation, attitude error, strain, energy and the new gyro bias of states ``x`` (n, nx)
-    (all on the nominal model), in plain numpy, channel by channel as documented in
-    flexsat_gym.envs.sensors."""
-    m, sc, lay = core.model, core.cfg.sensors, core.layout
-    omega = x[:, m.sl_omega]
-    err = quat_to_rotvec(np.einsum("bij,bj->bi", left_product_matrix(q_target * _CONJ),
-                                   x[:, m.sl_att]))
-    eta, ed = x[:, m.sl_eta], x[:, m.sl_eta_dot]
-    strain = eta @ core._entries[core.nominal].strain_map
-    energy = m.modal_energy(eta, ed)                    # the dynamics' readable diagnostic
-    rs = core._rn
-    bias = bias.copy()
-    obs = np.zeros((len(x), lay.size))
-    if "gyro" in lay:
-        if "bias" in rs:
-            bias += sc.gyro_bias_walk * np.sqrt(core.dt) * rn[:, rs["bias"]]
-            v = omega + bias + sc.gyro_noise_std * rn[:, rs["gyro"]]
-        else:
-            v = omega
-        obs[:, lay["gyro"].slice] = v / sc.rate_scale
-    if "attitude" in lay:
-        a = err + sc.attitude_noise_std * rn[:, rs["attitude"]] if "attitude" in rs else err
-        obs[:, lay["attitude"].slice] = a / sc.attitude_scale
-    if "strain" in lay:
-        s = strain + sc.strain_noise_std * rn[:, rs["strain"]] if "strain" in rs else strain
-        obs[:, lay["strain"].slice] = s / sc.strain_scale
-    if "previous_action" in lay:
-        obs[:, lay["previous_action"].slice] = prev_action
-    obs = np.clip(obs, -sc.obs_clip, sc.obs_clip)
-    if "true_state" in lay:
-        ts = np.concatenate([x[:, m.sl_R], err, x[:, m.sl_V], omega, eta, ed], axis=1)
-        obs[:, lay["true_state"].slice] = np.clip(ts, -1e6, 1e6)
-    return obs.astype(np.float32), err, strain, energy, bias
+    (all on the nominal model) by the readable sensor model (flexsat_gym.envs.sensors), with
+    the noise samples of the rows ``rn``."""
+    noise = {k: rn[:, sl] for k, sl in core.noise_columns.items() if k != "task"}
+    r = sensors_reference(core.layout, core.model, core.dt,
+                          SensorInputs(x, q_target, bias, prev_action, noise))
+    return r["obs"], r["attitude_error"], r["strain"], r["elastic_energy"], r["gyro_bias"]
 
 
 def oracle_terms(cfg: RewardConfig, err, rate, energy, strain, torque_frac, action, prev, term):
-    """RewardConfig's formulas, term by term."""
-    if cfg.vibration == "modal_energy":
-        vib = -cfg.vibration_weight * energy / cfg.energy_scale
-    else:
-        vib = -cfg.vibration_weight * np.mean(strain ** 2, axis=1) / cfg.strain_scale ** 2
-    settled = (err < cfg.settle_angle) & (rate < cfg.settle_rate) & (energy < cfg.settle_energy)
-    return {"pointing": -cfg.pointing_weight * err / cfg.pointing_scale, "vibration": vib,
-            "effort": -cfg.effort_weight * np.mean(torque_frac ** 2, axis=1),
-            "action_rate": -cfg.action_rate_weight * np.mean((action - prev) ** 2, axis=1),
-            "settle": cfg.settle_bonus * settled, "termination": -cfg.termination_penalty * term}
+    """RewardConfig's formulas, term by term (flexsat_gym.envs.rewards)."""
+    return reward_terms_reference(cfg, RewardInputs(err, rate, energy, strain, torque_frac, action,
+                                                    prev, term))
 
 
 def _random_states(core, rng, n):

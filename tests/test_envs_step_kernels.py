@@ -1,5 +1,5 @@
 """The compiled per-step work of the core (flexsat_gym.envs.step_kernels) against a readable numpy
-formulation of the same formulas (the oracle below: the numpy code the kernels replaced), for
+formulation of the same formulas (flexsat_gym.envs.sensors and .rewards, the oracle), for
 one env and a batch, every sensor switch, both vibration rewards and the divergence check; the
 single env's fast info copy; lazy compilation."""
 

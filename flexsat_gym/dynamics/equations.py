@@ -47,6 +47,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import rotations as rot
 from .invariants import Invariants
 
 __all__ = ["Motion", "Loads", "mass_properties", "generalized_accelerations", "kinematics_rates", "state_rate",
@@ -159,8 +160,6 @@ def quaternion_matrix(q: np.ndarray) -> np.ndarray:
 def kinematics_rates(att: np.ndarray, V: np.ndarray, omega: np.ndarray):
     """Eq. (17a–b): ``R_dot = C_bi V`` and the attitude rate (quaternion (..., 4):
     ``q_dot = 1/2 q ⊗ [0, omega]``; 2-1-3 angles (..., 3): Eq. 25d–f)."""
-    from . import rotations as rot
-
     if att.shape[-1] == 4:
         C = quaternion_matrix(att)
         q0, qv = att[..., :1], att[..., 1:]

@@ -36,6 +36,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import eigh
 
 from .modes import cantilever_shapes
 from .params import Appendage, Spacecraft
@@ -115,8 +116,6 @@ def _damping(M: np.ndarray, K: np.ndarray, zeta: float) -> np.ndarray:
     """Modal damping C = M Psi diag(2 zeta omega) Psi^T M (Psi: mass-normalised clamped modes)."""
     if zeta == 0.0:
         return np.zeros_like(M)
-    from scipy.linalg import eigh
-
     lam, psi = eigh(K, M)
     om = np.sqrt(np.maximum(lam, 0.0))
     return M @ psi @ np.diag(2.0 * zeta * om) @ psi.T @ M

@@ -31,6 +31,7 @@ from . import equations as eq
 from . import integrators, kernels
 from .diagnostics import StateDiagnostics
 from .invariants import Invariants, compute_invariants
+from .modes import cantilever_shapes
 from .params import Spacecraft
 from .state import State, StateLayout
 
@@ -141,8 +142,6 @@ class HybridModel(StateDiagnostics):
     # ------------------------------------------------------------------ point forces (Eq. 21)
     def _setup_force_stations(self) -> None:
         apps = self.spacecraft.appendages
-        from .modes import cantilever_shapes
-
         rs, phis = [], []
         for i, (k, s) in enumerate(self._force_stations):
             if not 0 <= k < len(apps):

@@ -14,6 +14,7 @@ Conventions (all functions broadcast over leading batch dimensions):
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 __all__ = [
     "quat_to_matrix",
@@ -94,8 +95,6 @@ def quat_to_rotvec(q: np.ndarray) -> np.ndarray:
 
 def matrix_to_quat(m: np.ndarray) -> np.ndarray:
     """Unit quaternion (scalar first, q0 >= 0) of a body-to-inertial rotation matrix."""
-    from scipy.spatial.transform import Rotation
-
     shp = m.shape[:-2]
     xyzw = Rotation.from_matrix(m.reshape(-1, 3, 3)).as_quat()
     q = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=-1)

@@ -11,6 +11,7 @@ Torch keeps its own pool: training scripts call ``torch.set_num_threads`` themse
 from __future__ import annotations
 
 import os
+import sys
 
 _limiter = None
 
@@ -26,12 +27,11 @@ def apply_blas_thread_policy() -> int | None:
     except ValueError:
         raise ValueError(f"FLEXSAT_BLAS_THREADS: expected a positive integer or 'keep', "
                          f"found {value!r}") from None
-    import sys
-
     if "numpy" not in sys.modules:   # cheapest: the pools read these when the libraries load
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
             os.environ.setdefault(var, str(n))
     # numpy and scipy each bundle their own OpenBLAS: load both, then limit whatever is loaded
+    # (imported here, not at the top: the variables above must be set before they load)
     import numpy  # noqa: F401
     import scipy.linalg  # noqa: F401
 

@@ -36,6 +36,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from . import ENV_IDS
 from .actuator import validate_action
 from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
@@ -94,8 +95,6 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         if max_episode_steps == "default":
-            from . import ENV_IDS
-
             max_episode_steps = {t: s for t, s, _ in ENV_IDS.values()}[self.config.task.kind]
         if max_episode_steps is not None and (
                 isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int)

@@ -31,9 +31,9 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
   only: gyro (with the bias as an estimated random-walk state), star tracker, strain gauges
   (the env's own strain map), their noise levels, and the task's disturbance torque as process
   noise; on a task with a constant disturbance torque (Disturbance) the torque bias is an
-  estimated state too and is cancelled by feed-forward (what made LQR lose to PD there:
-  without it, and with a pointing weight about 1000x below the reward's, the bias left a
-  standing error).  Each episode starts from a zero estimate and uses the time-varying gains of
+  estimated state too and is cancelled by feed-forward (without it the constant torque
+  leaves a standing pointing error, since the design's pointing weight is about 1000x below
+  the reward's).  Each episode starts from a zero estimate and uses the time-varying gains of
   that start (computed once: all envs share them) until they reach the steady-state gain.  The
   start covariance is the task's own (the second moment of its initial states, sampled once
   from a fixed seed; ``prior="broad"``: a broad diagonal guess).
@@ -44,13 +44,16 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
 
 from __future__ import annotations
 
+import difflib
 from dataclasses import dataclass
 
 import numpy as np
 
-from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
+from flexsat_gym.envs.sensors import strain_map
 
+from .controller import Controller, base_env, design_state, physical
 from .design import (
+    WeightOptions,
     actuated_model,
     design_model,
     dlqr_cross,
@@ -58,64 +61,10 @@ from .design import (
     kalman_gain,
     reward_weights,
 )
+from .oracle import make_oracle
 
 __all__ = ["Controller", "ZeroController", "PDController", "LQRController", "LQGController",
            "ShapedSlewController", "make_baseline", "BASELINES"]
-
-_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def _base(env):
-    """The FlexSat env under any wrappers (single or vector)."""
-    return getattr(env, "unwrapped", env)
-
-
-def _channels(env) -> dict:
-    return _base(env).observation_layout()
-
-
-def _physical(obs: np.ndarray, ch) -> np.ndarray:
-    return obs[:, ch.slice].astype(float) * ch.scale
-
-
-class Controller:
-    """Base class: batching, clipping to the action box and the SB3 ``predict`` signature."""
-
-    name = "controller"
-
-    def __init__(self, env) -> None:
-        base = _base(env)
-        self.env = env
-        self.layout = _channels(env)
-        self.max_torque = np.asarray(base.max_torque, dtype=float)
-        self.model = base.nominal_model if hasattr(base, "nominal_model") else base.model
-        self.dt = float(base.config.dt)
-
-    def torque(self, obs: np.ndarray, state, episode_start: np.ndarray):
-        """Body torque [N m] (B, 3) and the new state, for a batch of observations."""
-        raise NotImplementedError
-
-    def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        obs = np.asarray(obs)
-        single = obs.ndim == 1
-        O = obs[None] if single else obs
-        B = O.shape[0]
-        if episode_start is None:
-            start = np.full(B, state is None)
-        else:
-            start = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,)).copy()
-        if state is None:
-            start[:] = True
-        tau, state = self.torque(O, state, start)
-        act = np.clip(tau / self.max_torque, -1.0, 1.0).astype(np.float32)
-        return (act[0] if single else act), state
-
-    def _need(self, *names):
-        for n in names:
-            if n not in self.layout:
-                raise ValueError(f"{self.name} baseline: the observation has no {n!r} channel "
-                                 f"(has {sorted(self.layout)}); enable it in sensors.sensors")
-
 
 class ZeroController(Controller):
     name = "zero"
@@ -141,8 +90,8 @@ class PDController(Controller):
         self.Kd = J0 * (2.0 * damping * self.bandwidth)
 
     def torque(self, obs, state, episode_start):
-        e = _physical(obs, self.layout["attitude"])
-        w = _physical(obs, self.layout["gyro"])
+        e = physical(obs, self.layout["attitude"])
+        w = physical(obs, self.layout["gyro"])
         return -(e @ self.Kp.T + w @ self.Kd.T), None
 
 
@@ -172,7 +121,7 @@ class LQRController(Controller):
 
     def __init__(self, env, pointing_ref: float | None = None, rate_weight: float = 0.01) -> None:
         super().__init__(env)
-        base = _base(env)
+        base = base_env(env)
         cfg = base.config
         self.actuator_cfg = ac = cfg.actuator
         self.dm = design_model(self.model, self.dt)
@@ -183,12 +132,11 @@ class LQRController(Controller):
         self.pointing_ref = float(pointing_ref)
         strain = None
         if cfg.reward.vibration == "strain":
-            from flexsat_gym.envs.sensors import strain_map
-
             strain, _ = strain_map(self.model, cfg.sensors.strain_stations)
-        self.Q, self.R, self.N = reward_weights(
-            cfg.reward, self.model, self.dm, self.am, self.max_torque, strain, self.pointing_ref,
-            rate_weight if ac.rate_limit is not None else 0.0, ac.rate_limit)
+        options = WeightOptions(self.pointing_ref,
+                                rate_weight if ac.rate_limit is not None else 0.0, ac.rate_limit)
+        self.Q, self.R, self.N = reward_weights(cfg.reward, self.model, self.dm, self.am,
+                                                self.max_torque, strain, options)
         self.K = dlqr_cross(self.am.A, self.am.B, self.Q, self.R, self.N)
         self.sat = self.max_torque if ac.saturation is None else np.asarray(ac.saturation, float)
         self.max_delta = None if ac.rate_limit is None else float(ac.rate_limit) * self.dt
@@ -256,13 +204,9 @@ class LQRController(Controller):
         """z = [e, omega, eta, eta_dot] (B, nz), from the true_state channel or the env."""
         if "true_state" in self.layout:
             return obs[:, self.layout["true_state"].slice].astype(float)[:, self.dm.idx]
-        base = _base(self.env)
-        m = self.model
-        X = np.atleast_2d(base.state)
-        qt = np.atleast_2d(base.target_attitude)
-        q = X[:, m.sl_att]
-        e = quat_to_rotvec(quat_multiply(qt * _CONJ, q))
-        return np.concatenate([e, X[:, m.sl_omega], X[:, m.sl_eta], X[:, m.sl_eta_dot]], axis=1)
+        base = base_env(self.env)
+        return design_state(self.model, np.atleast_2d(base.state),
+                            np.atleast_2d(base.target_attitude))
 
     def torque(self, obs, state, episode_start):
         act = self.actuator_after_last(obs, state, episode_start)
@@ -289,10 +233,10 @@ class LQGController(LQRController):
                  prior: str | None = None) -> None:
         super().__init__(env, pointing_ref, rate_weight)
         self._need("gyro", "attitude")
-        base = _base(env)
+        base = base_env(env)
         cfg = base.config
-        dm, m = self.dm, self.model
-        N, nz = dm.n_elastic, dm.nz
+        dm = self.dm
+        nz = dm.nz
         task = cfg.task
         if estimate_disturbance is None:
             estimate_disturbance = getattr(task, "bias_torque_std", 0.0) > 0
@@ -304,6 +248,17 @@ class LQGController(LQRController):
             A[:nz, nz + 3:] = dm.Bd                    # the torque bias acts like the torque
         Bu = np.zeros((na, 3))
         Bu[:nz] = dm.Bd
+        self.C, self.Vn, self._slices = self._measurement_model(cfg, na)
+        Wn_full = self._process_noise(cfg, na, torque_noise, modal_noise)
+        self.Af, self.Bf = A, Bu
+        self.L = kalman_gain(A, self.C, Wn_full, self.Vn)
+        P = self._start_covariance(base, na, prior)
+        self.gains = self._startup_gains(P, Wn_full, max_startup_steps)   # (K, na, ny)
+
+    def _measurement_model(self, cfg, na: int):
+        """(C (ny, na), V (ny, ny), channels): the measured channels of the estimate
+        [e, omega, eta, eta_dot, gyro bias, (w)] and their noise covariance."""
+        nz, N = self.dm.nz, self.dm.n_elastic
         rows, noise, slices = [], [], []
         for name, ch in self.layout.items():
             if name == "gyro":
@@ -316,9 +271,7 @@ class LQGController(LQRController):
                 Ca[:, 0:3] = np.eye(3)
                 rows.append(Ca)
             elif name == "strain":
-                from flexsat_gym.envs.sensors import strain_map
-
-                S, _ = strain_map(m, cfg.sensors.strain_stations)
+                S, _ = strain_map(self.model, cfg.sensors.strain_stations)
                 Cs = np.zeros((S.shape[1], na))
                 Cs[:, 6:6 + N] = S.T
                 rows.append(Cs)
@@ -326,8 +279,13 @@ class LQGController(LQRController):
                 continue
             noise.append(np.maximum(ch.noise_std, 1e-3 * ch.scale))   # floor: keeps V > 0
             slices.append(ch)
-        self.C = np.vstack(rows)
-        self.Vn = np.diag(np.concatenate(noise) ** 2)
+        return np.vstack(rows), np.diag(np.concatenate(noise) ** 2), slices
+
+    def _process_noise(self, cfg, na: int, torque_noise, modal_noise: float) -> np.ndarray:
+        """Process noise covariance (na, na): the task's torque disturbance [N m] (or
+        ``torque_noise``), ``modal_noise`` on the elastic states, the gyro bias random walk and
+        (estimated) the torque bias's slow walk."""
+        dm, task, nz = self.dm, cfg.task, self.dm.nz
         if torque_noise is None:
             torque_noise = float(np.hypot(getattr(task, "noise_torque_std", 0.0),
                                           getattr(task, "bias_torque_std", 0.0))) or 1e-3
@@ -338,21 +296,21 @@ class LQGController(LQRController):
         Wn_full = np.zeros((na, na))
         Wn_full[:nz, :nz] = Wn
         Wn_full[nz:nz + 3, nz:nz + 3] = np.eye(3) * max(walk**2 * self.dt, 1e-16)
-        if nw:   # slowly varying torque bias: a random walk of (1 % of its size per step)
+        if self.nw:   # slowly varying torque bias: a random walk of (1 % of its size per step)
             Wn_full[nz + 3:, nz + 3:] = np.eye(3) * (0.01 * max(task.bias_torque_std, 1e-3)) ** 2
-        self.Af, self.Bf = A, Bu
-        self.L = kalman_gain(A, self.C, Wn_full, self.Vn)
-        # Time-varying gains for the start of an episode: every env shares the model and the
-        # measurement schedule, so the Riccati recursion from the initial uncertainty P0 is the
-        # same for all of them; it is run once here and indexed by each env's step count.
-        # P0 of z: "task" (default): the second moment of the task's own initial states
-        # (PRIOR_SAMPLES draws of the nominal model from PRIOR_SEED, never an evaluation seed):
-        # the start state is correlated across modes and velocities, which a diagonal guess
-        # ignores.  Measured on training seeds (32 episodes from seed 0, lqg return): broad ->
-        # task prior, VibrationActuator -28.61 -> -27.83, VibrationActuatorRandomized -32.84 ->
-        # -31.49 (also with the randomised structure).  "broad": attitude (0.2 rad)², rate
-        # (0.02 rad/s)², modal amplitudes (5 cm)², velocities (0.3 m/s)².  Then the gyro bias
-        # and the torque bias as configured.
+        return Wn_full
+
+    def _start_covariance(self, base, na: int, prior: str | None) -> np.ndarray:
+        """P0 (na, na), the uncertainty of the zero estimate an episode starts from.
+
+        P0 of z: "task" (default): the second moment of the task's own initial states
+        (PRIOR_SAMPLES draws of the nominal model from PRIOR_SEED, never an evaluation seed):
+        the start state is correlated across modes and velocities, which a diagonal guess
+        ignores, and the lqg return on training seeds is higher with it than with the broad
+        guess (also with the randomised structure).  "broad": attitude (0.2 rad)², rate
+        (0.02 rad/s)², modal amplitudes (5 cm)², velocities (0.3 m/s)².  Then the gyro bias and
+        the torque bias as configured."""
+        cfg, nz, N = base.config, self.dm.nz, self.dm.n_elastic
         if prior is None:
             prior = "task"
         if prior not in ("task", "broad"):
@@ -365,14 +323,22 @@ class LQGController(LQRController):
             Pz = np.diag(np.concatenate([np.full(3, 0.2**2), np.full(3, 0.02**2),
                                          np.full(N, 0.05**2), np.full(N, 0.3**2)]))
         p0 = [np.full(3, max(bias0, 1e-9) ** 2)]
-        if nw:
-            p0.append(np.full(3, max(task.bias_torque_std, 1e-3) ** 2))
+        if self.nw:
+            p0.append(np.full(3, max(cfg.task.bias_torque_std, 1e-3) ** 2))
         P = np.zeros((na, na))
         P[:nz, :nz] = Pz
         self.start_cov_z = Pz                               # P0 of z (nz, nz): the start prior
         P[nz:, nz:] = np.diag(np.concatenate(p0))
+        return P
+
+    def _startup_gains(self, P: np.ndarray, Wn_full: np.ndarray, max_steps: int) -> np.ndarray:
+        """Time-varying gains for the start of an episode (K, na, ny), the last the steady one:
+        every env shares the model and the measurement schedule, so the Riccati recursion from
+        the initial uncertainty ``P`` is the same for all of them; it is run once here and
+        indexed by each env's step count."""
+        A = self.Af
         gains = []
-        for _ in range(max_startup_steps):
+        for _ in range(max_steps):
             Lk = P @ self.C.T @ np.linalg.inv(self.C @ P @ self.C.T + self.Vn)
             gains.append(Lk)
             if np.abs(Lk - self.L).max() <= 1e-3 * np.abs(self.L).max():
@@ -380,8 +346,7 @@ class LQGController(LQRController):
             Pp = P - Lk @ self.C @ P                        # a-posteriori
             P = A @ Pp @ A.T + Wn_full                      # next a-priori
         gains.append(self.L)
-        self.gains = np.stack(gains)                        # (K, na, ny); the last is steady
-        self._slices = slices
+        return np.stack(gains)
 
     #: draws of the task's initial state for the "task" prior, and their seed
     PRIOR_SAMPLES, PRIOR_SEED = 512, 12345
@@ -392,13 +357,12 @@ class LQGController(LQRController):
         Z = np.empty((self.PRIOR_SAMPLES, self.dm.nz))
         for i in range(self.PRIOR_SAMPLES):
             x0, qt, _ = base.core.task.initial(rng, m)
-            e = quat_to_rotvec(quat_multiply(qt * _CONJ, x0[m.sl_att]))
-            Z[i] = np.concatenate([e, x0[m.sl_omega], x0[m.sl_eta], x0[m.sl_eta_dot]])
+            Z[i] = design_state(m, x0, qt)
         P = Z.T @ Z / len(Z)
         return P + np.eye(len(P)) * 1e-12 * max(np.trace(P) / len(P), 1e-30)   # keep it > 0
 
     def _measure(self, obs):
-        return np.concatenate([_physical(obs, ch) for ch in self._slices], axis=1)
+        return np.concatenate([physical(obs, ch) for ch in self._slices], axis=1)
 
     # ------------------------------------------------- what a residual policy may observe
     #: groups of :meth:`estimate_features`, in order (each scaled by one number)
@@ -423,7 +387,7 @@ class LQGController(LQRController):
         P = np.zeros_like(am.A)
         P[:nz, :nz] = self.start_cov_z
         Acl = am.A - am.B @ self.K
-        steps = int(getattr(_base(self.env), "max_episode_steps", None) or 600)
+        steps = int(getattr(base_env(self.env), "max_episode_steps", None) or 600)
         S, U = np.zeros(len(P)), np.zeros(3)
         for _ in range(steps):
             S += np.diag(P)
@@ -557,8 +521,8 @@ class ShapedSlewController(Controller):
 
     def torque(self, obs, state, episode_start):
         B = obs.shape[0]
-        e = _physical(obs, self.layout["attitude"])
-        w = _physical(obs, self.layout["gyro"])
+        e = physical(obs, self.layout["attitude"])
+        w = physical(obs, self.layout["gyro"])
         if state is None or state.t.shape[0] != B:
             state = _ShapeState(np.zeros(B), np.tile([0.0, 0.0, 1.0], (B, 1)), np.zeros(B), np.ones(B))
         st = _ShapeState(state.t.copy(), state.axis.copy(), state.angle.copy(), state.T.copy())
@@ -588,12 +552,8 @@ BASELINES = {"zero": ZeroController, "pd": PDController, "lqr": LQRController,
 def make_baseline(name: str, env, **kwargs) -> Controller:
     """A baseline controller for ``env`` (single or vector FlexSat env) by name."""
     if name == "oracle":   # privileged (flexsat_gym.control.oracle); never ranked as a controller
-        from .oracle import make_oracle
-
         return make_oracle(env, **kwargs)
     if name not in BASELINES:
-        import difflib
-
         hint = difflib.get_close_matches(name, [*BASELINES, "oracle"], n=1)
         extra = f"; did you mean {hint[0]!r}?" if hint else ""
         raise ValueError(f"baseline: expected one of {sorted(BASELINES)}, found {name!r}{extra}")

@@ -35,16 +35,16 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 import numpy as np
 
-from flexsat_gym.dynamics import Appendage, Hub, Spacecraft
+from flexsat_gym.dynamics import Appendage, Hub, Spacecraft, default_spacecraft
 from flexsat_gym.util.resources import shipped_config
-from flexsat_gym.util.yaml_io import MAX_BYTES, YamlError
+from flexsat_gym.util.yaml_io import ConfigFileError, YamlError, read_text
 from flexsat_gym.util.yaml_io import load as load_yaml
 
 __all__ = [
     "ConfigError", "HubConfig", "AppendageConfig", "SpacecraftConfig", "VibrationTaskConfig",
     "SlewTaskConfig", "DisturbanceTaskConfig", "SensorConfig", "ActuatorConfig", "RewardConfig",
     "RandomizationConfig", "EnvConfig", "TASKS", "load_config", "default_config",
-    "load_spacecraft", "spacecraft_presets", "env_presets", "read_yaml",
+    "load_spacecraft", "spacecraft_presets", "env_presets", "preset_dir", "read_yaml",
 ]
 
 TASKS = ("vibration", "slew", "disturbance")
@@ -125,13 +125,25 @@ def _set(obj, name, value) -> None:
 
 
 # --------------------------------------------------------------------------- spacecraft
+# The configuration form of the spacecraft: the YAML keys are the fields of the dynamics'
+# Hub / Appendage / Spacecraft (uniform beams only), and the defaults are the values of the
+# dynamics' default spacecraft (:func:`flexsat_gym.dynamics.default_spacecraft`), the one
+# place they are written; configs/spacecraft/default.yaml is checked against it by the tests.
+_DEFAULT_CRAFT = default_spacecraft()
+_DEFAULT_HUB, _DEFAULT_WING = _DEFAULT_CRAFT.hub, _DEFAULT_CRAFT.appendages[0]
+
+
+def _floats(a) -> tuple:
+    return tuple(float(v) for v in np.asarray(a).reshape(-1))
+
+
 @dataclass(frozen=True)
 class HubConfig:
     """Rigid hub.  ``inertia``: 3 principal values or a 3x3 matrix about O, body axes [kg m²]."""
 
-    mass: float = 400.0                      # [kg]
-    inertia: Any = (200.0, 200.0, 200.0)     # [kg m²]
-    radius: float = 1.0                      # [m]
+    mass: float = _DEFAULT_HUB.mass                                  # [kg]
+    inertia: Any = _floats(np.diag(_DEFAULT_HUB.inertia))            # [kg m²]
+    radius: float = _DEFAULT_HUB.radius                              # [m]
 
     def __post_init__(self) -> None:
         _set(self, "mass", _pos("mass", self.mass, "kg"))
@@ -149,6 +161,15 @@ class HubConfig:
         except ValueError as exc:   # not positive definite, or not a real body's (triangle)
             raise _FieldError("inertia", "", J, message=str(exc).split(": ", 1)[-1]) from exc
 
+    @classmethod
+    def from_hub(cls, hub: Hub) -> HubConfig:
+        """The configuration of a dynamics :class:`Hub` (``inertia`` as 3 principal values when
+        the matrix is diagonal, as the presets write it)."""
+        J = np.asarray(hub.inertia)
+        inertia = _floats(np.diag(J)) if np.array_equal(J, np.diag(np.diag(J))) else \
+            tuple(map(tuple, J.tolist()))
+        return cls(mass=hub.mass, inertia=inertia, radius=hub.radius)
+
     def to_hub(self, inertia_scale: float = 1.0) -> Hub:
         return Hub(mass=self.mass, inertia=np.asarray(self.inertia, float) * inertia_scale,
                    radius=self.radius)
@@ -160,17 +181,17 @@ class AppendageConfig:
 
     ``bending_stiffness``: EI [N m²], one number (both directions) or ``[EI2, EI3]``."""
 
-    length: float = 10.0                                  # [m]
-    mass_per_length: float = 1.2                          # [kg/m]
-    bending_stiffness: Any = 14000.0                      # [N m²]
-    root: tuple = (1.0, 0.0, 0.0)                         # [m], body axes
-    axis: tuple = (1.0, 0.0, 0.0)                         # [-]
-    bending_axis: tuple = (0.0, 1.0, 0.0)                 # [-]
-    n_modes: int = 4                                      # assumed modes per bending direction
-    damping_ratio: float = 0.005                          # [-]
-    tip_mass: float = 0.0                                 # [kg]
-    neutral_axis_distance: tuple = (0.01, 0.01)           # [m] (c2, c3) for strain = -c u''
-    name: str = "appendage"
+    length: float = _DEFAULT_WING.length                              # [m]
+    mass_per_length: float = _DEFAULT_WING.mass_per_length            # [kg/m]
+    bending_stiffness: Any = _DEFAULT_WING.bending_stiffness[0]       # [N m²], both directions
+    root: tuple = _floats(_DEFAULT_WING.root)                         # [m], body axes
+    axis: tuple = _floats(_DEFAULT_WING.axis)                         # [-]
+    bending_axis: tuple = _floats(_DEFAULT_WING.bending_axis)         # [-]
+    n_modes: int = _DEFAULT_WING.n_modes                 # assumed modes per bending direction
+    damping_ratio: float = _DEFAULT_WING.damping_ratio                # [-]
+    tip_mass: float = _DEFAULT_WING.tip_mass                          # [kg]
+    neutral_axis_distance: tuple = _DEFAULT_WING.neutral_axis_distance   # [m] (c2, c3), -c u''
+    name: str = Appendage.name                                        # the dynamics' default
 
     def __post_init__(self) -> None:
         _set(self, "length", _pos("length", self.length, "m"))
@@ -200,6 +221,19 @@ class AppendageConfig:
             fld = msg.split(":", 1)[0].split(".")[-1] if ":" in msg else "axis"
             raise _FieldError(fld, "", None, message=msg.split(": ", 1)[-1]) from exc
 
+    @classmethod
+    def from_appendage(cls, a: Appendage) -> AppendageConfig:
+        """The configuration of a uniform dynamics :class:`Appendage` (a configuration holds
+        numbers, not profile callables)."""
+        if not a.is_uniform:
+            raise ValueError(f"AppendageConfig: {a.name!r} is not a uniform beam (profiles are "
+                             f"callables); a configuration holds numbers only")
+        return cls(length=a.length, mass_per_length=a.mass_per_length,
+                   bending_stiffness=tuple(a.bending_stiffness), root=_floats(a.root),
+                   axis=_floats(a.axis), bending_axis=_floats(a.bending_axis), n_modes=a.n_modes,
+                   damping_ratio=a.damping_ratio, tip_mass=a.tip_mass,
+                   neutral_axis_distance=a.neutral_axis_distance, name=a.name)
+
     def to_appendage(self, stiffness_scale: float = 1.0, mass_scale: float = 1.0,
                      damping_ratio: float | None = None) -> Appendage:
         return Appendage(
@@ -215,12 +249,10 @@ class AppendageConfig:
 class SpacecraftConfig:
     """Hub plus appendages.  Default: the ``default`` preset (400 kg hub, two Kane-beam wings)."""
 
-    name: str = "default"
+    name: str = _DEFAULT_CRAFT.name
     hub: HubConfig = field(default_factory=HubConfig)
-    appendages: tuple[AppendageConfig, ...] = (
-        AppendageConfig(name="wing_+x"),
-        AppendageConfig(root=(-1.0, 0.0, 0.0), axis=(-1.0, 0.0, 0.0), name="wing_-x"),
-    )
+    appendages: tuple[AppendageConfig, ...] = tuple(
+        AppendageConfig.from_appendage(a) for a in _DEFAULT_CRAFT.appendages)
 
     def __post_init__(self) -> None:
         if not isinstance(self.hub, HubConfig):
@@ -232,6 +264,12 @@ class SpacecraftConfig:
             if not isinstance(a, AppendageConfig):
                 raise _FieldError(f"appendages[{i}]", "an AppendageConfig or mapping", a)
         _set(self, "appendages", apps)
+
+    @classmethod
+    def from_spacecraft(cls, craft: Spacecraft) -> SpacecraftConfig:
+        """The configuration of a dynamics :class:`Spacecraft` of uniform beams."""
+        return cls(name=craft.name, hub=HubConfig.from_hub(craft.hub),
+                   appendages=tuple(AppendageConfig.from_appendage(a) for a in craft.appendages))
 
     def to_spacecraft(self, stiffness_scale: float = 1.0, mass_scale: float = 1.0,
                       inertia_scale: float = 1.0, damping_ratio: float | None = None) -> Spacecraft:
@@ -625,16 +663,9 @@ def read_yaml(path: str | os.PathLike, text: str | None = None) -> tuple[Any, _W
     name = os.fspath(path)
     if text is None:
         try:
-            if os.path.getsize(name) > MAX_BYTES:
-                raise ConfigError(f"config file {name!r}: {os.path.getsize(name)} bytes; YAML configs "
-                                  f"are limited to {MAX_BYTES}")
-            with open(name, encoding="utf-8") as f:
-                text = f.read()
-        except OSError as exc:
-            raise ConfigError(f"config file {name!r}: cannot be read ({exc.strerror})") from None
-        except UnicodeDecodeError as exc:
-            raise ConfigError(f"config file {name!r}: not a UTF-8 text file (byte {exc.start}: "
-                              f"{exc.reason}); expected YAML") from None
+            text = read_text(name)
+        except ConfigFileError as exc:
+            raise ConfigError(str(exc)) from None
     try:
         data, lines = load_yaml(text)
     except YamlError as exc:
@@ -642,26 +673,28 @@ def read_yaml(path: str | os.PathLike, text: str | None = None) -> tuple[Any, _W
     return data, _Where(os.path.basename(name), lines)
 
 
-def _preset_dir(kind: str):
+def preset_dir(kind: str):
+    """The folder of the shipped presets of ``kind`` (``"spacecraft"`` or ``"env"``): a
+    :mod:`importlib.resources` traversable holding one ``NAME.yaml`` per preset."""
     return shipped_config(kind)
 
 
 def spacecraft_presets() -> list[str]:
     """Names of the spacecraft presets shipped in the package."""
-    return sorted(p.name[:-5] for p in _preset_dir("spacecraft").iterdir()
+    return sorted(p.name[:-5] for p in preset_dir("spacecraft").iterdir()
                   if p.name.endswith(".yaml"))
 
 
 def env_presets() -> list[str]:
     """Names of the full environment presets shipped in the package."""
-    return sorted(p.name[:-5] for p in _preset_dir("env").iterdir() if p.name.endswith(".yaml"))
+    return sorted(p.name[:-5] for p in preset_dir("env").iterdir() if p.name.endswith(".yaml"))
 
 
 def _resolve(kind: str, ref: str) -> tuple[Any, _Where]:
     """A preset name of ``kind`` or a YAML file path."""
     if ref.endswith((".yaml", ".yml")) or os.sep in ref or "/" in ref:
         return read_yaml(ref)
-    p = _preset_dir(kind).joinpath(ref + ".yaml")
+    p = preset_dir(kind).joinpath(ref + ".yaml")
     if not p.is_file():
         names = spacecraft_presets() if kind == "spacecraft" else env_presets()
         raise ConfigError(f"{kind}: expected a preset name ({', '.join(names)}) or a YAML "
@@ -686,15 +719,8 @@ def default_config(task: str = "vibration") -> EnvConfig:
     return EnvConfig(task=_TASK_CLASSES[task]())
 
 
-def load_config(config: Any = None, task: str | Mapping | None = None, **overrides) -> EnvConfig:
-    """Build an :class:`EnvConfig` (see the module docstring for the merge order).
-
-    Args:
-        config: None, an :class:`EnvConfig`, a mapping, an env preset name or a YAML path.
-        task: a task name or a task mapping (``{"kind": "slew", "angle_range_deg": [5, 20]}``).
-        overrides: section mappings (``sensors={"noise": False}``), ``spacecraft`` as a preset
-            name / path / mapping, ``dt``, ``geometric_stiffening``, ``integrator``.
-    """
+def _config_base(config: Any) -> tuple[dict, _Where]:
+    """The ``config=`` layer of :func:`load_config` as a mapping, and where it came from."""
     where = _Where()
     base: dict = {}
     if isinstance(config, EnvConfig):
@@ -709,6 +735,12 @@ def load_config(config: Any = None, task: str | Mapping | None = None, **overrid
     elif config is not None:
         raise ConfigError(f"config: expected an EnvConfig, mapping, preset name or YAML path, "
                           f"found {config!r}")
+    return base, where
+
+
+def _task_kind(task, base: dict, where: _Where) -> str | None:
+    """The task kind of :func:`load_config`: the requested one, else the config's (a requested
+    task name that conflicts with the config's task is an error)."""
     kind = None
     if task is not None:
         kind = task if isinstance(task, str) else (task.get("kind") if isinstance(task, Mapping)
@@ -723,27 +755,47 @@ def load_config(config: Any = None, task: str | Mapping | None = None, **overrid
         raise ConfigError(f"task: the config's task {base_kind!r} conflicts with the requested "
                           f"task {task!r} (use the env id of that task, or pass task as a "
                           f"mapping to override){where(('task',))}")
-    kind = kind or base_kind
-    dflt = default_config(kind or "vibration")
-    merged = asdict(dflt)
+    return kind or base_kind
+
+
+def _plain_layer(layer: Mapping, merged: dict) -> dict:
+    """A layer of :func:`load_config` as plain mappings (task names, dataclasses and
+    spacecraft presets resolved); drops the default spacecraft from ``merged`` where the layer
+    gives a whole one."""
+    layer = dict(layer)
+    if isinstance(layer.get("task"), str):
+        layer["task"] = {"kind": layer["task"]}
+    elif is_dataclass(layer.get("task")):
+        layer["task"] = asdict(layer["task"])
+    sc = layer.get("spacecraft")
+    if isinstance(sc, (str, SpacecraftConfig)):
+        layer["spacecraft"] = asdict(load_spacecraft(sc))
+        merged.pop("spacecraft", None)
+    elif isinstance(sc, Mapping) and "appendages" in sc:
+        merged.pop("spacecraft", None)   # a full spacecraft replaces the default one
+    for k, v in list(layer.items()):
+        if is_dataclass(v) and not isinstance(v, type):
+            layer[k] = asdict(v)
+    return layer
+
+
+def load_config(config: Any = None, task: str | Mapping | None = None, **overrides) -> EnvConfig:
+    """Build an :class:`EnvConfig` (see the module docstring for the merge order).
+
+    Args:
+        config: None, an :class:`EnvConfig`, a mapping, an env preset name or a YAML path.
+        task: a task name or a task mapping (``{"kind": "slew", "angle_range_deg": [5, 20]}``).
+        overrides: section mappings (``sensors={"noise": False}``), ``spacecraft`` as a preset
+            name / path / mapping, ``dt``, ``geometric_stiffening``, ``integrator``.
+    """
+    base, where = _config_base(config)
+    kind = _task_kind(task, base, where)
+    merged = asdict(default_config(kind or "vibration"))
     # the preset / file wins over the task defaults, explicit arguments over both; a spacecraft
     # given by preset name or path is resolved to a mapping that replaces the default one
     for layer, w in ((base, where), ({"task": task} if task is not None else {}, _Where()),
                      (overrides, _Where())):
-        layer = dict(layer)
-        if isinstance(layer.get("task"), str):
-            layer["task"] = {"kind": layer["task"]}
-        elif is_dataclass(layer.get("task")):
-            layer["task"] = asdict(layer["task"])
-        sc = layer.get("spacecraft")
-        if isinstance(sc, (str, SpacecraftConfig)):
-            layer["spacecraft"] = asdict(load_spacecraft(sc))
-            merged.pop("spacecraft", None)
-        elif isinstance(sc, Mapping) and "appendages" in sc:
-            merged.pop("spacecraft", None)   # a full spacecraft replaces the default one
-        for k, v in list(layer.items()):
-            if is_dataclass(v) and not isinstance(v, type):
-                layer[k] = asdict(v)
+        layer = _plain_layer(layer, merged)
         if layer:
             merged = _merge(merged, layer)
             _build(EnvConfig, merged, (), w)   # validate here: errors name this layer's file

@@ -22,6 +22,7 @@ same trajectories, and the hot path draws no random numbers per env.
 
 from __future__ import annotations
 
+import copy
 import weakref
 from collections.abc import Mapping, Sequence
 
@@ -31,7 +32,7 @@ from flexsat_gym.dynamics import HybridModel
 from flexsat_gym.dynamics.integrators import SimulationDivergedError, describe_component
 from flexsat_gym.dynamics.rotations import quat_multiply
 
-from . import compiled
+from . import step_kernels
 from .actuator import Actuator
 from .config import PHYSICS_KEYS, EnvConfig
 from .rewards import REWARD_TERMS
@@ -80,7 +81,7 @@ class _ModelEntry:
         # with their column ranges of non-zeros
         mats = (self.strain_map, np.ascontiguousarray(model.inv.Mee, dtype=np.float64),
                 np.ascontiguousarray(model.inv.K, dtype=np.float64))
-        self.arrays = (*mats, compiled.column_ranges(*mats))
+        self.arrays = (*mats, step_kernels.column_ranges(*mats))
         self.params = params
         # the step's integrator (its matrix exponentials are built now, not on the first step)
         self.integrator = model.integrator(method=method)
@@ -128,7 +129,7 @@ class FlexSatCore:
         self.n_normal = o + self.task.n_normal
         self.n_uniform = self.task.n_uniform
         # packed parameters of the compiled sensors, divergence check and reward terms
-        self._P, self._I = compiled.pack(cfg, self.layout, m, self._rn, MAX_ROTATION_PER_STEP)
+        self._P, self._I = step_kernels.pack(cfg, self.layout, m, self._rn, MAX_ROTATION_PER_STEP)
         # batch state
         self.x = np.tile(m.state(), (B, 1))
         self.model_idx = np.zeros(B, dtype=np.intp)
@@ -146,6 +147,14 @@ class FlexSatCore:
         self._all = np.arange(B)
         self._active_all = np.ones(B, dtype=np.bool_)
         self._no_reason = np.full(B, "", dtype=object)
+
+    @property
+    def noise_columns(self) -> dict[str, slice]:
+        """Columns of an env's row of standard-normal random numbers (one row per step) that
+        each noise source reads: ``"gyro"``, ``"bias"`` (the gyro bias random walk),
+        ``"attitude"``, ``"strain"`` (present only with ``sensors.noise`` on and the channel
+        observed) and ``"task"`` (the task's disturbance draws)."""
+        return dict(self._rn)
 
     # ----------------------------------------------------------------- models
     @property
@@ -278,7 +287,7 @@ class FlexSatCore:
             v = np.asarray(options[key], dtype=float).reshape(-1)
         except (TypeError, ValueError):
             v = np.zeros(0)
-        # a target quaternion is normalised: it must be clearly non-zero (a subnormal one gave a
+        # a target quaternion is normalised: it must be clearly non-zero (a subnormal one gives a
         # NaN observation), and it is pre-scaled by its largest element so 1e300s do not overflow
         big = float(np.max(np.abs(v), initial=0.0)) if v.shape == (n,) else 0.0
         if v.shape != (n,) or not np.all(np.isfinite(v)) or (key == "target" and not big > 1e-6):
@@ -289,7 +298,7 @@ class FlexSatCore:
 
     def _check_state(self, v: np.ndarray) -> np.ndarray:
         """A reset state ``options["state"]``: its attitude quaternion is normalised here, so it
-        must be clearly non-zero (a zero quaternion gave a NaN observation)."""
+        must be clearly non-zero (a zero quaternion would give a NaN observation)."""
         sl = self.model.sl_att
         qn = float(np.linalg.norm(v[sl]))
         if not qn > 1e-6:
@@ -301,17 +310,49 @@ class FlexSatCore:
         return v
 
     def _refill(self, i: int, rng: np.random.Generator) -> None:
-        if self.n_normal:
-            self._blockN[i] = rng.standard_normal((NOISE_BLOCK, self.n_normal))
-        if self.n_uniform:
-            self._blockU[i] = rng.random((NOISE_BLOCK, self.n_uniform))
+        bN, bU = self._draw_block(rng)
+        if bN is not None:
+            self._blockN[i] = bN
+        if bU is not None:
+            self._blockU[i] = bU
         self._ptr[i] = 0
+
+    def _draw_block(self, rng: np.random.Generator):
+        """A fresh block of random numbers from ``rng``: (normals (NOISE_BLOCK, n_normal) or
+        None, uniforms (NOISE_BLOCK, n_uniform) or None), in the order the env draws them."""
+        bN = rng.standard_normal((NOISE_BLOCK, self.n_normal)) if self.n_normal else None
+        bU = rng.random((NOISE_BLOCK, self.n_uniform)) if self.n_uniform else None
+        return bN, bU
+
+    def upcoming_disturbances(self, i: int, n: int, rng: np.random.Generator) -> np.ndarray:
+        """The disturbance torque [N m], shape (n, 3), that the task applies to env ``i`` over its
+        next ``n`` steps, exactly as :meth:`step` will draw it: the rest of the env's current
+        block of random numbers, then the blocks a copy of its generator ``rng`` (the one passed
+        to :meth:`step` for env ``i``) will give.  Nothing of the env is consumed or changed.
+        Zeros for a task without random disturbances.  A privileged read (the oracle's)."""
+        if self.task.n_normal + self.task.n_uniform == 0:
+            return np.zeros((n, 3))
+        rng = copy.deepcopy(rng)
+        bN, bU, p = self._blockN[i], self._blockU[i], int(self._ptr[i])
+        rowsN, rowsU = [], []
+        for _ in range(n):
+            if p >= NOISE_BLOCK:
+                newN, newU = self._draw_block(rng)
+                bN = bN if newN is None else newN
+                bU = bU if newU is None else newU
+                p = 0
+            rowsN.append(bN[p])
+            rowsU.append(bU[p])
+            p += 1
+        rn, ru = np.array(rowsN), np.array(rowsU)
+        bias = np.tile(self.dist_bias[i], (n, 1))
+        return self.task.disturbance(rn[:, self._rn["task"]], ru, bias, self.dt)
 
     def _rows(self, idx, rngs=None):
         """Consume one row of random numbers for envs ``idx`` (refilling used-up blocks)."""
         if idx is self._all and rngs is not None:     # every env steps (no autoresets)
             rn, ru = np.empty((self.B, self.n_normal)), np.empty((self.B, self.n_uniform))
-            while (i := compiled.take_rows(self._ptr, self._blockN, self._blockU, rn, ru)) >= 0:
+            while (i := step_kernels.take_rows(self._ptr, self._blockN, self._blockU, rn, ru)) >= 0:
                 self._refill(i, rngs[i])               # once per NOISE_BLOCK steps per env
             return rn, ru
         p = self._ptr[idx]
@@ -331,7 +372,7 @@ class FlexSatCore:
         next-step autoreset: their random streams are left untouched).  Returns
         ``(obs, reward, terminated, info)`` for the whole batch.
 
-        After the physics, one compiled call per model group (:func:`compiled.post_step`) checks
+        After the physics, one compiled call per model group (:func:`step_kernels.post_step`) checks
         for divergence, senses and computes the reward terms; only the wording of the reasons
         of ended episodes is Python."""
         B = self.B
@@ -347,22 +388,17 @@ class FlexSatCore:
         total = tq if dist is None else tq + dist
         x = self.x
         groups = self.groups()
-        if len(groups) == 1:
-            xn = self._step_group(self._entries[groups[0][0]], x, total)
-        else:
-            xn = np.empty_like(x)
-            for k, g in groups:
-                xn[g] = self._step_group(self._entries[k], x[g], total[g])
+        xn = self._step_models(groups, x, total)
         prev, self.prev_action = self.prev_action, action.copy()
         obs = np.empty((B, self.layout.size), dtype=np.float32)
         err, strain = np.empty((B, 3)), np.empty((B, self.layout.n_strain))
         energy, fastest, reward = np.empty(B), np.empty(B), np.empty(B)
         status = np.empty(B, dtype=np.int64)
-        terms = np.empty((compiled.N_TERMS, B))
+        terms = np.empty((step_kernels.N_TERMS, B))
         act = self._active_all if active is None else active
         flagged = 0
         for k, g in groups:
-            flagged += compiled.post_step(
+            flagged += step_kernels.post_step(
                 self._all if isinstance(g, slice) else g, xn, x, act, self._Lt, rn,
                 self.gyro_bias, self.prev_action, prev, tq, self.actuator.max_torque,
                 *self._entries[k].arrays, self._P, self._I, self.steps, obs, err, strain,
@@ -373,8 +409,8 @@ class FlexSatCore:
         detail: dict = {}
         if flagged:                   # an episode ends, or a reward came out non-finite
             terminated = self._reasons(status, fastest, strain, reason, detail)
-            if (status & compiled.BAD_REWARD).any():   # a non-finite reward never leaves the env
-                reward = self._finite_reward(terms, (status & compiled.BAD_REWARD) != 0,
+            if (status & step_kernels.BAD_REWARD).any():   # a non-finite reward never leaves the env
+                reward = self._finite_reward(terms, (status & step_kernels.BAD_REWARD) != 0,
                                              terminated, reason, detail)
                 obs = np.nan_to_num(obs, nan=0.0, posinf=self.cfg.sensors.obs_clip,
                                     neginf=-self.cfg.sensors.obs_clip)
@@ -386,6 +422,16 @@ class FlexSatCore:
         if detail:
             info["reason_detail"] = detail
         return obs, reward, terminated, info
+
+    def _step_models(self, groups, x: np.ndarray, total: np.ndarray) -> np.ndarray:
+        """The states after one control step under the body torques ``total`` (B, 3) [N m]:
+        ``model.step`` of each model group."""
+        if len(groups) == 1:
+            return self._step_group(self._entries[groups[0][0]], x, total)
+        xn = np.empty_like(x)
+        for k, g in groups:
+            xn[g] = self._step_group(self._entries[k], x[g], total[g])
+        return xn
 
     # ----------------------------------------------------------------- divergence
     @staticmethod
@@ -407,7 +453,7 @@ class FlexSatCore:
 
     def _reasons(self, status: np.ndarray, fastest: np.ndarray, strain: np.ndarray,
                  reason: np.ndarray, detail: dict) -> np.ndarray:
-        """``reason`` / ``detail`` of the envs whose ``status`` (from :func:`compiled.post_step`)
+        """``reason`` / ``detail`` of the envs whose ``status`` (from :func:`step_kernels.post_step`)
         ends the episode; returns ``terminated`` (B,).
 
         Numerical divergence of the fixed-step integrator, reason ``"integrator_unstable"``
@@ -416,7 +462,7 @@ class FlexSatCore:
         exponential integrator is unstable (measured in docs/reliability.md); the env keeps its
         last trusted state.  Structural limit, reason ``"structural_limit"``: the true strain
         at a gauge exceeds ``reward.max_strain``."""
-        C = compiled
+        C = step_kernels
         for i in np.flatnonzero(status & (C.BAD_NONFINITE | C.BAD_FAST)):
             t = self.steps[i] * self.dt     # self.steps already counts this step
             reason[i] = "integrator_unstable"
@@ -460,14 +506,14 @@ class FlexSatCore:
     # ----------------------------------------------------------------- sensing
     def _measure(self, idx: np.ndarray, rn: np.ndarray) -> dict:
         """Observation and true quantities of envs ``idx`` in their current states (random
-        numbers ``rn``, a row per env): :func:`compiled.sense` per model group."""
+        numbers ``rn``, a row per env): :func:`step_kernels.sense` per model group."""
         n = len(idx)
         obs = np.empty((n, self.layout.size), dtype=np.float32)
         err, strain, energy = np.empty((n, 3)), np.empty((n, self.layout.n_strain)), np.empty(n)
         mi = self.model_idx[idx]
         for k in np.unique(mi):
             rows = np.flatnonzero(mi == k)
-            compiled.sense(idx[rows], rows, self.x, self._Lt, rn, self.gyro_bias,
+            step_kernels.sense(idx[rows], rows, self.x, self._Lt, rn, self.gyro_bias,
                            self.prev_action, *self._entries[k].arrays, self._P, self._I, obs,
                            err, strain, energy)
         return {"obs": obs, "err": err, "strain": strain, "energy": energy}

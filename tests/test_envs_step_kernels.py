@@ -1,5 +1,5 @@
-"""The compiled per-step work of the core (flexsat_gym.envs.compiled) against a readable numpy
-formulation of the same formulas (the oracle below: the numpy code the kernels replaced), for
+"""The compiled per-step work of the core (flexsat_gym.envs.step_kernels) against a readable numpy
+formulation of the same formulas (flexsat_gym.envs.sensors and .rewards, the oracle), for
 one env and a batch, every sensor switch, both vibration rewards and the divergence check; the
 single env's fast info copy; lazy compilation."""
 
@@ -12,12 +12,19 @@ import sys
 import numpy as np
 import pytest
 
-from flexsat_gym.dynamics.rotations import quat_from_rotvec, quat_to_rotvec
-from flexsat_gym.envs import FlexSatEnv, compiled
+from flexsat_gym.dynamics.rotations import quat_from_rotvec
+from flexsat_gym.envs import FlexSatEnv, step_kernels
 from flexsat_gym.envs.actuator import validate_action
 from flexsat_gym.envs.config import RewardConfig
 from flexsat_gym.envs.core import MAX_ROTATION_PER_STEP, left_product_matrix
-from flexsat_gym.envs.rewards import REWARD_TERMS, elastic_energy, reward_terms
+from flexsat_gym.envs.rewards import (
+    REWARD_TERMS,
+    RewardInputs,
+    elastic_energy,
+    reward_terms,
+    reward_terms_reference,
+)
+from flexsat_gym.envs.sensors import SensorInputs, sensors_reference
 from flexsat_gym.envs.vector import FlexSatVectorEnv
 
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
@@ -26,51 +33,18 @@ _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 # --------------------------------------------------------------------------- the oracle
 def oracle_measure(core, x, q_target, rn, bias, prev_action):
     """Observation, attitude error, strain, energy and the new gyro bias of states ``x`` (n, nx)
-    (all on the nominal model), in plain numpy, channel by channel as documented in
-    flexsat_gym.envs.sensors."""
-    m, sc, lay = core.model, core.cfg.sensors, core.layout
-    omega = x[:, m.sl_omega]
-    err = quat_to_rotvec(np.einsum("bij,bj->bi", left_product_matrix(q_target * _CONJ),
-                                   x[:, m.sl_att]))
-    eta, ed = x[:, m.sl_eta], x[:, m.sl_eta_dot]
-    strain = eta @ core._entries[core.nominal].strain_map
-    energy = m.modal_energy(eta, ed)                    # the dynamics' readable diagnostic
-    rs = core._rn
-    bias = bias.copy()
-    obs = np.zeros((len(x), lay.size))
-    if "gyro" in lay:
-        if "bias" in rs:
-            bias += sc.gyro_bias_walk * np.sqrt(core.dt) * rn[:, rs["bias"]]
-            v = omega + bias + sc.gyro_noise_std * rn[:, rs["gyro"]]
-        else:
-            v = omega
-        obs[:, lay["gyro"].slice] = v / sc.rate_scale
-    if "attitude" in lay:
-        a = err + sc.attitude_noise_std * rn[:, rs["attitude"]] if "attitude" in rs else err
-        obs[:, lay["attitude"].slice] = a / sc.attitude_scale
-    if "strain" in lay:
-        s = strain + sc.strain_noise_std * rn[:, rs["strain"]] if "strain" in rs else strain
-        obs[:, lay["strain"].slice] = s / sc.strain_scale
-    if "previous_action" in lay:
-        obs[:, lay["previous_action"].slice] = prev_action
-    obs = np.clip(obs, -sc.obs_clip, sc.obs_clip)
-    if "true_state" in lay:
-        ts = np.concatenate([x[:, m.sl_R], err, x[:, m.sl_V], omega, eta, ed], axis=1)
-        obs[:, lay["true_state"].slice] = np.clip(ts, -1e6, 1e6)
-    return obs.astype(np.float32), err, strain, energy, bias
+    (all on the nominal model) by the readable sensor model (flexsat_gym.envs.sensors), with
+    the noise samples of the rows ``rn``."""
+    noise = {k: rn[:, sl] for k, sl in core.noise_columns.items() if k != "task"}
+    r = sensors_reference(core.layout, core.model, core.dt,
+                          SensorInputs(x, q_target, bias, prev_action, noise))
+    return r["obs"], r["attitude_error"], r["strain"], r["elastic_energy"], r["gyro_bias"]
 
 
 def oracle_terms(cfg: RewardConfig, err, rate, energy, strain, torque_frac, action, prev, term):
-    """RewardConfig's formulas, term by term."""
-    if cfg.vibration == "modal_energy":
-        vib = -cfg.vibration_weight * energy / cfg.energy_scale
-    else:
-        vib = -cfg.vibration_weight * np.mean(strain ** 2, axis=1) / cfg.strain_scale ** 2
-    settled = (err < cfg.settle_angle) & (rate < cfg.settle_rate) & (energy < cfg.settle_energy)
-    return {"pointing": -cfg.pointing_weight * err / cfg.pointing_scale, "vibration": vib,
-            "effort": -cfg.effort_weight * np.mean(torque_frac ** 2, axis=1),
-            "action_rate": -cfg.action_rate_weight * np.mean((action - prev) ** 2, axis=1),
-            "settle": cfg.settle_bonus * settled, "termination": -cfg.termination_penalty * term}
+    """RewardConfig's formulas, term by term (flexsat_gym.envs.rewards)."""
+    return reward_terms_reference(cfg, RewardInputs(err, rate, energy, strain, torque_frac, action,
+                                                    prev, term))
 
 
 def _random_states(core, rng, n):
@@ -124,7 +98,7 @@ def test_compiled_reward_terms_equal_the_formulas(vibration, rng):
     args = (rng.uniform(0, 1, B), rng.uniform(0, 1, B), rng.uniform(0, 1, B),
             rng.normal(0, 1e-5, (B, 8)), rng.uniform(-1, 1, (B, 3)), rng.uniform(-1, 1, (B, 3)),
             rng.uniform(-1, 1, (B, 3)), rng.random(B) < 0.3)
-    got, want = reward_terms(cfg, *args), oracle_terms(cfg, *args)
+    got, want = reward_terms(cfg, RewardInputs(*args)), oracle_terms(cfg, *args)
     assert list(got) == list(REWARD_TERMS)
     for k in REWARD_TERMS:
         np.testing.assert_allclose(got[k], want[k], rtol=1e-14, atol=0, err_msg=k)
@@ -181,18 +155,18 @@ def test_divergence_check_restores_the_state_and_names_the_component():
     B, ns = 3, core.layout.n_strain
     out = dict(obs=np.empty((B, core.layout.size), np.float32), err=np.empty((B, 3)),
                strain=np.empty((B, ns)), energy=np.empty(B), fastest=np.empty(B),
-               status=np.empty(B, np.int64), terms=np.empty((compiled.N_TERMS, B)),
+               status=np.empty(B, np.int64), terms=np.empty((step_kernels.N_TERMS, B)),
                reward=np.empty(B))
     a = np.zeros((B, 3))
-    n = compiled.post_step(np.arange(B), X, X0, np.ones(B, bool), core._Lt,
+    n = step_kernels.post_step(np.arange(B), X, X0, np.ones(B, bool), core._Lt,
                            np.zeros((B, core.n_normal)), core.gyro_bias.copy(), a, a, a,
                            core.actuator.max_torque, *core._entries[0].arrays, core._P, core._I,
                            steps := np.array([4, 5, 6]), *out.values())
     st = out["status"]
     assert n == 2
     np.testing.assert_array_equal(steps, [5, 6, 7])
-    assert st[0] & compiled.BAD_NONFINITE and st[0] >> compiled.STATUS_SHIFT == 17
-    assert st[1] == compiled.BAD_FAST and st[2] == 0
+    assert st[0] & step_kernels.BAD_NONFINITE and st[0] >> step_kernels.STATUS_SHIFT == 17
+    assert st[1] == step_kernels.BAD_FAST and st[2] == 0
     np.testing.assert_array_equal(X[:2], X0[:2])
     np.testing.assert_array_equal(X[2], X0[2] + 1e-3)
     assert out["fastest"][0] == np.inf
@@ -202,10 +176,10 @@ def test_divergence_check_restores_the_state_and_names_the_component():
 
 def test_clip_action_reports_the_first_non_finite_entry():
     a = np.array([[0.5, 2.0, -3.0], [0.1, np.inf, np.nan]])
-    assert compiled.clip_action(a) == 4
+    assert step_kernels.clip_action(a) == 4
     np.testing.assert_array_equal(a[0], [0.5, 2.0, -3.0])     # nothing clipped then
     b = np.array([0.5, 2.0, -3.0])
-    assert compiled.clip_action(b) == -1
+    assert step_kernels.clip_action(b) == -1
     np.testing.assert_array_equal(b, [0.5, 1.0, -1.0])
     with pytest.raises(ValueError, match=r"found np.float64\(inf\) at index \[1, 1\]"):
         validate_action(a, (2, 3))
@@ -240,7 +214,7 @@ def test_import_compiles_no_env_kernel():
     compile (or load) one signature of each it uses."""
     code = (
         "import gymnasium as gym, flexsat_gym\n"
-        "from flexsat_gym.envs import compiled as c\n"
+        "from flexsat_gym.envs import step_kernels as c\n"
         "ks = (c.post_step, c.sense, c.clip_action)\n"
         "print(*[len(k.signatures) for k in ks])\n"
         "env = gym.make('FlexSat-Vibration-v0'); env.reset(seed=0)\n"

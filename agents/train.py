@@ -2,7 +2,7 @@
 
 import sys
 
-from flexsat_gym.cli.agents import run_main
+from flexsat_gym.cli.train import main
 
 if __name__ == "__main__":
-    sys.exit(run_main("train"))
+    sys.exit(main())

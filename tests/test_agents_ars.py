@@ -9,8 +9,9 @@ import pytest
 pytest.importorskip("sb3_contrib")
 th = pytest.importorskip("torch")
 
-from flexsat_gym.agents.evaluate import make_vec, rollout  # noqa: E402
-from flexsat_gym.agents.wrappers import AgentIO  # noqa: E402
+from flexsat_gym.agents.evaluate import rollout  # noqa: E402
+from flexsat_gym.agents.flexsat_envs import make_vec  # noqa: E402
+from flexsat_gym.agents.wrappers import AgentIO, AgentIOSpec  # noqa: E402
 
 ENV = "FlexSat-VibrationRateLimited-v0"
 SHORT = {"max_episode_steps": 25}
@@ -19,8 +20,9 @@ IO = {"residual": "lqg", "observe_base": True, "observe_estimate": True}
 
 def _model(io=IO, n_delta=2, n_eval_episodes=2, seed=3):
     from flexsat_gym.agents.ars import PairedARS
+    from flexsat_gym.agents.sb3_vec_env import AgentIOVecEnv
+    from flexsat_gym.agents.wrappers import agent_io_from_hyperparams
     from flexsat_gym.envs.sb3 import make_sb3_vec_env
-    from flexsat_gym.agents.wrappers import AgentIOVecEnv, agent_io_from_hyperparams
 
     venv = make_sb3_vec_env(ENV, n_envs=1, seed=seed, **SHORT)
     venv = AgentIOVecEnv(venv, agent_io_from_hyperparams(io, venv.unwrapped, 25))
@@ -68,18 +70,18 @@ def test_an_iteration_moves_the_policy_towards_the_better_candidate(tmp_path):
     transforms (observation = sensors + LQG command + the LQG's estimate), and the ARS update
     moved the weights off zero; the periodic evaluation wrote its points."""
     from flexsat_gym.agents.policies import load_trained
-    from flexsat_gym.agents.train import train
+    from flexsat_gym.agents.train import TrainSpec, train
 
     out = tmp_path / "ars"
     hp = {**IO, "n_delta": 2, "n_top": 1, "n_eval_episodes": 2, "env_kwargs": SHORT,
           "delta_std": 0.01, "learning_rate": 0.01}
-    run = train(ENV, "ars", 2 * 2 * 2 * 25 * 3, 0, out, hyperparams=hp, progress=False, quiet=True,
-                eval_every=200, eval_episodes=2, checkpoint_every=0)
+    run = train(TrainSpec(ENV, "ars", 2 * 2 * 2 * 25 * 3, 0, out, hyperparams=hp, progress=False, quiet=True,
+                eval_every=200, eval_episodes=2, checkpoint_every=0))
     assert run["status"] == "completed" and run["total_timesteps"] == 600
     pol = load_trained(out / "model.zip")
     assert pol.algo == "ars" and pol.label == "ars+residual_lqg(x1)+base_obs+estimate"
     venv = make_vec(ENV, 1, SHORT)
-    io = AgentIO(1.0, "lqg", venv, observe_base=True, observe_estimate=True)
+    io = AgentIO(AgentIOSpec(1.0, "lqg", observe_base=True, observe_estimate=True), venv)
     assert pol.model.observation_space.shape == (venv.single_observation_space.shape[0] + 3 + io.n_estimate,)
     w = th.nn.utils.parameters_to_vector(pol.model.policy.parameters()).detach().numpy()
     assert np.abs(w).max() > 1e-4
@@ -92,7 +94,8 @@ def test_an_iteration_moves_the_policy_towards_the_better_candidate(tmp_path):
 def test_ars_hyperparameters_are_checked():
     """sb3-contrib's ARS arguments pass (through the subclass's **kwargs), a misspelt one is an
     error naming it, and the run-supplied env_id is not a hyperparameter."""
-    from flexsat_gym.agents.common import AgentsError, resolve_hyperparams
+    from flexsat_gym.agents.errors import AgentsError
+    from flexsat_gym.agents.hyperparams import resolve_hyperparams
 
     hp = resolve_hyperparams("ars", ENV, None, {"n_delta": 4, "n_top": 2, "delta_std": 0.01})
     assert hp["n_delta"] == 4 and hp["policy"] == "LinearPolicy"
@@ -108,7 +111,7 @@ def test_estimate_features_are_scaled_and_from_the_lqg():
     (and nonzero where the rate limit clips), the lag-state group equals the LQG's actuator copy,
     and the same episode gives the same features (no hidden randomness)."""
     venv = make_vec(ENV, 4, SHORT)
-    io = AgentIO(1.0, "lqg", venv, observe_base=True, observe_estimate=True)
+    io = AgentIO(AgentIOSpec(1.0, "lqg", observe_base=True, observe_estimate=True), venv)
     base = io.base
     sizes = base.feature_sizes()
     scales = base.feature_scales()
@@ -147,7 +150,7 @@ def test_estimate_features_are_scaled_and_from_the_lqg():
         np.testing.assert_allclose(d[~same], (lin - st.cmd)[~same], rtol=1e-5, atol=1e-9)
     assert clipped > 0 and free > 0
     with pytest.raises(ValueError, match="observe_estimate"):
-        AgentIO(1.0, "pd", venv, observe_estimate=True)
+        AgentIO(AgentIOSpec(1.0, "pd", observe_estimate=True), venv)
 
 
 def test_observe_sensors_false_leaves_only_the_additions():
@@ -158,8 +161,8 @@ def test_observe_sensors_false_leaves_only_the_additions():
 
     venv = make_vec(ENV, 2, SHORT)
     hp = {**IO, "observe_sensors": False}
-    io = AgentIO(1.0, "lqg", venv, observe_base=True, observe_estimate=True, observe_sensors=False)
-    full = AgentIO(1.0, "lqg", venv, observe_base=True, observe_estimate=True)
+    io = AgentIO(AgentIOSpec(1.0, "lqg", observe_base=True, observe_estimate=True, observe_sensors=False), venv)
+    full = AgentIO(AgentIOSpec(1.0, "lqg", observe_base=True, observe_estimate=True), venv)
     raw, _ = venv.reset(seed=[1, 2])
     o, f = io.observe(raw, np.ones(2, bool)), full.observe(raw, np.ones(2, bool))
     n = venv.single_observation_space.shape[0]
@@ -167,7 +170,7 @@ def test_observe_sensors_false_leaves_only_the_additions():
     space = policy_observation_space(venv.single_observation_space, hp, venv)
     assert space.shape == io.observation_space(venv.single_observation_space).shape == (3 + io.n_estimate,)
     with pytest.raises(ValueError, match="observe_sensors"):
-        AgentIO(1.0, "lqg", venv, observe_base=True, observe_sensors=False)
+        AgentIO(AgentIOSpec(1.0, "lqg", observe_base=True, observe_sensors=False), venv)
 
 
 def test_feature_scales_are_never_tiny():

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
     ("train", ["--algo", "--timesteps", "--hyperparams", "--resume", "vecnormalize.npz", "Ctrl-C"]),
     ("evaluate", ["--policy", "--episodes", "metrics.json", "--pointing-tol-deg", "--energy-tol-j", "--rerun"]),
     ("benchmark", ["--config", "results.md", "learning_curves"]),
-    ("run", ["--timesteps", "report", "ten minutes"]),
+    ("run", ["--timesteps", "report", "fifteen minutes"]),
 ])
 def test_help(cmd, words, capsys):
     with pytest.raises(SystemExit) as exc:
@@ -97,7 +97,8 @@ def test_unknown_hyperparameter_names_file_and_line(tmp_path, capsys):
 
 
 def test_repository_hyperparameter_files_are_valid():
-    from flexsat_gym.agents.common import flexsat_env_ids, resolve_hyperparams
+    from flexsat_gym.agents.flexsat_envs import flexsat_env_ids
+    from flexsat_gym.agents.hyperparams import resolve_hyperparams
 
     for algo in ("ppo", "sac", "td3", "recurrent_ppo", "tqc", "ars"):
         for env_id in flexsat_env_ids():
@@ -124,9 +125,9 @@ def test_benchmark_config_errors(tmp_path, capsys):
 
 
 def test_repository_benchmark_config_is_valid():
-    from flexsat_gym.agents.benchmark import load_config
+    from flexsat_gym.agents.benchmark import load_benchmark_config
 
-    cfg = load_config(ROOT / "configs" / "benchmark.yaml")
+    cfg = load_benchmark_config(ROOT / "configs" / "benchmark.yaml")
     assert set(cfg["tasks"]) == {"FlexSat-VibrationRateLimited-v0", "FlexSat-Slew-v0"}
     assert not any(cfg["tasks"]["FlexSat-Slew-v0"]["timesteps"].values())   # classical baselines only
     assert all("lqg" in t["baselines"] for t in cfg["tasks"].values()) and len(cfg["seeds"]) >= 3
@@ -165,10 +166,10 @@ def test_evaluate_matches_the_single_env():
     """Episode i of evaluate (batched) is the single env reset with seed S+i."""
     import gymnasium as gym
 
-    from flexsat_gym.agents.evaluate import evaluate
+    from flexsat_gym.agents.evaluate import EvalSpec, evaluate
     from flexsat_gym.control import make_baseline
 
-    m = evaluate("FlexSat-Vibration-v0", "pd", episodes=2, seed=7, normalize=False)
+    m = evaluate(EvalSpec("FlexSat-Vibration-v0", "pd", episodes=2, seed=7, normalize=False))
     env = gym.make("FlexSat-Vibration-v0")
     pol = make_baseline("pd", env)
     obs, _ = env.reset(seed=8)

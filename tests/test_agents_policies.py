@@ -18,7 +18,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from flexsat_gym.agents.common import AgentsError  # noqa: E402
+from flexsat_gym.agents.errors import AgentsError  # noqa: E402
 from flexsat_gym.agents.policies import load_trained, parse_policy_kwargs  # noqa: E402
 
 ENV = "FlexSat-Vibration-v0"
@@ -43,14 +43,14 @@ def run_dir(tmp_path_factory) -> Path:
     """A tiny PPO run with observation normalisation and a residual PD transform."""
     import torch
 
-    from flexsat_gym.agents.train import train
+    from flexsat_gym.agents.train import TrainSpec, train
 
     torch.set_num_threads(1)
     out = tmp_path_factory.mktemp("policies") / "ppo_run"
-    train(ENV, "ppo", 256, 0, out, hyperparams={
+    train(TrainSpec(ENV, "ppo", 256, 0, out, hyperparams={
         "n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1, "residual": "pd",
         "action_scale": 0.2, "normalize": {"norm_obs": True, "norm_reward": True}},
-        checkpoint_every=128, eval_every=10**6, eval_episodes=1, progress=False, quiet=True)
+        checkpoint_every=128, eval_every=10**6, eval_episodes=1, progress=False, quiet=True))
     return out
 
 
@@ -71,18 +71,18 @@ def test_the_run_holds_plain_statistics(run_dir):
 
 def test_viz_and_evaluate_give_the_same_return(run_dir):
     pytest.importorskip("rerun")
-    from flexsat_gym.agents.evaluate import evaluate
+    from flexsat_gym.agents.evaluate import EvalSpec, evaluate
     from flexsat_gym.viz.rollout import record_rollouts
 
     seed = 1000
-    m = evaluate(ENV, str(run_dir / "model.zip"), episodes=1, seed=seed)
+    m = evaluate(EvalSpec(ENV, str(run_dir / "model.zip"), episodes=1, seed=seed))
     v = record_rollouts(ENV, str(run_dir / "model.zip"), episodes=1, seed=seed,
                         out=str(run_dir.parent / "viz.rrd"))
     assert v["lengths"] == [600]
     # float32 observations, same physics: the same return to 1e-4 relative; without the
     # normaliser or the residual transform, viz returned a different policy's return
     np.testing.assert_allclose(v["returns"][0], m["mean_return"], rtol=1e-4)
-    plain = evaluate(ENV, _strip_transform(run_dir), episodes=1, seed=seed)
+    plain = evaluate(EvalSpec(ENV, _strip_transform(run_dir), episodes=1, seed=seed))
     assert abs(plain["mean_return"] - m["mean_return"]) > 1e-3 * abs(m["mean_return"])
 
 
@@ -96,17 +96,17 @@ def _strip_transform(run_dir: Path) -> str:
 
 # ---------------------------------------------------------------- P1: vecnormalize.pkl
 def test_p1_pickled_statistics_are_not_loaded(run_dir, tmp_path):
-    from flexsat_gym.agents.evaluate import evaluate
+    from flexsat_gym.agents.evaluate import EvalSpec, evaluate
 
     run = _copy(run_dir, tmp_path)
     (run / "vecnormalize.npz").unlink()
     marker = tmp_path / "P1_ran"
     (run / "vecnormalize.pkl").write_bytes(_evil_pickle(marker))
     with pytest.raises(AgentsError, match="--trust-pickle"):
-        evaluate(ENV, str(run), episodes=1, seed=0)
+        evaluate(EvalSpec(ENV, str(run), episodes=1, seed=0))
     assert not marker.exists()
     with pytest.warns(UserWarning, match="trust-pickle"), pytest.raises(AgentsError):
-        evaluate(ENV, str(run), episodes=1, seed=0, trust_pickle=True)   # the flag unpickles
+        evaluate(EvalSpec(ENV, str(run), episodes=1, seed=0, trust_pickle=True))   # the flag unpickles
     assert marker.exists()
 
 
@@ -124,7 +124,7 @@ def _rewrite_data(src: Path, dst: Path, edit) -> None:
 
 @pytest.mark.parametrize("where", ["policy_class", "observation_space", "extra_entry"])
 def test_p2_crafted_model_entries_do_not_run(run_dir, tmp_path, where):
-    from flexsat_gym.agents.evaluate import evaluate
+    from flexsat_gym.agents.evaluate import EvalSpec, evaluate
     from flexsat_gym.viz.rollout import resolve_policy
 
     run = _copy(run_dir, tmp_path)
@@ -140,20 +140,20 @@ def test_p2_crafted_model_entries_do_not_run(run_dir, tmp_path, where):
     _rewrite_data(run_dir / "model.zip", run / "model.zip", edit)
     if where == "extra_entry":
         with pytest.raises(AgentsError, match="'evil' holds a pickled object"):
-            evaluate(ENV, str(run), episodes=1, seed=0)
+            evaluate(EvalSpec(ENV, str(run), episodes=1, seed=0))
         import gymnasium as gym
 
         with pytest.raises(ValueError, match="pickled object"):
             resolve_policy(str(run / "model.zip"), gym.make(ENV))
     else:   # the entry is supplied from a safe source: the model loads and acts
-        m = evaluate(ENV, str(run), episodes=1, seed=0)
+        m = evaluate(EvalSpec(ENV, str(run), episodes=1, seed=0))
         assert np.isfinite(m["mean_return"])
     assert not marker.exists()
 
 
 # ---------------------------------------------------------------- P3: --resume
 def test_p3_resume_does_not_unpickle_the_checkpoint_normaliser(run_dir, tmp_path):
-    from flexsat_gym.agents.train import train
+    from flexsat_gym.agents.train import TrainSpec, train
 
     run = _copy(run_dir, tmp_path)
     ckpt = sorted((run / "checkpoints").glob("rl_model_*_steps.zip"))[-1]
@@ -165,11 +165,11 @@ def test_p3_resume_does_not_unpickle_the_checkpoint_normaliser(run_dir, tmp_path
     kw = dict(hyperparams={"n_envs": 2, "n_steps": 64, "batch_size": 64, "n_epochs": 1},
               checkpoint_every=0, eval_every=10**6, eval_episodes=1, progress=False, quiet=True)
     with pytest.raises(AgentsError, match="--trust-pickle"):
-        train(ENV, "ppo", 128, 0, tmp_path / "resumed", resume=str(ckpt), **kw)
+        train(TrainSpec(ENV, "ppo", 128, 0, tmp_path / "resumed", resume=str(ckpt), **kw))
     assert not marker.exists() and not (tmp_path / "resumed").exists()
     npz.with_suffix(".pkl").unlink()
     shutil.copy(run_dir / "checkpoints" / npz.name, npz)   # the plain statistics: resumes
-    r = train(ENV, "ppo", 128, 0, tmp_path / "resumed", resume=str(ckpt), **kw)
+    r = train(TrainSpec(ENV, "ppo", 128, 0, tmp_path / "resumed", resume=str(ckpt), **kw))
     assert r["total_timesteps"] >= int(steps) + 128
 
 
@@ -181,15 +181,15 @@ ESCAPE = ('[c for c in ().__class__.__base__.__subclasses__() if c.__name__ == "
 def test_p4_policy_kwargs_are_parsed_not_evaluated(tmp_path):
     import torch.nn as nn
 
-    from flexsat_gym.agents.train import train
+    from flexsat_gym.agents.train import TrainSpec, train
 
     marker = tmp_path / "P4_ran"
     hp_file = tmp_path / "ppo.yml"
     hp_file.write_text("default:\n  n_envs: 2\n  n_steps: 64\n  batch_size: 64\n"
                        f"  policy_kwargs: '{ESCAPE.format(marker=marker)}'\n")
     with pytest.raises(AgentsError, match="not allowed"):
-        train(ENV, "ppo", 128, 0, tmp_path / "out", hyperparams_file=str(hp_file),
-              checkpoint_every=0, eval_every=10**6, eval_episodes=1, progress=False, quiet=True)
+        train(TrainSpec(ENV, "ppo", 128, 0, tmp_path / "out", hyperparams_file=str(hp_file),
+              checkpoint_every=0, eval_every=10**6, eval_episodes=1, progress=False, quiet=True))
     assert not marker.exists() and not (tmp_path / "out").exists()
     # what the zoo writes, and plain YAML, both read without eval
     assert parse_policy_kwargs("dict(net_arch=[64, 64], activation_fn=nn.Tanh, "

@@ -99,21 +99,21 @@ def test_board_in_a_terminal_redraws_in_place(tmp_path):
 
 def test_training_callback_reports_and_stops(tmp_path):
     pytest.importorskip("stable_baselines3")
-    from flexsat_gym.agents.train import train
+    from flexsat_gym.agents.train import TrainSpec, train
 
     pf = tmp_path / "progress" / "run.json"
     pf.parent.mkdir()
-    r = train("FlexSat-Vibration-v0", "ppo", 64, 0, tmp_path / "run", hyperparams={"n_envs": 2, "n_steps": 32,
+    r = train(TrainSpec("FlexSat-Vibration-v0", "ppo", 64, 0, tmp_path / "run", hyperparams={"n_envs": 2, "n_steps": 32,
               "batch_size": 32, "n_epochs": 1}, progress=False, quiet=True, checkpoint_every=0, eval_every=10**9,
-              eval_episodes=1, progress_file=str(pf))
+              eval_episodes=1, progress_file=str(pf)))
     st = json.loads(pf.read_text())
     assert st["status"] == "trained" and st["done"] == r["trained_timesteps"] >= 64 and st["total"] == 64
     (pf.parent / STOP_FILE).write_text("stop")
     assert stop_requested(pf)
     with pytest.raises(KeyboardInterrupt):
-        train("FlexSat-Vibration-v0", "ppo", 10**7, 0, tmp_path / "run2", hyperparams={"n_envs": 2, "n_steps": 32,
+        train(TrainSpec("FlexSat-Vibration-v0", "ppo", 10**7, 0, tmp_path / "run2", hyperparams={"n_envs": 2, "n_steps": 32,
               "batch_size": 32, "n_epochs": 1}, progress=False, quiet=True, checkpoint_every=0, eval_every=10**9,
-              eval_episodes=1, progress_file=str(pf))
+              eval_episodes=1, progress_file=str(pf)))
     run = json.loads((tmp_path / "run2" / "run.json").read_text())
     assert run["status"] == "interrupted" and run["trained_timesteps"] < 10**7
     assert (tmp_path / "run2" / "model.zip").exists()

@@ -11,7 +11,8 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
-from flexsat_gym.agents.wrappers import AgentIO, AgentIOVecEnv, FrameStacker  # noqa: E402
+from flexsat_gym.agents.sb3_vec_env import AgentIOVecEnv  # noqa: E402
+from flexsat_gym.agents.wrappers import AgentIO, AgentIOSpec, FrameStacker  # noqa: E402
 
 ENV = "FlexSat-VibrationActuator-v0"
 
@@ -31,7 +32,7 @@ def test_time_feature_and_base_command_through_episode_ends():
 
     T = 7
     venv = _sb3_venv(3, T)
-    io = AgentIO(0.1, "lqg", venv.unwrapped, time_feature=True, observe_base=True, max_steps=T)
+    io = AgentIO(AgentIOSpec(0.1, "lqg", time_feature=True, observe_base=True), venv.unwrapped, max_steps=T)
     w = AgentIOVecEnv(venv, io)
     ref = make_baseline("lqg", venv.unwrapped)
     assert w.observation_space.shape == (venv.observation_space.shape[0] + 4,)
@@ -81,9 +82,9 @@ def test_frame_stacker_matches_vec_frame_stack():
 def test_observe_base_needs_a_residual():
     venv = _sb3_venv(1)
     with pytest.raises(ValueError, match="observe_base"):
-        AgentIO(1.0, None, venv.unwrapped, observe_base=True)
+        AgentIO(AgentIOSpec(1.0, None, observe_base=True), venv.unwrapped)
     with pytest.raises(ValueError, match="time_feature"):
-        AgentIO(1.0, None, venv.unwrapped, time_feature=True, max_steps=None)
+        AgentIO(AgentIOSpec(1.0, None, time_feature=True), venv.unwrapped, max_steps=None)
 
 
 def test_training_and_evaluation_see_the_same_policy(tmp_path, capsys):
@@ -113,7 +114,7 @@ def test_training_and_evaluation_see_the_same_policy(tmp_path, capsys):
 
 
 def test_ppo_lstm_is_rl_zoo_name_for_recurrent_ppo():
-    from flexsat_gym.agents.common import algo_class, check_algo
+    from flexsat_gym.agents.algorithms import algo_class, check_algo
 
     assert check_algo("ppo_lstm") == "recurrent_ppo" == check_algo("RECURRENT_PPO")
     assert algo_class("recurrent_ppo").__name__ == "RecurrentPPO"

@@ -45,3 +45,25 @@ def test_version(capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["--version"])
     assert capsys.readouterr().out.strip() == f"flexsat_gym {__version__}"
+
+
+def test_helps_name_the_main_jobs_real_task_and_every_algorithm():
+    """`flexsat --help` and `flexsat run --help` name the task the main job trains on (its
+    constant), and `flexsat train`'s one-liner and --algo help name every algorithm."""
+    from flexsat_gym.agents.algorithms import ALGOS
+    from flexsat_gym.agents.main_job import ENV_ID, config
+
+    assert list(config()["tasks"]) == [ENV_ID]
+    top = " ".join(build_parser().format_help().split())
+    run_help = " ".join(_subparsers(build_parser())["run"].format_help().split())
+    start = top.split("Start with", 1)[1].split("Each command's", 1)[0]
+    run_line = top.split(" run ", 1)[1].split(" envs ", 1)[0]
+    what = run_help.split("usage:", 1)[1].split("Writes into", 1)[0]
+    for text in (start, run_line, what):
+        assert ENV_ID in text and "PPO" in text and "ARS" in text, text
+        assert "FlexSat-Vibration-v0" not in text and "ten minutes" not in text, text
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    one_liner = next(a.help for a in sub._choices_actions if a.dest == "train")
+    algo_help = next(a.help for a in sub.choices["train"]._actions if "--algo" in a.option_strings)
+    for algo in ALGOS:
+        assert algo in one_liner and algo in algo_help, algo

@@ -136,7 +136,7 @@ def test_oracle_bad_input_names_what_is_missing():
 
 
 def test_oracle_solver_failure_names_the_episode_seed(monkeypatch):
-    from flexsat_gym.agents.common import AgentsError
+    from flexsat_gym.agents.errors import AgentsError
     from flexsat_gym.agents.evaluate import rollout
     from flexsat_gym.control import oracle
 
@@ -149,16 +149,16 @@ def test_oracle_solver_failure_names_the_episode_seed(monkeypatch):
 
 
 def test_normalized_score_in_metrics(tmp_path, monkeypatch):
-    from flexsat_gym.agents.evaluate import evaluate
+    from flexsat_gym.agents.evaluate import EvalSpec, evaluate
     from flexsat_gym.agents.metrics import normalized_score
 
     assert normalized_score(-5.0, -10.0, 0.0) == pytest.approx(50.0)
     assert normalized_score(-5.0, -10.0, -10.0) is None
     monkeypatch.setenv("FLEXSAT_ORACLE_CACHE", str(tmp_path / "cache"))
     kw = {"max_episode_steps": 40}
-    m = evaluate("FlexSat-VibrationActuator-v0", "lqr", 2, 1000, env_kwargs=kw, plots=False)
-    mo = evaluate("FlexSat-VibrationActuator-v0", "oracle", 2, 1000, env_kwargs=kw, plots=False)
-    mz = evaluate("FlexSat-VibrationActuator-v0", "zero", 2, 1000, env_kwargs=kw, plots=False)
+    m = evaluate(EvalSpec("FlexSat-VibrationActuator-v0", "lqr", 2, 1000, env_kwargs=kw, plots=False))
+    mo = evaluate(EvalSpec("FlexSat-VibrationActuator-v0", "oracle", 2, 1000, env_kwargs=kw, plots=False))
+    mz = evaluate(EvalSpec("FlexSat-VibrationActuator-v0", "zero", 2, 1000, env_kwargs=kw, plots=False))
     assert m["oracle_return"] == pytest.approx(mo["mean_return"], rel=1e-9)
     assert m["zero_return"] == pytest.approx(mz["mean_return"], rel=1e-9)
     assert mo["normalized_score"] == pytest.approx(100.0) and mo["privileged"] is True

@@ -47,5 +47,5 @@ def test_flexsat_train_from_a_wheel_outside_the_checkout(tmp_path):
     assert (work / "run" / "model.zip").exists() and (work / "run" / "vecnormalize.npz").exists()
     src = (work / "run" / "config.yaml").read_text()
     assert "flexsat_gym/configs/hyperparams/ppo.yml" in src, src
-    _run([str(py), "-c", "from flexsat_gym.agents.benchmark import load_config; "
-          "print(load_config('configs/benchmark.yaml'))"], work, env)
+    _run([str(py), "-c", "from flexsat_gym.agents.benchmark import load_benchmark_config; "
+          "print(load_benchmark_config('configs/benchmark.yaml'))"], work, env)

@@ -10,7 +10,7 @@ the step scaled by the returns' std), with one change of how candidates are eval
   return (the initial elastic energy is random) is a hundred times the differences between
   policies near a good controller; without paired episodes the search direction is noise.
 * **Batched.**  All ``2 n_delta x n_eval_episodes`` episodes of an iteration run as one native
-  vector env (:func:`flexsat_gym.make_vec`), the candidates' linear policies applied as one
+  vector env (:func:`flexsat_gym.agents.flexsat_envs.make_vec`), the candidates' linear policies applied as one
   batched product, instead of sb3-contrib's one ``evaluate_policy`` call per candidate.
 
 Everything else is sb3-contrib's: the update (``_do_one_update``), the policies
@@ -27,6 +27,9 @@ ARS V2 normalises its states.  Episodes count as ``env steps`` of the budget
 from __future__ import annotations
 
 import numpy as np
+
+from .flexsat_envs import make_vec
+from .wrappers import agent_io_from_hyperparams
 
 try:
     from sb3_contrib import ARS
@@ -64,9 +67,6 @@ class PairedARS(ARS):
         reused by later iterations (every episode is reset with its seed, and the transforms'
         base controller restarts at each episode start): building the LQG again per iteration
         cost ~0.2 s of a ~1.1 s iteration."""
-        from .evaluate import make_vec
-        from .wrappers import agent_io_from_hyperparams
-
         if self._batch is not None and self._batch[0].num_envs == n:
             return self._batch
         self.close_batch()
@@ -86,7 +86,7 @@ class PairedARS(ARS):
 
     def _linear_maps(self, candidate_weights):
         """(K, a, F) weights and (K, a) biases of the candidates' linear policies."""
-        import torch as th
+        import torch as th  # the train extra
 
         pol = self.policy
         if pol.__class__.__name__ != "ARSLinearPolicy":
@@ -132,7 +132,7 @@ class PairedARS(ARS):
         return ret.reshape(K, E), length.reshape(K, E)
 
     def evaluate_candidates(self, candidate_weights, callback, async_eval):
-        import torch as th
+        import torch as th  # the train extra
 
         if async_eval is not None:
             raise ValueError("ars: the paired, batched evaluation runs in this process (no async_eval)")
@@ -153,7 +153,7 @@ class PairedARS(ARS):
         return th.as_tensor(R.sum(axis=1), dtype=th.float32, device=self.device)
 
     def learn(self, total_timesteps: int, *args, **kwargs):
-        import torch as th
+        import torch as th  # the train extra
 
         # a loaded model (resumed training) rebuilds its search point from its policy
         if self.weights is None or len(self.weights) != sum(p.numel() for p in self.policy.parameters()):

@@ -20,7 +20,9 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .common import AgentsError
+import flexsat_gym
+
+from .errors import AgentsError
 
 __all__ = ["BACKENDS", "ray_map"]
 
@@ -29,14 +31,12 @@ BACKENDS = ("local", "ray")
 
 def _init(address: str | None) -> None:
     try:
-        import ray
+        import ray  # the ray extra
     except ImportError:
         raise AgentsError('--backend ray needs Ray: pip install "flexsat-gym[ray]"') from None
     if ray.is_initialized():
         return
     address = address or os.environ.get("RAY_ADDRESS") or None
-    import flexsat_gym
-
     kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
     if address:   # an existing cluster: ship this copy of the package with the job
         kw["runtime_env"] = {"py_modules": [str(Path(flexsat_gym.__file__).parent)]}
@@ -53,7 +53,7 @@ def ray_map(fn: Callable, items: Sequence, address: str | None = None,
     if not items:
         return []
     _init(address)
-    import ray
+    import ray  # the ray extra
 
     remote = ray.remote(num_cpus=1)(fn)
     refs = [remote.remote(x) for x in items]

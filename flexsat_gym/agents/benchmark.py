@@ -1,66 +1,35 @@
-"""``flexsat benchmark``: algorithms x seeds x tasks, each with a step budget, plus every baseline;
-a markdown table and learning-curve plots (what the README's results section shows)."""
+"""The RL benchmark (what ``flexsat benchmark`` runs): algorithms x seeds x tasks, each with a step
+budget, plus every baseline and the privileged oracle; a markdown table and learning-curve plots
+(what the README's results section shows)."""
 
 from __future__ import annotations
 
-import argparse
+import json
+import multiprocessing as mp
 import os
 import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
 
 import numpy as np
 
+from flexsat_gym.util.files import atomic_write_text
 from flexsat_gym.util.resources import config_path
 
-from .common import (
-    ALGOS,
-    BASELINE_POLICIES,
-    PRIVILEGED_POLICIES,
-    AgentsError,
-    YamlFile,
-    check_algo,
-    check_env_id,
-    git_state,
-    hardware,
-    suggest,
-    to_plain,
-    write_json,
-)
+from .algorithms import ALGOS, check_algo
+from .backends import ray_map
+from .errors import AgentsError, suggest
+from .evaluate import EvalSpec, evaluate, reference_returns
+from .flexsat_envs import check_env_id
+from .hyperparams import read_config
+from .policy_names import BASELINE_POLICIES, NON_PRIVILEGED_CLASSICAL, PRIVILEGED_POLICIES
+from .progress import Board, Interrupted, exit_if_orphaned, ignore_sigint, stop_requested
+from .run_folder import write_json
+from .run_info import git_state, hardware
+from .train import EVAL_SEED, TrainSpec, train
 
-DESCRIPTION = """\
-Run the benchmark described by a YAML file (configs/benchmark.yaml):
-
-  tasks:                         # env id -> settings
-    FlexSat-Vibration-v0:
-      timesteps: {ppo: 400000, sac: 30000}    # step budget per algorithm (or one number)
-      baselines: [zero, pd, lqr, lqg]
-  algos: [ppo, sac, td3]
-  seeds: [0, 1]
-  eval: {episodes: 10, seed: 1000}             # final evaluation of every policy
-  train: {eval_every: 25000, eval_episodes: 8, checkpoint_every: 0}
-  hyperparams: {ppo: {n_envs: 16}}             # overrides per algorithm (optional)
-  jobs: 1                                      # training runs in parallel (processes)
-
-Into --out: runs/<task>_<algo>_s<seed>/ (train run folders; an existing complete run is reused,
-so an interrupted benchmark continues where it stopped), eval/<task>_<policy>[_s<seed>]/
-(evaluate folders), results.md (the table: mean ± std over seeds for trained policies, over
-episodes for the deterministic baselines; budget, training wall time and hardware stated),
-results.json, and learning_curves_<task>.png (deterministic evaluation return vs. steps, mean
-and range over seeds, with the baselines and the oracle on the same evaluation episodes as
-lines).
-
-Every task also gets the privileged oracle (flexsat_gym.control.oracle: optimal control of the
-env's reward with each episode's true state, model and disturbances), evaluated on the same
-episodes: it is the 100 of the normalised score (zero torque the 0), a reference that is never
-ranked.  Each row shows its normalised score; each task its headroom, 100 minus the best score of
-a non-privileged classical controller (pd, lqg, shaped; lqr reads the true state).
-
-While it trains, every training run shows its steps, steps/s and ETA (redrawn in a terminal; a
-line every 25 s otherwise). Ctrl-C stops the runs, each saving its model, and says what was kept.
-
-example:
-  flexsat benchmark --config configs/benchmark.yaml --out runs/benchmark
-"""
+__all__ = ["load_benchmark_config", "run_benchmark", "markdown_table", "group", "headroom",
+           "learning_curves", "short_name", "NON_PRIVILEGED_CLASSICAL"]
 
 _TOP = {"tasks", "algos", "agents", "seeds", "eval", "train", "hyperparams", "jobs", "settling"}
 _TASK = {"timesteps", "baselines"}
@@ -69,77 +38,100 @@ _TRAIN = {"eval_every", "eval_episodes", "checkpoint_every"}
 _SETTLING = {"pointing_tol_deg", "energy_tol_j"}
 
 
-def load_config(path: str | os.PathLike) -> dict:
-    """Read and check a benchmark file: unknown keys and bad values name the file and line."""
-    f = YamlFile(config_path(path))   # configs/benchmark.yaml: also from an installed package
-    d = f.data
+class _Checks:
+    """Checks of a benchmark file whose errors name the file and line."""
 
-    def unknown(keys, allowed, *where):
+    def __init__(self, f) -> None:
+        self.f = f
+
+    def unknown(self, keys, allowed, *where) -> None:
         for k in keys:
             if k not in allowed:
-                raise AgentsError(f"{f.where(*where, k)}: {suggest(str(k), sorted(allowed), 'key')}")
+                raise AgentsError(f"{self.f.where(*where, k)}: {suggest(str(k), sorted(allowed), 'key')}")
 
-    def need(cond, msg, *where):
+    def need(self, cond, msg, *where) -> None:
         if not cond:
-            raise AgentsError(f"{f.where(*where)}: {msg}")
+            raise AgentsError(f"{self.f.where(*where)}: {msg}")
 
-    unknown(d, _TOP)
-    need(isinstance(d.get("tasks"), dict) and d["tasks"], "tasks: expected a mapping of env ids", "tasks")
+    def named(self, check, name: str, *where) -> str:
+        """``check(name)`` with its AgentsError located at ``where``."""
+        try:
+            return check(name)
+        except AgentsError as exc:
+            raise AgentsError(f"{self.f.where(*where)}: {exc}") from None
+
+
+def _agents(c: _Checks, d: dict) -> tuple[str, dict]:
+    """The ``agents`` (or ``algos``) section: name -> {algo, hyperparams, eval_every}."""
     agents_ = d.get("agents", d.get("algos", list(ALGOS)))
     key = "agents" if "agents" in d else "algos"
-    need(isinstance(agents_, (list, dict)), f"{key}: expected a list of algorithms or a mapping name -> "
-         f"{{algo, hyperparams, eval_every}}", key)
+    c.need(isinstance(agents_, (list, dict)), f"{key}: expected a list of algorithms or a mapping name -> "
+           f"{{algo, hyperparams, eval_every}}", key)
     if isinstance(agents_, list):
         agents_ = {str(a): {"algo": str(a)} for a in agents_}
     agents = {}
     for name, spec in agents_.items():
         spec = dict(spec or {})
-        unknown(spec, {"algo", "hyperparams", "eval_every"}, key, name)
-        try:
-            algo = check_algo(str(spec.get("algo", name)))
-        except AgentsError as exc:
-            raise AgentsError(f"{f.where(key, name)}: {exc}") from None
+        c.unknown(spec, {"algo", "hyperparams", "eval_every"}, key, name)
+        algo = c.named(check_algo, str(spec.get("algo", name)), key, name)
         hpx = spec.get("hyperparams") or {}
-        need(isinstance(hpx, dict), "hyperparams: expected a mapping", key, name, "hyperparams")
+        c.need(isinstance(hpx, dict), "hyperparams: expected a mapping", key, name, "hyperparams")
         agents[str(name)] = {"algo": algo, "hyperparams": dict(hpx), "eval_every": spec.get("eval_every")}
-    algos = list(agents)
-    seeds = d.get("seeds", [0])
-    need(isinstance(seeds, list) and all(isinstance(s, int) for s in seeds) and seeds,
-         "seeds: expected a list of integers", "seeds")
+    return key, agents
+
+
+def _tasks(c: _Checks, d: dict, algos: list[str]) -> dict:
+    """The ``tasks`` section: env id -> {timesteps per algorithm, baselines}."""
+    references = [*BASELINE_POLICIES, *PRIVILEGED_POLICIES]
     tasks = {}
     for env_id, body in d["tasks"].items():
-        try:
-            check_env_id(str(env_id))
-        except AgentsError as exc:
-            raise AgentsError(f"{f.where('tasks', env_id)}: {exc}") from None
+        c.named(check_env_id, str(env_id), "tasks", env_id)
         body = body or {}
-        need(isinstance(body, dict), "expected a mapping (timesteps, baselines)", "tasks", env_id)
-        unknown(body, _TASK, "tasks", env_id)
+        c.need(isinstance(body, dict), "expected a mapping (timesteps, baselines)", "tasks", env_id)
+        c.unknown(body, _TASK, "tasks", env_id)
         ts = body.get("timesteps", 100_000)
         if not isinstance(ts, dict):
             ts = {a: ts for a in algos}
-        unknown(ts, set(algos), "tasks", env_id, "timesteps")
+        c.unknown(ts, set(algos), "tasks", env_id, "timesteps")
         for a, v in ts.items():
-            need(isinstance(v, int) and v >= 0, f"timesteps.{a}: expected an integer >= 0, found {v!r}",
-                 "tasks", env_id, "timesteps", a)
+            c.need(isinstance(v, int) and v >= 0, f"timesteps.{a}: expected an integer >= 0, found {v!r}",
+                   "tasks", env_id, "timesteps", a)
         bl = body.get("baselines", list(BASELINE_POLICIES))
-        need(isinstance(bl, list), "baselines: expected a list", "tasks", env_id, "baselines")
+        c.need(isinstance(bl, list), "baselines: expected a list", "tasks", env_id, "baselines")
         for b in bl:
-            need(b in (*BASELINE_POLICIES, *PRIVILEGED_POLICIES), suggest(str(b), [*BASELINE_POLICIES, *PRIVILEGED_POLICIES], "baseline"), "tasks", env_id, "baselines")
+            c.need(b in references, suggest(str(b), references, "baseline"), "tasks", env_id, "baselines")
         tasks[str(env_id)] = {"timesteps": {a: int(ts.get(a, 0)) for a in algos}, "baselines": list(bl)}
-    ev = d.get("eval") or {}
-    need(isinstance(ev, dict), "eval: expected a mapping", "eval")
-    unknown(ev, _EVAL, "eval")
-    tr = d.get("train") or {}
-    need(isinstance(tr, dict), "train: expected a mapping", "train")
-    unknown(tr, _TRAIN, "train")
+    return tasks
+
+
+def _section(c: _Checks, d: dict, name: str, allowed: set) -> dict:
+    body = d.get(name) or {}
+    c.need(isinstance(body, dict), f"{name}: expected a mapping", name)
+    c.unknown(body, allowed, name)
+    return body
+
+
+def load_benchmark_config(path: str | os.PathLike) -> dict:
+    """Read and check a benchmark file: unknown keys and bad values name the file and line."""
+    f = read_config(config_path(path))   # configs/benchmark.yaml: also from an installed package
+    d, c = f.data, _Checks(f)
+    c.unknown(d, _TOP)
+    c.need(isinstance(d.get("tasks"), dict) and d["tasks"], "tasks: expected a mapping of env ids", "tasks")
+    _, agents = _agents(c, d)
+    algos = list(agents)
+    seeds = d.get("seeds", [0])
+    c.need(isinstance(seeds, list) and all(isinstance(s, int) for s in seeds) and seeds,
+           "seeds: expected a list of integers", "seeds")
+    tasks = _tasks(c, d, algos)
+    ev = _section(c, d, "eval", _EVAL)
+    tr = _section(c, d, "train", _TRAIN)
     st = d.get("settling") or {}
-    unknown(st, _SETTLING, "settling")
+    c.unknown(st, _SETTLING, "settling")
     hp = d.get("hyperparams") or {}
-    need(isinstance(hp, dict), "hyperparams: expected a mapping algo -> overrides", "hyperparams")
-    unknown(hp, set(ALGOS), "hyperparams")
+    c.need(isinstance(hp, dict), "hyperparams: expected a mapping algo -> overrides", "hyperparams")
+    c.unknown(hp, set(ALGOS), "hyperparams")
     jobs = d.get("jobs", 1)
-    need(isinstance(jobs, int) and jobs >= 1, "jobs: expected an integer >= 1", "jobs")
+    c.need(isinstance(jobs, int) and jobs >= 1, "jobs: expected an integer >= 1", "jobs")
     return {"tasks": tasks, "algos": algos, "agents": agents, "seeds": seeds,
             "eval": {"episodes": int(ev.get("episodes", 10)), "seed": int(ev.get("seed", 1000))},
             "train": {"eval_every": int(tr.get("eval_every", 25_000)), "eval_episodes": int(tr.get("eval_episodes", 8)),
@@ -149,17 +141,12 @@ def load_config(path: str | os.PathLike) -> dict:
             "hyperparams": {k: dict(v or {}) for k, v in hp.items()}, "jobs": jobs, "source": str(f.path)}
 
 
-#: classical controllers that use only the env's sensors (the headroom is measured against them)
-NON_PRIVILEGED_CLASSICAL = ("pd", "lqg", "shaped")
-
-
-def _short(env_id: str) -> str:
+def short_name(env_id: str) -> str:
+    """``FlexSat-Vibration-v0`` -> ``vibration`` (the names of run and eval folders)."""
     return env_id.replace("FlexSat-", "").replace("-v0", "").lower()
 
-
 def _train_job(job: dict) -> dict:
-    from .progress import exit_if_orphaned
-
+    """One training run of the benchmark (reused when a complete one is there)."""
     try:
         return _train_job_body(job)
     finally:
@@ -167,47 +154,34 @@ def _train_job(job: dict) -> dict:
 
 
 def _train_job_body(job: dict) -> dict:
-    from .progress import stop_requested
-    from .train import train
-
     run_dir = Path(job["out"])
     if (run_dir / "run.json").exists():
-        import json
-
         r = json.loads((run_dir / "run.json").read_text())
         if r.get("status") == "completed" and r.get("timesteps") == job["timesteps"]:
             return {**r, "reused": True}
     pf = job.get("progress_file")
     if stop_requested(pf):    # Ctrl-C came before this run started
         return {"status": "not started", "out": str(run_dir)}
+    # the main job ("embedded"): hyperparameters given in full, no YAML files
+    hp = {"hp_resolved": job["hyperparams"]} if job.get("embedded") else {"hyperparams": job["hyperparams"]}
     try:
-        if job.get("embedded"):   # the main job: hyperparameters given in full, no YAML files
-            return train(job["env_id"], job["algo"], job["timesteps"], job["seed"], run_dir,
-                         hp_resolved=job["hyperparams"], progress=False, force=True, quiet=True,
-                         progress_file=pf, **job["train"])
-        return train(job["env_id"], job["algo"], job["timesteps"], job["seed"], run_dir,
-                     hyperparams=job["hyperparams"], progress=False, force=True, quiet=True, progress_file=pf,
-                     **job["train"])
+        return train(TrainSpec(job["env_id"], job["algo"], job["timesteps"], job["seed"], run_dir, **hp,
+                               progress=False, force=True, quiet=True, progress_file=pf, **job["train"]))
     except KeyboardInterrupt:   # stopped: train() saved the run folder with status "interrupted"
         return _interrupted_run(run_dir)
 
 
 def _evaluate_job(job: tuple) -> dict:
     """One evaluation of the benchmark (a trained run or a baseline) into its eval folder."""
-    from .evaluate import evaluate
-    from .progress import exit_if_orphaned
-
     env_id, policy, episodes, seed, out, st = job
     try:
-        return evaluate(env_id, policy, episodes, seed, out, pointing_tol=st["pointing_tol_rad"],
-                        energy_tol=st["energy_tol_j"], force=True, progress=True)
+        return evaluate(EvalSpec(env_id, policy, episodes, seed, out, pointing_tol=st["pointing_tol_rad"],
+                                 energy_tol=st["energy_tol_j"], force=True, progress=True))
     finally:
         exit_if_orphaned()
 
 
 def _interrupted_run(run_dir: Path) -> dict:
-    import json
-
     try:
         r = json.loads((run_dir / "run.json").read_text())
     except (OSError, ValueError):
@@ -240,8 +214,6 @@ def _train_all(jobs: list[dict], n_jobs: int, progress_dir: Path, log) -> list[d
     live progress of each (:class:`~flexsat_gym.agents.progress.Board`). Ctrl-C stops the
     workers, each saving its run, and raises :class:`~flexsat_gym.agents.progress.Interrupted`
     saying what was kept."""
-    from .progress import Board, Interrupted, ignore_sigint
-
     board = Board(progress_dir, [(Path(j["out"]).name, j["timesteps"]) for j in jobs])
     jobs = [{**j, "progress_file": board.path(Path(j["out"]).name)} for j in jobs]
     runs: dict[str, dict] = {}
@@ -258,9 +230,6 @@ def _train_all(jobs: list[dict], n_jobs: int, progress_dir: Path, log) -> list[d
     with board:
         try:
             if n_jobs > 1 and len(jobs) > 1:
-                import multiprocessing as mp
-                from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-
                 ctx = mp.get_context("spawn")
                 with ProcessPoolExecutor(n_jobs, mp_context=ctx, initializer=ignore_sigint) as ex:
                     futs = {ex.submit(_train_job, j): j for j in jobs}
@@ -292,13 +261,9 @@ def _train_all(jobs: list[dict], n_jobs: int, progress_dir: Path, log) -> list[d
     return [runs[j["out"]] for j in jobs]
 
 
-def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
-    from .evaluate import evaluate, reference_returns
-    from .train import EVAL_SEED
 
-    out = Path(out)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    (out / "eval").mkdir(parents=True, exist_ok=True)
+def _jobs(cfg: dict, out: Path) -> list[dict]:
+    """The training runs: every task x agent with a budget x seed."""
     jobs = []
     for env_id, t in cfg["tasks"].items():
         for name in cfg["algos"]:
@@ -311,45 +276,59 @@ def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
             for seed in cfg["seeds"]:
                 jobs.append({"env_id": env_id, "agent": name, "algo": ag["algo"], "seed": seed,
                              "timesteps": t["timesteps"][name],
-                             "out": str(out / "runs" / f"{_short(env_id)}_{name}_s{seed}"),
+                             "out": str(out / "runs" / f"{short_name(env_id)}_{name}_s{seed}"),
                              "hyperparams": {**cfg["hyperparams"].get(ag["algo"], {}), **ag["hyperparams"]},
                              "train": tr, "embedded": bool(cfg.get("hp_resolved"))})
-    t0 = time.perf_counter()
-    log(f"benchmark: {len(jobs)} training runs, {cfg['jobs']} at a time; hardware: {hardware()}")
-    ray = cfg.get("backend", "local") == "ray"
-    if ray:   # every training run and evaluation a Ray task (agents/backends.py)
-        from .backends import ray_map
+    return jobs
 
-        runs = ray_map(_train_job, jobs, cfg.get("address"), log, "training run")
-        if any(r.get("status") != "completed" for r in runs):
-            from .progress import Interrupted
 
-            raise Interrupted(_kept(jobs, {j["out"]: r for j, r in zip(jobs, runs, strict=True)}))
-    else:
-        runs = _train_all(jobs, cfg["jobs"], out / ".progress", log)
+def _map(fn, items: list, cfg: dict, log, what: str) -> list:
+    """``[fn(x) for x in items]``, each a Ray task with the ray backend."""
+    if cfg.get("backend", "local") == "ray":
+        return ray_map(fn, items, cfg.get("address"), log, what)
+    return [fn(x) for x in items]
+
+
+def _train_runs(cfg: dict, jobs: list[dict], out: Path, log) -> list[dict]:
+    if cfg.get("backend", "local") != "ray":
+        return _train_all(jobs, cfg["jobs"], out / ".progress", log)
+    runs = ray_map(_train_job, jobs, cfg.get("address"), log, "training run")
+    if any(r.get("status") != "completed" for r in runs):
+        raise Interrupted(_kept(jobs, {j["out"]: r for j, r in zip(jobs, runs, strict=True)}))
+    return runs
+
+
+def _trained_results(cfg: dict, jobs: list[dict], runs: list[dict], out: Path, log) -> list[dict]:
+    """The final evaluation of every training run."""
     ev, st = cfg["eval"], cfg["settling"]
-    results = []
     evals = [(job["env_id"], str(Path(job["out"]) / "model.zip"), ev["episodes"], ev["seed"],
               str(out / "eval" / Path(job["out"]).name), st) for job in jobs]
+    ray = cfg.get("backend", "local") == "ray"
     ms = ray_map(_evaluate_job, evals, cfg.get("address"), log, "evaluation") if ray else None
+    results = []
     for k, (job, r) in enumerate(zip(jobs, runs, strict=True)):
-        name = Path(job["out"]).name
         m = ms[k] if ray else _evaluate_job(evals[k])
         results.append({"env_id": job["env_id"], "policy": job["agent"], "algo": job["algo"], "seed": job["seed"],
                         "timesteps": job["timesteps"], "wall_time_s": r["wall_time_s"], "metrics": _summary(m),
                         "run": job["out"]})
-        log(f"  evaluated {name}: return {m['mean_return']:.2f}")
-    curve_baselines: dict = {}
+        log(f"  evaluated {Path(job['out']).name}: return {m['mean_return']:.2f}")
+    return results
 
-    def refs(t):   # the baselines, then the privileged oracle (always: the 100 of the score)
-        return [b for b in t["baselines"] if b not in PRIVILEGED_POLICIES] + list(PRIVILEGED_POLICIES)
 
-    bevals = [(env_id, b, ev["episodes"], ev["seed"], str(out / "eval" / f"{_short(env_id)}_{b}"), st)
-              for env_id, t in cfg["tasks"].items() for b in refs(t)]
-    bms = iter(ray_map(_evaluate_job, bevals, cfg.get("address"), log, "evaluation") if ray
-               else (_evaluate_job(j) for j in bevals))
+def _references(t: dict) -> list[str]:
+    """A task's baselines, then the privileged oracle (always: the 100 of the score)."""
+    return [b for b in t["baselines"] if b not in PRIVILEGED_POLICIES] + list(PRIVILEGED_POLICIES)
+
+
+def _baseline_results(cfg: dict, out: Path, log) -> tuple[list[dict], dict]:
+    """The evaluation of every baseline, and each one's return on the learning curves' episodes."""
+    ev, st = cfg["eval"], cfg["settling"]
+    bevals = [(env_id, b, ev["episodes"], ev["seed"], str(out / "eval" / f"{short_name(env_id)}_{b}"), st)
+              for env_id, t in cfg["tasks"].items() for b in _references(t)]
+    bms = iter(_map(_evaluate_job, bevals, cfg, log, "evaluation"))
+    results, curve_baselines = [], {}
     for env_id, t in cfg["tasks"].items():
-        for b in refs(t):
+        for b in _references(t):
             m = next(bms)
             results.append({"env_id": env_id, "policy": b, "seed": None, "timesteps": 0,
                             "wall_time_s": 0.0, "metrics": _summary(m)})
@@ -357,19 +336,32 @@ def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
             if b in PRIVILEGED_POLICIES:    # the oracle's returns are cached per episode seed
                 curve = float(np.mean(reference_returns(env_id, n_curve, EVAL_SEED, log=log)[1]))
             else:
-                curve = evaluate(env_id, b, n_curve, EVAL_SEED, normalize=False)["mean_return"]
+                curve = evaluate(EvalSpec(env_id, b, n_curve, EVAL_SEED, normalize=False))["mean_return"]
             curve_baselines.setdefault(env_id, {})[b] = curve
             score = m.get("normalized_score")
             log(f"  evaluated {env_id} {b}: return {m['mean_return']:.2f}"
                 + (f", normalised score {score:.1f}" if score is not None else ""))
+    return results, curve_baselines
+
+
+def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
+    """Train, evaluate and report as ``cfg`` (of :func:`load_benchmark_config`) says, into
+    ``out``; returns the summary written to results.json."""
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    (out / "eval").mkdir(parents=True, exist_ok=True)
+    jobs = _jobs(cfg, out)
+    t0 = time.perf_counter()
+    log(f"benchmark: {len(jobs)} training runs, {cfg['jobs']} at a time; hardware: {hardware()}")
+    runs = _train_runs(cfg, jobs, out, log)
+    results = _trained_results(cfg, jobs, runs, out, log)
+    baselines, curve_baselines = _baseline_results(cfg, out, log)
     summary = {"config": cfg, "hardware": hardware(), "code": git_state(), "wall_time_s": time.perf_counter() - t0,
-               "results": results, "curve_baselines": curve_baselines}
+               "results": results + baselines, "curve_baselines": curve_baselines}
     plots = {env_id: learning_curves(out, env_id, cfg, curve_baselines.get(env_id, {})) for env_id in cfg["tasks"]}
     summary["plots"] = {k: str(v) for k, v in plots.items() if v}
     write_json(out / "results.json", summary)
-    tmp = out / ".results.md.partial"
-    tmp.write_text(markdown_table(summary, out), encoding="utf-8")
-    os.replace(tmp, out / "results.md")
+    atomic_write_text(out / "results.md", markdown_table(summary, out))
     return summary
 
 
@@ -467,12 +459,12 @@ def markdown_table(summary: dict, out: Path) -> str:
             t_ = r.get("oracle_solve_time_s_per_episode")
             pol = f"{pol} (privileged{f'; solve {t_:.0f} s/episode' if t_ else ''})"
         lines.append(
-            f"| {_short(r['env_id'])} | {pol} | {score} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
+            f"| {short_name(r['env_id'])} | {pol} | {score} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
             f"{'—' if s is None else f'{s:.2f}'} | {r['settled_fraction']:.0%} | "
             f"{np.degrees(r['rms_pointing_error_rad']):.4f} | {r['peak_root_strain'] * 1e6:.2f} | "
             f"{r['rms_torque_nm']:.3f} | {r['timesteps'] if r['trained'] else '—'} | "
             f"{r['wall_time_s'] / 60:.1f} |" if r["trained"] else
-            f"| {_short(r['env_id'])} | {pol} | {score} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
+            f"| {short_name(r['env_id'])} | {pol} | {score} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
             f"{'—' if s is None else f'{s:.2f}'} | {r['settled_fraction']:.0%} | "
             f"{np.degrees(r['rms_pointing_error_rad']):.4f} | {r['peak_root_strain'] * 1e6:.2f} | "
             f"{r['rms_torque_nm']:.3f} | — | — |")
@@ -485,31 +477,20 @@ def markdown_table(summary: dict, out: Path) -> str:
     return "\n".join(lines)
 
 
-def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path | None:
+
+#: dash patterns of the baselines' lines
+_STYLES = [(0, (4, 2)), (0, (1, 1)), (0, (6, 2, 1, 2)), (0, (2, 3)), (0, (8, 3))]
+
+
+def _curves(out: Path, env_id: str, cfg: dict) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """``(algo, steps, returns (seeds, points))`` of every algorithm with eval_log.csv files."""
     import csv
 
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    # right panel, where the zero and oracle lines exist: the normalised score on the same
-    # episodes, zoomed onto the top of the scale (the best classical controller and above)
-    zoom = "zero" in baselines and any(b in PRIVILEGED_POLICIES for b in baselines)
-    if zoom:
-        fig, (ax, az) = plt.subplots(1, 2, figsize=(12.5, 4.5), gridspec_kw={"width_ratios": [3, 2]})
-        r0 = baselines["zero"]
-        r100 = next(v for b, v in baselines.items() if b in PRIVILEGED_POLICIES)
-        zoom = r100 > r0
-    else:
-        fig, ax = plt.subplots(figsize=(7.5, 4.5))
-    any_curve, top, bottom = False, -np.inf, np.inf
-    zoom_curves = []
-    colors = iter(f"C{i}" for i in range(10))
+    found = []
     for algo in cfg["algos"]:
         curves = []
         for seed in cfg["seeds"]:
-            f = out / "runs" / f"{_short(env_id)}_{algo}_s{seed}" / "eval_log.csv"
+            f = out / "runs" / f"{short_name(env_id)}_{algo}_s{seed}" / "eval_log.csv"
             if not f.exists():
                 continue
             with open(f) as fh:
@@ -517,19 +498,23 @@ def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path 
             if rows:
                 curves.append((np.array([float(r["timesteps"]) for r in rows]),
                                np.array([float(r["mean_return"]) for r in rows])))
-        if not curves:
-            continue
-        any_curve = True
-        c = next(colors)
-        n = min(len(cv[0]) for cv in curves)
-        x = curves[0][0][:n]
-        y = np.stack([cv[1][:n] for cv in curves])
-        ax.plot(x, y.mean(0), color=c, marker=".", ms=3, label=f"{algo} (mean of {len(curves)} seeds, range shaded)")
+        if curves:
+            n = min(len(cv[0]) for cv in curves)
+            found.append((algo, curves[0][0][:n], np.stack([cv[1][:n] for cv in curves])))
+    return found
+
+
+def _plot_returns(ax, env_id: str, cfg: dict, curves: list, baselines: dict) -> list:
+    """The left panel: returns against steps; returns ``(algo, colour, x, y)`` of each curve."""
+    top, bottom = -np.inf, np.inf
+    drawn = []
+    for (algo, x, y), c in zip(curves, (f"C{i}" for i in range(10)), strict=False):
+        ax.plot(x, y.mean(0), color=c, marker=".", ms=3, label=f"{algo} (mean of {len(y)} seeds, range shaded)")
         ax.fill_between(x, y.min(0), y.max(0), color=c, alpha=0.2)
-        zoom_curves.append((algo, c, x, y))
+        drawn.append((algo, c, x, y))
         top = max(top, float(y.max()))
         bottom = min(bottom, float(y.mean(0).min()))
-    styles = iter([(0, (4, 2)), (0, (1, 1)), (0, (6, 2, 1, 2)), (0, (2, 3)), (0, (8, 3))])
+    styles = iter(_STYLES)
     for b, v in baselines.items():
         if b in PRIVILEGED_POLICIES:
             ax.axhline(v, color="k", ls="-", lw=1.5, label=f"{b} (privileged, = 100) ({v:.1f})")
@@ -537,9 +522,6 @@ def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path 
             ax.axhline(v, color="0.35" if b != "zero" else "0.7", ls=next(styles), lw=1.2,
                        label=f"{b} baseline ({v:.1f})")
         top = max(top, v)
-    if not any_curve and not baselines:
-        plt.close(fig)
-        return None
     ax.set_xscale("log")
     ax.set_xlabel("environment steps (log scale)")
     ax.set_ylabel("evaluation return (deterministic)")
@@ -551,60 +533,59 @@ def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path 
         ax.set_ylim(max(min(bottom, 1.5 * lo), 3.0 * lo), max(top, lo) + 0.1 * span + 1e-9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7, loc="lower right")
-    if zoom:
-        def score(v):
-            return 100.0 * (np.asarray(v) - r0) / (r100 - r0)
+    return drawn
 
-        classical = [score(v) for b, v in baselines.items() if b not in PRIVILEGED_POLICIES and b != "zero"]
-        best = max([c for c in classical if c < 100.0] or [90.0])
-        for algo, c, x, y in zoom_curves:
-            az.plot(x, score(y.mean(0)), color=c, marker=".", ms=3, label=algo)
-            az.fill_between(x, score(y.min(0)), score(y.max(0)), color=c, alpha=0.2)
-        styles = iter([(0, (4, 2)), (0, (1, 1)), (0, (6, 2, 1, 2)), (0, (2, 3)), (0, (8, 3))])
-        for b, v in baselines.items():
-            if b in PRIVILEGED_POLICIES:
-                az.axhline(100.0, color="k", ls="-", lw=1.5, label=f"{b} (privileged) 100")
-            else:
-                az.axhline(float(score(v)), color="0.35" if b != "zero" else "0.7", ls=next(styles), lw=1.2,
-                           label=f"{b} {float(score(v)):.1f}")
-        az.set_ylim(best - 2.0 * (100.0 - best), 100.0 + 0.25 * (100.0 - best))
-        az.set_xscale("log")
-        az.set_xlabel("environment steps (log scale)")
-        az.set_ylabel("normalised score (same episodes)")
-        az.set_title("top of the scale: zero torque 0, oracle 100", fontsize=10)
-        az.grid(True, alpha=0.3)
-        az.legend(fontsize=7, loc="lower right")
+
+def _plot_scores(az, drawn: list, baselines: dict, r0: float, r100: float) -> None:
+    """The right panel: the normalised score on the same episodes, zoomed onto the top of the
+    scale (the best classical controller and above)."""
+    def score(v):
+        return 100.0 * (np.asarray(v) - r0) / (r100 - r0)
+
+    classical = [score(v) for b, v in baselines.items() if b not in PRIVILEGED_POLICIES and b != "zero"]
+    best = max([c for c in classical if c < 100.0] or [90.0])
+    for algo, c, x, y in drawn:
+        az.plot(x, score(y.mean(0)), color=c, marker=".", ms=3, label=algo)
+        az.fill_between(x, score(y.min(0)), score(y.max(0)), color=c, alpha=0.2)
+    styles = iter(_STYLES)
+    for b, v in baselines.items():
+        if b in PRIVILEGED_POLICIES:
+            az.axhline(100.0, color="k", ls="-", lw=1.5, label=f"{b} (privileged) 100")
+        else:
+            az.axhline(float(score(v)), color="0.35" if b != "zero" else "0.7", ls=next(styles), lw=1.2,
+                       label=f"{b} {float(score(v)):.1f}")
+    az.set_ylim(best - 2.0 * (100.0 - best), 100.0 + 0.25 * (100.0 - best))
+    az.set_xscale("log")
+    az.set_xlabel("environment steps (log scale)")
+    az.set_ylabel("normalised score (same episodes)")
+    az.set_title("top of the scale: zero torque 0, oracle 100", fontsize=10)
+    az.grid(True, alpha=0.3)
+    az.legend(fontsize=7, loc="lower right")
+
+
+def learning_curves(out: Path, env_id: str, cfg: dict, baselines: dict) -> Path | None:
+    """learning_curves_<task>.png: the evaluation returns of every algorithm against steps (mean
+    and range over seeds) with the baselines as lines, and, where the zero and oracle lines
+    exist, the normalised score beside it; None when there is nothing to plot."""
+    import matplotlib  # the train extra
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    curves = _curves(out, env_id, cfg)
+    if not curves and not baselines:
+        return None
+    r0 = baselines.get("zero")
+    r100 = next((v for b, v in baselines.items() if b in PRIVILEGED_POLICIES), None)
+    if r0 is not None and r100 is not None:
+        fig, (ax, az) = plt.subplots(1, 2, figsize=(12.5, 4.5), gridspec_kw={"width_ratios": [3, 2]})
+    else:
+        fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    drawn = _plot_returns(ax, env_id, cfg, curves, baselines)
+    if r0 is not None and r100 is not None and r100 > r0:
+        _plot_scores(az, drawn, baselines, r0, r100)
     fig.tight_layout()
-    path = out / f"learning_curves_{_short(env_id)}.png"
+    path = out / f"learning_curves_{short_name(env_id)}.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", default="configs/benchmark.yaml", metavar="YAML",
-                   help="the benchmark file (default configs/benchmark.yaml)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (existing complete runs are reused)")
-    p.add_argument("--backend", default="local", choices=("local", "ray"),
-                   help="local: worker processes on this machine (default); ray: every training run and "
-                        "evaluation a Ray task, on this machine or the cluster of --address / RAY_ADDRESS "
-                        "(needs the ray extra; see flexsat_gym.agents.backends)")
-    p.add_argument("--address", default=None, metavar="ADDR",
-                   help="with --backend ray: an existing Ray cluster (e.g. HEAD:6379 or ray://HEAD:10001; "
-                        "default RAY_ADDRESS, else Ray starts here)")
-
-
-def run(args: argparse.Namespace) -> int:
-    cfg = load_config(args.config)
-    if args.address and args.backend != "ray":
-        raise AgentsError("--address: only with --backend ray")
-    cfg = {**cfg, "backend": args.backend, "address": args.address}
-    s = run_benchmark(cfg, args.out)
-    print(f"benchmark done in {s['wall_time_s'] / 60:.1f} min: {Path(args.out) / 'results.md'}")
-    return 0
-
-
-
-
-__all__ = ["load_config", "run_benchmark", "markdown_table", "group", "headroom", "to_plain",
-           "NON_PRIVILEGED_CLASSICAL"]

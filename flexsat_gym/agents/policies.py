@@ -24,23 +24,34 @@ them, so every consumer sees the same policy.
 from __future__ import annotations
 
 import ast
+import inspect
 import json
 import os
+import pickle
 import re
+import sys
 import warnings
 import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
+from gymnasium import spaces
 
-from .common import BASELINE_POLICIES, AgentsError
+from flexsat_gym.control import make_baseline
+from flexsat_gym.util.yaml_io import YamlFileError, read_yaml_file
+
+from .algorithms import ALGO_ALIASES, ALGOS, algo_class
+from .errors import AgentsError, suggest
+from .hyperparams import schedule
+from .policy_names import BASELINE_POLICIES, PRIVILEGED_POLICIES
+from .wrappers import FrameStacker, agent_io_from_hyperparams, augmented_space, estimate_size, extra_dims
 
 __all__ = [
     "TrainedPolicy", "ObsNormalizer", "load_trained", "load_model", "model_algo",
     "normalizer_path", "save_normalizer", "load_normalizer", "restore_vec_normalize",
-    "parse_policy_kwargs", "ACTIVATIONS", "NORMALIZER_FILE",
+    "parse_policy_kwargs", "ACTIVATIONS", "NORMALIZER_FILE", "resolve_policy", "is_model_path",
+    "check_spaces", "policy_observation_space",
 ]
 
 #: normalisation statistics of a run (plain arrays)
@@ -53,7 +64,7 @@ ACTIVATIONS = ("Tanh", "ReLU", "ELU", "LeakyReLU", "SiLU", "GELU", "Sigmoid", "S
 
 # --------------------------------------------------------------------------- policy_kwargs
 def _activation(name: str):
-    import torch.nn as nn
+    import torch.nn as nn  # the train extra
 
     key = {a.lower(): a for a in ACTIVATIONS}.get(str(name).lower().replace("_", ""))
     if key is None:
@@ -160,11 +171,9 @@ def load_normalizer(path: str | os.PathLike, trust_pickle: bool = False) -> dict
         if not trust_pickle:
             raise AgentsError(f"{p}: normalisation statistics stored as a pickle, which can run "
                               f"code when loaded; if you trust this file, pass --trust-pickle")
-        import pickle
-
         warnings.warn(f"unpickling {p} (--trust-pickle): this runs any code the file holds",
                       stacklevel=2)
-        from stable_baselines3.common.vec_env import VecNormalize
+        from stable_baselines3.common.vec_env import VecNormalize  # the train extra
 
         try:
             with open(p, "rb") as f:
@@ -196,7 +205,7 @@ def _obs_normalizer(stats: dict) -> ObsNormalizer:
 
 def restore_vec_normalize(venv, stats: dict):
     """A training ``VecNormalize`` around ``venv`` with the saved statistics (for --resume)."""
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.vec_env import VecNormalize  # the train extra
 
     vn = VecNormalize(venv, training=True, **{k: (bool(stats[k]) if k.startswith("norm_")
                                                   else float(stats[k])) for k in _NORM_SETTINGS})
@@ -276,8 +285,6 @@ def _safe_class(entry: dict, candidates, key: str, path: Path):
 
 
 def _box(entry: dict, key: str, path: Path, given=None):
-    from gymnasium import spaces
-
     shape = tuple(entry.get("_shape") or ())
     dtype = np.dtype(str(entry.get("dtype", "float32")))
     if "gymnasium.spaces.box.Box" not in str(entry.get(":type:", "")) or not shape:
@@ -313,12 +320,8 @@ def _constant(entry: dict, key: str, path: Path) -> float:
 def _custom_objects(data: dict, algo: str, path: Path, hyperparams: dict, obs_space,
                     act_space) -> dict:
     """A safe value for every serialised entry of the zip's ``data`` (see the module doc)."""
-    import inspect
-
-    from stable_baselines3.common import buffers
+    from stable_baselines3.common import buffers  # the train extra
     from stable_baselines3.common.utils import FloatSchedule
-
-    from .common import algo_class, schedule
 
     cls = algo_class(algo)
     out: dict[str, Any] = {}
@@ -366,8 +369,6 @@ def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, 
     """An SB3 model loaded without unpickling anything (see the module doc); ``env`` (for
     resuming training) or ``obs_space``/``act_space`` are checked against the model's.
     ``trust_pickle``: SB3's own loader (it unpickles), with a warning."""
-    from .common import algo_class
-
     p = Path(path)
     cls = algo_class(algo)
     if trust_pickle:
@@ -441,8 +442,6 @@ class TrainedPolicy:
     def bind(self, env) -> TrainedPolicy:
         """Attach the env (single or vector): needed by a residual policy's base controller
         and by the time feature (the env's step limit)."""
-        from .wrappers import FrameStacker, agent_io_from_hyperparams
-
         self._io = agent_io_from_hyperparams(self.io_spec, env, _max_steps(env)) \
             if self.needs_bind else None
         n = int(self.io_spec.get("frame_stack") or 1)
@@ -479,8 +478,6 @@ def policy_observation_space(space, io: dict | None, env=None):
     """The observation space the policy network sees for an env observation ``space``: with
     the time feature, base command and base estimate of ``io`` appended, times
     ``frame_stack`` (``env``: needed with ``observe_estimate``, whose size depends on it)."""
-    from .wrappers import augmented_space, estimate_size, extra_dims
-
     io = io or {}
     if io.get("observe_estimate") and env is None:
         raise ValueError("observe_estimate: the observation size depends on the env; pass env")
@@ -508,8 +505,8 @@ def run_config(model_path: Path) -> dict:
     for cand in (model_path.parent / "config.yaml", model_path.parent.parent / "config.yaml"):
         if cand.exists():
             try:
-                run = yaml.safe_load(cand.read_text())
-            except (yaml.YAMLError, OSError, UnicodeDecodeError):
+                run = read_yaml_file(cand).data
+            except YamlFileError:
                 return {}
             return run if isinstance(run, dict) else {}
     return {}
@@ -534,8 +531,6 @@ def load_trained(path: str | os.PathLike, algo: str | None = None, *, env=None,
     statistics and action transform; bound to ``env`` when given (its spaces are checked)."""
     p = model_file(path)
     run = run_config(p)
-    from .common import ALGO_ALIASES, ALGOS
-
     name = (algo or run.get("algo") or model_algo(p) or "").lower()
     name = ALGO_ALIASES.get(name, name)
     if name not in ALGOS:
@@ -559,3 +554,61 @@ def load_trained(path: str | os.PathLike, algo: str | None = None, *, env=None,
                               f"model's observations {tuple(model.observation_space.shape)}")
     pol = TrainedPolicy(model, norm, name, run.get("env_id"), io=hp)
     return pol.bind(env) if env is not None else pol
+
+
+# --------------------------------------------------------------------------- policy specs
+def is_model_path(spec: Any) -> bool:
+    """Whether a policy spec names a model file or run folder (rather than a baseline)."""
+    s = str(spec)
+    return s.endswith(".zip") or Path(s).exists() or Path(s + ".zip").exists()
+
+
+def _env_id(env) -> str:
+    spec = getattr(env, "spec", None) or getattr(getattr(env, "unwrapped", env), "spec", None)
+    return str(getattr(spec, "id", None) or "the env")
+
+
+def check_spaces(policy: TrainedPolicy, env) -> None:
+    """AgentsError unless the model's observation and action shapes fit ``env`` (single or vector
+    env) with the policy's observation augmentation."""
+    env_id = _env_id(env)
+    ms, ma = policy.model.observation_space, policy.model.action_space
+    obs_space = policy_observation_space(getattr(env, "single_observation_space", env.observation_space),
+                                         policy.io_spec, env)
+    act_space = getattr(env, "single_action_space", env.action_space)
+    if tuple(ms.shape) != tuple(obs_space.shape):
+        other = f" (trained on {policy.env_id})" if policy.env_id else ""
+        raise AgentsError(f"the model{other} expects observations of shape {tuple(ms.shape)}, but {env_id} "
+                          f"with these settings gives {tuple(obs_space.shape)}: observation-space mismatch; "
+                          f"evaluate it on the env (and sensor settings) it was trained on")
+    if tuple(ma.shape) != tuple(act_space.shape):
+        raise AgentsError(f"the model's actions have shape {tuple(ma.shape)}, {env_id} expects "
+                          f"{tuple(act_space.shape)}")
+
+
+def resolve_policy(spec: Any, env, *, algo: str | None = None) -> tuple[Any, str]:
+    """``(policy, name)`` for a policy spec on ``env`` (single or vector FlexSat env): a baseline
+    name (zero, pd, lqr, lqg, shaped), the privileged ``oracle``, the path of a saved model (a
+    ``model.zip`` or its run folder; ``algo``: its algorithm when the run does not say), or an
+    object with ``predict`` (a :class:`TrainedPolicy` is checked against ``env`` and bound to
+    it).  Anything else is an AgentsError suggesting the nearest name."""
+    if hasattr(spec, "predict"):
+        if isinstance(spec, TrainedPolicy):
+            env_id = _env_id(env)
+            check_spaces(spec, env)
+            spec.bind(env)
+            if spec.env_id and spec.env_id != env_id:
+                print(f"flexsat evaluate: note: the model was trained on {spec.env_id}, "
+                      f"evaluating on {env_id}", file=sys.stderr)
+        return spec, getattr(spec, "label", type(spec).__name__)
+    s = str(spec)
+    if s in BASELINE_POLICIES or s in PRIVILEGED_POLICIES:
+        try:
+            return make_baseline(s, env), s
+        except ValueError as exc:
+            raise AgentsError(f"{'policy' if s in PRIVILEGED_POLICIES else 'baseline'} {s!r} on "
+                              f"{_env_id(env)}: {exc}") from None
+    if is_model_path(s):
+        return resolve_policy(load_trained(s, algo, env=env), env)
+    raise AgentsError(suggest(s, [*BASELINE_POLICIES, *PRIVILEGED_POLICIES, "PATH/model.zip"], "policy") +
+                      " (no such model file)")

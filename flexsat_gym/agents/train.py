@@ -1,37 +1,34 @@
-"""``flexsat train``: PPO, SAC, TD3 (stable-baselines3), RecurrentPPO or TQC (sb3-contrib) on a
-FlexSat env through the native batched vector env, with hyperparameters from
-``configs/hyperparams/<algo>.yml``."""
+"""Training of an agent on a FlexSat env (what ``flexsat train`` runs): PPO, SAC, TD3
+(stable-baselines3), RecurrentPPO, TQC (sb3-contrib) or ARS (:mod:`.ars`) through the native
+batched vector env, with hyperparameters from ``configs/hyperparams/<algo>.yml``, into a run
+folder written atomically."""
 
 from __future__ import annotations
 
-import argparse
 import csv
 import os
+import shlex
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import yaml
 
-from .common import (
-    AgentsError,
-    algo_class,
-    atomic_dir,
-    check_algo,
-    check_env_id,
-    command_line,
-    hardware,
-    parse_overrides,
-    resolve_hyperparams,
-    schedule,
-    versions,
-    write_json,
-)
+from flexsat_gym.util.yaml_io import YamlFileError, read_yaml_file
+
+from .algorithms import algo_class, check_algo
+from .errors import AgentsError
+from .evaluate import rollout
+from .flexsat_envs import check_env_id
+from .hyperparams import SCRIPT_KEYS, resolve_hyperparams, schedule
+from .metrics import aggregate, episode_metrics, root_strain_columns
 from .policies import (
     NORMALIZER_FILE,
     ObsNormalizer,
+    TrainedPolicy,
     load_model,
     load_normalizer,
     normalizer_path,
@@ -39,46 +36,12 @@ from .policies import (
     restore_vec_normalize,
     save_normalizer,
 )
+from .progress import training_callback
+from .run_folder import atomic_dir, to_plain, write_json
+from .run_info import command_line, hardware, versions
+from .wrappers import agent_io_from_hyperparams
 
-DESCRIPTION = """\
-Train an agent on a FlexSat env: ppo, sac, td3 (stable-baselines3), recurrent_ppo (an LSTM
-policy; rl-zoo3's name ppo_lstm is accepted) or tqc (sb3-contrib), stepping the native batched
-vector env (n_envs from the hyperparameters) through the SB3 adapter.
-
-Hyperparameters: configs/hyperparams/<algo>.yml (rl-baselines3-zoo shape: a `default` section
-and one section per env id, merged in that order), then --hyperparams KEY:VALUE overrides (values
-are YAML). Besides the arguments of the algorithm, the keys n_envs, n_timesteps, policy,
-normalize (VecNormalize of observations and rewards; saved with the model), frame_stack (the
-last N observations, SB3's VecFrameStack after VecNormalize, as rl-zoo3), env_kwargs,
-eval_env_kwargs, noise_type and noise_std are understood, and the agent-side transforms
-(flexsat_gym.agents.wrappers; applied the same way by `flexsat evaluate`): action_scale,
-residual (residual learning on a baseline: env action = baseline + action_scale x policy),
-residual_steps (the residual acts in the first N steps only), observe_base (the baseline's
-command in the observation), time_feature (1 - t/T in the observation). Unknown keys are errors
-(file:line).
-
-The run folder --out (written as a hidden .partial folder beside it and renamed at the end;
-removed if the run fails) holds:
-  model.zip            the final model            vecnormalize.npz  normalisation statistics
-  config.yaml          resolved hyperparameters   command.txt       the command line
-  run.json             algo, env, seed, budget, wall time, hardware, versions, status
-  checkpoints/         rl_model_<N>_steps.zip (+ rl_model_vecnormalize_<N>_steps.npz)
-  eval_log.csv         periodic deterministic evaluation on fixed seeds (the learning curve)
-  monitor.csv          training episodes (VecMonitor)
-  logs/                progress.csv and TensorBoard events (`tensorboard --logdir DIR/logs`)
-
-Ctrl-C stops training, saves the model and statistics, and finishes the folder
-(run.json status "interrupted", exit status 130). --resume CKPT continues from a checkpoint
-(.zip) or a run folder for --timesteps more steps, into a new --out (off-policy algorithms start
-with an empty replay buffer).
-
-examples:
-  flexsat train FlexSat-Vibration-v0 --algo ppo --timesteps 500000 --seed 0 --out runs/ppo_vib
-  flexsat train FlexSat-Slew-v0 --algo sac --timesteps 100000 --seed 1 --out runs/sac_slew \\
-      --hyperparams learning_rate:1e-3 batch_size:512
-  flexsat train FlexSat-Vibration-v0 --algo ppo --timesteps 200000 --seed 0 --out runs/ppo_vib2 \\
-      --resume runs/ppo_vib/checkpoints/rl_model_400000_steps.zip
-"""
+__all__ = ["TrainSpec", "train", "build_algo_kwargs", "make_callbacks", "DEFAULT_POLICY", "EVAL_SEED"]
 
 #: the policy class when the hyperparameters name none
 DEFAULT_POLICY = {"recurrent_ppo": "MlpLstmPolicy", "ars": "LinearPolicy"}
@@ -87,9 +50,68 @@ DEFAULT_POLICY = {"recurrent_ppo": "MlpLstmPolicy", "ars": "LinearPolicy"}
 EVAL_SEED = 100_000
 
 
-def build_algo_kwargs(algo: str, hp: dict, n_actions: int) -> dict:
-    from .common import SCRIPT_KEYS
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, bool)
 
+
+@dataclass(frozen=True)
+class TrainSpec:
+    """What :func:`train` runs: ``algo`` on ``env_id`` for ``timesteps`` env steps (None: the
+    hyperparameters' ``n_timesteps``) with ``seed``, into the run folder ``out`` (``force``:
+    replace it).  ``hyperparams``: overrides of ``hyperparams_file`` (default
+    ``configs/hyperparams/<algo>.yml``); ``hp_resolved``: the hyperparameters in full, no file
+    read (the main job's embedded defaults).  ``resume``: a checkpoint or run folder to continue
+    from (``trust_pickle``: it may hold pickled files).  ``checkpoint_every`` (0: none),
+    ``eval_every`` and ``eval_episodes``: checkpoints and the periodic evaluation.
+    ``progress``: a progress bar; ``quiet``: no notes on stderr; ``progress_file``: report steps
+    there for a :class:`~flexsat_gym.agents.progress.Board` (and stop, saving the run as
+    interrupted, when the board asks)."""
+
+    env_id: str
+    algo: str
+    timesteps: int | None
+    seed: int
+    out: str | os.PathLike
+    hyperparams: dict | None = None
+    hyperparams_file: str | os.PathLike | None = None
+    resume: str | os.PathLike | None = None
+    checkpoint_every: int = 50_000
+    eval_every: int = 25_000
+    eval_episodes: int = 8
+    progress: bool = True
+    force: bool = False
+    quiet: bool = False
+    hp_resolved: dict | None = None
+    progress_file: str | os.PathLike | None = None
+    trust_pickle: bool = False
+
+    def __post_init__(self) -> None:
+        def need(ok: bool, field: str, expected: str, found) -> None:
+            if not ok:
+                raise AgentsError(f"TrainSpec.{field}: expected {expected}, found {found!r}")
+
+        need(isinstance(self.env_id, str), "env_id", "an env id string", self.env_id)
+        need(isinstance(self.algo, str), "algo", "an algorithm name", self.algo)
+        need(self.timesteps is None or _is_int(self.timesteps), "timesteps", "an integer or None",
+             self.timesteps)
+        need(_is_int(self.seed), "seed", "an integer", self.seed)
+        need(isinstance(self.out, (str, os.PathLike)), "out", "a folder path", self.out)
+        for name in ("hyperparams", "hp_resolved"):
+            v = getattr(self, name)
+            need(v is None or isinstance(v, dict), name, "a mapping or None", v)
+        for name in ("checkpoint_every", "eval_every", "eval_episodes"):
+            need(_is_int(getattr(self, name)), name, "an integer", getattr(self, name))
+        for name in ("eval_every", "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise AgentsError(f"--{name.replace('_', '-')}: expected >= 1")
+        if self.checkpoint_every < 0:
+            raise AgentsError(f"--checkpoint-every: expected >= 0 (0: no checkpoints), found {self.checkpoint_every}")
+        for name in ("progress", "force", "quiet", "trust_pickle"):
+            need(isinstance(getattr(self, name), bool), name, "true or false", getattr(self, name))
+
+
+def build_algo_kwargs(algo: str, hp: dict, n_actions: int) -> dict:
+    """The keyword arguments of the algorithm's class from the run's hyperparameters."""
     kw = {k: v for k, v in hp.items() if k not in SCRIPT_KEYS and not k.startswith("_")}
     for k in ("learning_rate", "clip_range", "delta_std"):
         if k in kw:
@@ -99,7 +121,10 @@ def build_algo_kwargs(algo: str, hp: dict, n_actions: int) -> dict:
     if "train_freq" in kw and isinstance(kw["train_freq"], list):
         kw["train_freq"] = tuple(kw["train_freq"])
     if algo in ("td3", "sac", "tqc") and hp.get("noise_type"):
-        from stable_baselines3.common.noise import NormalActionNoise, OrnsteinUhlenbeckActionNoise
+        from stable_baselines3.common.noise import (  # the train extra
+            NormalActionNoise,
+            OrnsteinUhlenbeckActionNoise,
+        )
 
         std = float(hp.get("noise_std", 0.1)) * np.ones(n_actions)
         cls = {"normal": NormalActionNoise, "ornstein-uhlenbeck": OrnsteinUhlenbeckActionNoise}.get(hp["noise_type"])
@@ -111,7 +136,7 @@ def build_algo_kwargs(algo: str, hp: dict, n_actions: int) -> dict:
 
 def _progress_bar_available() -> bool:
     try:
-        import rich  # noqa: F401
+        import rich  # noqa: F401  (optional: SB3's progress bar)
         import tqdm  # noqa: F401
     except ImportError:
         return False
@@ -120,38 +145,34 @@ def _progress_bar_available() -> bool:
 
 def _tensorboard_available() -> bool:
     try:
-        from torch.utils.tensorboard import SummaryWriter  # noqa: F401
+        from torch.utils.tensorboard import SummaryWriter  # noqa: F401  (optional: TensorBoard logs)
     except ImportError:
         return False
     return True
 
 
-def make_callbacks(tmp: Path, hp: dict, n_envs: int, checkpoint_every: int, eval_every: int, eval_episodes: int,
-                   env_id: str, eval_env_kwargs: dict, t_start: float, quiet: bool):
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+EVAL_LOG_COLUMNS = ["timesteps", "wall_time_s", "mean_return", "std_return", "mean_settling_time_s",
+                    "settled_fraction", "rms_pointing_error_rad"]
 
-    from .evaluate import rollout
-    from .policies import TrainedPolicy
-    from .metrics import aggregate, episode_metrics, root_strain_columns
 
+def _eval_log_callback(tmp: Path, spec: TrainSpec, hp: dict, eval_env_kwargs: dict, t_start: float):
+    """Deterministic evaluation on fixed seeds every ``spec.eval_every`` steps -> eval_log.csv."""
+    from stable_baselines3.common.callbacks import BaseCallback  # the train extra
 
     class EvalLog(BaseCallback):
-        """Deterministic evaluation on fixed seeds every ``eval_every`` steps -> eval_log.csv."""
-
         def __init__(self) -> None:
             super().__init__()
             self.next_at = 0
             self.path = tmp / "eval_log.csv"
             with open(self.path, "w", newline="") as f:
-                csv.writer(f).writerow(["timesteps", "wall_time_s", "mean_return", "std_return",
-                                        "mean_settling_time_s", "settled_fraction", "rms_pointing_error_rad"])
+                csv.writer(f).writerow(EVAL_LOG_COLUMNS)
 
         def _on_training_start(self) -> None:
-            self.next_at = self.model.num_timesteps + eval_every
+            self.next_at = self.model.num_timesteps + spec.eval_every
 
         def _on_step(self) -> bool:
             if self.model.num_timesteps >= self.next_at:
-                self.next_at += eval_every
+                self.next_at += spec.eval_every
                 self.evaluate()
             return True
 
@@ -159,7 +180,7 @@ def make_callbacks(tmp: Path, hp: dict, n_envs: int, checkpoint_every: int, eval
             vn = self.model.get_vec_normalize_env()
             norm = ObsNormalizer.from_vec_normalize(vn) if vn is not None else None
             pol = TrainedPolicy(self.model, norm, "", io=hp)
-            trajs, _, labels = rollout(env_id, pol, eval_episodes, EVAL_SEED, eval_env_kwargs)
+            trajs, _, labels = rollout(spec.env_id, pol, spec.eval_episodes, EVAL_SEED, eval_env_kwargs)
             cols = root_strain_columns(labels)
             m = aggregate([episode_metrics(tr, cols) for tr in trajs])
             with open(self.path, "a", newline="") as f:
@@ -171,9 +192,15 @@ def make_callbacks(tmp: Path, hp: dict, n_envs: int, checkpoint_every: int, eval
             self.last = m
             return m
 
-    class Checkpoint(CheckpointCallback):
-        """SB3's checkpoints, with the normalisation statistics as plain arrays (no pickle)."""
+    return EvalLog()
 
+
+def _checkpoint_callback(tmp: Path, every: int, n_envs: int):
+    """SB3's checkpoints every ``every`` steps, with the normalisation statistics as plain arrays
+    (no pickle)."""
+    from stable_baselines3.common.callbacks import CheckpointCallback  # the train extra
+
+    class Checkpoint(CheckpointCallback):
         def _on_step(self) -> bool:
             due = self.n_calls % self.save_freq == 0
             ok = super()._on_step()
@@ -182,139 +209,154 @@ def make_callbacks(tmp: Path, hp: dict, n_envs: int, checkpoint_every: int, eval
                 save_normalizer(vn, self._checkpoint_path("vecnormalize_", extension="npz"))
             return ok
 
-    cbs = [EvalLog()]
-    if checkpoint_every > 0:
-        cbs.insert(0, Checkpoint(save_freq=max(checkpoint_every // n_envs, 1),
-                                 save_path=str(tmp / "checkpoints")))
+    return Checkpoint(save_freq=max(every // n_envs, 1), save_path=str(tmp / "checkpoints"))
+
+
+def make_callbacks(tmp: Path, spec: TrainSpec, hp: dict, n_envs: int, eval_env_kwargs: dict, t_start: float):
+    """The callbacks of a run: checkpoints (unless ``spec.checkpoint_every`` is 0), then the
+    periodic evaluation (always last)."""
+    cbs = [_eval_log_callback(tmp, spec, hp, eval_env_kwargs, t_start)]
+    if spec.checkpoint_every > 0:
+        cbs.insert(0, _checkpoint_callback(tmp, spec.checkpoint_every, n_envs))
     return cbs
 
 
-def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | os.PathLike, *,
-          hyperparams: dict | None = None, hyperparams_file: str | None = None, resume: str | None = None,
-          checkpoint_every: int = 50_000, eval_every: int = 25_000, eval_episodes: int = 8,
-          progress: bool = True, force: bool = False, quiet: bool = False,
-          hp_resolved: dict | None = None, progress_file: str | None = None,
-          trust_pickle: bool = False) -> dict:
-    """Train and write the run folder (see ``flexsat train --help``); returns run.json's dict.
-    ``hp_resolved`` bypasses the YAML files (used by the main job's embedded defaults);
-    ``progress_file``: report steps there for a :class:`~flexsat_gym.agents.progress.Board`
-    (and stop, saving the run as interrupted, when the board asks); ``trust_pickle``: --resume
-    may read pickled files (an older run's vecnormalize.pkl)."""
-    import torch
-
-    env_id = check_env_id(env_id)
-    algo = check_algo(algo)
-    if hp_resolved is not None:
-        hp = dict(hp_resolved)
-        hp.update(hyperparams or {})
+def _hyperparams(spec: TrainSpec, env_id: str, algo: str) -> tuple[dict, int]:
+    """The run's hyperparameters and its budget."""
+    if spec.hp_resolved is not None:
+        hp = dict(spec.hp_resolved)
+        hp.update(spec.hyperparams or {})
         hp.setdefault("_source", "embedded defaults")
     else:
-        hp = resolve_hyperparams(algo, env_id, hyperparams_file, hyperparams)
+        hp = resolve_hyperparams(algo, env_id, spec.hyperparams_file, spec.hyperparams)
+    timesteps = spec.timesteps
     if timesteps is None:
         timesteps = int(hp.get("n_timesteps", 0)) or None
     if timesteps is None or timesteps < 1:
         raise AgentsError("--timesteps: expected an integer >= 1 (or n_timesteps in the hyperparameters)")
-    torch.set_num_threads(1)
-    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+    return hp, timesteps
 
-    from flexsat_gym.envs.sb3 import make_sb3_vec_env
 
-    n_envs = int(hp.get("n_envs", 8))
+def _training_env(spec: TrainSpec, env_id: str, hp: dict, tmp: Path, resume_path: Path | None):
+    """The SB3 vector env of the run: native batched env, agent-side transforms, monitor,
+    normalisation (restored on --resume) and frame stacking."""
+    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize  # the train extra
+
+    from flexsat_gym.envs.sb3 import make_sb3_vec_env  # the train extra (SB3's VecEnv)
+
+    from .sb3_vec_env import AgentIOVecEnv  # the train extra (SB3's VecEnv)
+
     env_kwargs = dict(hp.get("env_kwargs") or {})
-    eval_env_kwargs = dict(hp["eval_env_kwargs"] or {}) if "eval_env_kwargs" in hp else dict(env_kwargs)
-    if checkpoint_every < 0:
-        raise AgentsError(f"--checkpoint-every: expected >= 0 (0: no checkpoints), found {checkpoint_every}")
-    resume_path = _resume_path(resume) if resume else None
+    try:
+        venv = make_sb3_vec_env(env_id, n_envs=int(hp.get("n_envs", 8)), seed=spec.seed, **env_kwargs)
+    except (ValueError, TypeError) as exc:
+        raise AgentsError(f"{env_id}: invalid env_kwargs {env_kwargs}: {exc}") from None
+    try:
+        io = agent_io_from_hyperparams(hp, venv.unwrapped, venv.unwrapped.max_episode_steps)
+    except ValueError as exc:
+        raise AgentsError(f"hyperparameters ({hp.get('_source')}): {exc}") from None
+    if not io.identity:
+        venv = AgentIOVecEnv(venv, io)
+    venv = VecMonitor(venv, filename=str(tmp / "monitor.csv"))
+    norm = hp.get("normalize", False)
     if resume_path is not None:
-        _check_resume_env(resume, resume_path, env_id)
-    out = Path(out)
-    with atomic_dir(out, force=force) as tmp:
-        try:
-            venv = make_sb3_vec_env(env_id, n_envs=n_envs, seed=seed, **env_kwargs)
-        except (ValueError, TypeError) as exc:
-            raise AgentsError(f"{env_id}: invalid env_kwargs {env_kwargs}: {exc}") from None
-        from .wrappers import AgentIOVecEnv, agent_io_from_hyperparams
+        npath = normalizer_path(resume_path)
+        if npath is not None:
+            try:
+                venv = restore_vec_normalize(venv, load_normalizer(npath, spec.trust_pickle))
+            except AgentsError as exc:
+                raise AgentsError(f"--resume {spec.resume}: {exc}") from None
+    elif norm:
+        nkw = dict(norm) if isinstance(norm, dict) else {}
+        nkw.setdefault("gamma", float(hp.get("gamma", 0.99)))
+        venv = VecNormalize(venv, **nkw)
+    n_stack = 1 if hp.get("frame_stack") is None else hp["frame_stack"]
+    if isinstance(n_stack, bool) or not isinstance(n_stack, int) or n_stack < 1:
+        raise AgentsError(f"frame_stack: expected an integer >= 1, found {n_stack!r}")
+    if n_stack > 1:      # after VecNormalize, as rl-baselines3-zoo stacks
+        venv = VecFrameStack(venv, n_stack)
+    return venv
 
-        try:
-            io = agent_io_from_hyperparams(hp, venv.unwrapped, venv.unwrapped.max_episode_steps)
-        except ValueError as exc:
-            raise AgentsError(f"hyperparameters ({hp.get('_source')}): {exc}") from None
-        if not io.identity:
-            venv = AgentIOVecEnv(venv, io)
-        venv = VecMonitor(venv, filename=str(tmp / "monitor.csv"))
-        norm = hp.get("normalize", False)
-        if resume_path is not None:
-            npath = normalizer_path(resume_path)
-            if npath is not None:
-                try:
-                    venv = restore_vec_normalize(venv, load_normalizer(npath, trust_pickle))
-                except AgentsError as exc:
-                    raise AgentsError(f"--resume {resume}: {exc}") from None
-        elif norm:
-            nkw = dict(norm) if isinstance(norm, dict) else {}
-            nkw.setdefault("gamma", float(hp.get("gamma", 0.99)))
-            venv = VecNormalize(venv, **nkw)
-        n_stack = 1 if hp.get("frame_stack") is None else hp["frame_stack"]
-        if isinstance(n_stack, bool) or not isinstance(n_stack, int) or n_stack < 1:
-            raise AgentsError(f"frame_stack: expected an integer >= 1, found {n_stack!r}")
-        if n_stack > 1:      # after VecNormalize, as rl-baselines3-zoo stacks
-            from stable_baselines3.common.vec_env import VecFrameStack
 
-            venv = VecFrameStack(venv, n_stack)
-        cls = algo_class(algo)
-        kw = build_algo_kwargs(algo, hp, venv.action_space.shape[0])
-        if algo == "ars":    # its paired, batched episodes are built from these (agents.ars)
-            kw.update(env_id=env_id, env_kwargs=env_kwargs,
-                      io_hyperparams={k: v for k, v in hp.items() if not k.startswith("_")})
-        policy = hp.get("policy", DEFAULT_POLICY.get(algo, "MlpPolicy"))
+def _model(spec: TrainSpec, env_id: str, algo: str, hp: dict, venv, resume_path: Path | None):
+    """A new model of ``algo`` on ``venv``, or the one of --resume."""
+    kw = build_algo_kwargs(algo, hp, venv.action_space.shape[0])
+    if algo == "ars":    # its paired, batched episodes are built from these (agents.ars)
+        kw.update(env_id=env_id, env_kwargs=dict(hp.get("env_kwargs") or {}),
+                  io_hyperparams={k: v for k, v in hp.items() if not k.startswith("_")})
+    policy = hp.get("policy", DEFAULT_POLICY.get(algo, "MlpPolicy"))
+    try:
+        if resume_path is None:
+            return algo_class(algo)(policy, venv, seed=spec.seed, device="cpu", verbose=0, **kw)
         try:
-            if resume_path is not None:
-                try:
-                    model = load_model(resume_path, algo, env=venv, hyperparams=hp,
-                                       trust_pickle=trust_pickle)
-                except AgentsError as exc:
-                    raise AgentsError(f"--resume {resume}: {exc}") from None
-                if "action_noise" in kw:
-                    model.action_noise = kw["action_noise"]
-            else:
-                model = cls(policy, venv, seed=seed, device="cpu", verbose=0, **kw)
-        except TypeError as exc:
-            raise AgentsError(f"{algo.upper()} hyperparameters ({hp['_source']}): {exc}") from None
-        except ValueError as exc:
-            raise AgentsError(f"--resume {resume}: {exc}") from None
-        from stable_baselines3.common.logger import configure
+            model = load_model(resume_path, algo, env=venv, hyperparams=hp, trust_pickle=spec.trust_pickle)
+        except AgentsError as exc:
+            raise AgentsError(f"--resume {spec.resume}: {exc}") from None
+        if "action_noise" in kw:
+            model.action_noise = kw["action_noise"]
+        return model
+    except TypeError as exc:
+        raise AgentsError(f"{algo.upper()} hyperparameters ({hp['_source']}): {exc}") from None
+    except ValueError as exc:
+        raise AgentsError(f"--resume {spec.resume}: {exc}") from None
+
+
+def _write_config(tmp: Path, spec: TrainSpec, resolved: dict) -> None:
+    """config.yaml (the resolved run) and command.txt (the equivalent command line)."""
+    (tmp / "config.yaml").write_text(yaml.safe_dump(_plain_yaml(resolved), sort_keys=False))
+    (tmp / "command.txt").write_text(_equivalent_command(spec, resolved) +
+                                     f"\n# process command line: {command_line()}\n")
+
+
+def _learn(model, spec: TrainSpec, cbs: list, timesteps: int, tb: bool, resumed: bool) -> str:
+    """``model.learn``; returns the run's status: completed, or interrupted by Ctrl-C."""
+    bar = spec.progress and _progress_bar_available()
+    if spec.progress and not bar and not spec.quiet:
+        print("flexsat train: no progress bar (install tqdm and rich)", file=sys.stderr)
+    if not tb and not spec.quiet:
+        print("flexsat train: tensorboard is not installed: no TensorBoard logs (progress.csv only)",
+              file=sys.stderr)
+    try:
+        model.learn(timesteps, callback=cbs, progress_bar=bar, reset_num_timesteps=not resumed)
+    except KeyboardInterrupt:
+        if not spec.quiet:
+            print(f"\nflexsat train: interrupted at {model.num_timesteps} steps; saving the model",
+                  file=sys.stderr)
+        return "interrupted"
+    return "completed"
+
+
+def train(spec: TrainSpec) -> dict:
+    """Train and write the run folder (see ``flexsat train --help``); returns run.json's dict.
+    A Ctrl-C saves the run with status "interrupted", then raises ``KeyboardInterrupt(out)``."""
+    import torch  # the train extra
+
+    env_id, algo = check_env_id(spec.env_id), check_algo(spec.algo)
+    hp, timesteps = _hyperparams(spec, env_id, algo)
+    torch.set_num_threads(1)
+    n_envs = int(hp.get("n_envs", 8))
+    eval_env_kwargs = dict(hp["eval_env_kwargs"] or {}) if "eval_env_kwargs" in hp else dict(hp.get("env_kwargs") or {})
+    resume_path = _resume_path(spec.resume) if spec.resume else None
+    if resume_path is not None:
+        _check_resume_env(spec.resume, resume_path, env_id)
+    out = Path(spec.out)
+    with atomic_dir(out, force=spec.force) as tmp:
+        venv = _training_env(spec, env_id, hp, tmp, resume_path)
+        model = _model(spec, env_id, algo, hp, venv, resume_path)
+        from stable_baselines3.common.logger import configure  # the train extra
 
         tb = _tensorboard_available()
         model.set_logger(configure(str(tmp / "logs"), ["csv", "tensorboard"] if tb else ["csv"]))
-        resolved = {"env_id": env_id, "algo": algo, "seed": seed, "timesteps": timesteps,
+        resolved = {"env_id": env_id, "algo": algo, "seed": spec.seed, "timesteps": timesteps,
                     "hyperparams_source": hp.get("_source"), "resume": str(resume_path) if resume_path else None,
                     "hyperparams": {k: v for k, v in hp.items() if not k.startswith("_")}}
-        (tmp / "config.yaml").write_text(yaml.safe_dump(_plain_yaml(resolved), sort_keys=False))
-        (tmp / "command.txt").write_text(_equivalent_command(env_id, algo, timesteps, seed, out, hyperparams,
-                                                             hyperparams_file, resume) +
-                                         f"\n# process command line: {command_line()}\n")
+        _write_config(tmp, spec, resolved)
         t0 = time.perf_counter()
-        cbs = make_callbacks(tmp, hp, n_envs, checkpoint_every, eval_every, eval_episodes, env_id, eval_env_kwargs,
-                             t0, quiet)
-        if progress_file is not None:
-            from .progress import training_callback
-
-            cbs.insert(0, training_callback(progress_file, out.name, timesteps))
-        bar = progress and _progress_bar_available()
-        if progress and not bar and not quiet:
-            print("flexsat train: no progress bar (install tqdm and rich)", file=sys.stderr)
-        if not tb and not quiet:
-            print("flexsat train: tensorboard is not installed: no TensorBoard logs (progress.csv only)",
-                  file=sys.stderr)
-        status = "completed"
+        cbs = make_callbacks(tmp, spec, hp, n_envs, eval_env_kwargs, t0)
+        if spec.progress_file is not None:
+            cbs.insert(0, training_callback(spec.progress_file, out.name, timesteps))
         steps0 = model.num_timesteps
-        try:
-            model.learn(timesteps, callback=cbs, progress_bar=bar, reset_num_timesteps=resume_path is None)
-        except KeyboardInterrupt:
-            status = "interrupted"
-            if not quiet:
-                print(f"\nflexsat train: interrupted at {model.num_timesteps} steps; saving the model",
-                      file=sys.stderr)
+        status = _learn(model, spec, cbs, timesteps, tb, resume_path is not None)
         wall = time.perf_counter() - t0
         if status == "completed":
             cbs[-1].evaluate()       # final point of the learning curve
@@ -333,26 +375,23 @@ def train(env_id: str, algo: str, timesteps: int | None, seed: int, out: str | o
     return run
 
 
-def _equivalent_command(env_id, algo, timesteps, seed, out, overrides, hp_file, resume) -> str:
-    import shlex
-
-    parts = ["flexsat", "train", env_id, "--algo", algo, "--timesteps", str(timesteps), "--seed", str(seed),
-             "--out", str(out)]
-    if hp_file:
-        parts += ["--hyperparams-file", str(hp_file)]
-    if overrides:
+def _equivalent_command(spec: TrainSpec, resolved: dict) -> str:
+    """The ``flexsat train`` command line of this run."""
+    parts = ["flexsat", "train", resolved["env_id"], "--algo", resolved["algo"], "--timesteps",
+             str(resolved["timesteps"]), "--seed", str(spec.seed), "--out", str(Path(spec.out))]
+    if spec.hyperparams_file:
+        parts += ["--hyperparams-file", str(spec.hyperparams_file)]
+    if spec.hyperparams:
         def val(v):
             return yaml.safe_dump(v, default_flow_style=True).strip().removesuffix("...").strip()
 
-        parts += ["--hyperparams"] + [f"{k}:{val(v)}" for k, v in overrides.items()]
-    if resume:
-        parts += ["--resume", str(resume)]
+        parts += ["--hyperparams"] + [f"{k}:{val(v)}" for k, v in spec.hyperparams.items()]
+    if spec.resume:
+        parts += ["--resume", str(spec.resume)]
     return " ".join(shlex.quote(p) for p in parts)
 
 
 def _plain_yaml(v: Any):
-    from .common import to_plain
-
     v = to_plain(v)
     if isinstance(v, dict):
         return {k: _plain_yaml(x) for k, x in v.items()}
@@ -363,16 +402,16 @@ def _plain_yaml(v: Any):
     return v
 
 
-def _resume_path(resume: str) -> Path:
+def _resume_path(resume: str | os.PathLike) -> Path:
     p = Path(resume)
     if p.is_dir():
         p = p / "model.zip"
     if not p.exists():
-        raise AgentsError(f"--resume {resume!r}: no such checkpoint (expected a .zip or a run folder)")
+        raise AgentsError(f"--resume {str(resume)!r}: no such checkpoint (expected a .zip or a run folder)")
     return p
 
 
-def _check_resume_env(resume: str, path: Path, env_id: str) -> None:
+def _check_resume_env(resume: str | os.PathLike, path: Path, env_id: str) -> None:
     """The checkpoint's run folder (its own or the one above ``checkpoints/``) names the env it
     was trained on (run.json or config.yaml); another env is an error naming both."""
     for folder in (path.parent, path.parent.parent):
@@ -381,8 +420,8 @@ def _check_resume_env(resume: str, path: Path, env_id: str) -> None:
             if not f.is_file():
                 continue
             try:
-                data = yaml.safe_load(f.read_text(encoding="utf-8"))   # JSON is YAML
-            except (OSError, UnicodeDecodeError, yaml.YAMLError):
+                data = read_yaml_file(f).data   # JSON is YAML
+            except YamlFileError:
                 continue
             trained = data.get("env_id") if isinstance(data, dict) else None
             if isinstance(trained, str) and trained != env_id:
@@ -390,60 +429,3 @@ def _check_resume_env(resume: str, path: Path, env_id: str) -> None:
                                   f"{env_id}; resume on {trained} or train a new model")
             if trained:
                 return
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("env_id", metavar="ENV_ID", help="FlexSat env id, e.g. FlexSat-Vibration-v0")
-    p.add_argument("--algo", required=True, metavar="ALGO",
-                   help="ppo, sac, td3 (stable-baselines3), recurrent_ppo (alias ppo_lstm) or tqc "
-                        "(sb3-contrib)")
-    p.add_argument("--timesteps", type=int, default=None, metavar="N",
-                   help="training budget in env steps (default: n_timesteps of the hyperparameters)")
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the algorithm and the envs (default 0)")
-    p.add_argument("--out", required=True, metavar="DIR", help="the run folder (must not exist unless --force)")
-    p.add_argument("--hyperparams", nargs="+", default=None, metavar="KEY:VALUE",
-                   help="override hyperparameters (values are YAML), e.g. learning_rate:3e-4 n_steps:256 "
-                        "'policy_kwargs:{net_arch: [64, 64]}'")
-    p.add_argument("--hyperparams-file", default=None, metavar="YAML",
-                   help="hyperparameter file (default configs/hyperparams/<algo>.yml)")
-    p.add_argument("--resume", default=None, metavar="CKPT",
-                   help="continue from a checkpoint .zip (its VecNormalize statistics beside it) or a run folder")
-    p.add_argument("--checkpoint-every", type=int, default=50_000, metavar="N",
-                   help="save a checkpoint every N steps (0: none; default 50000)")
-    p.add_argument("--eval-every", type=int, default=25_000, metavar="N",
-                   help="evaluate (deterministic, fixed seeds) every N steps (default 25000)")
-    p.add_argument("--eval-episodes", type=int, default=8, metavar="N", help="episodes per evaluation (default 8)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--force", action="store_true", help="replace an existing --out folder")
-    p.add_argument("--trust-pickle", action="store_true",
-                   help="--resume may load pickled files (an older run's vecnormalize.pkl): they "
-                        "can run code; only for files you trust")
-
-
-def run(args: argparse.Namespace) -> int:
-    for name in ("eval_every", "eval_episodes"):
-        if getattr(args, name) < 1:
-            raise AgentsError(f"--{name.replace('_', '-')}: expected >= 1")
-    check_env_id(args.env_id)
-    check_algo(args.algo)
-    try:
-        r = train(args.env_id, args.algo, args.timesteps, args.seed, args.out,
-                  hyperparams=parse_overrides(args.hyperparams), hyperparams_file=args.hyperparams_file,
-                  resume=args.resume, checkpoint_every=args.checkpoint_every, eval_every=args.eval_every,
-                  eval_episodes=args.eval_episodes, progress=not args.no_progress, force=args.force,
-                  trust_pickle=args.trust_pickle)
-    except KeyboardInterrupt as exc:
-        if exc.args == (str(Path(args.out)),):   # raised by train() after the folder was written
-            print(f"flexsat train: saved the interrupted run in {args.out}", file=sys.stderr)
-        else:
-            kept = " (the existing folder is left as it was)" if Path(args.out).exists() else ""
-            print(f"flexsat train: interrupted before anything was saved; {args.out} was not written{kept}",
-                  file=sys.stderr)
-        return 130
-    fe = r.get("final_eval") or {}
-    print(f"{r['env_id']} {r['algo']} seed {r['seed']}: {r['trained_timesteps']} steps in {r['wall_time_s']:.1f} s "
-          f"({r['steps_per_s']:.0f} steps/s); final evaluation return {fe.get('mean_return', float('nan')):.2f}")
-    print(f"wrote {args.out}/model.zip")
-    return 0
-
-

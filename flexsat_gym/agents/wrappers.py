@@ -1,6 +1,6 @@
 """Agent-side observation and action transforms, applied identically in training and evaluation
-(the training ``VecEnv`` wrapper below and :class:`~flexsat_gym.agents.policies.TrainedPolicy`
-share :class:`AgentIO`).
+(the training ``VecEnv`` wrapper :class:`~flexsat_gym.agents.sb3_vec_env.AgentIOVecEnv` and
+:class:`~flexsat_gym.agents.policies.TrainedPolicy` share :class:`AgentIO`).
 
 * ``action_scale`` s: the policy's action a in [-1, 1] commands s·a (a finer action resolution
   around zero torque; a policy with a small output bias then drifts less).
@@ -34,9 +34,12 @@ then (outside this module) VecNormalize, then frame stacking.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from gymnasium import spaces
-from stable_baselines3.common.vec_env import VecEnvWrapper
+
+from flexsat_gym.control import make_baseline
 
 
 def extra_dims(io: dict, n_estimate: int = 0) -> int:
@@ -50,8 +53,6 @@ def estimate_size(io: dict, env) -> int:
     """Number of estimate features ``observe_estimate`` adds for ``env`` (0 without it)."""
     if not io.get("observe_estimate"):
         return 0
-    from flexsat_gym.control import make_baseline
-
     base = make_baseline(io.get("residual") or "lqg", env)
     return int(sum(base.feature_sizes().values()))
 
@@ -69,39 +70,71 @@ def augmented_space(space: spaces.Box, extra: int, n_stack: int = 1, n_estimate:
     return spaces.Box(np.tile(lo, n_stack), np.tile(hi, n_stack), dtype=space.dtype)
 
 
+@dataclass(frozen=True)
+class AgentIOSpec:
+    """The agent-side transforms of a run (see the module doc): ``scale`` (``action_scale``),
+    ``residual`` (the base controller's name), ``time_feature`` (true, or a horizon in steps),
+    ``observe_base``, ``residual_steps``, ``observe_estimate``, ``observe_sensors``; combinations
+    that cannot work are a ValueError."""
+
+    scale: float = 1.0
+    residual: str | None = None
+    time_feature: bool | int = False
+    observe_base: bool = False
+    residual_steps: int | None = None
+    observe_estimate: bool = False
+    observe_sensors: bool = True
+
+    def __post_init__(self) -> None:
+        residual = self.residual or None
+        if self.observe_base and not residual:
+            raise ValueError("observe_base: needs a residual base controller (residual: NAME)")
+        if self.observe_estimate and residual != "lqg":
+            raise ValueError(f"observe_estimate: needs residual: lqg (the estimate is the LQG's), "
+                             f"found residual: {residual!r}")
+        if not self.observe_sensors and not self.observe_estimate:
+            raise ValueError("observe_sensors: false needs observe_estimate: true (the policy "
+                             "would observe no state)")
+        steps = self.residual_steps
+        if steps is not None and (not residual or isinstance(steps, bool) or not isinstance(steps, int)
+                                  or steps < 1):
+            raise ValueError(f"residual_steps: expected an integer >= 1 with a residual base "
+                             f"controller, found {steps!r}")
+        tf = self.time_feature
+        if not isinstance(tf, bool) and (not isinstance(tf, int) or tf < 1):
+            raise ValueError(f"time_feature: expected true/false or a horizon in steps >= 1, "
+                             f"found {tf!r}")
+
+    @classmethod
+    def from_hyperparams(cls, hp: dict) -> AgentIOSpec:
+        """The transforms of a run's hyperparameters (``action_scale``, ``residual``,
+        ``time_feature``, ``observe_base``, ``observe_estimate``, ``observe_sensors``,
+        ``residual_steps``)."""
+        return cls(float(hp.get("action_scale", 1.0)), hp.get("residual") or None,
+                   time_feature=hp.get("time_feature") or False,
+                   observe_base=bool(hp.get("observe_base", False)),
+                   residual_steps=hp.get("residual_steps"),
+                   observe_estimate=bool(hp.get("observe_estimate", False)),
+                   observe_sensors=bool(hp.get("observe_sensors", True)))
+
+
 class AgentIO:
     """Batched observation augmentation and action transform with their per-env state (the
-    base controller's memory and the step counters).
+    base controller's memory and the step counters), for the transforms ``spec`` on ``env``
+    (``max_steps``: the env's step limit, for the time feature).
 
     Per step: ``obs = io.observe(raw, episode_start)`` (augmented observation for the
     policy), then ``env_action = io.act(policy_action)``."""
 
-    def __init__(self, scale: float = 1.0, residual: str | None = None, env=None, *,
-                 time_feature: bool | int = False, observe_base: bool = False,
-                 max_steps: int | None = None, residual_steps: int | None = None,
-                 observe_estimate: bool = False, observe_sensors: bool = True) -> None:
-        self.scale, self.residual = float(scale), residual or None
-        self.observe_sensors = bool(observe_sensors)
-        self.time_feature, self.observe_base = bool(time_feature), bool(observe_base)
-        self.observe_estimate = bool(observe_estimate)
-        if self.observe_base and not self.residual:
-            raise ValueError("observe_base: needs a residual base controller (residual: NAME)")
-        if self.observe_estimate and self.residual != "lqg":
-            raise ValueError(f"observe_estimate: needs residual: lqg (the estimate is the LQG's), "
-                             f"found residual: {self.residual!r}")
-        if not self.observe_sensors and not self.observe_estimate:
-            raise ValueError("observe_sensors: false needs observe_estimate: true (the policy "
-                             "would observe no state)")
-        if residual_steps is not None and (not self.residual or isinstance(residual_steps, bool)
-                                           or not isinstance(residual_steps, int) or residual_steps < 1):
-            raise ValueError(f"residual_steps: expected an integer >= 1 with a residual base "
-                             f"controller, found {residual_steps!r}")
-        self.residual_steps = residual_steps
-        if not isinstance(time_feature, bool):
-            if not isinstance(time_feature, int) or time_feature < 1:
-                raise ValueError(f"time_feature: expected true/false or a horizon in steps >= 1, "
-                                 f"found {time_feature!r}")
-            max_steps = time_feature
+    def __init__(self, spec: AgentIOSpec, env=None, max_steps: int | None = None) -> None:
+        self.spec = spec
+        self.scale, self.residual = float(spec.scale), spec.residual or None
+        self.observe_sensors = bool(spec.observe_sensors)
+        self.time_feature, self.observe_base = bool(spec.time_feature), bool(spec.observe_base)
+        self.observe_estimate = bool(spec.observe_estimate)
+        self.residual_steps = spec.residual_steps
+        if not isinstance(spec.time_feature, bool):
+            max_steps = spec.time_feature
         if self.time_feature and not (max_steps and max_steps > 0):
             raise ValueError("time_feature: needs the env's step limit (max_episode_steps)")
         self.max_steps = int(max_steps) if max_steps else None
@@ -110,8 +143,6 @@ class AgentIO:
         self.steps = None           # (B,) steps since the episode started
         self._cmd = None            # (B, 3) the base command for the current observation
         if self.residual:
-            from flexsat_gym.control import make_baseline
-
             self.base = make_baseline(self.residual, env)
         self.n_estimate = int(sum(self.base.feature_sizes().values())) if self.observe_estimate else 0
 
@@ -186,43 +217,8 @@ class AgentIO:
 
 
 def agent_io_from_hyperparams(hp: dict, env, max_steps: int | None) -> AgentIO:
-    """The :class:`AgentIO` of a run's hyperparameters (``action_scale``, ``residual``,
-    ``time_feature``, ``observe_base``, ``observe_estimate``, ``observe_sensors``,
-    ``residual_steps``)."""
-    return AgentIO(float(hp.get("action_scale", 1.0)), hp.get("residual") or None, env,
-                   time_feature=hp.get("time_feature") or False,
-                   observe_base=bool(hp.get("observe_base", False)), max_steps=max_steps,
-                   residual_steps=hp.get("residual_steps"),
-                   observe_estimate=bool(hp.get("observe_estimate", False)),
-                   observe_sensors=bool(hp.get("observe_sensors", True)))
-
-
-class AgentIOVecEnv(VecEnvWrapper):
-    """Applies :class:`AgentIO` to an SB3 VecEnv of raw (un-normalised) observations."""
-
-    def __init__(self, venv, io: AgentIO) -> None:
-        super().__init__(venv, observation_space=io.observation_space(venv.observation_space))
-        self.io = io
-
-    def reset(self):
-        raw = self.venv.reset()
-        return self.io.observe(raw, np.ones(self.num_envs, dtype=bool))
-
-    def step_async(self, actions):
-        self.venv.step_async(self.io.act(actions))
-
-    def step_wait(self):
-        raw, rew, done, infos = self.venv.step_wait()
-        done = np.asarray(done, dtype=bool)
-        if self.io.changes_observation and done.any():
-            idx = np.flatnonzero(done)
-            term = np.array(raw, copy=True)
-            for i in idx:
-                term[i] = infos[i]["terminal_observation"]
-            aug = self.io.peek(term, self.io.steps + 1)
-            for i in idx:
-                infos[i] = {**infos[i], "terminal_observation": aug[i]}
-        return self.io.observe(raw, done), rew, done, infos
+    """The :class:`AgentIO` of a run's hyperparameters (:meth:`AgentIOSpec.from_hyperparams`)."""
+    return AgentIO(AgentIOSpec.from_hyperparams(hp), env, max_steps)
 
 
 class FrameStacker:

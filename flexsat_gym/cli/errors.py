@@ -19,7 +19,7 @@ def user_error_line(exc: BaseException) -> str | None:
         return None
     user = [ValueError, OSError]
     for mod, name in (("gymnasium.error", "Error"), ("yaml", "YAMLError"), ("pickle", "UnpicklingError"),
-                      ("zipfile", "BadZipFile"), ("flexsat_gym.agents.common", "AgentsError")):
+                      ("zipfile", "BadZipFile"), ("flexsat_gym.agents.errors", "AgentsError")):
         m = sys.modules.get(mod)
         if m is not None:
             user.append(getattr(m, name))

@@ -1,12 +1,16 @@
-"""Output paths checked before any work is done (the command lines' ``--out``/``--rerun``)."""
+"""Output paths checked before any work is done (the command lines' ``--out``/``--rerun``), and
+files written atomically (a temporary file beside the target, then ``os.replace``)."""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
+import threading
 from pathlib import Path
+from typing import Any
 
-__all__ = ["check_writable"]
+__all__ = ["check_writable", "atomic_write_bytes", "atomic_write_text", "atomic_write_json"]
 
 
 def check_writable(path: str | os.PathLike, flag: str, directory_ok: bool = True) -> Path:
@@ -29,3 +33,28 @@ def check_writable(path: str | os.PathLike, flag: str, directory_ok: bool = True
         raise ValueError(f"{flag} {str(path)!r}: cannot write in {str(base)!r} "
                          f"({exc.strerror or exc})") from None
     return path
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file beside it, renamed over ``path`` at the
+    end: a reader sees the old file or the new one, never a part (the temporary file is removed
+    on error)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{threading.get_ident()}.partial")
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, encoding: str = "utf-8") -> Path:
+    """:func:`atomic_write_bytes` of ``text`` encoded with ``encoding``."""
+    return atomic_write_bytes(path, text.encode(encoding))
+
+
+def atomic_write_json(path: str | os.PathLike, data: Any, **dumps_kwargs) -> Path:
+    """:func:`atomic_write_text` of ``json.dumps(data, **dumps_kwargs)``."""
+    return atomic_write_text(path, json.dumps(data, **dumps_kwargs))

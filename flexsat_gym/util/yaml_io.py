@@ -8,15 +8,22 @@
 * a mapping repeats no key (PyYAML silently keeps the last one);
 * the document, aliases expanded, has at most :data:`MAX_NODES` nodes (a "billion laughs"
   file of a few hundred bytes otherwise expands to millions of nodes).
+
+:func:`read_yaml_file` reads a file that way (size limit, UTF-8 check) into a :class:`YamlDoc`,
+whose ``where(*keys)`` gives the ``file:line`` of a key for error messages.
 """
 
 from __future__ import annotations
 
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import yaml
 
-__all__ = ["MAX_BYTES", "MAX_NODES", "YamlError", "key_lines", "load"]
+__all__ = ["MAX_BYTES", "MAX_NODES", "YamlError", "YamlFileError", "YamlDoc", "key_lines", "load",
+           "read_yaml_file"]
 
 #: largest YAML text accepted [characters] (configs are a few kB)
 MAX_BYTES = 1_000_000
@@ -102,3 +109,63 @@ def key_lines(text: str) -> dict:
         return load(text)[1]
     except YamlError:
         return {}
+
+
+class YamlFileError(YamlError):
+    """A YAML file that cannot be read, is too large, is not UTF-8 text, is malformed or (with
+    ``mapping=True``) is not a mapping; ``str(exc)`` is the one-line message naming the file (and
+    the line), ``path`` the file."""
+
+    def __init__(self, message: str, path: Path, line: int | None = None, syntax: bool = False) -> None:
+        super().__init__(message, line, syntax)
+        self.args = (message,)
+        self.path = path
+
+
+@dataclass
+class YamlDoc:
+    """A YAML file read by :func:`read_yaml_file`: its ``data`` and the key path -> line map."""
+
+    path: Path
+    data: Any
+    lines: dict = field(default_factory=dict)
+
+    def where(self, *keys) -> str:
+        """``'file:line'`` of the key path ``keys`` (or of its nearest parent with a line), else
+        ``'file'``."""
+        path = tuple(str(k) for k in keys)
+        while path and path not in self.lines:
+            path = path[:-1]
+        line = self.lines.get(path)
+        return f"{self.path}:{line}" if line else str(self.path)
+
+
+def read_yaml_file(path: str | os.PathLike, *, mapping: bool = False) -> YamlDoc:
+    """Read a YAML file with the checks of :func:`load` (at most :data:`MAX_BYTES`, UTF-8 text);
+    ``mapping``: the top level must be a mapping (an empty file is ``{}``).  Every problem is a
+    :class:`YamlFileError`."""
+    p = Path(path)
+    try:
+        size = p.stat().st_size
+        if size > MAX_BYTES:
+            raise YamlFileError(f"config file {str(p)!r}: {size} bytes; YAML configs are limited to "
+                                f"{MAX_BYTES}", p)
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise YamlFileError(f"config file {str(p)!r}: cannot be read ({exc.strerror})", p) from None
+    except UnicodeDecodeError as exc:
+        raise YamlFileError(f"config file {str(p)!r}: not a UTF-8 text file (byte {exc.start}: "
+                            f"{exc.reason}); expected YAML", p) from None
+    try:
+        data, lines = load(text)
+    except YamlError as exc:
+        raise YamlFileError(f"{p}{f':{exc.line}' if exc.line else ''}: "
+                            f"{'malformed YAML: ' if exc.syntax else ''}{exc.detail}", p, exc.line,
+                            exc.syntax) from None
+    if mapping:
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise YamlFileError(f"{p}:1: expected a mapping at the top level, found "
+                                f"{type(data).__name__}", p, 1)
+    return YamlDoc(p, data, lines)

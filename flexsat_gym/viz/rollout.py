@@ -96,7 +96,7 @@ def resolve_policy(spec, env, *, algo: str | None = None) -> tuple[Any, str]:
     p = Path(s)
     if p.exists() or p.with_suffix(".zip").exists():
         # the one loader of trained policies (safe; normalisation and action transform applied)
-        from flexsat_gym.agents.common import AgentsError
+        from flexsat_gym.agents.errors import AgentsError
         from flexsat_gym.agents.policies import load_trained
 
         try:

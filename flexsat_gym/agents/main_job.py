@@ -9,11 +9,19 @@ recording); prints where the report is."""
 
 from __future__ import annotations
 
-import argparse
 import os
 import shutil
 import time
+from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
+
+from .benchmark import group, markdown_table, run_benchmark, short_name
+from .errors import AgentsError
+from .evaluate import record
+from .progress import Interrupted
+from .run_folder import atomic_dir
 
 #: embedded defaults of the main job (measured: see README "Results")
 ENV_ID = "FlexSat-VibrationRateLimited-v0"
@@ -38,14 +46,16 @@ ARS = {
 }
 ARS_IO = {"residual": "lqg", "observe_base": True, "observe_estimate": True, "observe_sensors": False}
 BASELINES = ("zero", "pd", "lqr", "lqg")     # + the privileged oracle (always, as the 100)
+#: what the main job trains and how long it takes (the command line's help says so)
+LEARNERS = "PPO and an ARS residual on the LQG"
+DURATION = "about fifteen minutes on two CPU cores"
 
 
 def config(timesteps: int = TIMESTEPS, seeds=SEEDS, episodes: int = EPISODES, residual: bool = False,
            jobs: int | None = None, ars_timesteps: int = ARS_TIMESTEPS) -> dict:
-    """The benchmark config of the main job (see :func:`flexsat_gym.agents.benchmark.load_config`);
-    ``ars_timesteps`` 0 leaves the ARS residual out."""
-    import numpy as np
-
+    """The benchmark config of the main job (see
+    :func:`flexsat_gym.agents.benchmark.load_benchmark_config`); ``ars_timesteps`` 0 leaves the ARS
+    residual out."""
     name = "ppo_residual_pd" if residual else "ppo"
     hp = {"residual": "pd", "action_scale": 0.2} if residual else {}
     if jobs is None:
@@ -66,24 +76,41 @@ def config(timesteps: int = TIMESTEPS, seeds=SEEDS, episodes: int = EPISODES, re
                       "checkpoint_every": 0},
             "settling": {"pointing_tol_rad": float(np.radians(0.01)), "energy_tol_j": 1e-2},
             "hyperparams": {"ppo": dict(PPO), "ars": dict(ARS)}, "jobs": int(jobs),
-            "source": "embedded defaults (flexsat_gym.agents.report)",
+            "source": "embedded defaults (flexsat_gym.agents.main_job)",
             "hp_resolved": True}
 
 
-def main_job(out: str | os.PathLike = "runs/main", timesteps: int = TIMESTEPS, seeds=SEEDS,
-             episodes: int = EPISODES, residual: bool = False, rerun: bool = True, force: bool = False,
-             log=print, ars_timesteps: int = ARS_TIMESTEPS) -> Path:
-    from .benchmark import group, run_benchmark
-    from .common import AgentsError, atomic_dir
-    from .evaluate import record
-    from .progress import Interrupted
+@dataclass(frozen=True)
+class MainJobSpec:
+    """What :func:`main_job` runs: PPO's budget ``timesteps`` and the ARS residual's
+    ``ars_timesteps`` (0: left out) per seed of ``seeds``, ``episodes`` evaluation episodes,
+    ``residual``: PPO as a residual on PD; ``rerun``: a recording of the best policy; into ``out``
+    (``force``: replace it)."""
 
-    out = Path(out)
-    if out.exists() and not force:
+    timesteps: int = TIMESTEPS
+    ars_timesteps: int = ARS_TIMESTEPS
+    episodes: int = EPISODES
+    residual: bool = False
+    rerun: bool = True
+    seeds: tuple[int, ...] = SEEDS
+    force: bool = False
+    out: str | os.PathLike = "runs/main"
+
+    def __post_init__(self) -> None:
+        if self.timesteps < 1 or self.episodes < 1:
+            raise AgentsError("--timesteps and --episodes: expected >= 1")
+        if self.ars_timesteps < 0:
+            raise AgentsError(f"--ars-timesteps: expected >= 0 (0: no ARS residual), found {self.ars_timesteps}")
+
+
+def main_job(spec: MainJobSpec, log=print) -> Path:
+    """Run the main job (train, evaluate, report) into ``spec.out``; returns the report's path."""
+    out = Path(spec.out)
+    if out.exists() and not spec.force:
         raise AgentsError(f"output folder {str(out)!r} exists; choose another --out or pass --force")
-    cfg = config(timesteps, seeds, episodes, residual, ars_timesteps=ars_timesteps)
+    cfg = config(spec.timesteps, spec.seeds, spec.episodes, spec.residual, ars_timesteps=spec.ars_timesteps)
     t0 = time.perf_counter()
-    with atomic_dir(out, force=force) as tmp:
+    with atomic_dir(out, force=spec.force) as tmp:
         try:
             summary = run_benchmark(cfg, tmp, log=log)
         except Interrupted as exc:      # Ctrl-C: keep the trained runs, say where
@@ -92,12 +119,13 @@ def main_job(out: str | os.PathLike = "runs/main", timesteps: int = TIMESTEPS, s
         best = min(summary["results"], key=lambda r: -r["metrics"]["mean_return"] if r["seed"] is not None
                    else float("inf"))
         rec = None
-        if rerun:
+        if spec.rerun:
             try:
                 rec = record(ENV_ID, str(Path(best["run"]) / "model.zip"), 1, EVAL_SEED, tmp / "recording.rrd")
             except Exception as exc:  # noqa: BLE001  (rerun missing: the report still stands)
                 log(f"main job: no rerun recording ({exc})")
-        report = _report(summary, group(summary["results"]), names, tmp, best, rec, time.perf_counter() - t0)
+        report = _report(summary, group(summary["results"]), names, tmp, best, rec is not None,
+                         time.perf_counter() - t0)
         (tmp / "report.md").write_text(report, encoding="utf-8")
         _relocate(tmp, out)
     return out / "report.md"
@@ -124,18 +152,15 @@ def _relocate(tmp: Path, out: Path) -> None:
             f.write_text(s.replace(str(tmp), str(out)), encoding="utf-8")
 
 
-def _report(summary, rows, names, tmp: Path, best, rec, wall) -> str:
-    from .benchmark import _short, markdown_table
+def _fmt_settle(r: dict) -> str:
+    s = r["mean_settling_time_s"]
+    return "never settles" if s is None else f"{s:.2f} s ({r['settled_fraction']:.0%} of episodes settle)"
 
-    by = {r["policy"]: r for r in rows}
+
+def _score_lines(by: dict, names: list[str]) -> list[str]:
+    """The normalised scores of the baselines and of each learner against the LQG."""
     pd_, lqr, lqg, orc = by.get("pd"), by.get("lqr"), by.get("lqg"), by.get("oracle")
-
-    def fmt_settle(r):
-        s = r["mean_settling_time_s"]
-        return "never settles" if s is None else f"{s:.2f} s ({r['settled_fraction']:.0%} of episodes settle)"
-
-    lines = [f"# FlexSat main job: {', '.join(names)} on {ENV_ID}", "",
-             f"Total wall time {wall / 60:.1f} min on {summary['hardware']}.", ""]
+    lines = []
     if orc and lqr and pd_ and lqg and lqg.get("normalized_score") is not None:
         lines += [f"**Normalised score** (zero torque 0, privileged oracle 100 = {orc['mean_return']:.2f}; "
                   f"mean ± std over seeds): the actuator-aware LQG on the env's sensors "
@@ -155,6 +180,13 @@ def _report(summary, rows, names, tmp: Path, best, rec, wall) -> str:
                       f"not the best classical controller: MPC on its Kalman estimate scores higher on "
                       f"this task (docs/benchmark.md), so this is not a win over classical control."]
     lines.append("")
+    return lines
+
+
+def _return_lines(by: dict, names: list[str]) -> list[str]:
+    """Each learner's return and settling against PD, LQR and LQG."""
+    pd_, lqr, lqg = by.get("pd"), by.get("lqr"), by.get("lqg")
+    lines = []
     for name in names:
         rl = by.get(name)
         if not (rl and pd_):
@@ -170,58 +202,33 @@ def _report(summary, rows, names, tmp: Path, best, rec, wall) -> str:
         lines += [f"**`{name}`** ({rl['timesteps']} steps per seed, seeds {rl['seeds']}) returns "
                   f"{rl['mean_return']:.2f} ± {rl['std_return']:.2f} (mean ± std over seeds) and {verdict_r} the "
                   f"rigid-body PD baseline ({pd_['mean_return']:.2f}) on return; it {verdict_s} PD "
-                  f"(policy: {fmt_settle(rl)}; PD: {fmt_settle(pd_)})."]
+                  f"(policy: {_fmt_settle(rl)}; PD: {_fmt_settle(pd_)})."]
         for b in (lqr, lqg):
             if b:
                 rel = "above" if rl["mean_return"] > b["mean_return"] else "below"
-                lines[-1] += f" It is {rel} {b['policy'].upper()} ({b['mean_return']:.2f}, {fmt_settle(b)})."
+                lines[-1] += f" It is {rel} {b['policy'].upper()} ({b['mean_return']:.2f}, {_fmt_settle(b)})."
         lines.append("")
+    return lines
+
+
+def _report(summary: dict, rows: list[dict], names: list[str], tmp: Path, best: dict, recorded: bool,
+            wall: float) -> str:
+    """report.md of the main job."""
+    by = {r["policy"]: r for r in rows}
+    lines = [f"# FlexSat main job: {', '.join(names)} on {ENV_ID}", "",
+             f"Total wall time {wall / 60:.1f} min on {summary['hardware']}.", ""]
+    lines += _score_lines(by, names)
+    lines += _return_lines(by, names)
     lines += [markdown_table(summary, tmp).split("\n", 2)[2], ""]
     lines += ["## Time histories", "",
               f"Best seed (`{Path(best['run']).name}`) and the PD baseline on the evaluation episodes "
               f"(pointing error, root strain, torque):", "",
               f"![policy](eval/{Path(best['run']).name}/timeseries.png)", "",
-              f"![pd](eval/{_short(ENV_ID)}_pd/timeseries.png)", ""]
-    if rec:
+              f"![pd](eval/{short_name(ENV_ID)}_pd/timeseries.png)", ""]
+    if recorded:
         lines += [f"Rerun recording of the best seed's policy (episode seed {EVAL_SEED}): `recording.rrd` "
                   "(open it with `flexsat replay recording.rrd` from this report's folder).", ""]
     lines += ["Per-run folders: `runs/` (model.zip, vecnormalize.npz, config.yaml, eval_log.csv, TensorBoard logs), "
               "`eval/` (metrics.json, episodes.csv, plots). Reproduce: `flexsat run`; a longer benchmark: "
               "`flexsat benchmark --config configs/benchmark.yaml --out runs/benchmark`.", ""]
     return "\n".join(lines)
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", default=None, metavar="DIR",
-                   help="report folder (default runs/main, or runs/main-2, -3, ... if that exists)")
-    p.add_argument("--timesteps", type=int, default=TIMESTEPS, metavar="N",
-                   help=f"PPO's training budget per seed (default {TIMESTEPS}: fits the 15-minute main job on two cores)")
-    p.add_argument("--ars-timesteps", type=int, default=ARS_TIMESTEPS, metavar="N",
-                   help=f"the ARS residual's budget per seed in env steps (default {ARS_TIMESTEPS:,}: 120 "
-                        f"iterations of 2 x 16 candidates x 8 paired episodes); 0 leaves it out")
-    p.add_argument("--seeds", type=int, nargs="+", default=list(SEEDS), metavar="S",
-                   help=f"training seeds, trained in parallel, one per core (default {' '.join(map(str, SEEDS))})")
-    p.add_argument("--episodes", type=int, default=EPISODES, metavar="N",
-                   help=f"evaluation episodes (default {EPISODES})")
-    p.add_argument("--residual", action="store_true", help="train a residual policy on the PD baseline instead")
-    p.add_argument("--no-rerun", action="store_true", help="skip the rerun recording")
-    p.add_argument("--force", action="store_true", help="replace an existing --out folder")
-
-
-def run(args: argparse.Namespace) -> int:
-    from .common import AgentsError
-
-    if args.timesteps < 1 or args.episodes < 1:
-        raise AgentsError("--timesteps and --episodes: expected >= 1")
-    if args.ars_timesteps < 0:
-        raise AgentsError(f"--ars-timesteps: expected >= 0 (0: no ARS residual), found {args.ars_timesteps}")
-    out = args.out
-    if out is None:
-        out, k = Path("runs/main"), 1
-        while out.exists():
-            k += 1
-            out = Path(f"runs/main-{k}")
-    path = main_job(out, args.timesteps, args.seeds, args.episodes, args.residual, not args.no_rerun,
-                    args.force, ars_timesteps=args.ars_timesteps)
-    print(f"report: {path}")
-    return 0

@@ -1,5 +1,8 @@
-"""RL agents for the FlexSat envs: training (:mod:`.train`), evaluation and metrics
-(:mod:`.evaluate`, :mod:`.metrics`), the benchmark (:mod:`.benchmark`) and the main job's report
-(:mod:`.report`); command line in :mod:`.cli` (``flexsat train|evaluate|benchmark|run``).
+"""RL agents for the FlexSat envs, as library functions: training (:mod:`.train`, algorithms in
+:mod:`.algorithms`, hyperparameters in :mod:`.hyperparams`), evaluation and metrics
+(:mod:`.evaluate`, :mod:`.metrics`), trained policies (:mod:`.policies`), the RL benchmark
+(:mod:`.benchmark`) and the main job (:mod:`.main_job`).  Their command lines (``flexsat
+train|evaluate|benchmark|run``) are in :mod:`flexsat_gym.cli`.
 
-Needs the ``train`` extra (stable-baselines3, torch, matplotlib); imported lazily."""
+Training needs the ``train`` extra (stable-baselines3, torch, matplotlib), imported where it is
+used."""

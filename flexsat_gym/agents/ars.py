@@ -65,8 +65,8 @@ class PairedARS(ARS):
     def _batch_for(self, n: int):
         """The native vector env of ``n`` episodes and its agent-side transforms, built once and
         reused by later iterations (every episode is reset with its seed, and the transforms'
-        base controller restarts at each episode start): building the LQG again per iteration
-        cost ~0.2 s of a ~1.1 s iteration."""
+        base controller restarts at each episode start), so the LQG is designed once per run,
+        not once per iteration."""
         if self._batch is not None and self._batch[0].num_envs == n:
             return self._batch
         self.close_batch()

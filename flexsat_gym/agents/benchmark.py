@@ -4,6 +4,7 @@ budget, plus every baseline and the privileged oracle; a markdown table and lear
 
 from __future__ import annotations
 
+import csv
 import json
 import multiprocessing as mp
 import os
@@ -484,8 +485,6 @@ _STYLES = [(0, (4, 2)), (0, (1, 1)), (0, (6, 2, 1, 2)), (0, (2, 3)), (0, (8, 3))
 
 def _curves(out: Path, env_id: str, cfg: dict) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """``(algo, steps, returns (seeds, points))`` of every algorithm with eval_log.csv files."""
-    import csv
-
     found = []
     for algo in cfg["algos"]:
         curves = []

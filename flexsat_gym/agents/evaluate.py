@@ -400,7 +400,7 @@ def record(env_id: str, policy: Any, episodes: int, seed: int, path: Path, env_k
            progress: bool = True) -> Path:
     """A rerun recording of ``episodes`` episodes (needs the viz extra); ``progress``: show it."""
     try:
-        from flexsat_gym.viz.rollout import make_env, record_rollouts  # the viz extra (rerun)
+        from flexsat_gym.viz.rollout import make_env, record_rollouts  # the viz extra (rerun-sdk)
     except ImportError as exc:
         raise AgentsError(f"--rerun needs the viz extra (rerun-sdk): {exc}") from None
     env = make_env(env_id, **(env_kwargs or {}))

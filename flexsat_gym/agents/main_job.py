@@ -23,7 +23,7 @@ from .evaluate import record
 from .progress import Interrupted
 from .run_folder import atomic_dir
 
-#: embedded defaults of the main job (measured: see README "Results")
+#: embedded defaults of the main job (their results: README "Results")
 ENV_ID = "FlexSat-VibrationRateLimited-v0"
 TIMESTEPS = 1_500_000
 SEEDS = (0, 1)

@@ -9,6 +9,7 @@ violates either (the episode never settles); 0 when no sample violates.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,8 +58,6 @@ def root_strain_columns(labels) -> list[int]:
 
 
 def _station(label: str):
-    import re
-
     m = re.search(r"(?:@|x=|s=|station[ =]?)\s*([0-9.]+)", str(label))
     if m:
         try:

@@ -21,12 +21,14 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import sys
 import threading
 import time
 from pathlib import Path
 from typing import TextIO
 
+from flexsat_gym.util.files import atomic_write_json
 from flexsat_gym.util.progress import Meter, duration, format_row
 
 __all__ = ["Board", "Meter", "Interrupted", "training_callback", "stop_requested", "format_row",
@@ -51,8 +53,6 @@ def ignore_sigint() -> None:
     workers through the board's stop file (so each saves its run and exits cleanly).  It also
     records the main process, so a worker stops in the same way when the main process is gone
     (killed by SIGTERM or SIGKILL, its terminal closed): see :func:`parent_gone`."""
-    import signal
-
     global _PARENT_PID
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _PARENT_PID = os.getppid()
@@ -74,12 +74,6 @@ def exit_if_orphaned() -> None:
         os._exit(0)
 
 
-def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data), encoding="utf-8")
-    os.replace(tmp, path)
-
-
 def stop_requested(progress_path: str | os.PathLike | None) -> bool:
     """Whether the board that owns ``progress_path`` asked its workers to stop, or the main
     process that owns the board is gone (then nobody would collect the work)."""
@@ -89,7 +83,7 @@ def stop_requested(progress_path: str | os.PathLike | None) -> bool:
 
 def training_callback(progress_path: str | os.PathLike, label: str, total: int, every_s: float = 1.0):
     """An SB3 callback that reports training steps to ``progress_path`` (see the module doc)."""
-    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.callbacks import BaseCallback  # the train extra
 
     path = Path(progress_path)
 
@@ -102,7 +96,7 @@ def training_callback(progress_path: str | os.PathLike, label: str, total: int, 
 
         def _report(self, status: str = "running") -> None:
             done = self.model.num_timesteps - self.steps0
-            _write_json(path, {"label": label, "done": int(done), "total": int(total), "t0": self.t0,
+            atomic_write_json(path, {"label": label, "done": int(done), "total": int(total), "t0": self.t0,
                                "t": time.time(), "status": status, "pid": os.getpid()})
 
         def _on_training_start(self) -> None:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import textwrap
 
+from flexsat_gym import __version__
+
 from . import benchmark, envs, evaluate, physics, run, train, viz
 from .errors import call_guarded
 from .parsers import Parser, run_script
@@ -52,8 +54,6 @@ COMMAND_MODULES = (
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``flexsat`` parser with every sub-command."""
-    from flexsat_gym import __version__
-
     p = Parser(prog="flexsat", description=DESCRIPTION, epilog=EPILOG,
                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"flexsat_gym {__version__}")

@@ -11,13 +11,13 @@ from __future__ import annotations
 
 import argparse
 
+import gymnasium as gym
+import yaml
+
+from flexsat_gym.envs import ENV_IDS, env_presets, spacecraft_presets
+
 
 def _cmd_envs(args: argparse.Namespace) -> int:
-    import gymnasium as gym
-    import yaml
-
-    from flexsat_gym.envs import ENV_IDS, env_presets, spacecraft_presets
-
     if args.id is None:
         for env_id, (task, steps, threshold) in ENV_IDS.items():
             print(f"{env_id:<24} task={task:<12} max_episode_steps={steps:<5} "

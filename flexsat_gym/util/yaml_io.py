@@ -8,17 +8,23 @@
 * a mapping repeats no key (PyYAML silently keeps the last one);
 * the document, aliases expanded, has at most :data:`MAX_NODES` nodes (a "billion laughs"
   file of a few hundred bytes otherwise expands to millions of nodes).
+
+:func:`read_yaml_file` reads a file that way (size limit, UTF-8 check) into a :class:`YamlDoc`,
+whose ``where(*keys)`` gives the ``file:line`` of a key for error messages.
 """
 
 from __future__ import annotations
 
 import os
+import stat
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import yaml
 
-__all__ = ["MAX_BYTES", "MAX_NODES", "YamlError", "ConfigFileError", "read_text", "key_lines",
-           "load"]
+__all__ = ["MAX_BYTES", "MAX_NODES", "YamlError", "ConfigFileError", "read_text", "YamlFileError", "YamlDoc",
+           "key_lines", "load", "read_yaml_file"]
 
 #: largest YAML text accepted [characters] (configs are a few kB)
 MAX_BYTES = 1_000_000
@@ -40,18 +46,23 @@ class ConfigFileError(ValueError):
 
 
 def read_text(path: str | os.PathLike) -> str:
-    """The text of the config file ``path``: UTF-8, at most :data:`MAX_BYTES` bytes, else
-    :class:`ConfigFileError` ``"config file 'PATH': ..."`` saying why."""
+    """The text of the config file ``path``: a regular file (not a device, pipe or folder),
+    UTF-8, at most :data:`MAX_BYTES` bytes, else :class:`ConfigFileError` ``"config file 'PATH':
+    ..."`` saying why. At most ``MAX_BYTES + 1`` bytes are ever read, whatever ``stat`` says (a
+    device such as ``/dev/zero`` reports size 0 and never ends)."""
     name = os.fspath(path)
     try:
-        size = os.path.getsize(name)
-        if size > MAX_BYTES:
-            raise ConfigFileError(f"config file {name!r}: {size} bytes; YAML configs "
-                                  f"are limited to {MAX_BYTES}")
-        with open(name, encoding="utf-8") as f:
-            return f.read()
+        with open(name, "rb") as f:
+            if not stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                raise ConfigFileError(f"config file {name!r}: not a regular file; expected a YAML file")
+            data = f.read(MAX_BYTES + 1)
     except OSError as exc:
         raise ConfigFileError(f"config file {name!r}: cannot be read ({exc.strerror})") from None
+    if len(data) > MAX_BYTES:
+        raise ConfigFileError(f"config file {name!r}: more than {MAX_BYTES} bytes; YAML configs "
+                              f"are limited to {MAX_BYTES}")
+    try:
+        return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigFileError(f"config file {name!r}: not a UTF-8 text file (byte {exc.start}: "
                               f"{exc.reason}); expected YAML") from None
@@ -126,3 +137,56 @@ def key_lines(text: str) -> dict:
         return load(text)[1]
     except YamlError:
         return {}
+
+
+class YamlFileError(YamlError):
+    """A YAML file that cannot be read, is too large, is not UTF-8 text, is malformed or (with
+    ``mapping=True``) is not a mapping; ``str(exc)`` is the one-line message naming the file (and
+    the line), ``path`` the file."""
+
+    def __init__(self, message: str, path: Path, line: int | None = None, syntax: bool = False) -> None:
+        super().__init__(message, line, syntax)
+        self.args = (message,)
+        self.path = path
+
+
+@dataclass
+class YamlDoc:
+    """A YAML file read by :func:`read_yaml_file`: its ``data`` and the key path -> line map."""
+
+    path: Path
+    data: Any
+    lines: dict = field(default_factory=dict)
+
+    def where(self, *keys) -> str:
+        """``'file:line'`` of the key path ``keys`` (or of its nearest parent with a line), else
+        ``'file'``."""
+        path = tuple(str(k) for k in keys)
+        while path and path not in self.lines:
+            path = path[:-1]
+        line = self.lines.get(path)
+        return f"{self.path}:{line}" if line else str(self.path)
+
+
+def read_yaml_file(path: str | os.PathLike, *, mapping: bool = False) -> YamlDoc:
+    """Read a YAML file with the checks of :func:`load` (at most :data:`MAX_BYTES`, UTF-8 text);
+    ``mapping``: the top level must be a mapping (an empty file is ``{}``).  Every problem is a
+    :class:`YamlFileError`."""
+    p = Path(path)
+    try:
+        text = read_text(p)
+    except ConfigFileError as exc:
+        raise YamlFileError(str(exc), p) from None
+    try:
+        data, lines = load(text)
+    except YamlError as exc:
+        raise YamlFileError(f"{p}{f':{exc.line}' if exc.line else ''}: "
+                            f"{'malformed YAML: ' if exc.syntax else ''}{exc.detail}", p, exc.line,
+                            exc.syntax) from None
+    if mapping:
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise YamlFileError(f"{p}:1: expected a mapping at the top level, found "
+                                f"{type(data).__name__}", p, 1)
+    return YamlDoc(p, data, lines)

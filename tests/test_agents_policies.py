@@ -146,7 +146,7 @@ def test_p2_crafted_model_entries_do_not_run(run_dir, tmp_path, where):
             evaluate(EvalSpec(ENV, str(run), episodes=1, seed=0))
         import gymnasium as gym
 
-        with pytest.raises(ValueError, match="pickled object"):
+        with pytest.raises(AgentsError, match="pickled object"):
             resolve_policy(str(run / "model.zip"), gym.make(ENV))
     else:   # the entry is supplied from a safe source: the model loads and acts
         m = evaluate(EvalSpec(ENV, str(run), episodes=1, seed=0))

@@ -4,6 +4,7 @@ benchmark config ship as package data (issue 10, failure 4)."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -23,8 +24,13 @@ def _run(cmd, cwd, env=None, timeout=600):
 
 def test_flexsat_train_from_a_wheel_outside_the_checkout(tmp_path):
     pytest.importorskip("stable_baselines3")
+    # built from a copy: a build in the checkout leaves build/ and a stale flexsat_gym.egg-info
+    # there, whose metadata (entry points) then shadows the installed package's
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, symlinks=True, ignore=shutil.ignore_patterns(
+        ".git", ".venv", ".ci-venv", ".ci-rllib", "build", "*.egg-info", "__pycache__", "docs", "runs"))
     _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-          "-w", str(tmp_path / "dist"), str(ROOT)], cwd=tmp_path)
+          "-w", str(tmp_path / "dist"), str(src)], cwd=tmp_path)
     wheel, = (tmp_path / "dist").glob("flexsat_gym-*.whl")
     venv = tmp_path / "venv"
     _run([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=tmp_path)

@@ -103,7 +103,7 @@ def test_cli_viz_writes_the_recording(tmp_path, capsys):
     assert (p["env_id"], p["seed"], p["policy"]) == ("FlexSat-Vibration-v0", 3, "zero")
     assert main(["viz", "FlexSat-Vibration-v0", "--policy", "nonsense", "--out",
                  str(tmp_path / "x.rrd")]) == 2
-    assert "expected 'zero'" in capsys.readouterr().err
+    assert "expected one of: zero" in capsys.readouterr().err
 
 
 def test_render_mode_rerun_writes_a_file(tmp_path):
@@ -131,7 +131,7 @@ def test_saved_sb3_model_as_policy(tmp_path):
     model.save(tmp_path / "tiny_sac")
     pol, name = resolve_policy(str(tmp_path / "tiny_sac.zip"), env)
     res = record_rollouts(env, pol, name=name, seed=2, out=tmp_path / "s.rrd")
-    assert res["policy"] == "tiny_sac" and res["lengths"] == [6]
+    assert name == "sac" and res["policy"] == name and res["lengths"] == [6]   # a bare model: its algorithm
     data = read_rrd(tmp_path / "s.rrd")
     _, acts = data.column("/plots/extras/action", "Scalars:scalars")
     obs, _ = env.reset(seed=2)

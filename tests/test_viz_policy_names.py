@@ -43,6 +43,7 @@ def test_resolve_policy_names_baselines_and_rejects_the_unknown(tmp_path):
     import pytest
 
     import flexsat_gym  # noqa: F401
+    from flexsat_gym.agents.errors import AgentsError
     from flexsat_gym.agents.policies import resolve_policy
     from flexsat_gym.control import PDController, ZeroController
 
@@ -53,8 +54,8 @@ def test_resolve_policy_names_baselines_and_rejects_the_unknown(tmp_path):
     np.testing.assert_array_equal(zero.predict(obs)[0], np.zeros(3, np.float32))
     pd, name = resolve_policy("pd", env)
     assert isinstance(pd, PDController) and name == "pd"
-    with pytest.raises(ValueError, match=r"policy 'nonsense': expected 'zero', one of pd, lqr, "
-                                         r"lqg, shaped, oracle, or the path"):
+    with pytest.raises(AgentsError, match=r"unknown policy 'nonsense'; expected one of: zero, pd, lqr, "
+                                          r"lqg, shaped, oracle, PATH/model.zip"):
         resolve_policy("nonsense", env)
-    with pytest.raises(ValueError, match="no such file"):
+    with pytest.raises(AgentsError, match="no such model file"):
         resolve_policy(str(tmp_path / "missing.zip"), env)

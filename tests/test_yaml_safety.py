@@ -83,7 +83,7 @@ def test_read_text_names_the_file_and_why(tmp_path):
     assert read_text(ok) == "a: 1\n"
     big = tmp_path / "big.yaml"
     big.write_bytes(b"#" * (MAX_BYTES + 1))
-    with pytest.raises(ConfigFileError, match=rf"config file '.*big.yaml': {MAX_BYTES + 1} bytes"):
+    with pytest.raises(ConfigFileError, match=rf"config file '.*big.yaml': more than {MAX_BYTES} bytes"):
         read_text(big)
     bad = tmp_path / "bad.yaml"
     bad.write_bytes(b"a: \xff\n")

@@ -15,6 +15,8 @@ from pagesync import sync_pages
 
 #: sub-package -> (title, introduction); the order of the reference
 SECTIONS = {
+    "util": ("leaf utilities", "The bottom layer, importing nothing else of the package: the one YAML "
+             "reader, output files and run folders, the shipped configs, progress lines, thread policy."),
     "dynamics": ("the physics", "Pure numpy/scipy (no gymnasium import): parameters, mode shapes, inertia "
                  "invariants, the hybrid equations of motion, their compiled kernels, integrators and "
                  "linearisation."),

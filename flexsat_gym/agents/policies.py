@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from flexsat_gym.envs.episodes import policy_name
 from flexsat_gym.control import make_baseline
 from flexsat_gym.util.yaml_io import YamlFileError, read_yaml_file
 
@@ -600,7 +601,7 @@ def resolve_policy(spec: Any, env, *, algo: str | None = None) -> tuple[Any, str
             if spec.env_id and spec.env_id != env_id:
                 print(f"flexsat evaluate: note: the model was trained on {spec.env_id}, "
                       f"evaluating on {env_id}", file=sys.stderr)
-        return spec, getattr(spec, "label", type(spec).__name__)
+        return spec, policy_name(spec)
     s = str(spec)
     if s in BASELINE_POLICIES or s in PRIVILEGED_POLICIES:
         try:

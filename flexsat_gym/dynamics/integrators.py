@@ -236,9 +236,19 @@ def _torque_at(torque, t, x, name="torque"):
     return u
 
 
+@dataclass(frozen=True)
+class SimulateOptions:
+    """The less common keyword arguments of :func:`simulate` (see its docstring)."""
+
+    substeps: int = 1
+    rtol: float = 1e-11
+    atol: float = 1e-12
+    force: Any = None
+    progress: Callable[[int, int], None] | None = None
+
+
 def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = None,
-             substeps: int = 1, rtol: float = 1e-11, atol: float = 1e-12,
-             force=None, progress: Callable[[int, int], None] | None = None) -> np.ndarray:
+             **options) -> np.ndarray:
     """Integrate from ``x0`` and return the states at the output times ``t``.
 
     Args:
@@ -251,7 +261,10 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
             (ETD2RK), ``"classic-rk4"``, or ``"reference"`` (DOP853, ``rtol``/``atol``).
         dt: control step [s], default ``model.dt``.  For the fixed-step methods the output times
             must lie on the control grid.
-        force: body-axis hub force [N], constant or callable like ``torque``.
+        options: the keywords of :class:`SimulateOptions`: ``substeps`` (fixed-step methods:
+            integrator steps per control step), ``rtol``/``atol`` (``"reference"``), ``force``
+            (body-axis hub force [N], constant or callable like ``torque``), ``progress``
+            (``progress(done, total)`` after each control step).
 
     Returns:
         ``(len(t), nx)`` or ``(len(t), B, nx)``.
@@ -259,20 +272,20 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
     Raises:
         SimulationDivergedError: the state turned non-finite (names the time and component).
 
-    The keyword arguments stay separate (users pass them to ``HybridModel.simulate``); inside,
-    the drive (torque, force, progress) travels as one :class:`_Drive`.
+    Inside, the drive (torque, force, progress) travels as one :class:`_Drive`.
     """
+    opts = SimulateOptions(**options)
     dt, t = _check_simulate_args(model, method, dt, t)
     x = np.array(model.check_state(x0), dtype=float)
     single = x.ndim == 1
     X = np.atleast_2d(x).copy()
     check_finite(model, X, float(t[0]))
     out = np.empty((len(t),) + X.shape)
-    drive = _Drive(torque, force, progress, single)
+    drive = _Drive(torque, opts.force, opts.progress, single)
     if method != "reference":
-        _run_fixed_step(model, X, t, dt, method, substeps, drive, out)
+        _run_fixed_step(model, X, t, dt, method, opts.substeps, drive, out)
     else:
-        _run_reference(model, X, t, dt, (rtol, atol), drive, out)
+        _run_reference(model, X, t, dt, (opts.rtol, opts.atol), drive, out)
     return out[:, 0] if single else out
 
 

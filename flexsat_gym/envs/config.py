@@ -37,7 +37,7 @@ import numpy as np
 
 from flexsat_gym.dynamics import Appendage, Hub, Spacecraft, default_spacecraft
 from flexsat_gym.util.resources import shipped_config
-from flexsat_gym.util.yaml_io import ConfigFileError, YamlError, read_text
+from flexsat_gym.util.yaml_io import ConfigFileError, YamlError, line_of, read_text
 from flexsat_gym.util.yaml_io import load as load_yaml
 
 __all__ = [
@@ -577,9 +577,7 @@ class _Where:
     def __call__(self, path: tuple) -> str:
         if self.source is None:
             return ""
-        while path and path not in self.lines:
-            path = path[:-1]
-        line = self.lines.get(path)
+        line = line_of(self.lines, path)
         return f" ({self.source}:{line})" if line else f" ({self.source})"
 
 

@@ -24,7 +24,7 @@ from typing import Any
 import yaml
 
 __all__ = ["MAX_BYTES", "MAX_NODES", "YamlError", "ConfigFileError", "read_text", "YamlFileError", "YamlDoc",
-           "key_lines", "load", "read_yaml_file"]
+           "key_lines", "line_of", "load", "read_yaml_file"]
 
 #: largest YAML text accepted [characters] (configs are a few kB)
 MAX_BYTES = 1_000_000
@@ -139,6 +139,14 @@ def key_lines(text: str) -> dict:
         return {}
 
 
+def line_of(lines: dict, path: tuple) -> int | None:
+    """The line of the key path ``path`` in a :func:`load` line map, or of its nearest parent
+    that has one (None when none has)."""
+    while path and path not in lines:
+        path = path[:-1]
+    return lines.get(path)
+
+
 class YamlFileError(YamlError):
     """A YAML file that cannot be read, is too large, is not UTF-8 text, is malformed or (with
     ``mapping=True``) is not a mapping; ``str(exc)`` is the one-line message naming the file (and
@@ -161,10 +169,7 @@ class YamlDoc:
     def where(self, *keys) -> str:
         """``'file:line'`` of the key path ``keys`` (or of its nearest parent with a line), else
         ``'file'``."""
-        path = tuple(str(k) for k in keys)
-        while path and path not in self.lines:
-            path = path[:-1]
-        line = self.lines.get(path)
+        line = line_of(self.lines, tuple(str(k) for k in keys))
         return f"{self.path}:{line}" if line else str(self.path)
 
 

@@ -11,6 +11,7 @@ from flexsat_gym.agents.evaluate import EvalSpec
 from flexsat_gym.agents.flexsat_envs import make_vec
 from flexsat_gym.agents.main_job import MainJobSpec
 from flexsat_gym.agents.policies import resolve_policy
+from flexsat_gym.envs.episodes import policy_name
 from flexsat_gym.agents.policy_names import (
     BASELINE_POLICIES,
     NON_PRIVILEGED_CLASSICAL,
@@ -79,7 +80,7 @@ def test_resolve_policy_names_baselines_and_suggests_for_typos():
             action, _ = pol.predict(venv.reset(seed=0)[0])
             assert np.asarray(action).shape == (2, 3) and np.all(np.abs(action) <= 1.0)
         same, label = resolve_policy(pol, env)
-        assert same is pol and label == type(pol).__name__
+        assert same is pol and label == policy_name(pol) == "shaped"    # an object: its label
         with pytest.raises(AgentsError, match="unknown policy 'lqgg'.*did you mean 'lqg'.*no such model file"):
             resolve_policy("lqgg", venv)
     finally:

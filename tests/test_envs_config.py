@@ -131,3 +131,13 @@ def test_spacecraft_config_is_the_dynamics_schema_and_default():
     with pytest.raises(ValueError, match="not a uniform beam"):
         AppendageConfig.from_appendage(Appendage(length=2.0, mass_per_length=lambda s: 1.0 + s,
                                                  bending_stiffness=(1.0, 1.0)))
+
+
+@pytest.mark.parametrize("key", ["spacecraft", "config"])
+def test_a_file_that_is_no_mapping_is_named_without_echoing_its_contents(tmp_path, key):
+    secret = tmp_path / "secret.txt"
+    secret.write_text("SECRET_TOKEN=abc123\n")
+    kwargs = {"spacecraft": str(secret)} if key == "spacecraft" else {"config": str(secret)}
+    with pytest.raises(ConfigError, match=r"secret.txt'?: expected a YAML mapping of settings, found a str") as e:
+        load_config(**kwargs)
+    assert "SECRET" not in str(e.value) and "abc123" not in str(e.value)

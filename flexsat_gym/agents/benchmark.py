@@ -16,6 +16,7 @@ import numpy as np
 
 from flexsat_gym.util.files import atomic_write_text
 from flexsat_gym.util.resources import config_path
+from flexsat_gym.util.run_folder import MARKER, check_name, child
 
 from .algorithms import ALGOS, check_algo
 from .backends import ray_map
@@ -23,9 +24,9 @@ from .errors import AgentsError, suggest
 from .evaluate import EvalSpec, evaluate, reference_returns
 from .flexsat_envs import check_env_id
 from .hyperparams import read_config
+from .outputs import check_out, write_json
 from .policy_names import BASELINE_POLICIES, NON_PRIVILEGED_CLASSICAL, PRIVILEGED_POLICIES
 from .progress import Board, Interrupted, exit_if_orphaned, ignore_sigint, stop_requested
-from .run_folder import write_json
 from .run_info import git_state, hardware
 from .train import EVAL_SEED, TrainSpec, train
 
@@ -72,6 +73,7 @@ def _agents(c: _Checks, d: dict) -> tuple[str, dict]:
         agents_ = {str(a): {"algo": str(a)} for a in agents_}
     agents = {}
     for name, spec in agents_.items():
+        c.named(_identifier, name, key, name)     # names become folder names under --out
         spec = dict(spec or {})
         c.unknown(spec, {"algo", "hyperparams", "eval_every"}, key, name)
         algo = c.named(check_algo, str(spec.get("algo", name)), key, name)
@@ -79,6 +81,14 @@ def _agents(c: _Checks, d: dict) -> tuple[str, dict]:
         c.need(isinstance(hpx, dict), "hyperparams: expected a mapping", key, name, "hyperparams")
         agents[str(name)] = {"algo": algo, "hyperparams": dict(hpx), "eval_every": spec.get("eval_every")}
     return key, agents
+
+
+def _identifier(name) -> str:
+    """An agent name that becomes part of a run folder's name (``[A-Za-z0-9_.-]``, no ``..``)."""
+    try:
+        return check_name(name, "name")
+    except ValueError as exc:
+        raise AgentsError(str(exc).removeprefix("name: ")) from None
 
 
 def _tasks(c: _Checks, d: dict, algos: list[str]) -> dict:
@@ -277,7 +287,7 @@ def _jobs(cfg: dict, out: Path) -> list[dict]:
             for seed in cfg["seeds"]:
                 jobs.append({"env_id": env_id, "agent": name, "algo": ag["algo"], "seed": seed,
                              "timesteps": t["timesteps"][name],
-                             "out": str(out / "runs" / f"{short_name(env_id)}_{name}_s{seed}"),
+                             "out": str(child(out, "runs", f"{short_name(env_id)}_{name}_s{seed}")),
                              "hyperparams": {**cfg["hyperparams"].get(ag["algo"], {}), **ag["hyperparams"]},
                              "train": tr, "embedded": bool(cfg.get("hp_resolved"))})
     return jobs
@@ -345,12 +355,28 @@ def _baseline_results(cfg: dict, out: Path, log) -> tuple[list[dict], dict]:
     return results, curve_baselines
 
 
+def _benchmark_folder(out: str | os.PathLike) -> Path:
+    """``out`` as the benchmark's folder, filled run by run (completed runs are reused): a new
+    folder, or one this package marked as a run folder; never a folder of the user's."""
+    out = Path(out)
+    if out.exists() or out.is_symlink():
+        try:
+            check_out(out, force=True)
+        except AgentsError as exc:
+            raise AgentsError(f"{exc} (the benchmark adds to a folder only when it wrote it)") from None
+        return out
+    check_out(out)
+    out.mkdir(parents=True)
+    (out / MARKER).write_text(json.dumps({"package": "flexsat_gym", "command": "benchmark"}) + "\n")
+    return out
+
+
 def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
     """Train, evaluate and report as ``cfg`` (of :func:`load_benchmark_config`) says, into
     ``out``; returns the summary written to results.json."""
-    out = Path(out)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    (out / "eval").mkdir(parents=True, exist_ok=True)
+    out = _benchmark_folder(out)
+    (out / "runs").mkdir(exist_ok=True)
+    (out / "eval").mkdir(exist_ok=True)
     jobs = _jobs(cfg, out)
     t0 = time.perf_counter()
     log(f"benchmark: {len(jobs)} training runs, {cfg['jobs']} at a time; hardware: {hardware()}")

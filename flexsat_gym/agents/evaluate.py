@@ -34,9 +34,9 @@ from .metrics import (
     normalized_score,
     root_strain_columns,
 )
+from .outputs import atomic_dir, check_out, write_json
 from .policies import TrainedPolicy, is_model_path, load_trained, resolve_policy
 from .policy_names import BASELINE_POLICIES
-from .run_folder import atomic_dir, check_out, write_json
 from .run_info import hardware
 
 __all__ = ["EvalSpec", "RolloutOptions", "evaluate", "rollout", "record", "reference_returns",
@@ -351,7 +351,7 @@ def _metrics(spec: EvalSpec, policy: Any, log=None) -> tuple[dict, list[dict], l
 def _write_outputs(spec: EvalSpec, policy: Any, metrics: dict, rows: list[dict], trajs: list, labels: list) -> None:
     """The files of ``--out`` (and the ``--rerun`` recording), written atomically."""
     rerun_final = Path(spec.rerun) if spec.rerun else None
-    with atomic_dir(spec.out, force=spec.force) as tmp:
+    with atomic_dir(spec.out, force=spec.force, command="evaluate") as tmp:
         write_json(tmp / "metrics.json", metrics)
         with open(tmp / "episodes.csv", "w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -387,6 +387,9 @@ def evaluate(spec: EvalSpec, log=None) -> dict:
         check_out(spec.out, spec.force)
     if spec.rerun:
         check_writable(spec.rerun, "--rerun", directory_ok=False)
+        if spec.out is not None and Path(spec.rerun).resolve().is_relative_to(Path(spec.out).resolve()):
+            raise AgentsError(f"--rerun {spec.rerun!r} is inside --out {str(spec.out)!r}, which is replaced "
+                              f"as a whole; the recording goes outside it (or leave --rerun out)")
     policy = spec.policy
     if not hasattr(policy, "predict") and str(policy) not in BASELINE_POLICIES and is_model_path(policy):
         policy = load_trained(policy, spec.algo, trust_pickle=spec.trust_pickle)

@@ -20,8 +20,8 @@ import numpy as np
 from .benchmark import group, markdown_table, run_benchmark, short_name
 from .errors import AgentsError
 from .evaluate import record
+from .outputs import atomic_dir
 from .progress import Interrupted
-from .run_folder import atomic_dir
 
 #: embedded defaults of the main job (their results: README "Results")
 ENV_ID = "FlexSat-VibrationRateLimited-v0"
@@ -110,7 +110,7 @@ def main_job(spec: MainJobSpec, log=print) -> Path:
         raise AgentsError(f"output folder {str(out)!r} exists; choose another --out or pass --force")
     cfg = config(spec.timesteps, spec.seeds, spec.episodes, spec.residual, ars_timesteps=spec.ars_timesteps)
     t0 = time.perf_counter()
-    with atomic_dir(out, force=spec.force) as tmp:
+    with atomic_dir(out, force=spec.force, command="run") as tmp:
         try:
             summary = run_benchmark(cfg, tmp, log=log)
         except Interrupted as exc:      # Ctrl-C: keep the trained runs, say where

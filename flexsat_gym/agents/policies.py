@@ -38,8 +38,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from flexsat_gym.envs.episodes import policy_name
 from flexsat_gym.control import make_baseline
+from flexsat_gym.envs.episodes import policy_name
 from flexsat_gym.util.yaml_io import YamlFileError, read_yaml_file
 
 from .algorithms import ALGO_ALIASES, ALGOS, algo_class

@@ -25,6 +25,7 @@ from .evaluate import rollout
 from .flexsat_envs import check_env_id
 from .hyperparams import SCRIPT_KEYS, resolve_hyperparams, schedule
 from .metrics import aggregate, episode_metrics, root_strain_columns
+from .outputs import atomic_dir, to_plain, write_json
 from .policies import (
     NORMALIZER_FILE,
     ObsNormalizer,
@@ -37,7 +38,6 @@ from .policies import (
     save_normalizer,
 )
 from .progress import training_callback
-from .run_folder import atomic_dir, to_plain, write_json
 from .run_info import command_line, hardware, versions
 from .wrappers import agent_io_from_hyperparams
 
@@ -340,7 +340,7 @@ def train(spec: TrainSpec) -> dict:
     if resume_path is not None:
         _check_resume_env(spec.resume, resume_path, env_id)
     out = Path(spec.out)
-    with atomic_dir(out, force=spec.force) as tmp:
+    with atomic_dir(out, force=spec.force, command="train") as tmp:
         venv = _training_env(spec, env_id, hp, tmp, resume_path)
         model = _model(spec, env_id, algo, hp, venv, resume_path)
         from stable_baselines3.common.logger import configure  # the train extra

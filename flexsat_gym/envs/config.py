@@ -668,6 +668,10 @@ def read_yaml(path: str | os.PathLike, text: str | None = None) -> tuple[Any, _W
         data, lines = load_yaml(text)
     except YamlError as exc:
         raise ConfigError(f"config file {name!r}: {'invalid YAML: ' if exc.syntax else ''}{exc}") from None
+    if data is not None and not isinstance(data, Mapping):
+        # the type only: echoing the value would print another file's contents (a secret)
+        raise ConfigError(f"config file {name!r}: expected a YAML mapping of settings, found a "
+                          f"{type(data).__name__}")
     return data, _Where(os.path.basename(name), lines)
 
 

@@ -1,4 +1,4 @@
-"""Run folders written atomically (:func:`atomic_dir`) and the JSON files in them
+"""The agents' outputs: run folders claimed atomically (:func:`atomic_dir`) and the JSON files in them
 (:func:`write_json`, plain values only: numpy scalars and arrays, paths and non-finite floats
 converted by :func:`to_plain`)."""
 
@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -15,7 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from flexsat_gym.util.files import atomic_write_text, check_writable
+from flexsat_gym.util import run_folder
+from flexsat_gym.util.files import atomic_write_text
+from flexsat_gym.util.run_folder import RunFolderError
 
 from .errors import AgentsError
 
@@ -23,35 +23,25 @@ __all__ = ["check_out", "atomic_dir", "write_json", "to_plain"]
 
 
 def check_out(out: str | os.PathLike, force: bool = False) -> Path:
-    """AgentsError unless ``out`` can become a run folder: not a file, not an existing folder
-    (unless ``force``), in a place where it can be written."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise AgentsError(f"--out {str(out)!r} is a file, not a folder; choose another --out")
-    if out.exists() and not force:
-        raise AgentsError(f"output folder {str(out)!r} exists; choose another --out or pass --force")
-    check_writable(out, "--out")
-    return out
+    """AgentsError unless ``out`` can become this command's run folder
+    (:func:`flexsat_gym.util.run_folder.check_out`: a new folder, or with ``force`` a run folder
+    this package wrote; never the working directory, its parents, $HOME, / or a link)."""
+    try:
+        return run_folder.check_out(out, force)
+    except RunFolderError as exc:
+        raise AgentsError(str(exc)) from None
 
 
 @contextmanager
-def atomic_dir(out: str | os.PathLike, force: bool = False) -> Iterator[Path]:
-    """Yield a temporary folder beside ``out`` (checked by :func:`check_out`); on success it
-    replaces ``out``, on error it is removed (nothing half-written is left)."""
-    out = check_out(out, force)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o777 & ~umask)
+def atomic_dir(out: str | os.PathLike, force: bool = False, command: str = "run") -> Iterator[Path]:
+    """Yield a new folder to write in (:func:`flexsat_gym.util.run_folder.claim`, which checks
+    ``out`` first and locks it): on success it becomes the run folder ``out``, with the marker;
+    on error it is removed, and nothing half-written is left."""
     try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if out.exists():
-        shutil.rmtree(out)
-    os.replace(tmp, out)
+        with run_folder.claim(out, force, command) as tmp:
+            yield tmp
+    except RunFolderError as exc:
+        raise AgentsError(str(exc)) from None
 
 
 def write_json(path: str | os.PathLike, data: Any) -> None:

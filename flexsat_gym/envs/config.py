@@ -482,13 +482,17 @@ class RandomizationConfig:
                                      integer=True))
         _set(self, "pool_seed", _num("pool_seed", self.pool_seed, "-", lo=0, integer=True))
         for nm in ("bending_stiffness_scale", "mass_per_length_scale", "hub_inertia_scale"):
-            _set(self, nm, _range(nm, getattr(self, nm), "-", lo=1e-3))
+            _set(self, nm, _range(nm, getattr(self, nm), "-", lo=SCALE_RANGE[0],
+                                  hi=SCALE_RANGE[1]))
         _set(self, "damping_ratio", _range("damping_ratio", self.damping_ratio, "-", lo=0.0,
                                            hi=0.99))
 
 
 PHYSICS_KEYS = ("bending_stiffness_scale", "mass_per_length_scale", "hub_inertia_scale",
                 "damping_ratio")
+#: accepted range [-] of the three physics scales (randomisation ranges and
+#: ``reset(options={"physics": ...})``): far outside it the beam data overflow
+SCALE_RANGE = (1e-3, 1e3)
 
 
 # --------------------------------------------------------------------------- the whole env

@@ -33,7 +33,7 @@ from flexsat_gym.dynamics.rotations import quat_multiply
 
 from . import compiled
 from .actuator import Actuator
-from .config import PHYSICS_KEYS, EnvConfig
+from .config import PHYSICS_KEYS, SCALE_RANGE, EnvConfig
 from .rewards import REWARD_TERMS
 from .sensors import ObservationLayout, strain_map
 from .tasks import make_task
@@ -173,11 +173,13 @@ class FlexSatCore:
                              f"{', '.join(PHYSICS_KEYS)}")
         full = {"bending_stiffness_scale": 1.0, "mass_per_length_scale": 1.0,
                 "hub_inertia_scale": 1.0, "damping_ratio": None}
+        lo, hi = SCALE_RANGE
         for k, v in params.items():
-            ok = isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(float(v)) and (
-                0 <= v < 1 if k == "damping_ratio" else v > 0)
+            ok = isinstance(v, (int, float, np.floating, np.integer)) and \
+                not isinstance(v, (bool, np.bool_)) and np.isfinite(float(v)) and (
+                    0 <= v < 1 if k == "damping_ratio" else lo <= v <= hi)
             if not ok:
-                exp = "a number in [0, 1)" if k == "damping_ratio" else "a positive number"
+                exp = "a number in [0, 1)" if k == "damping_ratio" else f"a number in [{lo:g}, {hi:g}]"
                 raise ValueError(f"reset options['physics'][{k!r}]: expected {exp}, found {v!r}")
             full[k] = float(v)
         key = tuple(full[k] for k in PHYSICS_KEYS)
@@ -275,8 +277,12 @@ class FlexSatCore:
         if key not in options or options[key] is None:
             return None
         try:
-            v = np.asarray(options[key], dtype=float).reshape(-1)
-        except (TypeError, ValueError):
+            raw = np.asarray(options[key])
+            items = raw.reshape(-1).tolist() if raw.dtype.kind == "O" else []
+            numeric = raw.dtype.kind in "iuf" or (raw.dtype.kind == "O" and all(
+                isinstance(e, (int, float)) and not isinstance(e, bool) for e in items))
+            v = np.asarray(raw, dtype=float).reshape(-1) if numeric else np.zeros(0)
+        except (TypeError, ValueError):   # bools and complex numbers are no state either
             v = np.zeros(0)
         # a target quaternion is normalised: it must be clearly non-zero (a subnormal one gave a
         # NaN observation), and it is pre-scaled by its largest element so 1e300s do not overflow

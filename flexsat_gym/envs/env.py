@@ -234,13 +234,16 @@ class FlexSatEnv(DesignAPI, gym.Env):
 
     # --------------------------------------------------------------- gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        # a reset that raises leaves the env needing a reset (step raises ResetNeeded): the core
+        # may be half reset
+        self._has_reset = False
         super().reset(seed=seed)
         if seed is not None:
             self._seed = seed
         obs, info = self.core.reset([0], [self.np_random], options)
-        self._has_reset = True
         if self._plugin is not None:
             self._plugin.reset(obs[0], self._nested(info), self._seed)
+        self._has_reset = True
         return obs[0], self._nested(info) if self.info_format == "nested" else self._flat(info)
 
     def step(self, action):

@@ -133,6 +133,15 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
         """Reset all envs, or with ``options={"reset_mask": m}`` (a (N,) bool array) only the
         envs where ``m`` is True (the others keep their state and observation), exactly as
         ``SyncVectorEnv`` does; the other options are the single env's."""
+        try:
+            return self._reset(seed, options)
+        except BaseException:
+            self._obs = None    # a reset that raised leaves every env needing one (ResetNeeded)
+            self._needs_reset[:] = True
+            raise
+
+    def _reset(self, seed, options):
+        """:meth:`reset`'s work."""
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if mask is not None:

@@ -261,17 +261,22 @@ def _print_info(path) -> int:
 
 def _serve_web(path, port: int | None, version: str) -> int:
     """``flexsat replay --web``: serve the web viewer until Ctrl-C."""
-    from flexsat_gym.viz.web import WebViewer
+    from flexsat_gym.viz.web import StopSignal, WebViewer, stop_on_signals
 
     web = WebViewer(path, web_port=port)
     try:
-        web.start()
+        with stop_on_signals():     # a signal while starting stops the server too
+            web.start()
     except RuntimeError as exc:
         print(f"flexsat replay: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        return 0
+    except StopSignal as stop:
+        return 128 + stop.signum
     print(f"flexsat replay: serving {path} with the web viewer of rerun {version}")
     print(f"  open {web.url}")
-    print("  (listening on 127.0.0.1 only; Ctrl-C stops it)", flush=True)
+    print("  (listening on 127.0.0.1 only; Ctrl-C, SIGTERM or SIGHUP stops it)", flush=True)
     return web.wait()
 
 
@@ -279,16 +284,14 @@ def _open_viewer(path, version: str) -> int:
     """``flexsat replay``: a new native rerun viewer of its own, where there is a display."""
     import subprocess
 
-    from flexsat_gym.viz.rerun_sdk import NoDisplayError, check_display
+    from flexsat_gym.viz.rerun_sdk import NoDisplayError, check_display, viewer_command
 
     try:
         check_display()
     except NoDisplayError as exc:
         print(f"flexsat replay: error: {exc}", file=sys.stderr)
         return 2
-    # --new: always a viewer of its own (without it, rerun hands the file to any viewer already
-    # listening on port 9876 and exits)
-    cmd = [sys.executable, "-m", "rerun_cli", "--new", str(path)]
+    cmd = viewer_command(path)
     print(f"flexsat replay: opening {path} in a new rerun {version} viewer", file=sys.stderr)
     return subprocess.call(cmd)
 

@@ -68,7 +68,7 @@ from flexsat_gym.dynamics.rotations import quat_to_matrix
 from flexsat_gym.envs import scene
 from flexsat_gym.envs.naming import BENDING_DIRECTIONS, appendage_names, entity_name, gauge_label
 
-from .rerun_sdk import check_display, require_rerun
+from .rerun_sdk import check_display, require_rerun, spawn_viewer
 
 __all__ = [
     "RerunRecorder", "RecorderOptions", "DEFAULT_EXAGGERATION", "parse_exaggeration",
@@ -312,11 +312,11 @@ class RerunRecorder(contextlib.AbstractContextManager):
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         if spawn and self.path is not None:
-            self.recording.spawn(connect=False)
-            self.recording.set_sinks(rr.GrpcSink(), rr.FileSink(str(self.path)),
+            url = spawn_viewer()
+            self.recording.set_sinks(rr.GrpcSink(url), rr.FileSink(str(self.path)),
                                      default_blueprint=self.blueprint)
         elif spawn:
-            self.recording.spawn(default_blueprint=self.blueprint)
+            self.recording.connect_grpc(spawn_viewer(), default_blueprint=self.blueprint)
         else:
             self.recording.save(str(self.path))
 

@@ -77,3 +77,33 @@ def check_display(what: str = "the rerun viewer") -> None:
     problem = display_problem()
     if problem is not None:
         raise NoDisplayError(f"cannot start {what} here ({problem}); {NO_DISPLAY_HINT}")
+
+
+#: the only address a server this package starts listens on (rerun's default is 0.0.0.0, every
+#: interface, and its gRPC proxy has no authentication)
+LOCAL_HOST = "127.0.0.1"
+#: the port of a spawned native viewer (rerun's default: a second spawn reuses the viewer)
+VIEWER_PORT = 9876
+
+
+def viewer_command(path: str | os.PathLike) -> list[str]:
+    """The command line of a new native rerun viewer of its own on ``path`` (``--new``: without
+    it, rerun hands the file to any viewer already listening on port 9876 and exits), its
+    server bound to :data:`LOCAL_HOST`."""
+    return [sys.executable, "-m", "rerun_cli", "--bind", LOCAL_HOST, "--new", str(path)]
+
+
+def spawn_viewer(port: int | None = None) -> str:
+    """Start a native rerun viewer listening on ``LOCAL_HOST:port`` (default
+    :data:`VIEWER_PORT`) as ``rerun.spawn`` does (which cannot choose the address), unless one
+    already listens there; returns the gRPC URL to stream to."""
+    require_rerun()
+    import rerun_bindings  # with rerun-sdk (the viz extra)
+
+    port = VIEWER_PORT if port is None else int(port)
+    rerun_bindings.spawn(port=port, memory_limit="75%", server_memory_limit="1GiB",
+                         hide_welcome_screen=False, detach_process=True,
+                         executable_name="rerun", executable_path=None,
+                         extra_args=["--bind", LOCAL_HOST],
+                         extra_env=[("RERUN_APP_ONLY", "true")])
+    return f"rerun+http://{LOCAL_HOST}:{port}/proxy"

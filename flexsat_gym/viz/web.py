@@ -10,20 +10,58 @@ HTTP; both listen on 127.0.0.1 only, on free ports unless given. The URL to open
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.error
 import urllib.parse
 import urllib.request
+from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["WebViewer", "free_port"]
+from .rerun_sdk import LOCAL_HOST
 
-HOST = "127.0.0.1"
+__all__ = ["WebViewer", "free_port", "StopSignal", "stop_on_signals", "TERMINATING_SIGNALS"]
+
+HOST = LOCAL_HOST
+#: the signals that stop a served viewer (as Ctrl-C does): SIGINT, SIGTERM, SIGHUP
+TERMINATING_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                            if hasattr(signal, n))
+
+
+class StopSignal(Exception):
+    """A terminating signal arrived (raised by :func:`stop_on_signals`' handlers)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(f"signal {signum}")
+        self.signum = int(signum)
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """Within the block, SIGTERM and SIGHUP raise :class:`StopSignal` (SIGINT raises
+    KeyboardInterrupt as usual), so that ``finally`` blocks and handlers stop the servers
+    started; the previous handlers come back at the end. Only the main thread can set
+    handlers: elsewhere the block changes nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def raise_stop(signum, frame):
+        raise StopSignal(signum)
+
+    old = {sig: signal.signal(sig, raise_stop) for sig in TERMINATING_SIGNALS
+           if sig != signal.SIGINT}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
 
 
 def free_port() -> int:
@@ -77,6 +115,15 @@ class WebViewer:
         self.proc = subprocess.Popen(self.command(), stdout=subprocess.DEVNULL,
                                      stderr=subprocess.PIPE, text=True,
                                      start_new_session=os.name == "posix")
+        try:
+            return self._wait_ready()
+        except BaseException:    # a signal or Ctrl-C while starting: no server left behind
+            self.stop()
+            raise
+
+    def _wait_ready(self) -> WebViewer:
+        """Poll the web viewer until it answers (RuntimeError when the server exits or the
+        start-up time runs out)."""
         deadline = time.monotonic() + self.startup_timeout
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
@@ -133,13 +180,19 @@ class WebViewer:
         return True
 
     def wait(self) -> int:
-        """Block until the server exits (Ctrl-C stops it); its exit code."""
+        """Block until the server exits; its exit code. A terminating signal stops it first
+        (:data:`TERMINATING_SIGNALS`): 0 after Ctrl-C (SIGINT), 128 + the signal's number after
+        SIGTERM or SIGHUP."""
         assert self.proc is not None
         try:
-            return self.proc.wait()
+            with stop_on_signals():
+                return self.proc.wait()
         except KeyboardInterrupt:
-            self.stop()
             return 0
+        except StopSignal as stop:
+            return 128 + stop.signum
+        finally:
+            self.stop()
 
     def __enter__(self) -> WebViewer:
         return self.start()

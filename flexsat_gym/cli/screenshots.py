@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 __all__ = ["main"]
 
@@ -19,7 +18,7 @@ def main(argv: list[str] | None = None) -> int:
         description="Record a Vibration and a Slew episode and save screenshots of them in the "
                     "rerun web viewer (headless Chromium), time cursor at the peak tip "
                     "deflection.")
-    p.add_argument("--out", type=Path, default=Path("docs/images"), metavar="DIR",
+    p.add_argument("--out", default="docs/images", metavar="DIR",
                    help="folder for the PNGs and the recordings (default docs/images)")
     p.add_argument("--tasks", nargs="+", choices=sorted(TASKS), default=["vibration", "slew"],
                    help="which screenshots (default: both)")
@@ -28,9 +27,12 @@ def main(argv: list[str] | None = None) -> int:
                    help="page size in pixels (default 1600 900)")
     p.add_argument("--keep-rrd", action="store_true",
                    help="keep the recordings next to the PNGs (default: deleted)")
+    p.add_argument("--force", action="store_true",
+                   help="replace earlier screenshots and recordings (only PNGs and .rrd files)")
     args = p.parse_args(argv)
     return take_screenshots(args.tasks, args.out, resolve_policy, seed=args.seed,
-                            size=tuple(args.size), keep_rrd=args.keep_rrd)
+                            size=tuple(args.size), keep_rrd=args.keep_rrd,
+                            force=args.force)
 
 
 if __name__ == "__main__":

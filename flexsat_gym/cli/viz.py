@@ -62,6 +62,15 @@ def _exaggeration(s: str) -> float | str:
     return v
 
 
+def _not_blank(what: str):
+    """An argparse type: the string, unless it is empty or blank (never read as "none")."""
+    def not_blank(s: str) -> str:
+        if not s.strip():
+            raise argparse.ArgumentTypeError(f"expected {what}, found {s!r}")
+        return s
+    return not_blank
+
+
 def _port(s: str) -> int:
     v = int(s)
     if not 1 <= v <= 65535:
@@ -78,6 +87,7 @@ def add_commands(subparsers) -> None:
                    help="environment id, e.g. FlexSat-Vibration-v0, FlexSat-Slew-v0, "
                         "FlexSat-Disturbance-v0")
     v.add_argument("--policy", default="zero", metavar="PATH|zero|pd|lqr|lqg|shaped",
+                   type=_not_blank("a model file or a policy name"),
                    help="a saved Stable-Baselines3 model (.zip), 'zero' (no torque), or a "
                         "baseline controller: pd, lqr, lqg, shaped (default: zero)")
     v.add_argument("--algo", default=None, metavar="NAME",
@@ -87,9 +97,12 @@ def add_commands(subparsers) -> None:
                    help="episodes to run, laid end to end on sim_time (default 1)")
     v.add_argument("--seed", type=int, default=0, metavar="S",
                    help="reset seed of the first episode; episode i uses S + i (default 0)")
-    v.add_argument("--out", default=None, metavar="FILE.rrd",
+    v.add_argument("--out", default=None, metavar="FILE.rrd", type=_not_blank("a file name"),
                    help="write the recording here (default without --spawn: "
                         "flexsat_<ENV_ID>_<policy>_seed<S>.rrd)")
+    v.add_argument("--force", action="store_true",
+                   help="replace an existing recording (only a rerun .rrd file is ever replaced; "
+                        "without --force an existing file is an error)")
     v.add_argument("--spawn", action="store_true",
                    help="start a rerun viewer and stream to it live (needs a display: without "
                         "one it stops at once and says what to do); with --out also writes the "
@@ -107,7 +120,8 @@ def add_commands(subparsers) -> None:
 
     r = subparsers.add_parser("replay", help=REPLAY_HELP, description=REPLAY_DESCRIPTION,
                               formatter_class=fmt)
-    r.add_argument("file", metavar="FILE.rrd", help="the recording to open")
+    r.add_argument("file", metavar="FILE.rrd", type=_not_blank("a file name"),
+                   help="the recording to open")
     r.add_argument("--info", action="store_true",
                    help="print the recording's properties, entities and time span; no viewer")
     r.add_argument("--verify", action="store_true",
@@ -141,13 +155,14 @@ def _cmd_viz(args: argparse.Namespace) -> int:
         return 2
     from pathlib import Path
 
-    from flexsat_gym.util.files import check_writable
+    from flexsat_gym.util.files import RERUN_RECORDING, check_overwrite, check_writable
 
     out = _default_out(args)
     existed = out is not None and Path(out).exists()
     try:
         if out is not None:
             check_writable(out, "--out", directory_ok=False)
+            check_overwrite(out, "--out", args.force, RERUN_RECORDING)
         res = _record(args, out)
     except (ValueError, ImportError, RuntimeError, OSError) as exc:   # rerun raises RuntimeError
         if out is not None and not existed and Path(out).is_file():

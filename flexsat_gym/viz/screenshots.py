@@ -20,10 +20,12 @@ from typing import Any
 
 import numpy as np
 
+from flexsat_gym.util.files import PNG_IMAGE, RERUN_RECORDING, check_overwrite
+
 from .readback import read_rrd
 from .rollout import RolloutOptions, make_env, record_rollouts
 
-__all__ = ["TASKS", "PolicyResolver", "record_task", "take_screenshots"]
+__all__ = ["TASKS", "PolicyResolver", "check_outputs", "record_task", "take_screenshots"]
 
 #: ``resolve(policy name, env) -> (policy object, name)``: how the caller builds a policy.
 PolicyResolver = Callable[[str, Any], tuple[Any, str]]
@@ -76,12 +78,34 @@ def record_task(task: str, out: Path, resolve: PolicyResolver, seed: int = 0,
     return n * dt
 
 
-def take_screenshots(tasks, out: Path, resolve: PolicyResolver, seed: int = 0,
-                     size: tuple[int, int] = (1600, 900), keep_rrd: bool = False) -> int:
+def check_outputs(tasks, out: str | Path, force: bool = False) -> Path:
+    """The folder ``out`` of :func:`take_screenshots`, or ``ValueError`` (one line) when it is
+    blank or a file it would write exists: without ``force`` any existing file; with ``force``
+    one that is not a PNG image (the screenshot) or a rerun recording (the ``.rrd``)."""
+    if not str(out).strip():
+        raise ValueError(f"--out: expected a folder name, found {str(out)!r}")
+    out = Path(out)
+    for task in tasks:
+        stem = TASKS[task][2]
+        check_overwrite(out / f"{stem}.png", "--out", force, PNG_IMAGE)
+        check_overwrite(out / f"{stem}.rrd", "--out", force, RERUN_RECORDING)
+    return out
+
+
+def take_screenshots(tasks, out: str | Path, resolve: PolicyResolver, seed: int = 0,
+                     size: tuple[int, int] = (1600, 900), keep_rrd: bool = False,
+                     force: bool = False) -> int:
     """Record each task of ``tasks`` and save its screenshot ``<out>/<stem>.png`` (progress on
-    stdout); 0, or 2 when no browser can be driven (the reason on stderr)."""
+    stdout); 0, or 2 when a file would be overwritten (:func:`check_outputs`; ``force``
+    replaces earlier screenshots and recordings only) or no browser can be driven (the reason
+    on stderr)."""
     from .browser import BrowserUnavailable, capture  # needs playwright (optional)
 
+    try:
+        out = check_outputs(tasks, out, force)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
     out.mkdir(parents=True, exist_ok=True)
     for task in tasks:
         env_id, policy, stem, _ = TASKS[task]

@@ -129,8 +129,10 @@ class FlexSatEnv(DesignAPI, gym.Env):
     every reset.  ``reset(options=...)`` accepts ``"state"`` (an exact initial state, (nx,)),
     ``"target"`` (target quaternion, scalar first) and ``"physics"`` (exact physical
     parameters: ``bending_stiffness_scale``, ``mass_per_length_scale``, ``hub_inertia_scale``,
-    ``damping_ratio``); options hold for that reset only (the vector env applies them to all
-    its envs, and its autoresets use none).
+    ``damping_ratio``; the scales in [0.001, 1000], the ratio in [0, 1)); options hold for that
+    reset only (the vector env applies them to all its envs, and its autoresets use none). A bad
+    option raises ``ValueError`` naming it; a reset that raises leaves the env needing a reset
+    (``step`` raises ``ResetNeeded``).
 
     ## Episode End
 

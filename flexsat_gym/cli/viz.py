@@ -275,24 +275,29 @@ def _print_info(path) -> int:
 
 
 def _serve_web(path, port: int | None, version: str) -> int:
-    """``flexsat replay --web``: serve the web viewer until Ctrl-C."""
+    """``flexsat replay --web``: serve the web viewer until Ctrl-C, SIGTERM or SIGHUP (from
+    the start on: whenever one arrives, the server is stopped)."""
     from flexsat_gym.viz.web import StopSignal, WebViewer, stop_on_signals
 
     web = WebViewer(path, web_port=port)
     try:
-        with stop_on_signals():     # a signal while starting stops the server too
-            web.start()
-    except RuntimeError as exc:
-        print(f"flexsat replay: error: {exc}", file=sys.stderr)
-        return 2
+        with stop_on_signals():
+            try:
+                web.start()
+            except RuntimeError as exc:
+                print(f"flexsat replay: error: {exc}", file=sys.stderr)
+                return 2
+            print(f"flexsat replay: serving {path} with the web viewer of rerun {version}")
+            print(f"  open {web.url}")
+            print("  (listening on 127.0.0.1 only; Ctrl-C, SIGTERM or SIGHUP stops it)",
+                  flush=True)
+            return web.wait()
     except KeyboardInterrupt:
         return 0
     except StopSignal as stop:
         return 128 + stop.signum
-    print(f"flexsat replay: serving {path} with the web viewer of rerun {version}")
-    print(f"  open {web.url}")
-    print("  (listening on 127.0.0.1 only; Ctrl-C, SIGTERM or SIGHUP stops it)", flush=True)
-    return web.wait()
+    finally:
+        web.stop()
 
 
 def _open_viewer(path, version: str) -> int:

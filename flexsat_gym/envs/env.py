@@ -129,8 +129,10 @@ class FlexSatEnv(DesignAPI, gym.Env):
     every reset.  ``reset(options=...)`` accepts ``"state"`` (an exact initial state, (nx,)),
     ``"target"`` (target quaternion, scalar first) and ``"physics"`` (exact physical
     parameters: ``bending_stiffness_scale``, ``mass_per_length_scale``, ``hub_inertia_scale``,
-    ``damping_ratio``); options hold for that reset only (the vector env applies them to all
-    its envs, and its autoresets use none).
+    ``damping_ratio``; the scales in [0.001, 1000], the ratio in [0, 1)); options hold for that
+    reset only (the vector env applies them to all its envs, and its autoresets use none). A bad
+    option raises ``ValueError`` naming it; a reset that raises leaves the env needing a reset
+    (``step`` raises ``ResetNeeded``).
 
     ## Episode End
 
@@ -234,13 +236,16 @@ class FlexSatEnv(DesignAPI, gym.Env):
 
     # --------------------------------------------------------------- gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        # a reset that raises leaves the env needing a reset (step raises ResetNeeded): the core
+        # may be half reset
+        self._has_reset = False
         super().reset(seed=seed)
         if seed is not None:
             self._seed = seed
         obs, info = self.core.reset([0], [self.np_random], options)
-        self._has_reset = True
         if self._plugin is not None:
             self._plugin.reset(obs[0], self._nested(info), self._seed)
+        self._has_reset = True
         return obs[0], self._nested(info) if self.info_format == "nested" else self._flat(info)
 
     def step(self, action):

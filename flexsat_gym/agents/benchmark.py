@@ -16,7 +16,7 @@ import numpy as np
 
 from flexsat_gym.util.files import atomic_write_text
 from flexsat_gym.util.resources import config_path
-from flexsat_gym.util.run_folder import MARKER, check_name, child
+from flexsat_gym.util.run_folder import MARKER, RunFolderError, check_name, child, locked
 
 from .algorithms import ALGOS, check_algo
 from .backends import ray_map
@@ -375,6 +375,14 @@ def run_benchmark(cfg: dict, out: str | os.PathLike, log=print) -> dict:
     """Train, evaluate and report as ``cfg`` (of :func:`load_benchmark_config`) says, into
     ``out``; returns the summary written to results.json."""
     out = _benchmark_folder(out)
+    try:
+        with locked(out):
+            return _run_benchmark(cfg, out, log)
+    except RunFolderError as exc:
+        raise AgentsError(str(exc)) from None
+
+
+def _run_benchmark(cfg: dict, out: Path, log) -> dict:
     (out / "runs").mkdir(exist_ok=True)
     (out / "eval").mkdir(exist_ok=True)
     jobs = _jobs(cfg, out)

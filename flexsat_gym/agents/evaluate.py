@@ -348,34 +348,35 @@ def _metrics(spec: EvalSpec, policy: Any, log=None) -> tuple[dict, list[dict], l
     return metrics, rows, trajs, labels
 
 
-def _write_outputs(spec: EvalSpec, policy: Any, metrics: dict, rows: list[dict], trajs: list, labels: list) -> None:
-    """The files of ``--out`` (and the ``--rerun`` recording), written atomically."""
+def _write_outputs(spec: EvalSpec, tmp: Path, policy: Any, results: tuple) -> None:
+    """The files of ``--out`` (and the ``--rerun`` recording), written into its claimed folder
+    ``tmp``; ``results``: ``(metrics, rows, trajs, labels)`` of :func:`_metrics`."""
+    metrics, rows, trajs, labels = results
     rerun_final = Path(spec.rerun) if spec.rerun else None
-    with atomic_dir(spec.out, force=spec.force, command="evaluate") as tmp:
+    write_json(tmp / "metrics.json", metrics)
+    with open(tmp / "episodes.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    np.savez_compressed(tmp / "timeseries.npz", **{
+        f"{k}_{i}": getattr(tr, k) for i, tr in enumerate(trajs)
+        for k in ("time", "attitude_error", "elastic_energy", "strain", "torque", "reward")},
+        strain_labels=np.array(labels))
+    if spec.plots:
+        plot_timeseries(trajs, root_strain_columns(labels), tmp / "timeseries.png",
+                        f"{spec.env_id} — {metrics['policy']}, {spec.episodes} episodes from seed {spec.seed}")
+    if rerun_final is not None:
+        rerun_tmp = tmp / "recording.rrd"
+        record(spec.env_id, policy, min(spec.rerun_episodes, spec.episodes), spec.seed, rerun_tmp,
+               spec.env_kwargs, spec.algo, progress=spec.progress)
+        try:   # inside the folder's transaction: a failed move leaves no --out folder
+            rerun_final.parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(rerun_tmp, rerun_final)
+        except OSError as exc:
+            raise AgentsError(f"--rerun {str(rerun_final)!r}: cannot be written "
+                              f"({exc.strerror or exc})") from None
+        metrics["rerun"] = str(rerun_final)
         write_json(tmp / "metrics.json", metrics)
-        with open(tmp / "episodes.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(rows[0]))
-            w.writeheader()
-            w.writerows(rows)
-        np.savez_compressed(tmp / "timeseries.npz", **{
-            f"{k}_{i}": getattr(tr, k) for i, tr in enumerate(trajs)
-            for k in ("time", "attitude_error", "elastic_energy", "strain", "torque", "reward")},
-            strain_labels=np.array(labels))
-        if spec.plots:
-            plot_timeseries(trajs, root_strain_columns(labels), tmp / "timeseries.png",
-                            f"{spec.env_id} — {metrics['policy']}, {spec.episodes} episodes from seed {spec.seed}")
-        if rerun_final is not None:
-            rerun_tmp = tmp / "recording.rrd"
-            record(spec.env_id, policy, min(spec.rerun_episodes, spec.episodes), spec.seed, rerun_tmp,
-                   spec.env_kwargs, spec.algo, progress=spec.progress)
-            try:   # inside the folder's transaction: a failed move leaves no --out folder
-                rerun_final.parent.mkdir(parents=True, exist_ok=True)
-                shutil.move(rerun_tmp, rerun_final)
-            except OSError as exc:
-                raise AgentsError(f"--rerun {str(rerun_final)!r}: cannot be written "
-                                  f"({exc.strerror or exc})") from None
-            metrics["rerun"] = str(rerun_final)
-            write_json(tmp / "metrics.json", metrics)
 
 
 def evaluate(spec: EvalSpec, log=None) -> dict:
@@ -393,10 +394,12 @@ def evaluate(spec: EvalSpec, log=None) -> dict:
     policy = spec.policy
     if not hasattr(policy, "predict") and str(policy) not in BASELINE_POLICIES and is_model_path(policy):
         policy = load_trained(policy, spec.algo, trust_pickle=spec.trust_pickle)
-    metrics, rows, trajs, labels = _metrics(spec, policy, log)
-    if spec.out is not None:
-        _write_outputs(spec, policy, metrics, rows, trajs, labels)
-    return metrics
+    if spec.out is None:
+        return _metrics(spec, policy, log)[0]
+    with atomic_dir(spec.out, force=spec.force, command="evaluate") as tmp:   # locked while it works
+        results = _metrics(spec, policy, log)
+        _write_outputs(spec, tmp, policy, results)
+    return results[0]
 
 
 def record(env_id: str, policy: Any, episodes: int, seed: int, path: Path, env_kwargs=None, algo=None,

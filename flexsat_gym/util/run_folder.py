@@ -26,7 +26,7 @@ from pathlib import Path
 
 from .files import check_writable
 
-__all__ = ["MARKER", "RunFolderError", "is_run_folder", "check_out", "claim", "check_name", "child",
+__all__ = ["MARKER", "RunFolderError", "is_run_folder", "check_out", "claim", "locked", "check_name", "child",
            "run_folder_of"]
 
 #: the marker file inside every run folder (JSON: the package and the command that wrote it)
@@ -88,23 +88,40 @@ def check_out(out: str | os.PathLike, force: bool, flag: str = "--out") -> Path:
     return out
 
 
-@contextlib.contextmanager
-def _lock(out: Path, flag: str) -> Iterator[None]:
-    """An exclusive lock on ``out`` (a lock file beside it) for the duration of the work."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    path = out.parent / f".{out.name}.lock"
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
+def _acquire(path: Path, out: Path, flag: str) -> int:
+    """An exclusive lock on the lock file ``path``: its descriptor. The lock is on the file that
+    is at ``path`` once locked (a releaser unlinks it while holding it, so a lock taken on an
+    unlinked file is retried)."""
+    while True:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
+            os.close(fd)
             raise RunFolderError(f"{flag} {str(out)!r} is being written by another flexsat command; "
                                  f"wait for it or choose another {flag}") from None
+        try:
+            if os.stat(path).st_ino == os.fstat(fd).st_ino:
+                return fd
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def locked(out: str | os.PathLike, flag: str = "--out") -> Iterator[None]:
+    """An exclusive lock on the output ``out`` (a lock file beside it) while the block runs;
+    ``RunFolderError`` at once when another command holds it."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    path = out.parent / f".{out.name}.lock"
+    fd = _acquire(path, out, flag)
+    try:
         yield
     finally:
-        os.close(fd)
         with contextlib.suppress(OSError):
             os.unlink(path)
+        os.close(fd)
 
 
 def _replace(tmp: Path, out: Path, force: bool, flag: str) -> None:
@@ -125,7 +142,7 @@ def claim(out: str | os.PathLike, force: bool = False, command: str = "run",
     """Yield a new folder to write in; on success it becomes ``out`` (with the marker), on error
     it is removed. ``out`` is checked first (:func:`check_out`) and locked while the work runs."""
     out = check_out(out, force, flag)
-    with _lock(out, flag):
+    with locked(out, flag):
         tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
         umask = os.umask(0)
         os.umask(umask)

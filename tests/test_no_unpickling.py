@@ -137,10 +137,10 @@ def path_taking_callables() -> set[str]:
 NOT_READING_MODELS = {
     "flexsat_gym.agents.progress.stop_requested": "reads a JSON progress file",
     "flexsat_gym.agents.progress.training_callback": "writes a JSON progress file",
-    "flexsat_gym.agents.common.write_json": "writes JSON",
+    "flexsat_gym.agents.outputs.write_json": "writes JSON",
     "flexsat_gym.agents.policies.save_normalizer": "writes an .npz",
     "flexsat_gym.agents.policies.TrainedPolicy": "takes a loaded model object",
-    "flexsat_gym.agents.evaluate.check_spaces": "takes a loaded policy object",
+    "flexsat_gym.agents.policies.check_spaces": "takes a loaded policy object",
     "flexsat_gym.agents.evaluate.rollout": "takes a policy object",
     "flexsat_gym.agents.ars.PairedARS": "takes a policy object",
     "flexsat_gym.envs.episodes.policy_name": "takes a policy object",
@@ -154,6 +154,19 @@ NOT_READING_MODELS = {
     "flexsat_gym.util.files.check_writable": "creates a temporary file to test a folder",
     "flexsat_gym.util.files.check_overwrite": "reads the first bytes of a file",
     "flexsat_gym.envs.env.FlexSatEnv": "rerun_path: a recording written",
+    "flexsat_gym.agents.evaluate.EvalSpec": "holds the spec; evaluate() is exercised",
+    "flexsat_gym.agents.train.TrainSpec": "holds the spec; train() is exercised",
+    "flexsat_gym.agents.train.make_callbacks": "writes logs into a run folder",
+    "flexsat_gym.agents.main_job.main_job": "writes its run folder; loads only the models it trains",
+    "flexsat_gym.agents.wrappers.AgentIO": "takes a policy object",
+    "flexsat_gym.util.files.atomic_write_bytes": "writes a file",
+    "flexsat_gym.util.files.atomic_write_json": "writes a file",
+    "flexsat_gym.util.files.atomic_write_text": "writes a file",
+    "flexsat_gym.util.run_folder.is_run_folder": "looks for the marker file",
+    "flexsat_gym.util.run_folder.run_folder_of": "looks for the marker file",
+    "flexsat_gym.util.yaml_io.YamlDoc": "holds a YAML file's data",
+    "flexsat_gym.util.yaml_io.YamlFileError": "an exception",
+    "flexsat_gym.util.yaml_io.line_of": "looks up a line number",
 }
 
 
@@ -183,10 +196,10 @@ def _venv():
 
 def _exercises(z: Path, tmp: Path) -> dict:
     """``module.name`` -> a call feeding it the crafted model (or its folder / pickle)."""
-    from flexsat_gym.agents import benchmark, common, evaluate, policies, train
+    from flexsat_gym.agents import benchmark, evaluate, hyperparams, policies, train
     from flexsat_gym.cli import main
     from flexsat_gym.envs import config
-    from flexsat_gym.util import resources
+    from flexsat_gym.util import resources, yaml_io
     from flexsat_gym.viz import readback, screenshots, web
 
     pkl = z.with_name("vecnormalize.pkl")
@@ -203,25 +216,25 @@ def _exercises(z: Path, tmp: Path) -> dict:
         "flexsat_gym.agents.policies.run_config": lambda: policies.run_config(z),
         "flexsat_gym.agents.policies.normalizer_path": lambda: policies.normalizer_path(z),
         "flexsat_gym.agents.policies.load_normalizer": lambda: policies.load_normalizer(pkl),
-        "flexsat_gym.agents.evaluate.is_model_path": lambda: evaluate.is_model_path(str(z)),
-        "flexsat_gym.agents.evaluate.resolve":
-            lambda: evaluate.resolve(str(z), _venv(), ENV_ID, algo="ppo"),
+        "flexsat_gym.agents.policies.is_model_path": lambda: policies.is_model_path(str(z)),
         "flexsat_gym.agents.evaluate.evaluate":
-            lambda: evaluate.evaluate(ENV_ID, str(z), episodes=1, out=tmp / "ev", plots=False,
-                                      algo="ppo"),
+            lambda: evaluate.evaluate(evaluate.EvalSpec(ENV_ID, str(z), episodes=1, out=tmp / "ev",
+                                                        plots=False, algo="ppo")),
         "flexsat_gym.agents.evaluate.record":
             lambda: evaluate.record(ENV_ID, str(z), 1, 0, tmp / "r.rrd", algo="ppo",
                                     progress=False),
         "flexsat_gym.agents.evaluate.plot_timeseries": lambda: None,   # writes a plot
         "flexsat_gym.agents.train.train":
-            lambda: train.train(ENV_ID, "ppo", 64, 0, tmp / "tr", resume=str(z), progress=False,
-                                quiet=True),
-        "flexsat_gym.agents.common.YamlFile": lambda: common.YamlFile(z),
-        "flexsat_gym.agents.common.hyperparams_file": lambda: common.hyperparams_file(z),
-        "flexsat_gym.agents.common.resolve_hyperparams":
-            lambda: common.resolve_hyperparams("ppo", ENV_ID, z),
-        "flexsat_gym.agents.benchmark.load_config": lambda: benchmark.load_config(z),
+            lambda: train.train(train.TrainSpec(ENV_ID, "ppo", 64, 0, tmp / "tr", resume=str(z),
+                                                progress=False, quiet=True)),
+        "flexsat_gym.agents.hyperparams.read_config": lambda: hyperparams.read_config(z),
+        "flexsat_gym.agents.hyperparams.hyperparams_file": lambda: hyperparams.hyperparams_file("ppo", z),
+        "flexsat_gym.agents.hyperparams.resolve_hyperparams":
+            lambda: hyperparams.resolve_hyperparams("ppo", ENV_ID, z),
+        "flexsat_gym.agents.benchmark.load_benchmark_config": lambda: benchmark.load_benchmark_config(z),
         "flexsat_gym.envs.config.read_yaml": lambda: config.read_yaml(z),
+        "flexsat_gym.util.yaml_io.read_text": lambda: yaml_io.read_text(z),
+        "flexsat_gym.util.yaml_io.read_yaml_file": lambda: yaml_io.read_yaml_file(z),
         "flexsat_gym.util.resources.config_path": lambda: resources.config_path(z),
         "flexsat_gym.viz.readback.read_rrd": lambda: readback.read_rrd(z),
         "flexsat_gym.viz.readback.RrdContents": lambda: None,   # read_rrd's result
@@ -262,9 +275,14 @@ def test_no_path_taking_callable_unpickles(crafted, variant, tmp_path, capsys):
     for name, call in calls.items():
         if not name.startswith("cli:") and name not in found:
             continue            # gone or renamed: nothing to exercise
-        with warnings.catch_warnings(), contextlib.suppress(BaseException):
+        with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            call()
+            try:
+                call()
+            except TypeError as exc:   # a call this test got wrong would exercise nothing
+                assert not re.search(r"argument|positional|keyword", str(exc)), (name, exc)
+            except BaseException:   # noqa: B036  (refusing the crafted file is the point)
+                pass
         ran.append(name)
         assert not sentinel.exists(), f"{name} ran code from the crafted model"
     assert any(n.startswith("cli:") for n in ran) and len(ran) >= 10

@@ -14,11 +14,12 @@ the fixed-step and reference integrators.
 from .integrators import SimulationDivergedError, simulate
 from .model import DEFAULT_DT, HybridModel, State
 from .modes import cantilever_frequency, cantilever_roots, cantilever_shapes
-from .params import Appendage, Hub, Spacecraft
+from .params import MAX_ELASTIC_COORDINATES, Appendage, Hub, Spacecraft, check_elastic_coordinates
 from .presets import default_spacecraft, kane_beam, kane_spacecraft
 
 __all__ = [
     "Appendage", "Hub", "Spacecraft", "HybridModel", "State", "DEFAULT_DT",
     "SimulationDivergedError", "simulate", "cantilever_frequency", "cantilever_roots",
     "cantilever_shapes", "default_spacecraft", "kane_beam", "kane_spacecraft",
+    "MAX_ELASTIC_COORDINATES", "check_elastic_coordinates",
 ]

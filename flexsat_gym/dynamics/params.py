@@ -32,7 +32,8 @@ import numpy as np
 
 Profile = Union[float, Callable[[np.ndarray], np.ndarray]]  # noqa: UP007 (runtime alias, py3.10)
 
-__all__ = ["Hub", "Appendage", "Spacecraft", "Profile"]
+__all__ = ["Hub", "Appendage", "Spacecraft", "Profile", "MAX_ELASTIC_COORDINATES",
+           "check_elastic_coordinates"]
 
 
 def _positive(owner: str, name: str, value, unit: str, allow_zero: bool = False) -> float:
@@ -256,6 +257,27 @@ class Appendage:
         )
 
 
+#: Most elastic coordinates N (the sum of 2 n_modes over the appendages) a spacecraft may have.
+#: The compiled step handles any N (its cost per step grows with N^2), but building a model grows
+#: with N^3: the generic invariants (:func:`.invariants.compute_invariants`: N^2 3x3 contractions
+#: at every mass point, and the mass points grow with the appendages) and the matrix exponentials
+#: of the exponential integrators (``expm`` of a matrix of order about 8N).  Measured ``gym.make`` time on the
+#: development machine: N = 16: 0.1 s, 48: 0.5 s, 96: 2.8 s, 240 (10 appendages of 12 modes):
+#: 68 s.  At 96 (e.g. 4 appendages of 12 modes, 8 of 6) a make stays within a few seconds.
+MAX_ELASTIC_COORDINATES = 96
+
+
+def check_elastic_coordinates(owner: str, n_modes) -> int:
+    """The total elastic coordinates of appendages with ``n_modes`` modes per direction, or a
+    ValueError naming ``owner`` when it exceeds :data:`MAX_ELASTIC_COORDINATES`."""
+    n = sum(2 * int(m) for m in n_modes)
+    if n > MAX_ELASTIC_COORDINATES:
+        raise ValueError(
+            f"{owner}: {n} elastic coordinates (sum of 2 x n_modes per appendage); at most "
+            f"{MAX_ELASTIC_COORDINATES} (building the model grows with N^3)")
+    return n
+
+
 @dataclass(frozen=True)
 class Spacecraft:
     """A hub with any number of appendages (zero gives a rigid body)."""
@@ -273,6 +295,7 @@ class Spacecraft:
                 raise ValueError(
                     f"Spacecraft.appendages[{i}]: expected an Appendage, found {type(a).__name__}"
                 )
+        check_elastic_coordinates("Spacecraft.appendages", (a.n_modes for a in apps))
         object.__setattr__(self, "appendages", apps)
 
     @property

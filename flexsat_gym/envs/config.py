@@ -35,7 +35,7 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 import numpy as np
 
-from flexsat_gym.dynamics import Appendage, Hub, Spacecraft, default_spacecraft
+from flexsat_gym.dynamics import Appendage, Hub, Spacecraft, check_elastic_coordinates, default_spacecraft
 from flexsat_gym.util.resources import shipped_config
 from flexsat_gym.util.yaml_io import ConfigFileError, YamlError, line_of, read_text
 from flexsat_gym.util.yaml_io import load as load_yaml
@@ -263,6 +263,10 @@ class SpacecraftConfig:
         for i, a in enumerate(apps):
             if not isinstance(a, AppendageConfig):
                 raise _FieldError(f"appendages[{i}]", "an AppendageConfig or mapping", a)
+        try:   # before any model is built: that cost grows with the cube of this total
+            check_elastic_coordinates("appendages", (a.n_modes for a in apps))
+        except ValueError as exc:
+            raise _FieldError("appendages", "", None, message=str(exc).split(": ", 1)[1]) from None
         _set(self, "appendages", apps)
 
     @classmethod

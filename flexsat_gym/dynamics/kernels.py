@@ -30,7 +30,10 @@ the coupling blocks are a constant part ``A = [P; h]`` plus one outer product pe
 packed once and ``S`` needs only a few per-appendage products per state (see :func:`_rhs_blk`).
 
 Compilation is lazy (first call) and cached on disk (``cache=True``): importing the package
-compiles nothing.
+compiles nothing, and the first call of a driver on a machine whose cache lacks it says so on
+stderr (:func:`_first_call`).  Compile time is kept down by compiling each helper once per
+block size: no array-to-array slice assignments (their shape-check error message costs seconds
+to compile) and run-time, not literal, product bounds.
 
 Packed model arrays (built by :func:`pack_model`; layouts are fixed by the ``_I*`` indices):
 
@@ -69,9 +72,11 @@ from numba import njit, prange, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from flexsat_gym.util.progress import CompileNotice
+
 __all__ = ["CompiledModel", "pack_model", "pack_propagators", "run", "run_parallel", "KIND_RHS", "KIND_ETDRK4",
            "KIND_ETD2RK", "PARALLEL_MIN_BATCH", "BLOCK", "work_size",
-           "ETDRK4_SLOTS", "ETD2RK_SLOTS", "THREADING_LAYER"]
+           "ETDRK4_SLOTS", "ETD2RK_SLOTS", "THREADING_LAYER", "COMPILE_SECONDS"]
 
 #: kernel kinds of :func:`run`
 KIND_RHS, KIND_ETDRK4, KIND_ETD2RK = 0, 1, 2
@@ -640,6 +645,15 @@ def _mv_add(P, sc, v, out, d0, e0, L, r0, r1, j0):
                             out[d0 + r, s] = _fma(p, v[e0 + jj, s], out[d0 + r, s])
 
 
+@njit(cache=True, nogil=True, error_model="numpy")
+def _copy(dst, src, L):
+    """``dst[:, :] = src`` for two (nx, L) blocks, as loops: numba's array-to-array slice
+    assignment carries a shape check whose error message alone takes seconds to compile."""
+    for i in range(src.shape[0]):
+        for c in range(L):
+            dst[i, c] = src[i, c]
+
+
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def _step_blk(kind, x, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, props, pscal,
               d0, e0, out, st, rw, L):
@@ -661,59 +675,63 @@ def _step_blk(kind, x, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, pr
     tmp = st[8]
     N = (nx - e0) // 2
     nd = nx - d0
+    # row and column bounds of the products as run-time integers (not literals): one machine
+    # code of _mv_add per block size instead of one per combination of constant bounds
+    zero = d0 - d0
+    six = zero + 6
     # the products with a state use all of a propagator; the eta rows of every N_s are exactly
     # zero (f and L y share them: eta_dot), so the products with an N_s (or a combination of
     # them) skip the eta columns
     for s in range(n_stages):
         y = st[s]
         if s == 0:
-            y[:, :] = x
+            _copy(y, x, L)
         elif kind == 1:
             if s == 1:
                 tmp[:, :] = 0.0
-                _mv_add(props[1], pscal[1], x, tmp, d0, e0, L, 0, nd, 0)          # e^{hL/2} u, kept for y2
-                y[:, :] = tmp
-                _mv_add(props[2], pscal[2], st[4], y, d0, e0, L, 0, nd, N)
+                _mv_add(props[1], pscal[1], x, tmp, d0, e0, L, zero, nd, zero)          # e^{hL/2} u, kept for y2
+                _copy(y, tmp, L)
+                _mv_add(props[2], pscal[2], st[4], y, d0, e0, L, zero, nd, N)
             elif s == 2:
-                y[:, :] = tmp
-                _mv_add(props[2], pscal[2], st[5], y, d0, e0, L, 0, nd, N)
+                _copy(y, tmp, L)
+                _mv_add(props[2], pscal[2], st[5], y, d0, e0, L, zero, nd, N)
             else:
                 y[:, :] = 0.0
-                _mv_add(props[1], pscal[1], st[1], y, d0, e0, L, 0, nd, 0)
+                _mv_add(props[1], pscal[1], st[1], y, d0, e0, L, zero, nd, zero)
                 for i in range(nx):
                     for c in range(L):
                         tmp[i, c] = 2.0 * st[6, i, c] - st[4, i, c]
-                _mv_add(props[2], pscal[2], tmp, y, d0, e0, L, 0, nd, N)
+                _mv_add(props[2], pscal[2], tmp, y, d0, e0, L, zero, nd, N)
         else:
             y[:, :] = 0.0
-            _mv_add(props[0], pscal[0], x, y, d0, e0, L, 0, nd, 0)
-            _mv_add(props[1], pscal[1], st[4], y, d0, e0, L, 0, nd, N)
+            _mv_add(props[0], pscal[0], x, y, d0, e0, L, zero, nd, zero)
+            _mv_add(props[1], pscal[1], st[4], y, d0, e0, L, zero, nd, N)
         f = st[4 + s]
         _rhs_blk(y, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, f, rw, L)
         if kind != 0:          # N(y) = f(y) + (-L) y; its eta rows: eta_dot - eta_dot = 0
-            _mv_add(props[kL], 0.0, y, f, d0, e0, L, 0, 6, 0)
-            _mv_add(props[kL], 0.0, y, f, d0, e0, L, 6 + N, nd, 0)
+            _mv_add(props[kL], 0.0, y, f, d0, e0, L, zero, six, zero)
+            _mv_add(props[kL], 0.0, y, f, d0, e0, L, six + N, nd, zero)
             for i in range(e0, e0 + N):
                 for c in range(L):
                     f[i, c] = f[i, c] - y[i + N, c]
     if kind == 0:
-        out[:, :] = st[4]
+        _copy(out, st[4], L)
         return
     if kind == 1:
         out[:, :] = 0.0
-        _mv_add(props[0], pscal[0], x, out, d0, e0, L, 0, nd, 0)
-        _mv_add(props[3], pscal[3], st[4], out, d0, e0, L, 0, nd, N)
+        _mv_add(props[0], pscal[0], x, out, d0, e0, L, zero, nd, zero)
+        _mv_add(props[3], pscal[3], st[4], out, d0, e0, L, zero, nd, N)
         for i in range(nx):
             for c in range(L):
                 tmp[i, c] = st[5, i, c] + st[6, i, c]
-        _mv_add(props[4], pscal[4], tmp, out, d0, e0, L, 0, nd, N)
-        _mv_add(props[5], pscal[5], st[7], out, d0, e0, L, 0, nd, N)
+        _mv_add(props[4], pscal[4], tmp, out, d0, e0, L, zero, nd, N)
+        _mv_add(props[5], pscal[5], st[7], out, d0, e0, L, zero, nd, N)
     else:
-        out[:, :] = st[1]
+        _copy(out, st[1], L)
         for i in range(nx):
             for c in range(L):
                 tmp[i, c] = st[5, i, c] - st[4, i, c]
-        _mv_add(props[2], pscal[2], tmp, out, d0, e0, L, 0, nd, N)
+        _mv_add(props[2], pscal[2], tmp, out, d0, e0, L, zero, nd, N)
     if flags[0] == 4:   # quaternion attitude: renormalise
         for c in range(L):
             n = np.sqrt(out[3, c] * out[3, c] + out[4, c] * out[4, c] + out[5, c] * out[5, c]
@@ -843,11 +861,34 @@ class CompiledModel:
         args = (kind, X, tq, F, Q, *self.arrays, props, pscal, self.d0, self.e0, out)
         if B >= PARALLEL_MIN_BATCH:
             _choose_threading_layer()
+            work = self._work(numba.config.NUMBA_NUM_THREADS, BLOCK)
             with _parallel_lock:
-                run_parallel(*args, *self._work(numba.config.NUMBA_NUM_THREADS, BLOCK))
+                if run_parallel in _called:
+                    run_parallel(*args, *work)
+                else:
+                    _first_call(run_parallel, args + work)
         else:
             work = self._work1.get(threading.get_ident())
             if work is None:
                 work = self._work1[threading.get_ident()] = self._work(0, 1)
-            run(*args, *work)
+            if run in _called:
+                run(*args, *work)
+            else:
+                _first_call(run, args + work)
         return out
+
+
+#: approximate first-ever compile time of each driver [s] (2-core development machine), told
+#: by the compile notice
+COMPILE_SECONDS = {"run": 14.0, "run_parallel": 40.0}
+# the drivers called once in this process (compiled or loaded from the cache)
+_called: set = set()
+
+
+def _first_call(driver, args: tuple) -> None:
+    """The first call of ``driver`` in this process, with a notice on stderr when numba has to
+    compile it (:class:`flexsat_gym.util.progress.CompileNotice`)."""
+    name = getattr(driver, "py_func", driver).__name__
+    with CompileNotice("the physics kernels", ((driver, COMPILE_SECONDS[name]),)):
+        driver(*args)
+    _called.add(driver)

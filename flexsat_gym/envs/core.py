@@ -28,9 +28,10 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from flexsat_gym.dynamics import HybridModel
+from flexsat_gym.dynamics import HybridModel, kernels
 from flexsat_gym.dynamics.integrators import SimulationDivergedError, describe_component
 from flexsat_gym.dynamics.rotations import quat_multiply
+from flexsat_gym.util.progress import CompileNotice
 
 from . import step_kernels
 from .actuator import Actuator
@@ -68,6 +69,11 @@ def left_product_matrix(p: np.ndarray) -> np.ndarray:
     B = p.shape[0]
     E = np.eye(4)
     return np.stack([quat_multiply(p, np.broadcast_to(E[j], (B, 4))) for j in range(4)], axis=2)
+
+
+# the kinds of core (single or batch physics driver) that stepped in this process: their
+# kernels are compiled, so their resets and steps skip the compile notice
+_WARM: set = set()
 
 
 class _ModelEntry:
@@ -236,6 +242,25 @@ class FlexSatCore:
     def reset(self, idx: Sequence[int], rngs: Sequence[np.random.Generator],
               options: Mapping | None = None):
         """Reset envs ``idx`` (env ``idx[j]`` draws from ``rngs[j]``); returns their (obs, info)."""
+        if self._path_key() in _WARM:
+            return self._reset(idx, rngs, options)
+        with self._compile_notice(step_kernels.sense):
+            return self._reset(idx, rngs, options)
+
+    def _path_key(self) -> bool:
+        """Which physics driver this core's steps use: the batch one (True) or the single one."""
+        return self.B >= kernels.PARALLEL_MIN_BATCH
+
+    def _compile_notice(self, *env_kernels) -> CompileNotice:
+        """A notice on stderr while numba compiles what the first reset or step of this kind of
+        core needs (the first run on a machine; silent when its cache holds the code)."""
+        driver = kernels.run_parallel if self._path_key() else kernels.run
+        name = "run_parallel" if self._path_key() else "run"
+        pairs = [(k, step_kernels.COMPILE_SECONDS[k.__name__]) for k in env_kernels]
+        return CompileNotice("the physics and env kernels",
+                             [*pairs, (driver, kernels.COMPILE_SECONDS[name])])
+
+    def _reset(self, idx, rngs, options):
         if options is not None and not isinstance(options, Mapping):
             raise TypeError(f"reset options: expected a dict (keys {', '.join(RESET_OPTIONS)}), found "
                             f"{type(options).__name__}: {options!r}")
@@ -372,6 +397,15 @@ class FlexSatCore:
     # ----------------------------------------------------------------- step
     def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator],
              active: np.ndarray | None = None):
+        """Advance all envs by one control step (see :meth:`_step`)."""
+        if self._path_key() in _WARM:
+            return self._step(action, rngs, active)
+        with self._compile_notice(step_kernels.actuate, step_kernels.post_step):
+            out = self._step(action, rngs, active)
+        _WARM.add(self._path_key())
+        return out
+
+    def _step(self, action, rngs, active):
         """Advance all envs by one control step with validated actions (B, 3) in [-1, 1].
 
         ``active``: envs that really step (the others are about to be reset by the vector env's

@@ -57,6 +57,9 @@ BAD_NONFINITE, BAD_FAST, BAD_STRAIN, BAD_REWARD = 1, 2, 4, 8
 STATUS_SHIFT = 4
 
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
+#: approximate first-ever compile time of the kernels a reset or step calls first [s] (2-core
+#: development machine), told by the compile notice of :class:`flexsat_gym.envs.core.FlexSatCore`
+COMPILE_SECONDS = {"sense": 4.0, "actuate": 1.0, "post_step": 2.0}
 
 
 def reward_params(cfg, n_strain: int) -> np.ndarray:
@@ -214,8 +217,11 @@ def modal_energy(eta, eta_dot, Mee, K, out):
     cols = np.zeros((3, n, 2), dtype=np.int64)
     cols[1:, :, 1] = n                               # dense
     for b in range(eta.shape[0]):
-        z[:n] = eta[b]
-        z[n:] = eta_dot[b]
+        # element loops, not slice assignments: numba's array-to-array slice assignment
+        # carries a shape check whose error message alone takes seconds to compile
+        for i in range(n):
+            z[i] = eta[b, i]
+            z[n + i] = eta_dot[b, i]
         out[b] = _modal_energy(z, Mee, K, 0, n, n, cols)
 
 

@@ -2,17 +2,24 @@
 :mod:`flexsat_gym.agents.progress`): steps done of the total, steps/s and ETA.
 
 In a terminal the line is redrawn in place; otherwise (a log file, CI) a line is printed at
-least every ``interval`` seconds. Standard library only, so every sub-package may use it."""
+least every ``interval`` seconds.  :class:`CompileNotice` says on stderr when numba is about to
+compile kernels that its on-disk cache does not hold yet (the first run on a machine).  Standard
+library only, so every sub-package may use it."""
 
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TextIO
 
-__all__ = ["Meter", "duration", "format_row"]
+__all__ = ["Meter", "duration", "format_row", "CompileNotice", "QUIET_COMPILE_ENV", "cache_is_cold"]
+
+#: set to 1 to silence :class:`CompileNotice`
+QUIET_COMPILE_ENV = "FLEXSAT_QUIET_COMPILE"
 
 
 def duration(s: float | None) -> str:
@@ -89,3 +96,76 @@ class Meter(contextlib.AbstractContextManager):
             self.stream.write(("\r\x1b[2K" if self.tty else "") + end + "\n")
             self.stream.flush()
             self.shown = False
+
+
+def cache_is_cold(dispatcher) -> bool | None:
+    """Whether calling numba ``dispatcher`` will compile it: ``False`` when it is compiled in
+    this process or its on-disk cache index holds code for this machine, ``True`` when that
+    index is missing, stale (numba drops an index whose source file changed) or for another
+    CPU, ``None`` when that cannot be told (no cache, another numba layout)."""
+    if not hasattr(dispatcher, "py_func"):        # not a numba dispatcher (e.g. NUMBA_DISABLE_JIT)
+        return False
+    if dispatcher.signatures:
+        return False
+    try:
+        index = dispatcher._cache._cache_file._load_index()
+        magic = dispatcher.targetctx.codegen().magic_tuple()
+    except Exception:                              # noqa: BLE001 (numba internals: unknown, not an error)
+        return None
+    return not any(isinstance(k, tuple) and len(k) > 1 and k[1] == magic for k in index)
+
+
+class CompileNotice(contextlib.AbstractContextManager):
+    """Around the first call of numba kernels: if one of ``kernels`` (pairs of a dispatcher and
+    its approximate compile time [s]) is not cached for this machine, one line on stderr says
+    what compiles, that it happens once and about how long it takes, and a second line the
+    time it took.  Silent when the cache is warm, inside another notice, or with
+    ``FLEXSAT_QUIET_COMPILE=1``.  When the cache cannot be inspected, the line comes only if the
+    call is still running after ``after_s`` seconds."""
+
+    _showing = 0   # notices shown or pending: one inside them says nothing more
+    _lock = threading.Lock()
+
+    def __init__(self, what: str, kernels: Sequence[tuple[object, float]], stream: TextIO | None = None,
+                 after_s: float = 1.0) -> None:
+        self.what, self.kernels, self.after_s = what, tuple(kernels), float(after_s)
+        self.stream = stream
+        self.shown = False
+        self.timer: threading.Timer | None = None
+
+    def _say(self, estimate: float) -> None:
+        with CompileNotice._lock:
+            if self.shown is None:                 # the call returned first
+                return
+            print(f"flexsat_gym: compiling {self.what} for this machine (once; cached afterwards, "
+                  f"about {duration(estimate)})...", file=self.stream or sys.stderr, flush=True)
+            self.shown = True
+
+    def __enter__(self) -> CompileNotice:
+        self.t0 = time.monotonic()
+        self.counted = False
+        if CompileNotice._showing or os.environ.get(QUIET_COMPILE_ENV, "").strip() not in ("", "0"):
+            return self
+        cold = [(cache_is_cold(d), s) for d, s in self.kernels]
+        estimate = sum(s for c, s in cold if c is not False)
+        if any(c for c, _ in cold) or any(c is None for c, _ in cold):
+            with CompileNotice._lock:
+                CompileNotice._showing += 1
+            self.counted = True
+        if any(c for c, _ in cold):
+            self._say(estimate)
+        elif self.counted:
+            self.timer = threading.Timer(self.after_s, self._say, (estimate,))
+            self.timer.daemon = True
+            self.timer.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.timer is not None:
+            self.timer.cancel()
+        with CompileNotice._lock:
+            CompileNotice._showing -= self.counted
+            shown, self.shown = self.shown, None
+        if shown:
+            print(f"flexsat_gym: compiled {self.what} in {time.monotonic() - self.t0:.1f} s",
+                  file=self.stream or sys.stderr, flush=True)

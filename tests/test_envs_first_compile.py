@@ -165,3 +165,14 @@ def test_uninspectable_cache_tells_only_a_call_still_running(monkeypatch):
     with CompileNotice("slow", [(_Dispatcher(inspectable=False), 1.0)], stream=s, after_s=0.05):
         time.sleep(0.4)
     assert [ln.split()[1] for ln in s.getvalue().splitlines()] == ["compiling", "compiled"]
+
+
+def test_a_kernel_that_may_not_be_called_counts_in_the_estimate_only(monkeypatch):
+    monkeypatch.delenv(QUIET_COMPILE_ENV, raising=False)
+    warm = _Dispatcher({(("sig",), _Dispatcher.MAGIC, "stamp"): "f"})
+    s = io.StringIO()
+    with CompileNotice("k", [(warm, 1.0)], stream=s, also=[(_Dispatcher(), 30.0)]):
+        pass
+    assert s.getvalue() == ""
+    with CompileNotice("k", [(_Dispatcher(), 1.0)], stream=s, also=[(_Dispatcher(), 30.0)]):
+        assert "about 31s" in s.getvalue()

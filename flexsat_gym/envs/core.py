@@ -253,12 +253,14 @@ class FlexSatCore:
 
     def _compile_notice(self, *env_kernels) -> CompileNotice:
         """A notice on stderr while numba compiles what the first reset or step of this kind of
-        core needs (the first run on a machine; silent when its cache holds the code)."""
+        core needs (the first run on a machine; silent when its cache holds the code).  The
+        physics driver counts in the estimate only: whether a step uses the batch or the
+        single-state driver depends on its model groups, and the driver has its own notice."""
         driver = kernels.run_parallel if self._path_key() else kernels.run
         name = "run_parallel" if self._path_key() else "run"
         pairs = [(k, step_kernels.COMPILE_SECONDS[k.__name__]) for k in env_kernels]
-        return CompileNotice("the physics and env kernels",
-                             [*pairs, (driver, kernels.COMPILE_SECONDS[name])])
+        return CompileNotice("the physics and env kernels", pairs,
+                             also=[(driver, kernels.COMPILE_SECONDS[name])])
 
     def _reset(self, idx, rngs, options):
         if options is not None and not isinstance(options, Mapping):

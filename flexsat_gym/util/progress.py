@@ -121,14 +121,18 @@ class CompileNotice(contextlib.AbstractContextManager):
     what compiles, that it happens once and about how long it takes, and a second line the
     time it took.  Silent when the cache is warm, inside another notice, or with
     ``FLEXSAT_QUIET_COMPILE=1``.  When the cache cannot be inspected, the line comes only if the
-    call is still running after ``after_s`` seconds."""
+    call is still running after ``after_s`` seconds.  ``also``: kernels the call may compile
+    too (pairs as in ``kernels``), counted in the estimate when cold but never a reason for the
+    line by themselves (a kernel that is not called stays cold: it must not bring the line
+    back in every process)."""
 
     _showing = 0   # notices shown or pending: one inside them says nothing more
     _lock = threading.Lock()
 
     def __init__(self, what: str, kernels: Sequence[tuple[object, float]], stream: TextIO | None = None,
-                 after_s: float = 1.0) -> None:
+                 after_s: float = 1.0, also: Sequence[tuple[object, float]] = ()) -> None:
         self.what, self.kernels, self.after_s = what, tuple(kernels), float(after_s)
+        self.also = tuple(also)
         self.stream = stream
         self.shown = False
         self.timer: threading.Timer | None = None
@@ -148,6 +152,7 @@ class CompileNotice(contextlib.AbstractContextManager):
             return self
         cold = [(cache_is_cold(d), s) for d, s in self.kernels]
         estimate = sum(s for c, s in cold if c is not False)
+        estimate += sum(s for d, s in self.also if cache_is_cold(d) is not False)
         if any(c for c, _ in cold) or any(c is None for c, _ in cold):
             with CompileNotice._lock:
                 CompileNotice._showing += 1

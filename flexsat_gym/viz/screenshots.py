@@ -30,9 +30,9 @@ __all__ = ["TASKS", "PolicyResolver", "check_outputs", "record_task", "take_scre
 #: ``resolve(policy name, env) -> (policy object, name)``: how the caller builds a policy.
 PolicyResolver = Callable[[str, Any], tuple[Any, str]]
 
-#: (env id, policy, file stem, earliest time [s] of the screenshot) of each screenshot: the
-#: screenshot shows the largest tip deflection from that time on (a free vibration's largest is
-#: its initial condition, so that one is taken a second in, with some history in the plots)
+#: Each screenshot's env id, policy name, file stem and earliest time [s]: the screenshot shows
+#: the largest tip deflection from that time on (a free vibration's largest is its initial
+#: condition, so that one is taken a second in, with some history in the plots).
 TASKS = {
     "vibration": ("FlexSat-Vibration-v0", "zero", "viz_vibration", 1.0),
     "slew": ("FlexSat-Slew-v0", "pd", "viz_slew", 0.0),

@@ -29,6 +29,7 @@ import json
 import os
 import pickle
 import re
+import shlex
 import sys
 import warnings
 import zipfile
@@ -40,6 +41,7 @@ from gymnasium import spaces
 
 from flexsat_gym.control import make_baseline
 from flexsat_gym.envs.episodes import policy_name
+from flexsat_gym.util.run_folder import MARKER, is_run_folder
 from flexsat_gym.util.yaml_io import YamlFileError, read_yaml_file
 
 from .algorithms import ALGO_ALIASES, ALGOS, algo_class
@@ -52,7 +54,9 @@ __all__ = [
     "TrainedPolicy", "ObsNormalizer", "load_trained", "load_model", "model_algo",
     "normalizer_path", "save_normalizer", "load_normalizer", "restore_vec_normalize",
     "parse_policy_kwargs", "ACTIVATIONS", "NORMALIZER_FILE", "resolve_policy", "is_model_path",
-    "check_spaces", "policy_observation_space",
+    "check_spaces", "policy_observation_space", "model_run_folder", "run_config", "run_config_file",
+    "declared_normalize", "missing_normalizer", "MAX_DATA_BYTES", "MAX_PTH_BYTES", "MAX_OTHER_BYTES",
+    "MAX_MODEL_BYTES", "MAX_SPACE_ELEMENTS",
 ]
 
 #: normalisation statistics of a run (plain arrays)
@@ -189,14 +193,55 @@ def load_normalizer(path: str | os.PathLike, trust_pickle: bool = False) -> dict
                 "ret_var": vn.ret_rms.var, "ret_count": vn.ret_rms.count,
                 **{k: getattr(vn, k) for k in _NORM_SETTINGS}}
     try:
+        _check_npz(p)
         with np.load(p, allow_pickle=False) as z:
             out = {k: z[k] for k in z.files}
     except (OSError, ValueError, zipfile.BadZipFile) as exc:
-        raise AgentsError(f"{p}: not a normalisation-statistics file ({exc})") from None
+        raise AgentsError(f"{p}: not a normalisation-statistics file ({_one_line(exc)})") from None
     missing = [k for k in ("obs_mean", "obs_var", *_NORM_SETTINGS) if k not in out]
     if missing:
         raise AgentsError(f"{p}: normalisation statistics lack {', '.join(missing)}")
+    _check_stats(out, p)
     return out
+
+
+def _check_npz(p: Path) -> None:
+    """AgentsError when a member of the ``.npz`` declares more bytes or elements than a
+    statistics file holds (read from the zip directory and the array headers: nothing is
+    allocated)."""
+    with zipfile.ZipFile(p) as z:
+        for info in z.infolist():
+            if info.file_size > MAX_DATA_BYTES:
+                raise AgentsError(f"{p}: its entry {info.filename!r} declares {info.file_size} bytes, "
+                                  f"more than the {MAX_DATA_BYTES} a statistics file may hold")
+            with z.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                shape = _npy_shape(f, version)
+            if int(np.prod([float(n) for n in shape])) > MAX_SPACE_ELEMENTS:
+                raise AgentsError(f"{p}: its entry {info.filename.removesuffix('.npy')!r} declares the "
+                                  f"shape {shape}, more than {MAX_SPACE_ELEMENTS} elements")
+
+
+def _npy_shape(f, version) -> tuple:
+    reader = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+    return tuple(reader(f)[0])
+
+
+def _check_stats(stats: dict, p: Path) -> None:
+    """AgentsError naming the entry unless the statistics are a 1-D float mean and variance of
+    one size and scalar settings."""
+    for k in ("obs_mean", "obs_var"):
+        a = stats[k]
+        if a.ndim != 1 or a.size == 0 or a.dtype.kind not in "fiu":
+            raise AgentsError(f"{p}: its entry {k!r}: expected a 1-D array of numbers, found shape "
+                              f"{a.shape} of {a.dtype}")
+    if stats["obs_mean"].shape != stats["obs_var"].shape:
+        raise AgentsError(f"{p}: its entries 'obs_mean' {stats['obs_mean'].shape} and 'obs_var' "
+                          f"{stats['obs_var'].shape}: expected one shape")
+    for k in (*_NORM_SETTINGS, "obs_count", "ret_count"):
+        if k in stats and (stats[k].ndim != 0 or stats[k].dtype.kind not in "fiub"):
+            raise AgentsError(f"{p}: its entry {k!r}: expected a single number, found shape "
+                              f"{stats[k].shape} of {stats[k].dtype}")
 
 
 def _obs_normalizer(stats: dict) -> ObsNormalizer:
@@ -237,16 +282,56 @@ def normalizer_path(model_path: Path) -> Path | None:
 
 
 # --------------------------------------------------------------------------- SB3 models
+#: the most bytes a model.zip member may declare (uncompressed) before any is inflated: the
+#: ``data`` JSON, each ``*.pth`` (weights, optimizer state), every other member; and all together
+MAX_DATA_BYTES = 10 * 2**20
+MAX_PTH_BYTES = 512 * 2**20
+MAX_OTHER_BYTES = 2**20
+MAX_MODEL_BYTES = 2 * 2**30
+#: the most elements a space of a model (or an array of a statistics file) may declare
+MAX_SPACE_ELEMENTS = 10**6
+#: the floating dtypes a model's Box space may declare
+BOX_DTYPES = ("float16", "float32", "float64")
+
+
+def _member_bound(name: str) -> int:
+    if name == "data":
+        return MAX_DATA_BYTES
+    return MAX_PTH_BYTES if name.endswith(".pth") else MAX_OTHER_BYTES
+
+
+def _check_members(z: zipfile.ZipFile, path: Path) -> None:
+    """AgentsError when a member of the model.zip declares more bytes than its bound (read from
+    the zip's directory: nothing is inflated)."""
+    total = 0
+    for info in z.infolist():
+        bound = _member_bound(info.filename)
+        if info.file_size > bound:
+            raise AgentsError(f"policy {str(path)!r}: its member {info.filename!r} declares "
+                              f"{info.file_size} bytes, more than the {bound} a model file may hold")
+        total += info.file_size
+    if total > MAX_MODEL_BYTES:
+        raise AgentsError(f"policy {str(path)!r}: its members declare {total} bytes in all, more "
+                          f"than the {MAX_MODEL_BYTES} a model file may hold")
+
+
 def _zip_data(path: Path) -> dict:
     try:
         with zipfile.ZipFile(path) as z:
+            _check_members(z, path)
             data = json.loads(z.read("data"))
-    except (OSError, KeyError, ValueError, zipfile.BadZipFile) as exc:
-        raise AgentsError(f"policy {str(path)!r}: not a Stable-Baselines3 model file ({exc})") \
-            from None
+    except (OSError, KeyError, ValueError, RecursionError, zipfile.BadZipFile) as exc:
+        raise AgentsError(f"policy {str(path)!r}: not a Stable-Baselines3 model file "
+                          f"({_one_line(exc)})") from None
     if not isinstance(data, dict):
         raise AgentsError(f"policy {str(path)!r}: not a Stable-Baselines3 model file")
     return data
+
+
+def _one_line(exc: BaseException, limit: int = 300) -> str:
+    """An exception's message on one line, at most ``limit`` characters."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def model_algo(path: str | os.PathLike) -> str | None:
@@ -285,12 +370,31 @@ def _safe_class(entry: dict, candidates, key: str, path: Path):
                       f"file, pass --trust-pickle")
 
 
+def _space_shape(entry: dict, key: str, path: Path) -> tuple[int, ...]:
+    """The declared ``_shape`` of a space entry: a non-empty list of positive integers with at
+    most :data:`MAX_SPACE_ELEMENTS` elements in all."""
+    shape = entry.get("_shape")
+    ok = isinstance(shape, list) and shape and all(isinstance(n, int) and not isinstance(n, bool)
+                                                   and n > 0 for n in shape)
+    if not ok:
+        raise AgentsError(f"policy {str(path)!r}: its {key}._shape: expected a list of positive "
+                          f"integers, found {str(shape)[:80]!r}")
+    if int(np.prod([float(n) for n in shape])) > MAX_SPACE_ELEMENTS:
+        raise AgentsError(f"policy {str(path)!r}: its {key}._shape {tuple(shape)} has more than "
+                          f"{MAX_SPACE_ELEMENTS} elements")
+    return tuple(shape)
+
+
 def _box(entry: dict, key: str, path: Path, given=None):
-    shape = tuple(entry.get("_shape") or ())
-    dtype = np.dtype(str(entry.get("dtype", "float32")))
-    if "gymnasium.spaces.box.Box" not in str(entry.get(":type:", "")) or not shape:
+    if "gymnasium.spaces.box.Box" not in str(entry.get(":type:", "")) or "_shape" not in entry:
         raise AgentsError(f"policy {str(path)!r}: {key} is not a Box space; only Box spaces "
                           f"are loaded without unpickling (or pass --trust-pickle)")
+    shape = _space_shape(entry, key, path)
+    dtype = entry.get("dtype", "float32")
+    if dtype not in BOX_DTYPES:
+        raise AgentsError(f"policy {str(path)!r}: its {key}.dtype: expected one of "
+                          f"{', '.join(BOX_DTYPES)}, found {str(dtype)[:40]!r}")
+    dtype = np.dtype(dtype)
     if given is not None:
         if tuple(given.shape) != shape:
             raise AgentsError(f"policy {str(path)!r}: the model's {key} has shape {shape}, the "
@@ -353,7 +457,7 @@ def _custom_objects(data: dict, algo: str, path: Path, hyperparams: dict, obs_sp
         elif key == "target_entropy":   # TQC stores its numpy scalar pickled
             v = hyperparams.get(key, "auto")
             if v == "auto":   # the algorithm's own rule: -dim(action space)
-                v = -float(np.prod((data.get("action_space") or {}).get("_shape") or ()))
+                v = -float(np.prod(_space_shape(data.get("action_space") or {}, "action_space", path)))
             out[key] = float(v)
         elif key in ("_last_obs", "_last_original_obs", "_last_episode_starts",
                      "ep_info_buffer", "ep_success_buffer", "action_noise"):
@@ -363,6 +467,57 @@ def _custom_objects(data: dict, algo: str, path: Path, hyperparams: dict, obs_sp
                               f"this loader does not supply; if you trust the file, pass "
                               f"--trust-pickle")
     return out
+
+
+def _saved_weights(path: Path) -> dict:
+    """``policy.pth`` of a model.zip: its tensors (read by torch with ``weights_only=True``)."""
+    import io
+
+    import torch  # the train extra
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            if "policy.pth" not in z.namelist():
+                return {}
+            state = torch.load(io.BytesIO(z.read("policy.pth")), map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001  (corrupt member, not a state dict, ...)
+        raise AgentsError(f"policy {str(path)!r}: its policy.pth cannot be read as network weights "
+                          f"({_one_line(exc)})") from None
+    if not isinstance(state, dict):
+        raise AgentsError(f"policy {str(path)!r}: its policy.pth holds no network weights")
+    return state
+
+
+def _layer_chains(state: dict) -> list[list[int]]:
+    """The output widths of each chain of linear layers in a state dict (``prefix.<i>.weight``
+    with 2-D weights, in layer order)."""
+    chains: dict[str, dict[int, int]] = {}
+    for key, t in state.items():
+        m = re.fullmatch(r"(.*)\.(\d+)\.weight", str(key))
+        if m and getattr(t, "ndim", 0) == 2:
+            chains.setdefault(m.group(1), {})[int(m.group(2))] = int(t.shape[0])
+    return [[w for _, w in sorted(c.items())] for c in chains.values()]
+
+
+def _check_net_arch(data: dict, path: Path) -> None:
+    """AgentsError, before any network is built, when a hidden-layer list of the model's
+    ``policy_kwargs.net_arch`` matches no chain of saved linear layers (a network that could
+    not take the saved weights, however large it would be)."""
+    kwargs = data.get("policy_kwargs")
+    arch = kwargs.get("net_arch") if isinstance(kwargs, dict) else None
+    if arch is None:
+        return
+    lists = list(arch.values()) if isinstance(arch, dict) else [arch]
+    if not all(isinstance(a, list) and all(isinstance(n, int) and not isinstance(n, bool) for n in a)
+               for a in lists):
+        raise AgentsError(f"policy {str(path)!r}: its policy_kwargs.net_arch: expected a list of layer "
+                          f"widths (or a mapping of such lists), found {str(arch)[:80]!r}")
+    chains = _layer_chains(_saved_weights(path))
+    for a in lists:
+        if a and not any(c[:len(a)] == a for c in chains):
+            raise AgentsError(f"policy {str(path)!r}: its policy_kwargs.net_arch {a} does not match "
+                              f"the saved weights (layers of widths {sorted(chains)[:4]}); the model "
+                              f"file is inconsistent")
 
 
 def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, act_space=None,
@@ -376,17 +531,20 @@ def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, 
         warnings.warn(f"loading {p} with --trust-pickle: SB3 unpickles the objects it holds",
                       stacklevel=2)
         custom = {}
+        _zip_data(p)        # the declared sizes are checked all the same
     else:
         if env is not None:
             obs_space, act_space = env.observation_space, env.action_space
-        custom = _custom_objects(_zip_data(p), algo, p, hyperparams or {}, obs_space, act_space)
+        data = _zip_data(p)
+        custom = _custom_objects(data, algo, p, hyperparams or {}, obs_space, act_space)
+        _check_net_arch(data, p)
     try:
         return cls.load(str(p), env=env, device=device, custom_objects=custom)
     except AgentsError:
         raise
     except Exception as exc:  # noqa: BLE001  (corrupt zip, wrong algorithm, ...)
         raise AgentsError(f"policy {str(p)!r}: cannot be loaded as a {algo.upper()} model "
-                          f"({exc})") from None
+                          f"({_one_line(exc)})") from None
 
 
 # --------------------------------------------------------------------------- policies
@@ -501,16 +659,76 @@ def _max_steps(env) -> int | None:
     return None
 
 
-def run_config(model_path: Path) -> dict:
-    """The ``config.yaml`` of the run a model belongs to (beside it or one folder up), or {}."""
-    for cand in (model_path.parent / "config.yaml", model_path.parent.parent / "config.yaml"):
-        if cand.exists():
-            try:
-                run = read_yaml_file(cand).data
-            except YamlFileError:
-                return {}
-            return run if isinstance(run, dict) else {}
-    return {}
+#: the folder inside a run folder that holds its checkpoints
+CHECKPOINTS = "checkpoints"
+
+
+def model_run_folder(model_path: str | os.PathLike) -> Path | None:
+    """The run folder a model file belongs to: the marked folder
+    (:data:`flexsat_gym.util.run_folder.MARKER`) that holds it, or that holds the
+    ``checkpoints/`` folder holding it; None for a bare model.  No other folder is looked at.
+    A folder there that holds a ``config.yaml`` but no marker (a run of an older version, or a
+    config that is not this model's) is an AgentsError saying how to mark it."""
+    p = Path(model_path)
+    folder = p.parent
+    if folder.name == CHECKPOINTS and not is_run_folder(folder) and not (folder / "config.yaml").exists():
+        folder = folder.parent
+    if is_run_folder(folder):
+        return folder
+    if (folder / "config.yaml").exists():
+        raise AgentsError(f"policy {str(p)!r}: {str(folder)!r} holds a config.yaml but is not a marked run "
+                          f"folder (no {MARKER}), so it is not applied; if it is the run that saved this "
+                          f"model, mark it (touch {shlex.quote(str(folder / MARKER))}), else move the model "
+                          f"out of it to load it bare")
+    return None
+
+
+def run_config_file(model_path: str | os.PathLike) -> Path | None:
+    """The ``config.yaml`` of the run a model belongs to (:func:`model_run_folder`), or None."""
+    folder = model_run_folder(model_path)
+    if folder is None or not (folder / "config.yaml").exists():
+        return None
+    return folder / "config.yaml"
+
+
+def run_config(model_path: str | os.PathLike) -> dict:
+    """The ``config.yaml`` of the run a model belongs to (:func:`model_run_folder`), or {} for a
+    bare model; AgentsError naming the file when it cannot be read or is not a mapping."""
+    cfg = run_config_file(model_path)
+    if cfg is None:
+        return {}
+    try:
+        run = read_yaml_file(cfg).data
+    except YamlFileError as exc:
+        raise AgentsError(f"policy {str(model_path)!r}: its run's {exc}") from None
+    if not isinstance(run, dict):
+        raise AgentsError(f"policy {str(model_path)!r}: its run's {cfg}: expected a mapping")
+    return run
+
+
+def declared_normalize(run: dict) -> bool:
+    """Whether a run's config declares observation normalisation (``hyperparams.normalize``,
+    true as :func:`flexsat_gym.agents.train.train` reads it)."""
+    hp = run.get("hyperparams")
+    return isinstance(hp, dict) and bool(hp.get("normalize"))
+
+
+def expected_normalizer(model_path: Path) -> Path:
+    """The plain statistics file that belongs to a model (see :func:`normalizer_path`)."""
+    stem = model_path.stem
+    if stem.startswith("rl_model_"):
+        return model_path.with_name("rl_model_vecnormalize_" + stem[len("rl_model_"):] + ".npz")
+    return model_path.with_name(NORMALIZER_FILE)
+
+
+def missing_normalizer(model_path: Path, run: dict) -> str | None:
+    """Why the model cannot be used as its run trained it (its statistics file is missing while
+    the run's config declares normalisation), or None."""
+    if normalizer_path(model_path) is not None or not declared_normalize(run):
+        return None
+    return (f"{expected_normalizer(model_path)} is missing, but the run's config "
+            f"{run_config_file(model_path)} declares normalize: {run['hyperparams']['normalize']}; "
+            f"copy the statistics file beside the model")
 
 
 def model_file(path: str | os.PathLike) -> Path:
@@ -531,6 +749,7 @@ def load_trained(path: str | os.PathLike, algo: str | None = None, *, env=None,
     """The trained policy of a model file or run folder: model (loaded safely), normalisation
     statistics and action transform; bound to ``env`` when given (its spaces are checked)."""
     p = model_file(path)
+    _zip_data(p)        # a file that is no readable model (or declares huge members) says so first
     run = run_config(p)
     name = (algo or run.get("algo") or model_algo(p) or "").lower()
     name = ALGO_ALIASES.get(name, name)
@@ -546,6 +765,9 @@ def load_trained(path: str | os.PathLike, algo: str | None = None, *, env=None,
     model = load_model(p, name, obs_space=obs_space, act_space=act_space, hyperparams=hp,
                        trust_pickle=trust_pickle)
     norm = None
+    missing = missing_normalizer(p, run)
+    if missing is not None:
+        raise AgentsError(f"policy {str(p)!r}: {missing}")
     npath = normalizer_path(p)
     if npath is not None:
         norm = _obs_normalizer(load_normalizer(npath, trust_pickle))

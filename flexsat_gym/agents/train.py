@@ -30,18 +30,22 @@ from .policies import (
     NORMALIZER_FILE,
     ObsNormalizer,
     TrainedPolicy,
+    expected_normalizer,
     load_model,
     load_normalizer,
+    missing_normalizer,
+    model_run_folder,
     normalizer_path,
     parse_policy_kwargs,
     restore_vec_normalize,
+    run_config,
     save_normalizer,
 )
 from .progress import training_callback
 from .run_info import command_line, hardware, versions
 from .wrappers import agent_io_from_hyperparams
 
-__all__ = ["TrainSpec", "train", "build_algo_kwargs", "make_callbacks", "DEFAULT_POLICY", "EVAL_SEED"]
+__all__ = ["TrainSpec", "train", "build_algo_kwargs", "make_callbacks", "save_model", "DEFAULT_POLICY", "EVAL_SEED"]
 
 #: the policy class when the hyperparameters name none
 DEFAULT_POLICY = {"recurrent_ppo": "MlpLstmPolicy", "ars": "LinearPolicy"}
@@ -202,14 +206,27 @@ def _checkpoint_callback(tmp: Path, every: int, n_envs: int):
 
     class Checkpoint(CheckpointCallback):
         def _on_step(self) -> bool:
-            due = self.n_calls % self.save_freq == 0
-            ok = super()._on_step()
-            vn = self.model.get_vec_normalize_env()
-            if due and vn is not None:
-                save_normalizer(vn, self._checkpoint_path("vecnormalize_", extension="npz"))
-            return ok
+            if self.n_calls % self.save_freq == 0:
+                save_model(self.model, Path(self._checkpoint_path(extension="zip")),
+                           Path(self._checkpoint_path("vecnormalize_", extension="npz")))
+            return True
 
     return Checkpoint(save_freq=max(every // n_envs, 1), save_path=str(tmp / "checkpoints"))
+
+
+def save_model(model, zip_path: Path, npz_path: Path) -> None:
+    """The model and its normalisation statistics as one unit: the statistics are written
+    first, then the model under a temporary name renamed into place, so a model file never
+    exists without the statistics it needs (a model without VecNormalize has none)."""
+    vn = model.get_vec_normalize_env()      # under VecFrameStack too
+    zip_path.parent.mkdir(parents=True, exist_ok=True)
+    if vn is not None:
+        tmp = npz_path.with_name(f".{npz_path.name}.partial")
+        save_normalizer(vn, tmp)
+        os.replace(tmp, npz_path)
+    tmp = zip_path.with_name(f".{zip_path.stem}.partial.zip")
+    model.save(str(tmp))
+    os.replace(tmp, zip_path)
 
 
 def make_callbacks(tmp: Path, spec: TrainSpec, hp: dict, n_envs: int, eval_env_kwargs: dict, t_start: float):
@@ -261,6 +278,8 @@ def _training_env(spec: TrainSpec, env_id: str, hp: dict, tmp: Path, resume_path
     norm = hp.get("normalize", False)
     if resume_path is not None:
         npath = normalizer_path(resume_path)
+        if npath is None:
+            _check_resume_normalizer(spec, resume_path, norm)
         if npath is not None:
             try:
                 venv = restore_vec_normalize(venv, load_normalizer(npath, spec.trust_pickle))
@@ -360,9 +379,7 @@ def train(spec: TrainSpec) -> dict:
         wall = time.perf_counter() - t0
         if status == "completed":
             cbs[-1].evaluate()       # final point of the learning curve
-        model.save(str(tmp / "model.zip"))
-        if model.get_vec_normalize_env() is not None:    # under VecFrameStack too
-            save_normalizer(model.get_vec_normalize_env(), tmp / NORMALIZER_FILE)
+        save_model(model, tmp / "model.zip", tmp / NORMALIZER_FILE)
         run = {**resolved, "status": status, "trained_timesteps": model.num_timesteps - steps0,
                "total_timesteps": model.num_timesteps, "wall_time_s": wall,
                "steps_per_s": (model.num_timesteps - steps0) / max(wall, 1e-9), "n_envs": n_envs,
@@ -412,20 +429,42 @@ def _resume_path(resume: str | os.PathLike) -> Path:
 
 
 def _check_resume_env(resume: str | os.PathLike, path: Path, env_id: str) -> None:
-    """The checkpoint's run folder (its own or the one above ``checkpoints/``) names the env it
-    was trained on (run.json or config.yaml); another env is an error naming both."""
-    for folder in (path.parent, path.parent.parent):
-        for name in ("run.json", "config.yaml"):
-            f = folder / name
-            if not f.is_file():
-                continue
-            try:
-                data = read_yaml_file(f).data   # JSON is YAML
-            except YamlFileError:
-                continue
-            trained = data.get("env_id") if isinstance(data, dict) else None
-            if isinstance(trained, str) and trained != env_id:
-                raise AgentsError(f"--resume {resume}: the checkpoint was trained on {trained}, this run is on "
-                                  f"{env_id}; resume on {trained} or train a new model")
-            if trained:
-                return
+    """The checkpoint's run folder (:func:`~flexsat_gym.agents.policies.model_run_folder`: the
+    marked folder holding it or its ``checkpoints/``) names the env it was trained on (run.json
+    or config.yaml); another env is an error naming both."""
+    try:
+        folder = model_run_folder(path)
+    except AgentsError as exc:
+        raise AgentsError(f"--resume {resume}: {exc}") from None
+    if folder is None:
+        return
+    for name in ("run.json", "config.yaml"):
+        f = folder / name
+        if not f.is_file():
+            continue
+        try:
+            data = read_yaml_file(f).data   # JSON is YAML
+        except YamlFileError:
+            continue
+        trained = data.get("env_id") if isinstance(data, dict) else None
+        if isinstance(trained, str) and trained != env_id:
+            raise AgentsError(f"--resume {resume}: the checkpoint was trained on {trained}, this run is on "
+                              f"{env_id}; resume on {trained} or train a new model")
+        if trained:
+            return
+
+
+def _check_resume_normalizer(spec: TrainSpec, path: Path, norm) -> None:
+    """Resuming needs the checkpoint's statistics when its run's config, or this run's
+    hyperparameters, declare normalisation: without them training would go on without
+    VecNormalize while config.yaml says normalize. An error naming the missing file."""
+    try:
+        missing = missing_normalizer(path, run_config(path))
+    except AgentsError as exc:
+        raise AgentsError(f"--resume {spec.resume}: {exc}") from None
+    if missing is None and norm:
+        missing = (f"{expected_normalizer(path)} is missing, but this run's hyperparameters declare "
+                   f"normalize: {norm}; copy the statistics file beside it, or pass "
+                   f"--hyperparams normalize:false")
+    if missing is not None:
+        raise AgentsError(f"--resume {spec.resume}: {missing}")

@@ -138,6 +138,21 @@ def test_resume_refuses_a_checkpoint_without_its_statistics(run_dir, tmp_path, c
     assert not (tmp_path / "r2").exists()
 
 
+def test_resume_through_the_api_refuses_missing_statistics(run_dir, tmp_path):
+    """The checkpoint's run declares normalisation, or (a bare model) this run's hyperparameters
+    do: either way resuming without the statistics is refused, and no folder is written."""
+    run = _copy(run_dir, tmp_path)
+    (run / "vecnormalize.npz").unlink()
+    with pytest.raises(AgentsError, match=r"--resume .*vecnormalize\.npz is missing.*config\.yaml declares"):
+        _train(tmp_path / "r2", resume=run, checkpoint_every=0, hyperparams={**TINY, "normalize": False})
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    shutil.copy(run / "model.zip", bare / "model.zip")
+    with pytest.raises(AgentsError, match=r"this run's hyperparameters declare normalize"):
+        _train(tmp_path / "r3", resume=bare / "model.zip", checkpoint_every=0)
+    assert not (tmp_path / "r2").exists() and not (tmp_path / "r3").exists()
+
+
 # --------------------------------------------------------------------------- run folders
 def test_a_config_one_folder_up_is_not_applied(run_dir, tmp_path):
     up = tmp_path / "up"

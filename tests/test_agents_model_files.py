@@ -221,6 +221,17 @@ def test_a_net_arch_that_does_not_fit_the_weights_fails_fast(run_dir, tmp_path, 
     _one_error(*_evaluate(dst, tmp_path, capsys), "net_arch")
 
 
+@pytest.mark.parametrize("key, value", [("lstm_hidden_size", 100_000), ("n_critics", 10**6)])
+def test_other_network_sizes_that_do_not_fit_the_weights_fail_fast(run_dir, tmp_path, key, value):
+    data = _data(run_dir)
+    data["policy_kwargs"] = {**(data.get("policy_kwargs") or {}), key: value}
+    dst = _rewrite(run_dir / "model.zip", tmp_path / "arch" / "model.zip", data=data)
+    t0 = time.perf_counter()
+    with pytest.raises(AgentsError, match=rf"policy_kwargs\.{key} {value} does not match the saved weights"):
+        load_trained(dst, "ppo")
+    assert time.perf_counter() - t0 < 5
+
+
 @pytest.mark.parametrize("entry, value, words", [
     ("dtype", "bogus", ["observation_space.dtype", "bogus"]),
     ("dtype", "object", ["observation_space.dtype"]),

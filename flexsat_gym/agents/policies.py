@@ -504,20 +504,39 @@ def _check_net_arch(data: dict, path: Path) -> None:
     ``policy_kwargs.net_arch`` matches no chain of saved linear layers (a network that could
     not take the saved weights, however large it would be)."""
     kwargs = data.get("policy_kwargs")
-    arch = kwargs.get("net_arch") if isinstance(kwargs, dict) else None
-    if arch is None:
+    if not isinstance(kwargs, dict) or not {"net_arch", "lstm_hidden_size", "n_critics"} & set(kwargs):
         return
+    arch = kwargs.get("net_arch") or []
     lists = list(arch.values()) if isinstance(arch, dict) else [arch]
     if not all(isinstance(a, list) and all(isinstance(n, int) and not isinstance(n, bool) for n in a)
                for a in lists):
         raise AgentsError(f"policy {str(path)!r}: its policy_kwargs.net_arch: expected a list of layer "
                           f"widths (or a mapping of such lists), found {str(arch)[:80]!r}")
-    chains = _layer_chains(_saved_weights(path))
+    state = _saved_weights(path)
+    chains = _layer_chains(state)
     for a in lists:
         if a and not any(c[:len(a)] == a for c in chains):
             raise AgentsError(f"policy {str(path)!r}: its policy_kwargs.net_arch {a} does not match "
                               f"the saved weights (layers of widths {sorted(chains)[:4]}); the model "
                               f"file is inconsistent")
+    _check_sizes(kwargs, state, len(chains), path)
+
+
+def _check_sizes(kwargs: dict, state: dict, n_chains: int, path: Path) -> None:
+    """The other sizes of ``policy_kwargs`` that scale a network: ``lstm_hidden_size`` must be
+    a saved LSTM's, ``n_critics`` at most the saved chains of layers."""
+    h = kwargs.get("lstm_hidden_size")
+    if h is not None:
+        saved = {int(t.shape[1]) for k, t in state.items() if str(k).endswith("weight_hh_l0")
+                 and getattr(t, "ndim", 0) == 2}
+        if h not in saved:
+            raise AgentsError(f"policy {str(path)!r}: its policy_kwargs.lstm_hidden_size {str(h)[:20]} does "
+                              f"not match the saved weights (LSTMs of size {sorted(saved)}); the model file "
+                              f"is inconsistent")
+    n = kwargs.get("n_critics")
+    if n is not None and not (isinstance(n, int) and 1 <= n <= n_chains):
+        raise AgentsError(f"policy {str(path)!r}: its policy_kwargs.n_critics {str(n)[:20]} does not match "
+                          f"the saved weights ({n_chains} chains of layers); the model file is inconsistent")
 
 
 def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, act_space=None,

@@ -91,16 +91,18 @@ def test_checkpoints_and_model_are_saved_after_their_statistics(tmp_path, monkey
     """The statistics are written first, the model file last (under a temporary name, renamed):
     a model file never exists without its statistics."""
     from flexsat_gym.agents import train as train_mod
-    from flexsat_gym.agents.policies import expected_normalizer
+
+    def expected_normalizer(z: Path) -> Path:
+        stem = z.stem.replace("rl_model_", "rl_model_vecnormalize_") if z.stem.startswith("rl_model_") \
+            else "vecnormalize"
+        return z.with_name(stem + ".npz")
 
     real = train_mod.save_normalizer
     zips_seen = []
 
-    def save(vn, path):
-        out = real(vn, path)
-        folder = Path(path).parent
-        zips_seen.extend(z for z in folder.glob("*.zip") if not expected_normalizer(z).exists())
-        return out
+    def save(vn, path):      # before the statistics are written, no model file may lack them
+        zips_seen.extend(z for z in Path(path).parent.glob("*.zip") if not expected_normalizer(z).exists())
+        return real(vn, path)
 
     monkeypatch.setattr(train_mod, "save_normalizer", save)
     _train(tmp_path / "run")

@@ -1,11 +1,20 @@
 """Hyperparameters of ``flexsat train``: the YAML files in rl-baselines3-zoo's shape
 (``configs/hyperparams/<algo>.yml``: a ``default`` section and one per env id) with file:line
-errors, the ``--hyperparams KEY:VALUE`` overrides, and zoo's ``lin_<x>`` schedules."""
+errors, the ``--hyperparams KEY:VALUE`` overrides, and zoo's ``lin_<x>`` schedules.
+
+Numbers are read the way users write them: PyYAML (YAML 1.1) reads ``1e-3`` or ``3e4`` (no
+dot) as strings, so an unquoted scalar that reads as a number in scientific notation is a float
+here (:func:`numbers`).  :func:`check_hyperparams` checks the type and range of every value a
+run uses (the script keys, and the algorithm's arguments by the type of their defaults), and
+:func:`check_run_config` a run folder's ``config.yaml``; their problems are AgentsErrors naming
+the key."""
 
 from __future__ import annotations
 
 import inspect
+import math
 import os
+import re
 from pathlib import Path
 from typing import Any
 
@@ -13,13 +22,13 @@ from flexsat_gym.util.resources import config_path
 from flexsat_gym.util.yaml_io import YamlError, YamlFileError, read_yaml_file
 from flexsat_gym.util.yaml_io import load as load_yaml
 
-from .algorithms import algo_class
+from .algorithms import ALGO_ALIASES, ALGOS, algo_class
 from .errors import AgentsError, suggest
 from .flexsat_envs import flexsat_env_ids
+from .policy_names import BASELINE_POLICIES
 
 __all__ = ["SCRIPT_KEYS", "hyperparams_file", "algo_params", "parse_overrides", "read_config",
-           "resolve_hyperparams",
-           "schedule"]
+           "resolve_hyperparams", "numbers", "check_hyperparams", "check_run_config", "schedule"]
 
 #: hyperparameter keys handled by the scripts rather than passed to the SB3 algorithm
 SCRIPT_KEYS = {
@@ -56,22 +65,49 @@ def hyperparams_file(algo: str, path: str | os.PathLike | None = None) -> Path:
                       f"in the installed package; pass --hyperparams-file PATH")
 
 
-def algo_params(algo: str) -> set[str]:
-    """The keyword arguments of the algorithm's class a hyperparameter file may set."""
-    out: set[str] = set()
-    for c in algo_class(algo).__mro__:     # a subclass passing **kwargs on: its bases' too
+def _algo_defaults(algo: str) -> dict[str, Any]:
+    """{keyword argument: default} of the algorithm's class (a subclass passing **kwargs on:
+    its bases' too; the first class that names an argument wins)."""
+    out: dict[str, Any] = {}
+    for c in algo_class(algo).__mro__:
         if "__init__" not in vars(c):
             continue
         params = inspect.signature(c.__init__).parameters
-        out |= {p for p, v in params.items() if v.kind not in (v.VAR_KEYWORD, v.VAR_POSITIONAL)}
+        for p, v in params.items():
+            if v.kind not in (v.VAR_KEYWORD, v.VAR_POSITIONAL):
+                out.setdefault(p, v.default)
         if not any(v.kind is v.VAR_KEYWORD for v in params.values()):
             break
     # env_id, env_kwargs and io_hyperparams of agents.ars come from the run, not from a file
-    return out - {"self", "env", "policy", "env_id", "env_kwargs", "io_hyperparams"}
+    for p in ("self", "env", "policy", "env_id", "env_kwargs", "io_hyperparams"):
+        out.pop(p, None)
+    return out
+
+
+def algo_params(algo: str) -> set[str]:
+    """The keyword arguments of the algorithm's class a hyperparameter file may set."""
+    return set(_algo_defaults(algo))
+
+
+#: a number as users write it, with or without a dot or an exponent (YAML 1.2's float syntax)
+_NUMBER = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?")
+
+
+def numbers(value: Any) -> Any:
+    """``value`` with every string that reads as a number (``1e-3``, ``3e4``, ``-2.5E+2``, which
+    YAML 1.1 leaves strings) a float, in nested mappings and lists too; ints stay ints."""
+    if isinstance(value, str) and _NUMBER.fullmatch(value.strip()) and any(c in value for c in ".eE"):
+        return float(value)
+    if isinstance(value, dict):
+        return {k: numbers(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [numbers(v) for v in value]
+    return value
 
 
 def parse_overrides(items: list[str] | None) -> dict[str, Any]:
-    """``["learning_rate:3e-4", "n_steps:256"]`` -> dict (values parsed as YAML)."""
+    """``["learning_rate:3e-4", "n_steps:256"]`` -> dict (values parsed as YAML, numbers as
+    :func:`numbers` reads them; a quoted value stays a string)."""
     out: dict[str, Any] = {}
     for item in items or []:
         key, sep, value = item.partition(":")
@@ -79,9 +115,10 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
         if not sep or not key:
             raise AgentsError(f"--hyperparams {item!r}: expected KEY:VALUE (e.g. learning_rate:3e-4)")
         try:
-            out[key] = load_yaml(value)[0] if value.strip() else None
+            v = load_yaml(value)[0] if value.strip() else None
         except YamlError as exc:
-            raise AgentsError(f"--hyperparams {item!r}: the value is not valid YAML ({exc})") from None
+            raise AgentsError(f"--hyperparams {key}: the value is not valid YAML ({exc})") from None
+        out[key] = v if value.strip()[:1] in ("'", '"') else numbers(v)
     return out
 
 
@@ -112,14 +149,200 @@ def resolve_hyperparams(algo: str, env_id: str, path=None, overrides: dict | Non
             if key not in allowed:
                 what = algo.upper() + " hyperparameter"
                 raise AgentsError(f"{f.where(section, key)}: {suggest(str(key), sorted(allowed), what)}")
-    hp = dict(f.data.get("default") or {})
-    hp.update(f.data.get(env_id) or {})
+    hp: dict[str, Any] = {}
+    origin: dict[str, str] = {}
+    for section in ("default", env_id):
+        for key, value in (f.data.get(section) or {}).items():
+            hp[key], origin[key] = numbers(value), f"{f.where(section, key)}"
     for key, value in (overrides or {}).items():
         if key not in allowed:
             raise AgentsError(f"--hyperparams: {suggest(key, sorted(allowed), algo.upper() + ' hyperparameter')}")
-        hp[key] = value
+        hp[key], origin[key] = numbers(value), "--hyperparams"
+    check_hyperparams(algo, hp, origin.get)
+    if algo in ("ppo", "recurrent_ppo") and hp.get("n_steps", 2) * hp.get("n_envs", 8) < 2:
+        raise AgentsError(f"{origin.get('n_steps', origin.get('n_envs'))}: n_steps x n_envs: expected >= 2 "
+                          f"(a rollout of one step cannot be trained on), found {hp['n_steps'] * hp.get('n_envs', 8)}")
     hp["_source"] = str(f.path)
     return hp
+
+
+# --------------------------------------------------------------------------- value checks
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_num(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _count(lo: int):
+    return lambda v: None if _is_int(v) and v >= lo else f"an integer >= {lo}"
+
+
+def _number(lo: float = -math.inf, hi: float = math.inf, above: bool = False):
+    what = f"a number {'>' if above else '>='} {lo:g}" if hi == math.inf else f"a number in [{lo:g}, {hi:g}]"
+    return lambda v: None if _is_num(v) and (v > lo if above else v >= lo) and v <= hi else what
+
+
+def _optional(check):
+    return lambda v: None if v is None else check(v)
+
+
+def _flag(v):
+    return None if isinstance(v, bool) else "true or false"
+
+
+def _kwargs(v):
+    return None if v is None or (isinstance(v, dict) and all(isinstance(k, str) for k in v)) \
+        else "a mapping of keyword arguments"
+
+
+def _schedule_value(v):
+    if isinstance(v, str) and v.startswith("lin_") and _is_num(numbers(v[4:])) and numbers(v[4:]) > 0:
+        return None
+    return None if _is_num(v) and v > 0 else "a number > 0 or a schedule lin_<number>"
+
+
+#: what the value of each script key must be (None when it is fine)
+_NORMALIZE_ARGS = {"training": _flag, "norm_obs": _flag, "norm_reward": _flag, "clip_obs": _number(0, above=True),
+                   "clip_reward": _number(0, above=True), "gamma": _number(0, 1), "epsilon": _number(0, above=True)}
+
+
+def _normalize(v):
+    if isinstance(v, bool):
+        return None
+    if not isinstance(v, dict):
+        return "true/false or a mapping of VecNormalize arguments"
+    for k, x in v.items():
+        check = _NORMALIZE_ARGS.get(k)
+        if check is None:
+            return f"VecNormalize arguments ({', '.join(_NORMALIZE_ARGS)}), not {k!r}"
+        if check(x):
+            return f"{k}: {check(x)}"
+    return None
+
+
+def _time_feature(v):
+    return None if isinstance(v, bool) or (_is_int(v) and v >= 1) else "true/false or a horizon in steps >= 1"
+
+
+def _whole(v):
+    return None if _is_num(v) and float(v).is_integer() and v >= 1 else "an integer >= 1"
+
+
+_SCRIPT_CHECKS = {
+    "n_envs": _count(1), "n_timesteps": _whole, "normalize": _normalize,
+    "env_kwargs": _kwargs, "eval_env_kwargs": _kwargs,
+    "noise_type": lambda v: None if v in (None, "normal", "ornstein-uhlenbeck") else "normal or ornstein-uhlenbeck",
+    "noise_std": _number(0), "action_scale": _number(0, above=True), "time_feature": _time_feature,
+    "residual": lambda v: None if v in (None, False) or v in BASELINE_POLICIES
+    else f"false or a baseline ({', '.join(BASELINE_POLICIES)})",
+    "residual_steps": _optional(_count(1)), "observe_base": _flag, "observe_estimate": _flag,
+    "observe_sensors": _flag, "frame_stack": _optional(_count(1)),
+}
+
+#: algorithm arguments with a range beyond their default's type
+_ALGO_CHECKS = {
+    **{k: _schedule_value for k in ("learning_rate", "clip_range", "delta_std")},
+    "clip_range_vf": _optional(_schedule_value),
+    **{k: _count(1) for k in ("n_steps", "batch_size", "n_epochs", "buffer_size", "n_delta", "n_top",
+                              "n_eval_episodes", "n_critics", "n_quantiles", "target_update_interval",
+                              "policy_delay")},
+    "learning_starts": _count(0), **{k: _number(0, 1) for k in ("gamma", "gae_lambda", "tau")},
+    "gradient_steps": lambda v: None if _is_int(v) and (v >= 1 or v == -1) else "an integer >= 1 or -1",
+    "train_freq": lambda v: None if (_is_int(v) and v >= 1) or (
+        isinstance(v, (list, tuple)) and len(v) == 2 and _is_int(v[0]) and v[0] >= 1
+        and v[1] in ("step", "episode")) else "an integer >= 1 or [N, step|episode]",
+    "ent_coef": lambda v: None if _is_num(v) or (isinstance(v, str) and (
+        v == "auto" or (v.startswith("auto_") and _is_num(numbers(v[5:]))))) else "a number, auto or auto_<number>",
+}
+
+
+def _net_arch(v):
+    layers = lambda x: isinstance(x, list) and all(_is_int(n) and n >= 1 for n in x)  # noqa: E731
+    if layers(v) or (isinstance(v, dict) and all(layers(x) for x in v.values())):
+        return None
+    return "a list of layer sizes >= 1 (or a mapping pi/vf/qf -> such lists)"
+
+
+def _policy_kwargs(v):
+    if v is None or isinstance(v, str):     # a zoo-style string is parsed (and checked) later
+        return None
+    if not isinstance(v, dict):
+        return "a mapping (e.g. {net_arch: [64, 64]})"
+    return None if "net_arch" not in v else (lambda e: e and f"net_arch: {e}")(_net_arch(v["net_arch"]))
+
+
+def _by_default(default: Any):
+    """The check of an algorithm argument from the type of its default."""
+    if isinstance(default, bool):
+        return _flag
+    if _is_int(default):
+        return lambda v: None if _is_int(v) else "an integer"
+    if isinstance(default, float):
+        return lambda v: None if _is_num(v) else "a finite number"
+    return lambda v: None
+
+
+def _policy_check(algo: str):
+    names = sorted(n for n in getattr(algo_class(algo), "policy_aliases", {})
+                   if "Cnn" not in n and "MultiInput" not in n)   # FlexSat observations are flat vectors
+    return lambda v: None if not names or v in names else f"one of {', '.join(names)}"
+
+
+def _short(v: Any) -> str:
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+def check_hyperparams(algo: str, hp: dict, where=None) -> None:
+    """AgentsError ``"WHERE: KEY: expected ..., found ..."`` unless every value of ``hp`` has the
+    type and range the run needs (``where(key)``: where the key was set; default
+    ``"hyperparameters"``).  Keys starting with ``_`` are bookkeeping and not checked."""
+    defaults = _algo_defaults(algo)
+    for key, value in hp.items():
+        if str(key).startswith("_"):
+            continue
+        check = _SCRIPT_CHECKS.get(key) or _ALGO_CHECKS.get(key)
+        if key == "policy":
+            check = _policy_check(algo)
+        elif key == "policy_kwargs":
+            check = _policy_kwargs
+        elif check is None and key in defaults:
+            check = _by_default(defaults[key])
+        problem = check(value) if check is not None else None
+        if algo in ("ppo", "recurrent_ppo") and key == "batch_size" and problem is None and value < 2:
+            problem = "an integer >= 2 (PPO normalises advantages over a batch)"
+        if problem:
+            place = where(key) if where is not None else "hyperparameters"
+            raise AgentsError(f"{place}: {key}: expected {problem}, found {_short(value)}")
+
+
+def check_run_config(run: Any, where: str = "config.yaml") -> dict:
+    """A run folder's ``config.yaml`` (what ``flexsat train`` wrote) checked: a mapping whose
+    ``algo`` (when given) is an algorithm name, ``env_id`` a string and ``hyperparams`` a
+    mapping of valid values (:func:`check_hyperparams`); AgentsError naming the key otherwise.
+    Returns ``run``."""
+    if not isinstance(run, dict):
+        raise AgentsError(f"{where}: expected a mapping, found {type(run).__name__}")
+    algo = run.get("algo")
+    if algo is not None and (not isinstance(algo, str) or ALGO_ALIASES.get(algo.lower(), algo.lower()) not in ALGOS):
+        raise AgentsError(f"{where}: algo: expected one of {', '.join(ALGOS)}, found {_short(algo)}")
+    if run.get("env_id") is not None and not isinstance(run["env_id"], str):
+        raise AgentsError(f"{where}: env_id: expected an env id, found {_short(run['env_id'])}")
+    hp = run.get("hyperparams")
+    if hp is not None and not isinstance(hp, dict):
+        raise AgentsError(f"{where}: hyperparams: expected a mapping, found {type(hp).__name__}")
+    if hp:
+        name = ALGO_ALIASES.get(algo.lower(), algo.lower()) if algo else None
+        if name is None:
+            for key in ("residual", "learning_rate", *_SCRIPT_CHECKS):   # what any algorithm's run reads
+                problem = (_SCRIPT_CHECKS.get(key) or _ALGO_CHECKS[key])(hp[key]) if key in hp else None
+                if problem:
+                    raise AgentsError(f"{where}: hyperparams: {key}: expected {problem}, found {_short(hp[key])}")
+        else:
+            check_hyperparams(name, hp, lambda key: f"{where}: hyperparams")
+    return run
 
 
 def schedule(value):

@@ -7,7 +7,9 @@
 * the text is at most :data:`MAX_BYTES` long;
 * a mapping repeats no key (PyYAML silently keeps the last one);
 * the document, aliases expanded, has at most :data:`MAX_NODES` nodes (a "billion laughs"
-  file of a few hundred bytes otherwise expands to millions of nodes).
+  file of a few hundred bytes otherwise expands to millions of nodes);
+* no collection is nested deeper than :data:`MAX_DEPTH` levels (PyYAML composes nested
+  collections recursively, so a few kB of ``[[[[...`` would end in a RecursionError).
 
 :func:`read_yaml_file` reads a file that way (size limit, UTF-8 check) into a :class:`YamlDoc`,
 whose ``where(*keys)`` gives the ``file:line`` of a key for error messages.
@@ -23,13 +25,17 @@ from typing import Any
 
 import yaml
 
-__all__ = ["MAX_BYTES", "MAX_NODES", "YamlError", "ConfigFileError", "read_text", "YamlFileError", "YamlDoc",
+__all__ = ["MAX_BYTES", "MAX_NODES", "MAX_DEPTH", "YamlError", "ConfigFileError", "read_text", "YamlFileError",
+           "YamlDoc",
            "key_lines", "line_of", "load", "read_yaml_file"]
 
 #: largest YAML text accepted [characters] (configs are a few kB)
 MAX_BYTES = 1_000_000
 #: most nodes of a document with its aliases expanded
 MAX_NODES = 100_000
+#: deepest nesting of collections accepted (configs nest a few levels; Python's recursion limit,
+#: which PyYAML's composer and constructor run into, is about 1000 frames)
+MAX_DEPTH = 100
 
 
 class YamlError(ValueError):
@@ -75,19 +81,38 @@ def _syntax_error(exc: yaml.YAMLError) -> YamlError:
                      mark.line + 1 if mark is not None else None, syntax=True)
 
 
+def _too_deep(line: int | None) -> YamlError:
+    return YamlError(f"nested deeper than {MAX_DEPTH} levels", line)
+
+
+class _DepthLimitedLoader(yaml.SafeLoader):
+    """SafeLoader whose (recursive) composer stops at :data:`MAX_DEPTH` nested nodes, before
+    Python's recursion limit does."""
+
+    def compose_node(self, parent, index):
+        self._depth = getattr(self, "_depth", 0) + 1
+        try:
+            if self._depth > MAX_DEPTH:
+                raise _too_deep(self.peek_event().start_mark.line + 1)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
 def _compose(text: str):
     if len(text) > MAX_BYTES:
         raise YamlError(f"the file is {len(text)} characters long; YAML configs are limited to "
                         f"{MAX_BYTES}")
     try:
-        return yaml.compose(text, Loader=yaml.SafeLoader)
+        return yaml.compose(text, Loader=_DepthLimitedLoader)
     except yaml.YAMLError as exc:
         raise _syntax_error(exc) from None
 
 
 def _walk(root, visit=None) -> None:
     """Visit every (key path, node) of the composed graph, aliases expanded, counting nodes
-    (:data:`MAX_NODES`) and rejecting repeated mapping keys."""
+    (:data:`MAX_NODES`), checking the nesting depth (:data:`MAX_DEPTH`; aliases can nest an
+    anchored collection deeper than the text does) and rejecting repeated mapping keys."""
     count = 0
     stack = [((), root)]
     while stack:
@@ -96,6 +121,8 @@ def _walk(root, visit=None) -> None:
         if count > MAX_NODES:
             raise YamlError(f"the document expands (aliases included) to more than {MAX_NODES} "
                             f"nodes; anchors and aliases (&a / *a) may not multiply it like this")
+        if len(path) > MAX_DEPTH:
+            raise _too_deep(node.start_mark.line + 1)
         if isinstance(node, yaml.MappingNode):
             seen: dict = {}
             for k, v in node.value:

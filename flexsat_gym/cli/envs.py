@@ -19,12 +19,16 @@ from flexsat_gym.envs import ENV_IDS, env_presets, spacecraft_presets
 
 def _cmd_envs(args: argparse.Namespace) -> int:
     if args.id is None:
+        w_id = max(len(i) for i in ENV_IDS)          # column widths from the ids themselves
+        w_task = max(len(str(t)) for t, _, _ in ENV_IDS.values())
         for env_id, (task, steps, threshold) in ENV_IDS.items():
-            print(f"{env_id:<24} task={task:<12} max_episode_steps={steps:<5} "
+            print(f"{env_id:<{w_id}}  task={task:<{w_task}}  max_episode_steps={steps:<5} "
                   f"reward_threshold={threshold}")
         print(f"spacecraft presets: {', '.join(spacecraft_presets())}")
         print(f"env presets:        {', '.join(env_presets())}")
         return 0
+    if args.id not in ENV_IDS:     # another package's id has no FlexSat layout to show
+        raise ValueError(f"{args.id!r} is not a FlexSat env id; expected one of {', '.join(ENV_IDS)}")
     kw = {"config": args.config} if args.config else {}
     env = gym.make(args.id, **kw)
     u = env.unwrapped

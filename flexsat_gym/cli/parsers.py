@@ -20,6 +20,18 @@ class Parser(argparse.ArgumentParser):
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
 
+    def parse_known_args(self, args=None, namespace=None):
+        """As argparse does, then: an empty value given for an argument (``--rerun ''``) is an
+        error; argparse would take it and the command would quietly ignore it."""
+        ns, extras = super().parse_known_args(args, namespace)
+        for a in self._actions:
+            v = getattr(ns, a.dest, None) if a.dest else None
+            given = v if isinstance(v, list) else [v]
+            if v != a.default and any(isinstance(x, str) and not x.strip() for x in given):
+                name = "/".join(a.option_strings) or a.metavar or a.dest
+                self.error(f"argument {name}: expected a value, found an empty string")
+        return ns, extras
+
 
 def add_command(subparsers, name: str, help_: str, description: str,
                 add_arguments: Callable[[argparse.ArgumentParser], None],
@@ -37,8 +49,8 @@ def run_script(name: str, description: str, add_arguments: Callable[[argparse.Ar
                run: Callable[[argparse.Namespace], int], argv: list[str] | None = None,
                extra: str = "all") -> int:
     """The command ``flexsat <name>`` on its own (the entry point of ``agents/<name>.py``)."""
-    p = argparse.ArgumentParser(prog=f"flexsat {name}", description=description,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(prog=f"flexsat {name}", description=description,
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     add_arguments(p)
     return guarded(name, run, extra)(p.parse_args(argv))
 

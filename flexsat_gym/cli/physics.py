@@ -4,6 +4,7 @@ speed tables of the physics core and of the envs)."""
 from __future__ import annotations
 
 import argparse
+import shlex
 
 import numpy as np
 
@@ -47,12 +48,19 @@ def _cmd_physics(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     """The physics table (flexsat_gym.dynamics.speed), then the env table (flexsat_gym.envs.speed)."""
+    parts = {"physics": (physics_speed, "--physics-args", args.physics_args),
+             "envs": (env_speed, "--env-args", args.env_args)}
+    for mod, flag, text in parts.values():   # every argument checked before anything runs
+        try:
+            mod.parse_args(shlex.split(text))
+        except ValueError as exc:
+            raise ValueError(f"{flag}: {exc}") from None
     rc = 0
     if args.part in ("all", "physics"):
-        rc |= physics_speed.main(args.physics_args.split() if args.physics_args else [])
+        rc |= physics_speed.main(shlex.split(args.physics_args))
         print()
     if args.part in ("all", "envs"):
-        rc |= env_speed.main(args.env_args.split() if args.env_args else [])
+        rc |= env_speed.main(shlex.split(args.env_args))
     return rc
 
 

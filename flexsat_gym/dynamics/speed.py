@@ -75,20 +75,40 @@ def integrator_error(model, duration: float = 20.0, dt: float = 0.05, method: st
             "tip_error_rel_rms": err / rms, "reference": reference}
 
 
-def _parse(argv: list[str] | None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m flexsat_gym.dynamics.speed", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+class _Parser(argparse.ArgumentParser):
+    """Bad arguments are a ValueError (one line), not a usage block and an exit."""
+
+    def error(self, message: str):
+        raise ValueError(" ".join(message.split()))
+
+
+#: the range of each numeric argument: (low, high), both included
+LIMITS = {"modes": (1, 12), "dt": (1e-4, 1.0), "batch": (1, 65_536), "repeat": (1, 1000),
+          "duration": (0.1, 3600.0)}
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The benchmark's arguments; ValueError ``"argument --NAME: ..."`` for a bad one (a
+    number that is not finite or outside :data:`LIMITS` included)."""
+    p = _Parser(prog="python -m flexsat_gym.dynamics.speed", description=__doc__,
+                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--modes", type=int, default=4, help="assumed modes per bending direction (default 4)")
     p.add_argument("--dt", type=float, default=0.05, help="control step [s] (default 0.05)")
     p.add_argument("--batch", type=int, default=1024, help="batch size for the batched timings (default 1024)")
     p.add_argument("--repeat", type=int, default=5, help="timing repeats; the median is printed (default 5)")
     p.add_argument("--duration", type=float, default=20.0, help="slew duration for the accuracy check [s]")
     p.add_argument("--skip-accuracy", action="store_true", help="timings only")
-    return p.parse_args(argv)
+    args = p.parse_args(argv)
+    for name, (lo, hi) in LIMITS.items():
+        v = getattr(args, name)
+        if not lo <= v <= hi:      # NaN fails too
+            raise ValueError(f"argument --{name}: expected a number in [{lo:g}, {hi:g}], found {v}")
+    return args
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parse(argv)
+    """Run the benchmark (ValueError for bad arguments, before anything runs)."""
+    args = parse_args(argv)
     _limit_threads()
     import numpy as np  # after the thread limits (they count where numpy is not loaded yet)
 
@@ -164,4 +184,7 @@ def _print_accuracy(model, args: argparse.Namespace, nsub: int) -> None:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except ValueError as exc:
+        raise SystemExit(f"python -m flexsat_gym.dynamics.speed: error: {exc}") from None

@@ -235,9 +235,22 @@ def format_table(rows, env_id: str, startup: dict | None = None) -> str:
     return "\n".join(out)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="flexsat bench (envs)", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+class _Parser(argparse.ArgumentParser):
+    """Bad arguments are a ValueError (one line), not a usage block and an exit."""
+
+    def error(self, message: str):
+        raise ValueError(" ".join(message.split()))
+
+
+#: the range of each numeric argument: (low, high), both included (--sizes: each size)
+LIMITS = {"seconds": (0.01, 600.0), "sizes": (1, 65_536), "ppo_steps": (1, 10_000_000), "rounds": (1, 100)}
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    """The benchmark's arguments; ValueError ``"argument --NAME: ..."`` for a bad one (a
+    number that is not finite or outside :data:`LIMITS` included)."""
+    ap = _Parser(prog="flexsat bench (envs)", description=__doc__,
+                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--task", default="vibration", choices=("vibration", "slew", "disturbance"),
                     help="which FlexSat task to time (default vibration)")
     ap.add_argument("--seconds", type=float, default=1.0,
@@ -254,6 +267,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-startup", action="store_true",
                     help="skip the compile-time and first-step subprocess measurements")
     a = ap.parse_args(argv)
+    for name, (lo, hi) in LIMITS.items():
+        for v in (getattr(a, name) if name == "sizes" else [getattr(a, name)]):
+            if not lo <= v <= hi:      # NaN fails too
+                raise ValueError(f"argument --{name.replace('_', '-')}: expected a number in "
+                                 f"[{lo:g}, {hi:g}], found {v}")
+    return a
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the benchmark (ValueError for bad arguments, before anything runs)."""
+    a = parse_args(argv)
     rows = run(a.task, a.seconds, tuple(a.sizes), a.ppo_steps, not a.no_ppo, a.rounds)
     startup = None if a.no_startup else startup_times(f"FlexSat-{a.task.capitalize()}-v0")
     print(format_table(rows, f"FlexSat-{a.task.capitalize()}-v0", startup))
@@ -261,4 +285,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        sys.exit(main())
+    except ValueError as exc:
+        sys.exit(f"python -m flexsat_gym.envs.speed: error: {exc}")

@@ -11,6 +11,14 @@ reused) are the same.  On a cluster the flexsat_gym code is shipped with the job
 installed on every node, and ``--out`` must be a folder every node sees (a shared filesystem).
 Each task asks for one CPU: the SB3 MLP policies train on the CPU (``device="cpu"``), so a GPU
 cluster gives more parallel runs, not GPU training.  Needs the ``ray`` extra.
+
+What it opens (docs/integrations.md, "What Ray opens"): a Ray started here
+(:data:`LOCAL_RAY_INIT`) has its node address on the loopback interface (``127.0.0.1``), so its
+GCS, raylet, object manager and worker ports are addressed on this machine only, and no
+dashboard (``include_dashboard=False``; were one started, ``dashboard_host`` keeps it on
+``127.0.0.1``).  Ray's ports have no authentication: any local user can connect to them while
+the benchmark runs.  With ``--address`` this process joins that cluster as a driver, reachable
+from the cluster's nodes (that is how a cluster works; secure it as Ray's docs say).
 """
 
 from __future__ import annotations
@@ -24,9 +32,23 @@ import flexsat_gym
 
 from .errors import AgentsError
 
-__all__ = ["BACKENDS", "ray_map"]
+__all__ = ["BACKENDS", "LOCAL_RAY_INIT", "CLUSTER_RAY_INIT", "ray_init_kwargs", "ray_map"]
 
 BACKENDS = ("local", "ray")
+
+#: ``ray.init`` arguments of either case: no dashboard, the workers' output not forwarded
+CLUSTER_RAY_INIT = {"include_dashboard": False, "log_to_driver": False}
+#: ``ray.init`` arguments when Ray starts on this machine: everything on the loopback interface
+#: (``_node_ip_address`` is the address the GCS, raylet and object manager advertise and bind)
+LOCAL_RAY_INIT = {**CLUSTER_RAY_INIT, "dashboard_host": "127.0.0.1", "_node_ip_address": "127.0.0.1"}
+
+
+def ray_init_kwargs(address: str | None) -> dict[str, Any]:
+    """The keyword arguments of ``ray.init``: :data:`LOCAL_RAY_INIT` without ``address`` (Ray
+    starts here), else :data:`CLUSTER_RAY_INIT` and this copy of the package shipped with the job."""
+    if not address:
+        return dict(LOCAL_RAY_INIT)
+    return {**CLUSTER_RAY_INIT, "runtime_env": {"py_modules": [str(Path(flexsat_gym.__file__).parent)]}}
 
 
 def _init(address: str | None) -> None:
@@ -37,11 +59,8 @@ def _init(address: str | None) -> None:
     if ray.is_initialized():
         return
     address = address or os.environ.get("RAY_ADDRESS") or None
-    kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False}
-    if address:   # an existing cluster: ship this copy of the package with the job
-        kw["runtime_env"] = {"py_modules": [str(Path(flexsat_gym.__file__).parent)]}
     try:
-        ray.init(address=address, **kw)
+        ray.init(address=address, **ray_init_kwargs(address))
     except (ConnectionError, ValueError, RuntimeError) as exc:
         raise AgentsError(f"--backend ray: cannot start or reach Ray"
                           f"{f' at {address}' if address else ''} ({exc})") from None

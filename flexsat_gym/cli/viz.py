@@ -134,20 +134,23 @@ def add_commands(subparsers) -> None:
     r.set_defaults(func=_cmd_replay)
 
 
-def _cmd_viz(args: argparse.Namespace) -> int:
-    from flexsat_gym.viz.rerun_sdk import (
-        NoDisplayError,
-        RerunNotInstalledError,
-        check_display,
-        require_rerun,
-    )
+def _no_display(command: str) -> bool:
+    """True (after the one error line) when no viewer window can be shown here."""
+    from flexsat_gym.viz.rerun_sdk import NoDisplayError, check_display
 
-    if args.spawn:
-        try:
-            check_display()     # first: before rerun is imported, the env made, a policy loaded
-        except NoDisplayError as exc:
-            print(f"flexsat viz: error: {exc}", file=sys.stderr)
-            return 2
+    try:
+        check_display()
+    except NoDisplayError as exc:
+        print(f"flexsat {command}: error: {exc}", file=sys.stderr)
+        return True
+    return False
+
+
+def _cmd_viz(args: argparse.Namespace) -> int:
+    from flexsat_gym.viz.rerun_sdk import RerunNotInstalledError, require_rerun
+
+    if args.spawn and _no_display("viz"):   # first: before the env is made or a policy loaded
+        return 2
     try:
         require_rerun()
     except RerunNotInstalledError as exc:
@@ -304,12 +307,9 @@ def _open_viewer(path, version: str) -> int:
     """``flexsat replay``: a new native rerun viewer of its own, where there is a display."""
     import subprocess
 
-    from flexsat_gym.viz.rerun_sdk import NoDisplayError, check_display, viewer_command
+    from flexsat_gym.viz.rerun_sdk import viewer_command
 
-    try:
-        check_display()
-    except NoDisplayError as exc:
-        print(f"flexsat replay: error: {exc}", file=sys.stderr)
+    if _no_display("replay"):
         return 2
     cmd = viewer_command(path)
     print(f"flexsat replay: opening {path} in a new rerun {version} viewer", file=sys.stderr)

@@ -48,7 +48,7 @@ ARS_IO = {"residual": "lqg", "observe_base": True, "observe_estimate": True, "ob
 BASELINES = ("zero", "pd", "lqr", "lqg")     # + the privileged oracle (always, as the 100)
 #: what the main job trains and how long it takes (the command line's help says so)
 LEARNERS = "PPO and an ARS residual on the LQG"
-DURATION = "about fifteen minutes on two CPU cores"
+DURATION = "about 7 minutes on two idle CPU cores"
 
 
 def config(timesteps: int = TIMESTEPS, seeds=SEEDS, episodes: int = EPISODES, residual: bool = False,

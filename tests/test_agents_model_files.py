@@ -176,6 +176,17 @@ def test_a_config_beside_a_model_in_an_unmarked_folder_is_an_error(run_dir, tmp_
     assert load_trained(run / "model.zip").normalizer is not None
 
 
+@pytest.mark.parametrize("bad", ["algo: 5", "hyperparams: {residual: [1]}",
+                                 "hyperparams: {learning_rate: {a: 1}}"])
+def test_a_bogus_run_config_is_one_line(run_dir, tmp_path, capsys, bad):
+    run = _copy(run_dir, tmp_path)
+    text = (run / "config.yaml").read_text()
+    key = bad.split(":")[0]
+    kept = "\n".join(ln for ln in text.splitlines() if not ln.startswith(key + ":"))
+    (run / "config.yaml").write_text(kept + "\n" + bad + "\n")
+    _one_error(*_evaluate(run, tmp_path, capsys), "config.yaml")
+
+
 # --------------------------------------------------------------------------- crafted zips
 def _rewrite(src: Path, dst: Path, **members) -> Path:
     """``src`` with some members replaced (bytes, or a ``data`` dict)."""

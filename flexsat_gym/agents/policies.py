@@ -46,7 +46,7 @@ from flexsat_gym.util.yaml_io import YamlFileError, read_yaml_file
 
 from .algorithms import ALGO_ALIASES, ALGOS, algo_class
 from .errors import AgentsError, suggest
-from .hyperparams import schedule
+from .hyperparams import check_run_config, schedule
 from .policy_names import BASELINE_POLICIES, PRIVILEGED_POLICIES
 from .wrappers import FrameStacker, agent_io_from_hyperparams, augmented_space, estimate_size, extra_dims
 
@@ -722,7 +722,7 @@ def run_config(model_path: str | os.PathLike) -> dict:
         raise AgentsError(f"policy {str(model_path)!r}: its run's {exc}") from None
     if not isinstance(run, dict):
         raise AgentsError(f"policy {str(model_path)!r}: its run's {cfg}: expected a mapping")
-    return run
+    return check_run_config(run, str(cfg))
 
 
 def declared_normalize(run: dict) -> bool:

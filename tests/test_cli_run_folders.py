@@ -24,8 +24,11 @@ def _one_line(capsys, rc, *words) -> str:
 
 
 def _evaluate(out, *extra):
-    return main(["evaluate", "FlexSat-Vibration-v0", "--policy", "zero", "--episodes", "1", "--no-plots",
-                 "--out", str(out), *extra])
+    try:
+        return main(["evaluate", "FlexSat-Vibration-v0", "--policy", "zero", "--episodes", "1", "--no-plots",
+                     "--out", str(out), *extra])
+    except SystemExit as exc:   # refused by the argument parser (an empty value): one line too
+        return exc.code
 
 
 @pytest.mark.parametrize("out", ["", ".", ".."])

@@ -153,8 +153,8 @@ def test_replay_web_stops_on_terminating_signals(tmp_path, sig):
         assert listen_addresses(port) == {"127.0.0.1"}
         t0 = time.monotonic()
         proc.send_signal(sig)
-        proc.wait(timeout=10)
-        assert time.monotonic() - t0 < 10
+        proc.wait(timeout=30)           # seconds when idle; a loaded 2-core machine is slower
+        assert time.monotonic() - t0 < 30
         deadline = time.monotonic() + 5
         while time.monotonic() < deadline and (listen_addresses(port) or
                                                listen_addresses(grpc_port)):

@@ -136,7 +136,10 @@ def test_replay_web_stops_on_terminating_signals(tmp_path, sig):
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "flexsat_gym.cli", "replay", str(rec), "--web",
                              "--web-port", str(port)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=REPO)
+                            stderr=subprocess.PIPE, text=True, cwd=REPO,
+                            # started with SIGINT ignored, as the child of a process that ignores
+                            # it (a background job): the signal must still stop the server
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     grpc_port = None
     try:
         url = None

@@ -44,8 +44,9 @@ class StopSignal(Exception):
 
 @contextlib.contextmanager
 def stop_on_signals() -> Iterator[None]:
-    """Within the block, SIGTERM and SIGHUP raise :class:`StopSignal` (SIGINT raises
-    KeyboardInterrupt as usual), so that ``finally`` blocks and handlers stop the servers
+    """Within the block, SIGTERM and SIGHUP raise :class:`StopSignal` and SIGINT raises
+    KeyboardInterrupt (also when the process started with SIGINT ignored, as a child of a
+    process that ignores it does), so that ``finally`` blocks and handlers stop the servers
     started; the previous handlers come back at the end. Only the main thread can set
     handlers: elsewhere the block changes nothing."""
     if threading.current_thread() is not threading.main_thread():
@@ -53,10 +54,11 @@ def stop_on_signals() -> Iterator[None]:
         return
 
     def raise_stop(signum, frame):
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
         raise StopSignal(signum)
 
-    old = {sig: signal.signal(sig, raise_stop) for sig in TERMINATING_SIGNALS
-           if sig != signal.SIGINT}
+    old = {sig: signal.signal(sig, raise_stop) for sig in TERMINATING_SIGNALS}
     try:
         yield
     finally:

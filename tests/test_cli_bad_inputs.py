@@ -74,7 +74,24 @@ BAD = [
     (["run", "--out", ""], "--out"),
     (["benchmark", "--config", "", "--out", "{tmp}/b"], "--config"),
     (["envs", ""], "id"),
+    # a device or another file where a YAML file or a model is expected: refused by type, and a
+    # file's contents are never echoed ("{secret}" holds a token, "{zero_sc}" names /dev/zero)
+    (TRAIN + ["--hyperparams-file", "/dev/zero"], "not a regular file"),
+    (["envs", "FlexSat-Vibration-v0", "--config", "/dev/zero"], "not a regular file"),
+    (["benchmark", "--config", "/dev/zero", "--out", "{tmp}/b"], "not a regular file"),
+    (EVALUATE + ["--env-config", "/dev/zero"], "not a regular file"),
+    (EVALUATE + ["--env-config", "{zero_sc}"], "not a regular file"),
+    (EVALUATE + ["--env-config", "{secret_sc}"], "secret.txt"),
+    (["envs", "FlexSat-Vibration-v0", "--config", "{secret_sc}"], "secret.txt"),
+    (EVALUATE[:3] + ["/dev/zero"] + EVALUATE[4:], "/dev/zero"),
+    (["viz", "FlexSat-Vibration-v0", "--policy", "{secret}", "--episodes", "1", "--out", "{tmp}/v.rrd"],
+     "not a Stable-Baselines3 model file"),
 ]
+
+#: the files the sweep's placeholders name, written into the test's folder
+FILES = {"deep": ("deep.yaml", DEEP), "secret": ("secret.txt", "SECRET_TOKEN=abc123\n"),
+         "secret_sc": ("secret_sc.yaml", "spacecraft: {secret}\n"),
+         "zero_sc": ("zero_sc.yaml", "spacecraft: /dev/zero\n")}
 
 
 def _earlier() -> list:
@@ -88,6 +105,13 @@ def _earlier() -> list:
 
 
 EARLIER = _earlier()
+
+
+def _fill(text: str, names: dict) -> str:
+    """``text`` with each ``{name}`` placeholder replaced (other braces, as in YAML, kept)."""
+    for key, value in names.items():
+        text = text.replace("{" + key + "}", value)
+    return text
 
 
 def _run(argv) -> int:
@@ -111,18 +135,20 @@ def _one_line(capsys, rc, word) -> str:
 def test_every_bad_invocation_is_one_line(argv, word, tmp_path, capsys):
     if argv[0] == "train" or argv[:1] == ["benchmark"]:
         pytest.importorskip("stable_baselines3")
-    deep = tmp_path / "deep.yaml"
-    deep.write_text(DEEP)
-    argv = [a.replace("{tmp}", str(tmp_path)).replace("{deep}", str(deep)) for a in argv]
+    names = {"tmp": str(tmp_path)} | {key: str(tmp_path / name) for key, (name, _) in FILES.items()}
+    for name, text in FILES.values():
+        (tmp_path / name).write_text(_fill(text, names))
+    argv = [_fill(a, names) for a in argv]
     rc = _run(argv)
     line = _one_line(capsys, rc, word)
     assert len(line) < 1200, line       # never a whole file or value echoed
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["deep.yaml"]    # nothing written
+    assert "SECRET_TOKEN" not in line and "abc123" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(n for n, _ in FILES.values())  # nothing written
 
 
 def test_the_sweep_count():
     """The number the README's Reliability section states."""
-    assert len(BAD) + len(EARLIER) == 49
+    assert len(BAD) + len(EARLIER) == 58
 
 
 # --------------------------------------------------------------------------- help examples

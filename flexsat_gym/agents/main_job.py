@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from flexsat_gym.envs.warmup import warm_up
+
 from .benchmark import group, markdown_table, run_benchmark, short_name
 from .errors import AgentsError
 from .evaluate import record
@@ -111,6 +113,7 @@ def main_job(spec: MainJobSpec, log=print) -> Path:
     cfg = config(spec.timesteps, spec.seeds, spec.episodes, spec.residual, ars_timesteps=spec.ars_timesteps)
     t0 = time.perf_counter()
     with atomic_dir(out, force=spec.force, command="run") as tmp:
+        warm_up(log=log)    # compiled once here, not once per training process
         try:
             summary = run_benchmark(cfg, tmp, log=log)
         except Interrupted as exc:      # Ctrl-C: keep the trained runs, say where

@@ -3,7 +3,7 @@ path; no gymnasium import).
 
 Public interface::
 
-    from flexsat_gym.dynamics import Hub, Appendage, Spacecraft, HybridModel
+    from flexsat_gym.dynamics import Hub, Appendage, Spacecraft, ReactionWheel, HybridModel
 
 See :mod:`.model` for the state layout, :mod:`.equations` for the equations written out (the
 readable formulation and test oracle), :mod:`.kernels` for the compiled hot path (derivative and
@@ -14,11 +14,11 @@ the fixed-step and reference integrators.
 from .integrators import SimulationDivergedError, simulate
 from .model import DEFAULT_DT, HybridModel, State
 from .modes import cantilever_frequency, cantilever_roots, cantilever_shapes
-from .params import MAX_ELASTIC_COORDINATES, Appendage, Hub, Spacecraft, check_elastic_coordinates
-from .presets import default_spacecraft, kane_beam, kane_spacecraft
+from .params import MAX_ELASTIC_COORDINATES, Appendage, Hub, ReactionWheel, Spacecraft, check_elastic_coordinates
+from .presets import default_spacecraft, kane_beam, kane_spacecraft, pyramid_wheels
 
 __all__ = [
-    "Appendage", "Hub", "Spacecraft", "HybridModel", "State", "DEFAULT_DT",
+    "Appendage", "Hub", "Spacecraft", "ReactionWheel", "pyramid_wheels", "HybridModel", "State", "DEFAULT_DT",
     "SimulationDivergedError", "simulate", "cantilever_frequency", "cantilever_roots",
     "cantilever_shapes", "default_spacecraft", "kane_beam", "kane_spacecraft",
     "MAX_ELASTIC_COORDINATES", "check_elastic_coordinates",

@@ -37,7 +37,8 @@ class StateDiagnostics:
         return rot.matrix_to_quat(rot.angles_to_matrix(att))
 
     def momenta(self, x):
-        """Body-axis momenta (p, H about O, pi) of Eq. (13)."""
+        """Body-axis momenta (p, H about O, pi) of Eq. (13), of the hub and the beams (the
+        reaction wheels' axial momenta are not in H: :meth:`wheel_angular_momentum`)."""
         x = self.check_state(x, any_batch=True)
         inv = self.inv
         V, w = x[..., self.sl_V], x[..., self.sl_omega]
@@ -53,19 +54,33 @@ class StateDiagnostics:
         p, _, _ = self.momenta(x)
         return (self.body_to_inertial(x) @ p[..., None])[..., 0]
 
+    def wheel_angular_momentum(self, x) -> np.ndarray:
+        """The reaction wheels' axial angular momentum A h, body axes [N m s] (zero without
+        wheels; Eq. 13')."""
+        x = self.check_state(x, any_batch=True)
+        return x[..., self.sl_wheels] @ self.wheel_arrays.axes
+
     def angular_momentum(self, x) -> np.ndarray:
-        """Total angular momentum about the inertial origin, inertial components [kg m²/s]."""
+        """Total angular momentum (hub, beams and reaction wheels, Eq. 13') about the inertial
+        origin, inertial components [kg m²/s]."""
         x = self.check_state(x, any_batch=True)
         p, H, _ = self.momenta(x)
+        if self.n_wheels:
+            H = H + self.wheel_angular_momentum(x)
         C = self.body_to_inertial(x)
         return np.cross(x[..., self.sl_R], (C @ p[..., None])[..., 0]) + (C @ H[..., None])[..., 0]
 
     def kinetic_energy(self, x) -> np.ndarray:
-        """Kinetic energy T = 1/2 (V.p + omega.H + eta_dot.pi) of Eq. (13) [J]."""
+        """Kinetic energy T = 1/2 (V.p + omega.H + eta_dot.pi) of Eq. (13), plus the wheels'
+        sum h_i^2 / (2 I_i) (Eq. W5) [J]."""
         x = self.check_state(x, any_batch=True)
         p, H, pi = self.momenta(x)
-        return 0.5 * (np.sum(x[..., self.sl_V] * p, -1) + np.sum(x[..., self.sl_omega] * H, -1)
-                      + np.sum(x[..., self.sl_eta_dot] * pi, -1))
+        T = 0.5 * (np.sum(x[..., self.sl_V] * p, -1) + np.sum(x[..., self.sl_omega] * H, -1)
+                   + np.sum(x[..., self.sl_eta_dot] * pi, -1))
+        if self.n_wheels:
+            h = x[..., self.sl_wheels]
+            T = T + 0.5 * np.sum(h * h / self.wheel_arrays.inertia, -1)
+        return T
 
     def strain_energy(self, x) -> np.ndarray:
         """Bending strain energy 1/2 eta^T K eta [J] (Eq. 28 without the axial-load term)."""

@@ -50,7 +50,9 @@ import numpy as np
 from . import rotations as rot
 from .invariants import Invariants
 
-__all__ = ["Motion", "Loads", "mass_properties", "generalized_accelerations", "kinematics_rates", "state_rate",
+__all__ = ["Motion", "Loads", "WheelArrays", "wheel_arrays", "wheel_speeds", "wheel_rates",
+           "gyrostat_torque", "gravity_gradient_torque", "mass_properties", "generalized_accelerations",
+           "kinematics_rates", "state_rate",
            "exponential_step",
            "point_force_resultants", "quaternion_matrix"]
 
@@ -145,6 +147,69 @@ def generalized_accelerations(inv: Invariants, motion: Motion, loads: Loads,
     return a[..., :6], a[..., 6:]
 
 
+class WheelArrays(NamedTuple):
+    """The reaction wheels' parameters as arrays (nw,): spin axes ``axes`` (nw, 3), axial
+    ``inertia`` [kg m²], ``max_torque`` [N m], ``max_speed`` [rad/s], ``viscous``
+    [N m s/rad], ``coulomb`` [N m], ``coulomb_speed`` [rad/s]."""
+
+    axes: np.ndarray
+    inertia: np.ndarray
+    max_torque: np.ndarray
+    max_speed: np.ndarray
+    viscous: np.ndarray
+    coulomb: np.ndarray
+    coulomb_speed: np.ndarray
+
+
+def wheel_arrays(wheels) -> WheelArrays:
+    """:class:`WheelArrays` of a sequence of :class:`~.params.ReactionWheel`."""
+    wheels = tuple(wheels)
+    return WheelArrays(np.array([w.axis for w in wheels], dtype=float).reshape(-1, 3),
+                       *(np.array([getattr(w, f) for w in wheels], dtype=float) for f in (
+                           "inertia", "max_torque", "max_speed", "viscous_friction",
+                           "coulomb_friction", "coulomb_speed")))
+
+
+def wheel_speeds(wa: WheelArrays, omega: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Eq. (W1): rotor speeds relative to the hub  Omega_i = h_i / I_i - a_i . omega  [rad/s],
+    (..., nw), from the absolute axial momenta ``h`` [N m s] and ``omega`` (..., 3)."""
+    return h / wa.inertia - omega @ wa.axes.T
+
+
+def wheel_rates(wa: WheelArrays, omega: np.ndarray, h: np.ndarray, command: np.ndarray):
+    """The motor torques ``tau`` and the momentum rates ``h_dot`` (..., nw) [N m] of the wheels
+    (Eqs. W2–W4) for commanded torques ``command`` (..., nw):
+
+        tau_i = clip(command_i, -max_torque_i, max_torque_i)                          (W2)
+                and 0 if Omega_i >= max_speed_i with tau_i > 0 (or <= -max_speed_i, < 0)
+        f_i   = c_v Omega_i + c_c tanh(Omega_i / Omega_s)          (friction)       (W3)
+        h_dot_i = tau_i - f_i                                                        (W4)
+
+    Complex-safe (the comparisons use the real parts)."""
+    Om = wheel_speeds(wa, omega, h)
+    cr = np.real(command)
+    tau = np.where(cr > wa.max_torque, wa.max_torque + 0.0 * command,
+                   np.where(cr < -wa.max_torque, -wa.max_torque + 0.0 * command, command))
+    tr, omr = np.real(tau), np.real(Om)
+    blocked = ((omr >= wa.max_speed) & (tr > 0)) | ((omr <= -wa.max_speed) & (tr < 0))
+    tau = np.where(blocked, 0.0 * tau, tau)
+    return tau, tau - (wa.viscous * Om + wa.coulomb * np.tanh(Om / wa.coulomb_speed))
+
+
+def gyrostat_torque(wa: WheelArrays, omega: np.ndarray, h: np.ndarray, h_dot: np.ndarray) -> np.ndarray:
+    """The wheels' torque on the hub and beams, Eq. (15b'):  -A h_dot - omega x (A h)  [N m]
+    (..., 3), ``A = [a_1 ... a_nw]``."""
+    return -(h_dot @ wa.axes) - np.cross(omega, h @ wa.axes)
+
+
+def gravity_gradient_torque(J: np.ndarray, r_hat: np.ndarray, orbit_rate: float) -> np.ndarray:
+    """Eq. (G1): the gravity-gradient torque  3 n^2 r^ x (J r^)  [N m] (..., 3) on a body of
+    inertia ``J`` (..., 3, 3) [kg m²] about its reference point, ``r_hat`` (..., 3) the unit
+    vector from the Earth's centre (zenith) in body axes, ``orbit_rate`` n [rad/s] of the
+    circular orbit (n^2 = mu / r^3)."""
+    return 3.0 * orbit_rate ** 2 * np.cross(r_hat, np.einsum("...ab,...b->...a", J, r_hat))
+
+
 def quaternion_matrix(q: np.ndarray) -> np.ndarray:
     """Body-to-inertial matrix of a quaternion (..., 4) as the homogeneous quadratic form
     (the diagonal '1' written as |q|²), which the integrator stages use between
@@ -183,9 +248,11 @@ def point_force_resultants(phi: np.ndarray, r: np.ndarray, eta: np.ndarray, forc
 
 
 def state_rate(model, x: np.ndarray, torque=None, force=None, Q=None,
-               stiffening: bool | None = None) -> np.ndarray:
+               stiffening: bool | None = None, wheel_torque=None) -> np.ndarray:
     """The full state derivative of ``x`` ((nx,) or (B, nx)) under a body torque [N m], a hub
-    force [N] and modal forces ``Q`` [N] (each broadcast over the batch; zero when ``None``)."""
+    force [N], modal forces ``Q`` [N] and commanded wheel torques [N m] (each broadcast over the
+    batch; zero when ``None``).  With wheels, the hub torque gains the gyrostat terms of
+    Eq. (15b') and the wheel momenta follow Eq. (W4)."""
     x = np.asarray(x)
     N = model.n_elastic
     stiff = model.geometric_stiffening if stiffening is None else stiffening
@@ -196,10 +263,17 @@ def state_rate(model, x: np.ndarray, torque=None, force=None, Q=None,
 
     V, w = x[..., model.sl_V], x[..., model.sl_omega]
     eta, ed = x[..., model.sl_eta], x[..., model.sl_eta_dot]
+    M = inp(torque, 3)
+    rates = []
+    if model.n_wheels:
+        h = x[..., model.sl_wheels]
+        _, h_dot = wheel_rates(model.wheel_arrays, w, h, inp(wheel_torque, model.n_wheels))
+        M = M + gyrostat_torque(model.wheel_arrays, w, h, h_dot)                # (15b')
+        rates = [h_dot]
     a_r, edd = generalized_accelerations(model.inv, Motion(V, w, eta, ed),
-                                         Loads(inp(force, 3), inp(torque, 3), inp(Q, N)), stiff)
+                                         Loads(inp(force, 3), M, inp(Q, N)), stiff)
     Rd, attd = kinematics_rates(x[..., model.sl_att], V, w)
-    return np.concatenate([Rd, attd, a_r, ed, edd], -1)
+    return np.concatenate([Rd, attd, a_r, ed, edd, *rates], -1)
 
 
 def exponential_step(f, matrices: dict, x: np.ndarray, method: str = "rk4") -> np.ndarray:

@@ -56,6 +56,9 @@ def describe_component(model, j: int) -> str:
     names += ["V_x", "V_y", "V_z", "omega_x", "omega_y", "omega_z"]
     if j < len(names):
         return names[j]
+    if j >= model.sl_dyn.stop:
+        i = j - model.sl_dyn.stop
+        return f"h_wheel[{i}] (wheel '{model.spacecraft.wheels[i].name}')"
     e = j - model.sl_eta.start
     part = "eta"
     if e >= model.n_elastic:
@@ -120,16 +123,17 @@ class _ExponentialIntegrator:
     def _matrices(self, h: float, L: np.ndarray) -> dict:
         raise NotImplementedError
 
-    def step(self, x: np.ndarray, torque=None, force=None) -> np.ndarray:
+    def step(self, x: np.ndarray, torque=None, force=None, wheel_torque=None) -> np.ndarray:
         """One step of length h from ``x`` (``(nx,)`` or ``(B, nx)``), inputs held over it: one
         call of the compiled kernel (:mod:`.kernels`), parallel over the cores for large
-        batches."""
+        batches.  ``wheel_torque``: reaction-wheel torque commands [N m]."""
         model = self.model
         x = model.check_state(x)
         X = x[None] if x.ndim == 1 else x
         B = X.shape[0]
         out = model.compiled.run(self.KIND, X, model.check_input("torque", torque, B),
-                                 model.check_input("force", force, B), None, self.propagators)
+                                 model.check_input("force", force, B), None, self.propagators,
+                                 model.check_wheel_torque(wheel_torque, B))
         return out[0] if x.ndim == 1 else out
 
 
@@ -194,12 +198,14 @@ def integrator(model, dt: float | None = None, method: str = "rk4"):
     return cache[key]
 
 
-def step(model, x, torque=None, dt: float | None = None, force=None, method: str = "rk4"):
+def step(model, x, torque=None, dt: float | None = None, force=None, method: str = "rk4",
+         wheel_torque=None):
     """Advance ``(nx,)`` or ``(B, nx)`` states by one control step ``dt`` (default
     ``model.dt``) with the inputs held: one ETDRK4 step (``method="rk4"``, the default) or one
-    ETD2RK step (``"etd2"``).  No finiteness check here: callers on the hot path test
-    ``np.isfinite`` themselves (see :func:`check_finite`)."""
-    return integrator(model, dt, method).step(x, torque, force)
+    ETD2RK step (``"etd2"``).  ``wheel_torque``: reaction-wheel torque commands [N m].  No
+    finiteness check here: callers on the hot path test ``np.isfinite`` themselves (see
+    :func:`check_finite`)."""
+    return integrator(model, dt, method).step(x, torque, force, wheel_torque)
 
 
 def _renormalise(model, X: np.ndarray) -> None:
@@ -208,15 +214,17 @@ def _renormalise(model, X: np.ndarray) -> None:
         X[:, model.sl_att] = q / np.sqrt(np.sum(q * q, axis=1, keepdims=True))
 
 
-def classic_rk4_step(model, x, torque, dt: float, substeps: int = 1, force=None) -> np.ndarray:
+def classic_rk4_step(model, x, torque, dt: float, substeps: int = 1, force=None,
+                     wheel_torque=None) -> np.ndarray:
     """Plain RK4 with ``substeps`` equal sub-steps (for comparison; needs small steps)."""
     X = np.array(np.atleast_2d(x), dtype=float)
     h = dt / substeps
+    wt = wheel_torque
     for _ in range(substeps):
-        k1 = model.rhs(X, torque, force)
-        k2 = model.rhs(X + 0.5 * h * k1, torque, force)
-        k3 = model.rhs(X + 0.5 * h * k2, torque, force)
-        k4 = model.rhs(X + h * k3, torque, force)
+        k1 = model.rhs(X, torque, force, wheel_torque=wt)
+        k2 = model.rhs(X + 0.5 * h * k1, torque, force, wheel_torque=wt)
+        k3 = model.rhs(X + 0.5 * h * k2, torque, force, wheel_torque=wt)
+        k4 = model.rhs(X + h * k3, torque, force, wheel_torque=wt)
         X = X + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
         _renormalise(model, X)
     return X[0] if np.ndim(x) == 1 else X
@@ -245,6 +253,7 @@ class SimulateOptions:
     atol: float = 1e-12
     force: Any = None
     progress: Callable[[int, int], None] | None = None
+    wheel_torque: Any = None
 
 
 def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = None,
@@ -263,8 +272,10 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
             must lie on the control grid.
         options: the keywords of :class:`SimulateOptions`: ``substeps`` (fixed-step methods:
             integrator steps per control step), ``rtol``/``atol`` (``"reference"``), ``force``
-            (body-axis hub force [N], constant or callable like ``torque``), ``progress``
-            (``progress(done, total)`` after each control step).
+            (body-axis hub force [N], constant or callable like ``torque``), ``wheel_torque``
+            (reaction-wheel torque commands [N m], ``(n_wheels,)``/``(B, n_wheels)`` or callable
+            like ``torque``, held the same way), ``progress`` (``progress(done, total)`` after
+            each control step).
 
     Returns:
         ``(len(t), nx)`` or ``(len(t), B, nx)``.
@@ -281,7 +292,7 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
     X = np.atleast_2d(x).copy()
     check_finite(model, X, float(t[0]))
     out = np.empty((len(t),) + X.shape)
-    drive = _Drive(torque, opts.force, opts.progress, single)
+    drive = _Drive(torque, opts.force, opts.progress, single, opts.wheel_torque)
     if method != "reference":
         _run_fixed_step(model, X, t, dt, method, opts.substeps, drive, out)
     else:
@@ -298,11 +309,16 @@ class _Drive:
     force: Any
     progress: Callable[[int, int], None] | None
     single: bool
+    wheel_torque: Any = None
 
     def at(self, t: float, X: np.ndarray):
         """(torque, force) at time ``t`` [s] for the states ``X`` (B, nx)."""
         x = X[0] if self.single else X
         return _torque_at(self.torque, t, x), _torque_at(self.force, t, x, "force")
+
+    def wheels_at(self, t: float, X: np.ndarray):
+        """The wheel torque commands at time ``t`` [s] for the states ``X`` (B, nx)."""
+        return _torque_at(self.wheel_torque, t, X[0] if self.single else X, "wheel_torque")
 
     def report(self, k: int, n: int) -> None:
         if self.progress is not None:
@@ -345,11 +361,12 @@ def _run_fixed_step(model, X, t, dt, method, substeps, drive: _Drive, out) -> No
     for k in range(n_steps):
         tk = t0 + k * dt
         tq, fo = drive.at(tk, X)
+        wt = drive.wheels_at(tk, X)
         if stepper is not None:
             for _ in range(substeps):
-                X = stepper.step(X, tq, fo)
+                X = stepper.step(X, tq, fo, wt)
         else:
-            X = classic_rk4_step(model, X, tq, dt, substeps, fo)
+            X = classic_rk4_step(model, X, tq, dt, substeps, fo, wt)
         check_finite(model, X, tk + dt)
         while j < len(t) and ki[j] == k + 1:
             out[j] = X
@@ -372,9 +389,10 @@ def _run_reference(model, X, t, dt, tols, drive: _Drive, out) -> None:
         tb = min(t0 + (k + 1) * dt, t[-1])
         tq, fo = drive.at(ta, X)
         tq, fo = model.check_input("torque", tq, B), model.check_input("force", fo, B)
+        wt = model.check_wheel_torque(drive.wheels_at(ta, X), B)
 
-        def fun(_t, y, tq=tq, fo=fo):
-            d = model.rhs(y.reshape(B, nx), tq, fo)
+        def fun(_t, y, tq=tq, fo=fo, wt=wt):
+            d = model.rhs(y.reshape(B, nx), tq, fo, wheel_torque=wt)
             if not np.all(np.isfinite(d)):   # fail now: DOP853 would shrink its step forever
                 check_finite(model, y.reshape(B, nx), _t)
                 check_finite(model, d, _t)

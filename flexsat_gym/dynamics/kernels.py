@@ -37,7 +37,9 @@ to compile) and run-time, not literal, product bounds.
 
 Packed model arrays (built by :func:`pack_model`; layouts are fixed by the ``_I*`` indices):
 
-* ``scal`` (13,): ``[m, c0 (3), J0 (9, row-major)]``
+* ``scal`` (13 + 10 n_wheels,): ``[m, c0 (3), J0 (9, row-major)]``, then the reaction wheels'
+  parameters (:mod:`.wheel_kernels`; the wheel momenta are the last rows of a state, their
+  torque commands the last rows of the inputs, after the modal forces)
 * ``mats`` (6, N, N): ``Mee, Mee^-1, K, C, G1, G2`` (all block diagonal)
 * ``ph`` (2, 3, N): ``P, h``;  ``cpl`` (6, 6 + N): ``[A Mee^-1 A^T, A Mee^-1]``, ``A = [P; h]``;
   ``J1`` (N, 3, 3)
@@ -74,6 +76,8 @@ from numba.extending import intrinsic
 
 from flexsat_gym.util.progress import CompileNotice
 
+from .wheel_kernels import gyrostat_block, pack_wheels
+
 __all__ = ["CompiledModel", "pack_model", "pack_propagators", "run", "run_parallel", "KIND_RHS", "KIND_ETDRK4",
            "KIND_ETD2RK", "PARALLEL_MIN_BATCH", "BLOCK", "work_size",
            "ETDRK4_SLOTS", "ETD2RK_SLOTS", "THREADING_LAYER", "COMPILE_SECONDS"]
@@ -99,7 +103,8 @@ def pack_model(model) -> tuple:
     inv = model.inv
     N = inv.n_elastic
     apps = model.spacecraft.appendages
-    scal = np.concatenate([[inv.mass], inv.c0, inv.J0.ravel()]).astype(np.float64)
+    scal = np.concatenate([[inv.mass], inv.c0, inv.J0.ravel(),
+                           pack_wheels(model.spacecraft.wheels)]).astype(np.float64)
     Mi = np.linalg.inv(inv.Mee) if N else np.zeros((0, 0))
     mats = np.ascontiguousarray(np.stack([inv.Mee, Mi, inv.K, inv.C, inv.G1, inv.G2]).reshape(6, N, N),
                                 dtype=np.float64)
@@ -140,21 +145,21 @@ def pack_propagators(model, matrices: dict, slots: tuple[str, ...]) -> tuple[np.
     """``(props, pscal)`` for the named full ``(nx, nx)`` matrices in ``slots`` order."""
     d0 = model.sl_dyn.start
     e0 = model.sl_eta.start
-    nx = model.nx
+    nx = model.sl_dyn.stop      # the wheel momenta after it are outside L, like the kinematics
     props = np.zeros((len(slots), nx - d0, nx - e0))
     pscal = np.zeros(len(slots))
-    I = np.eye(nx)
+    I = np.eye(model.nx)
     for k, name in enumerate(slots):
         Mf = matrices[name]
         s = Mf[0, 0]
         rest = Mf - s * I
         # everything outside rows d0: / columns e0: is s I (L vanishes there): check it
         outside = rest.copy()
-        outside[d0:, e0:] = 0.0
+        outside[d0:nx, e0:nx] = 0.0
         if np.max(np.abs(outside)) > 1e-12 * max(1.0, np.max(np.abs(Mf))):  # pragma: no cover
             raise ValueError(f"pack_propagators: {name} is not s I outside the elastic columns")
         # the linear part is stored negated: the kernels form N(y) = f(y) + (-L) y
-        props[k] = -rest[d0:, e0:] if name == "L" else rest[d0:, e0:]
+        props[k] = -rest[d0:nx, e0:nx] if name == "L" else rest[d0:nx, e0:nx]
         pscal[k] = s
     return np.ascontiguousarray(props), pscal
 
@@ -197,7 +202,8 @@ def _fma(typingctx, a, b, c):
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def _rhs_blk(x, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, out, w, L):
     """Derivative of a block of ``L`` states ``x`` (nx, L) into ``out`` (nx, L); inputs ``u``
-    (6 + N, L): torque (rows 0-2), force (3-5), modal forces ``Q`` (6:).
+    (6 + N + n_wheels, L): torque (rows 0-2), force (3-5), modal forces ``Q`` (6:6 + N), wheel
+    torque commands (the rest; the wheels: :mod:`.wheel_kernels`).
 
     Structure of arrays: every loop over the states of the block is innermost (``for s in
     range(L)``), so the compiler vectorises across states, and each state goes through the same
@@ -211,7 +217,7 @@ def _rhs_blk(x, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, out, w, L
     numba.literally(L)
     na = flags[0]
     stiff = flags[1] != 0
-    N = u.shape[0] - 6
+    N = mats.shape[1]
     nap = geo.shape[0]
     o = 3 + na
     ie = o + 6              # eta in x
@@ -340,6 +346,9 @@ def _rhs_blk(x, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, out, w, L
             rig[30, s] += e10 * ge
             rig[31, s] += e11 * ge
             rig[32, s] += e12 * ge
+    # hub torque: the external one, less the reaction wheels' (Eq. 15b'; a copy without wheels)
+    mt = numba.carray(_stack_alloca(3, L), (3, L))
+    gyrostat_block(x, u, scal, o, idd + N, 6 + N, mt, out, L)
     for s in range(L):
         V0, V1, V2 = x[o, s], x[o + 1, s], x[o + 2, s]
         w0, w1, w2_ = x[o + 3, s], x[o + 4, s], x[o + 5, s]
@@ -352,11 +361,11 @@ def _rhs_blk(x, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, out, w, L
         rig[35, s] = u[5, s] - (w0 * s1_ - w1 * s0_)
         # (15b): c~ V_dot + J omega_dot + G eta_ddot = M + V x (P eta_dot - p) - J_dot omega - omega x H
         d0_, d1_, d2_ = rig[3, s] - p0, rig[4, s] - p1, rig[5, s] - p2
-        rig[36, s] = (u[0, s] + (V1 * d2_ - V2 * d1_)
+        rig[36, s] = (mt[0, s] + (V1 * d2_ - V2 * d1_)
                       - (rig[18, s] * w0 + rig[19, s] * w1 + rig[20, s] * w2_) - (w1 * H2 - w2_ * H1))
-        rig[37, s] = (u[1, s] + (V2 * d0_ - V0 * d2_)
+        rig[37, s] = (mt[1, s] + (V2 * d0_ - V0 * d2_)
                       - (rig[21, s] * w0 + rig[22, s] * w1 + rig[23, s] * w2_) - (w2_ * H0 - w0 * H2))
-        rig[38, s] = (u[2, s] + (V0 * d1_ - V1 * d0_)
+        rig[38, s] = (mt[2, s] + (V0 * d1_ - V1 * d0_)
                       - (rig[24, s] * w0 + rig[25, s] * w1 + rig[26, s] * w2_) - (w0 * H1 - w1 * H0))
     # (15c): f_e = Q - K eta - C eta_dot - 2 omega.(e1 gamma_dot) + p_j.(V x omega)
     #              + 1/2 omega^T dJ/deta_j omega + stiffening (Eq. 28-29, 34 generalised)
@@ -673,8 +682,8 @@ def _step_blk(kind, x, u, scal, mats, ph, cpl, J1, geo, coord, blocks, flags, pr
     n_stages = 1 if kind == 0 else (4 if kind == 1 else 2)
     kL = 6 if kind == 1 else 3
     tmp = st[8]
-    N = (nx - e0) // 2
-    nd = nx - d0
+    N = props.shape[2] // 2     # the wheel rows after the dense block are outside L
+    nd = props.shape[1]
     # row and column bounds of the products as run-time integers (not literals): one machine
     # code of _mv_add per block size instead of one per combination of constant bounds
     zero = d0 - d0
@@ -823,31 +832,33 @@ class CompiledModel:
     def __init__(self, model) -> None:
         self.arrays = pack_model(model)
         self.nx, self.n_elastic = model.nx, model.n_elastic
+        self.n_wheels = model.nx - model.sl_dyn.stop
         self.d0, self.e0 = model.sl_dyn.start, model.sl_eta.start
         self.work = work_size(model)
-        self.no_propagators = (np.zeros((1, self.nx - self.d0, 2 * self.n_elastic)), np.zeros(1))
-        self._q0 = np.zeros((1, self.n_elastic))
+        self.no_propagators = (np.zeros((1, model.sl_dyn.stop - self.d0, 2 * self.n_elastic)), np.zeros(1))
+        self._q0 = np.zeros((1, self.n_elastic + self.n_wheels))
         # the state-by-state driver's work arrays (a few kB), kept per thread (by thread id) so
         # a single-env step allocates nothing and threads stepping one model never share them
         self._work1: dict = {}
 
     def _zeros_q(self, B: int) -> np.ndarray:
         if self._q0.shape[0] < B:
-            self._q0 = np.zeros((B, self.n_elastic))
+            self._q0 = np.zeros((B, self.n_elastic + self.n_wheels))
         return self._q0[:B]
 
     def _work(self, sets: int, L: int) -> tuple:
         """Work arrays of the drivers for blocks of ``L`` states: ``sets`` sets (``sets`` = 0:
         one set without the leading axis)."""
         lead = () if sets == 0 else (sets,)
-        nx, N = self.nx, self.n_elastic
+        nx, N = self.nx, self.n_elastic + self.n_wheels
         return (np.empty(lead + (nx, L)), np.empty(lead + (6 + N, L)), np.empty(lead + (nx, L)),
                 np.empty(lead + (9, nx, L)), np.empty(lead + (self.work, L)))
 
     def run(self, kind: int, X: np.ndarray, torque: np.ndarray, force: np.ndarray, Q=None,
-            propagators=None) -> np.ndarray:
+            propagators=None, wheel_torque=None) -> np.ndarray:
         """Kernel ``kind`` on states ``X`` (B, nx) with checked inputs ``torque``, ``force``
-        (B, 3) and modal forces ``Q`` (B, N; ``None`` = zero), with the ``propagators`` of an
+        (B, 3), modal forces ``Q`` (B, N; ``None`` = zero) and wheel torque commands
+        ``wheel_torque`` (B, n_wheels; ``None`` = zero), with the ``propagators`` of an
         exponential step (:func:`pack_propagators`), in blocks of up to ``BLOCK`` states;
         batches of ``PARALLEL_MIN_BATCH`` or more run on all cores.  Returns a new (B, nx)
         array."""
@@ -855,6 +866,11 @@ class CompiledModel:
         X = np.ascontiguousarray(X, dtype=np.float64)
         tq = np.ascontiguousarray(torque, dtype=np.float64)
         F = np.ascontiguousarray(force, dtype=np.float64)
+        if self.n_wheels and (Q is not None or wheel_torque is not None):
+            # the kernels read the wheel commands after the modal forces
+            Q = np.concatenate([np.zeros((B, self.n_elastic)) if Q is None else Q,
+                                np.zeros((B, self.n_wheels)) if wheel_torque is None else wheel_torque],
+                               axis=1)
         Q = self._zeros_q(B) if Q is None else np.ascontiguousarray(Q, dtype=np.float64)
         props, pscal = self.no_propagators if propagators is None else propagators
         out = np.empty_like(X)

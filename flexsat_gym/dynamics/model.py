@@ -15,6 +15,10 @@ kinetic energy (Eq. 13)::
     pi_dot - dT/deta + (K + K_g) eta + C eta_dot = Q              (15c)
     R_dot = C_bi V,  attitude_dot = f(attitude, omega),  eta_dot  (17a–c)
 
+With reaction wheels (``Spacecraft.wheels``; docs/physics.md § 2.4) the state ends with the
+wheels' absolute axial momenta h, the hub torque M gains ``-A h_dot - omega x (A h)`` (15b') and
+``h_dot = tau - friction`` (W1–W4).
+
 written as ``M(eta) nu_dot = f(state, inputs)``.  ``M`` is the kinetic-energy Hessian plus the
 acceleration part of the geometric stiffening (which makes it non-symmetric, Eqs. 28–34).  The
 equations are written out plainly in :mod:`.equations` (the test oracle, also what the
@@ -78,8 +82,11 @@ class HybridModel(StateDiagnostics):
         self.inv = inv
         N = inv.n_elastic
         self.n_elastic = N
-        self.layout = lay = StateLayout(attitude, N)
+        self.n_wheels = spacecraft.n_wheels
+        self.wheel_arrays = eq.wheel_arrays(spacecraft.wheels)
+        self.layout = lay = StateLayout(attitude, N, self.n_wheels)
         self.nx = lay.nx
+        self.sl_wheels = lay.sl_wheels         # wheel momenta h [N m s] (empty without wheels)
         self.sl_R, self.sl_att, self.sl_V, self.sl_omega = lay.sl_R, lay.sl_att, lay.sl_V, lay.sl_omega
         self.sl_eta, self.sl_eta_dot = lay.sl_eta, lay.sl_eta_dot
         self.sl_dyn = lay.sl_dyn               # the dynamic part [V, omega, eta, eta_dot]
@@ -90,10 +97,23 @@ class HybridModel(StateDiagnostics):
 
     # ------------------------------------------------------------------ state helpers
     def state(self, omega=(0.0, 0.0, 0.0), eta=None, eta_dot=None, V=(0.0, 0.0, 0.0),
-              R=(0.0, 0.0, 0.0), attitude=None) -> np.ndarray:
+              R=(0.0, 0.0, 0.0), attitude=None, wheel_speed=None) -> np.ndarray:
         """Pack a state vector. ``attitude``: quaternion [q0, q1, q2, q3] (normalised here) or
-        2-1-3 angles [rad], by the model's attitude kind; identity when omitted."""
-        return self.layout.pack(omega, eta, eta_dot, V, R, attitude)
+        2-1-3 angles [rad], by the model's attitude kind; identity when omitted.
+        ``wheel_speed``: the wheels' speeds relative to the hub [rad/s] (zero when omitted),
+        stored as the absolute momenta h = I_w (a . omega + Omega) (Eq. W1)."""
+        x = self.layout.pack(omega, eta, eta_dot, V, R, attitude)
+        if self.n_wheels:
+            Om = np.zeros(self.n_wheels) if wheel_speed is None else np.asarray(wheel_speed, dtype=float)
+            if Om.shape != (self.n_wheels,) or not np.all(np.isfinite(Om)):
+                raise ValueError(f"HybridModel.state wheel_speed: expected {self.n_wheels} finite "
+                                 f"numbers [rad/s], found {wheel_speed!r}")
+            wa = self.wheel_arrays
+            x[self.sl_wheels] = wa.inertia * (wa.axes @ x[self.sl_omega] + Om)
+        elif wheel_speed is not None and np.size(wheel_speed):
+            raise ValueError(f"HybridModel.state wheel_speed: the spacecraft has no wheels, "
+                             f"found {wheel_speed!r}")
+        return x
 
     def unpack(self, x: np.ndarray) -> State:
         """Named views ``.R .attitude .V .omega .eta .eta_dot`` of a state or a batch."""
@@ -108,10 +128,37 @@ class HybridModel(StateDiagnostics):
         return self.layout.check_input(name, u, batch, width)
 
     # ------------------------------------------------------------------ equations of motion
-    def rhs(self, x, torque=None, force=None, point_forces=None) -> np.ndarray:
+    def check_wheel_torque(self, wheel_torque, batch: int):
+        """Wheel torque commands [N m] as ``(batch, n_wheels)`` (``None``: zero, ``None`` again
+        without wheels); ``ValueError`` naming the expected and the found shape otherwise."""
+        if wheel_torque is None:
+            return None
+        if not self.n_wheels:
+            raise ValueError("HybridModel wheel_torque: the spacecraft has no reaction wheels "
+                             "(Spacecraft.wheels is empty)")
+        return self.check_input("wheel_torque", wheel_torque, batch, self.n_wheels)
+
+    def clip_wheel_torque(self, command):
+        """The commands [N m] (..., n_wheels) clipped to each wheel's ``max_torque`` (Eq. W2), and
+        the boolean mask of the entries that were clipped.  The kernels clip the same way, so a
+        caller only needs this to count the clipped commands."""
+        c = np.asarray(command, dtype=float)
+        lim = self.wheel_arrays.max_torque
+        if c.shape[-1:] != (self.n_wheels,):
+            raise ValueError(f"HybridModel wheel_torque: expected shape (..., {self.n_wheels}), "
+                             f"found {c.shape}")
+        return np.clip(c, -lim, lim), np.abs(c) > lim
+
+    def wheel_speeds(self, x) -> np.ndarray:
+        """The wheels' speeds relative to the hub Omega [rad/s] (..., n_wheels) (Eq. W1)."""
+        x = self.check_state(x, any_batch=True)
+        return eq.wheel_speeds(self.wheel_arrays, x[..., self.sl_omega], x[..., self.sl_wheels])
+
+    def rhs(self, x, torque=None, force=None, point_forces=None, wheel_torque=None) -> np.ndarray:
         """State derivative. ``torque``/``force``: body-axis hub torque [N m] / force [N] at O,
         ``(3,)`` or ``(B, 3)``; ``point_forces``: ``(n, 3)`` or ``(B, n, 3)`` body-axis forces [N] at
-        the model's ``force_stations``."""
+        the model's ``force_stations``; ``wheel_torque``: motor torque commands [N m] of the
+        reaction wheels, ``(n_wheels,)`` or ``(B, n_wheels)`` (clipped to their limits)."""
         x = self.check_state(x)
         single = x.ndim == 1
         X = x[None] if single else x
@@ -121,7 +168,8 @@ class HybridModel(StateDiagnostics):
         Q = None
         if point_forces is not None:
             F, tq, Q = self._point_force_terms(X[:, self.sl_eta], F, tq, point_forces, B)
-        out = self.compiled.run(kernels.KIND_RHS, X, tq, F, Q)
+        out = self.compiled.run(kernels.KIND_RHS, X, tq, F, Q,
+                                wheel_torque=self.check_wheel_torque(wheel_torque, B))
         return out[0] if single else out
 
     # ------------------------------------------------------------------ integration
@@ -131,12 +179,14 @@ class HybridModel(StateDiagnostics):
         return integrators.integrator(self, dt, method)
 
     def step(self, x, torque=None, dt: float | None = None, force=None,
-             method: str = "rk4") -> np.ndarray:
-        """Advance ``(nx,)`` or ``(B, nx)`` states by one control step; :func:`.integrators.step`."""
-        return integrators.step(self, x, torque, dt, force, method)
+             method: str = "rk4", wheel_torque=None) -> np.ndarray:
+        """Advance ``(nx,)`` or ``(B, nx)`` states by one control step with the inputs held;
+        ``wheel_torque`` [N m] ``(n_wheels,)`` or ``(B, n_wheels)``; :func:`.integrators.step`."""
+        return integrators.step(self, x, torque, dt, force, method, wheel_torque)
 
     def simulate(self, x0, t, torque=None, method: str = "rk4", dt: float | None = None, **kw):
-        """Integrate and sample at times ``t``; see :func:`.integrators.simulate`."""
+        """Integrate and sample at times ``t``; see :func:`.integrators.simulate` (its options
+        include ``wheel_torque``, constant or a callable ``(t, x) -> array`` like ``torque``)."""
         return integrators.simulate(self, x0, t, torque=torque, method=method, dt=dt, **kw)
 
     # ------------------------------------------------------------------ point forces (Eq. 21)
@@ -192,6 +242,9 @@ class HybridModel(StateDiagnostics):
         tq = self.check_input("torque", torque, 1)[0].astype(float)
         nd = 6 + 2 * self.n_elastic
         dyn = x[self.sl_dyn]
+        if self.n_wheels:
+            hw = x[self.sl_wheels]
+            return self._linearize_wheels(x, tq, lambda Z, T: self._dyn_rhs(Z, T, hw))
         h = 1e-30
         # perturb each dynamic variable and each torque component along the imaginary axis
         Z = np.tile(dyn.astype(complex), (nd + 3, 1))
@@ -213,11 +266,38 @@ class HybridModel(StateDiagnostics):
         A[3:6, 3:6] = -_skew(w)
         return A, Bm
 
-    def _dyn_rhs(self, dyn, torque):
+    def _linearize_wheels(self, x, tq, f):
+        """:meth:`linearize` of a spacecraft with wheels: the wheel momenta held at their values
+        in ``x`` (their gyroscopic coupling -omega x (A h) is in A), no wheel torque."""
+        nd = 6 + 2 * self.n_elastic
+        h = 1e-30
+        Z = np.tile(x[self.sl_dyn].astype(complex), (nd + 3, 1))
+        Z[np.arange(nd), np.arange(nd)] += 1j * h
+        T = np.tile(tq.astype(complex), (nd + 3, 1))
+        T[nd + np.arange(3), np.arange(3)] += 1j * h
+        J = (f(Z, T).imag / h).T
+        A = np.zeros((self.n_lin, self.n_lin))
+        Bm = np.zeros((self.n_lin, 3))
+        A[6:, 6:] = J[:, :nd]
+        Bm[6:, :] = J[:, nd:]
+        C = self.body_to_inertial(x)
+        V, w = x[self.sl_V], x[self.sl_omega]
+        A[0:3, 6:9] = C
+        A[0:3, 3:6] = -C @ _skew(V)
+        A[3:6, 9:12] = np.eye(3)
+        A[3:6, 3:6] = -_skew(w)
+        return A, Bm
+
+    def _dyn_rhs(self, dyn, torque, wheel_momentum=None):
         """d/dt of [V, omega, eta, eta_dot] for a batch of dynamic parts, from the readable
-        equations (complex-safe, for the complex-step derivative)."""
+        equations (complex-safe, for the complex-step derivative); ``wheel_momentum`` (n_wheels,)
+        [N m s] held, with zero wheel torque command, or no wheels when ``None``."""
         N = self.n_elastic
         V, w, eta, ed = dyn[:, 0:3], dyn[:, 3:6], dyn[:, 6:6 + N], dyn[:, 6 + N:]
+        if wheel_momentum is not None:
+            hw = np.broadcast_to(wheel_momentum, w.shape[:-1] + (self.n_wheels,))
+            _, hd = eq.wheel_rates(self.wheel_arrays, w, hw, np.zeros_like(hw))
+            torque = torque + eq.gyrostat_torque(self.wheel_arrays, w, hw, hd)     # (15b')
         ar, edd = eq.generalized_accelerations(
             self.inv, eq.Motion(V, w, eta, ed), eq.Loads(np.zeros_like(V), torque, np.zeros_like(eta)),
             self.geometric_stiffening)
@@ -227,12 +307,16 @@ class HybridModel(StateDiagnostics):
         """The constant linear part L (nx x nx) at rest: Jacobian of the dynamic rows w.r.t. the
         dynamic variables at V = omega = eta = eta_dot = 0 (kinematic rows/columns zero).  It holds
         the free-free elastic modes with hub coupling and damping, and is what the exponential
-        integrator propagates exactly."""
+        integrator propagates exactly.  The reaction wheels (if any) are not in it: their rows
+        and columns are zero (like the kinematic ones), the wheel terms are all in N(x)."""
         if "L" not in self._linear_cache:
-            A, _ = self.linearize(self.state())
+            if self.n_wheels:
+                A, _ = self._linearize_wheels(self.state(), np.zeros(3), self._dyn_rhs)
+            else:
+                A, _ = self.linearize(self.state())
             L = np.zeros((self.nx, self.nx))
-            o = self.sl_dyn.start
-            L[o:, o:] = A[6:, 6:]
+            o, e = self.sl_dyn.start, self.sl_dyn.stop
+            L[o:e, o:e] = A[6:, 6:]
             self._linear_cache["L"] = L
         return self._linear_cache["L"]
 

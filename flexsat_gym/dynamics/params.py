@@ -32,7 +32,7 @@ import numpy as np
 
 Profile = Union[float, Callable[[np.ndarray], np.ndarray]]  # noqa: UP007 (runtime alias, py3.10)
 
-__all__ = ["Hub", "Appendage", "Spacecraft", "Profile", "MAX_ELASTIC_COORDINATES",
+__all__ = ["Hub", "Appendage", "Spacecraft", "ReactionWheel", "Profile", "MAX_ELASTIC_COORDINATES",
            "check_elastic_coordinates"]
 
 
@@ -257,6 +257,57 @@ class Appendage:
         )
 
 
+@dataclass(frozen=True)
+class ReactionWheel:
+    """A reaction wheel: an axisymmetric rotor spinning about a fixed body axis.
+
+    The rotor's mass and transverse inertia belong to the hub (:class:`Hub` ``mass`` and
+    ``inertia``); its axial inertia ``inertia`` is carried by the wheel's state, the absolute
+    axial angular momentum ``h = inertia (axis . omega + Omega)`` (docs/physics.md § 2.4).
+
+    Attributes:
+        axis: spin axis a in body axes (normalised here; a zero vector is refused).
+        inertia: axial moment of inertia I_w [kg m²], > 0.
+        max_torque: motor torque limit [N m], > 0: commands beyond it are clipped.
+        max_speed: speed limit [rad/s] of the rotor relative to the hub, > 0: at the limit the
+            motor cannot accelerate it further in that direction.
+        viscous_friction: c_v [N m s/rad], >= 0.
+        coulomb_friction: c_c [N m], >= 0, smoothed as c_c tanh(Omega / coulomb_speed).
+        coulomb_speed: Omega_s [rad/s], > 0: the width of the Coulomb smoothing.
+        name: label (unique within a spacecraft).
+    """
+
+    axis: Sequence[float] | np.ndarray
+    inertia: float
+    max_torque: float
+    max_speed: float
+    viscous_friction: float = 0.0
+    coulomb_friction: float = 0.0
+    coulomb_speed: float = 1.0
+    name: str = "wheel"
+
+    def __post_init__(self) -> None:
+        own = "ReactionWheel"
+        a = _vector3(own, "axis", self.axis, "-", unit_norm=True)
+        a.setflags(write=False)
+        object.__setattr__(self, "axis", a)
+        object.__setattr__(self, "inertia", _positive(own, "inertia", self.inertia, "kg m²"))
+        object.__setattr__(self, "max_torque", _positive(own, "max_torque", self.max_torque, "N m"))
+        object.__setattr__(self, "max_speed", _positive(own, "max_speed", self.max_speed, "rad/s"))
+        object.__setattr__(self, "viscous_friction", _positive(
+            own, "viscous_friction", self.viscous_friction, "N m s/rad", allow_zero=True))
+        object.__setattr__(self, "coulomb_friction", _positive(
+            own, "coulomb_friction", self.coulomb_friction, "N m", allow_zero=True))
+        object.__setattr__(self, "coulomb_speed", _positive(own, "coulomb_speed", self.coulomb_speed, "rad/s"))
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"{own}.name: expected a non-empty string, found {self.name!r}")
+
+    @property
+    def max_momentum(self) -> float:
+        """Axial momentum I_w Omega_max at the speed limit with the hub at rest [N m s]."""
+        return self.inertia * self.max_speed
+
+
 #: Most elastic coordinates N (the sum of 2 n_modes over the appendages) a spacecraft may have.
 #: The compiled step handles any N (its cost per step grows with N^2), but building a model grows
 #: with N^3: the generic invariants (:func:`.invariants.compute_invariants`: N^2 3x3 contractions
@@ -280,11 +331,13 @@ def check_elastic_coordinates(owner: str, n_modes) -> int:
 
 @dataclass(frozen=True)
 class Spacecraft:
-    """A hub with any number of appendages (zero gives a rigid body)."""
+    """A hub with any number of appendages (zero gives a rigid body) and reaction wheels (none
+    by default; their momenta are then appended to the state, docs/physics.md § 3)."""
 
     hub: Hub
     appendages: Sequence[Appendage] = ()
     name: str = "spacecraft"
+    wheels: Sequence[ReactionWheel] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.hub, Hub):
@@ -297,8 +350,24 @@ class Spacecraft:
                 )
         check_elastic_coordinates("Spacecraft.appendages", (a.n_modes for a in apps))
         object.__setattr__(self, "appendages", apps)
+        wheels = tuple(self.wheels)
+        names: set = set()
+        for i, wh in enumerate(wheels):
+            if not isinstance(wh, ReactionWheel):
+                raise ValueError(
+                    f"Spacecraft.wheels[{i}]: expected a ReactionWheel, found {type(wh).__name__}")
+            if wh.name in names:
+                raise ValueError(f"Spacecraft.wheels[{i}].name: expected a unique wheel name, found "
+                                 f"{wh.name!r} twice")
+            names.add(wh.name)
+        object.__setattr__(self, "wheels", wheels)
 
     @property
     def n_elastic(self) -> int:
         """Number of elastic coordinates N = sum over appendages of 2 n_modes."""
         return sum(2 * a.n_modes for a in self.appendages)
+
+    @property
+    def n_wheels(self) -> int:
+        """Number of reaction wheels."""
+        return len(self.wheels)

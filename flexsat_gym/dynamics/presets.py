@@ -5,11 +5,23 @@
 * :func:`default_spacecraft` — a 400 kg hub (radius 1 m) carrying two such beams as solar-array
   wings along ±x, 4 modes per bending direction each (N = 16 elastic coordinates).  The wings
   dominate the yaw inertia (≈ 1 270 kg m² in all); the first free-free modes lie at 0.6–1 Hz.
+* :func:`pyramid_wheels` — four reaction wheels in the classic pyramid: spin axes on a cone of
+  half-angle arccos(1/√3) = 54.74° about body z, at azimuths 45°, 135°, 225°, 315°, so the four
+  axes project equally onto x, y and z (any body torque has a four-wheel solution, and one
+  failed wheel leaves three-axis control).  Each wheel is a medium spacecraft wheel:
+  I_w = 0.05 kg m², 0.25 N m torque, 6000 rpm (628.3 rad/s) speed limit, hence 31.4 N m s of
+  momentum; viscous friction 1e-5 N m s/rad, Coulomb friction 2e-3 N m smoothed over 1 rad/s.
+  The pyramid stores about 4 x 31.4 / √3 = 72.6 N m s along any body axis: enough to spin the
+  default spacecraft's yaw axis (≈ 1 270 kg m²) at about 0.057 rad/s.
 """
 
 from __future__ import annotations
 
-from .params import Appendage, Hub, Spacecraft
+import math
+
+import numpy as np
+
+from .params import Appendage, Hub, ReactionWheel, Spacecraft
 
 KANE_LENGTH = 10.0           # [m]
 KANE_RHO = 1.2               # [kg/m]
@@ -34,8 +46,35 @@ def kane_spacecraft(hub_mass: float = 100.0, hub_inertia: float = 50.0, radius: 
                       name="kane")
 
 
-def default_spacecraft(n_modes: int = 4, damping_ratio: float = 0.005) -> Spacecraft:
-    """Hub with two Kane-beam solar-array wings along ±x (bending along y and ±z)."""
+#: the pyramid wheels' numbers (module docstring)
+WHEEL_INERTIA = 0.05          # [kg m²]
+WHEEL_MAX_TORQUE = 0.25       # [N m]
+WHEEL_MAX_SPEED = 6000.0 * 2.0 * math.pi / 60.0   # [rad/s]
+WHEEL_VISCOUS = 1e-5          # [N m s/rad]
+WHEEL_COULOMB = 2e-3          # [N m]
+WHEEL_COULOMB_SPEED = 1.0     # [rad/s]
+
+
+def pyramid_wheels(inertia: float = WHEEL_INERTIA, max_torque: float = WHEEL_MAX_TORQUE,
+                   max_speed: float = WHEEL_MAX_SPEED, friction: bool = True) -> tuple[ReactionWheel, ...]:
+    """Four reaction wheels in the pyramid of the module docstring; ``friction=False`` sets both
+    frictions to zero.  ``inertia`` [kg m²], ``max_torque`` [N m], ``max_speed`` [rad/s]."""
+    sin_b, cos_b = math.sqrt(2.0 / 3.0), math.sqrt(1.0 / 3.0)     # cone half-angle 54.74°
+    out = []
+    for i, az in enumerate((45.0, 135.0, 225.0, 315.0)):
+        a = np.radians(az)
+        out.append(ReactionWheel(
+            axis=(sin_b * math.cos(a), sin_b * math.sin(a), cos_b), inertia=inertia,
+            max_torque=max_torque, max_speed=max_speed,
+            viscous_friction=WHEEL_VISCOUS if friction else 0.0,
+            coulomb_friction=WHEEL_COULOMB if friction else 0.0,
+            coulomb_speed=WHEEL_COULOMB_SPEED, name=f"rw{i + 1}"))
+    return tuple(out)
+
+
+def default_spacecraft(n_modes: int = 4, damping_ratio: float = 0.005, wheels: bool = False) -> Spacecraft:
+    """Hub with two Kane-beam solar-array wings along ±x (bending along y and ±z); ``wheels``
+    adds the four :func:`pyramid_wheels`."""
     hub = Hub(mass=400.0, inertia=[[200.0, 0, 0], [0, 200.0, 0], [0, 0, 200.0]], radius=1.0)
     wings = [
         kane_beam(root=(1.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0), bending_axis=(0.0, 1.0, 0.0),
@@ -43,4 +82,5 @@ def default_spacecraft(n_modes: int = 4, damping_ratio: float = 0.005) -> Spacec
         kane_beam(root=(-1.0, 0.0, 0.0), axis=(-1.0, 0.0, 0.0), bending_axis=(0.0, 1.0, 0.0),
                   n_modes=n_modes, damping_ratio=damping_ratio, name="wing_-x"),
     ]
-    return Spacecraft(hub=hub, appendages=wings, name="default")
+    return Spacecraft(hub=hub, appendages=wings, name="default",
+                      wheels=pyramid_wheels() if wheels else ())

@@ -9,8 +9,10 @@ One state ``(nx,)`` or a batch ``(B, nx)`` (one code path: a single state is a b
     x[10:13]  omega  body angular velocity [rad/s]       x[9:12]
     then      eta    N elastic coordinates [m]           (see invariants.py for the ordering)
     then      eta_dot                [m/s]
+    then      h      absolute axial momenta of the reaction wheels [N m s], only when the
+                     spacecraft has wheels (h_i = I_i (a_i . omega + Omega_i))
 
-(docs/physics.md § 3.)
+A spacecraft without wheels has exactly the layout above without ``h`` (docs/physics.md § 3.)
 """
 
 from __future__ import annotations
@@ -32,12 +34,15 @@ class State:
     omega: np.ndarray
     eta: np.ndarray
     eta_dot: np.ndarray
+    wheel_momentum: np.ndarray | None = None
+
 
 
 class StateLayout:
-    """Slices of the state vector for an attitude kind and ``n_elastic`` coordinates."""
+    """Slices of the state vector for an attitude kind, ``n_elastic`` coordinates and
+    ``n_wheels`` reaction wheels."""
 
-    def __init__(self, attitude: str, n_elastic: int) -> None:
+    def __init__(self, attitude: str, n_elastic: int, n_wheels: int = 0) -> None:
         if attitude not in ("quaternion", "angles"):
             raise ValueError(
                 f"HybridModel.attitude: expected 'quaternion' or 'angles', found {attitude!r}"
@@ -47,18 +52,21 @@ class StateLayout:
         self.n_elastic = N
         self.n_attitude = na = 4 if attitude == "quaternion" else 3
         o = 3 + na
-        self.nx = o + 6 + 2 * N
+        self.n_wheels = nw = int(n_wheels)
+        self.nx = o + 6 + 2 * N + nw
         self.sl_R = slice(0, 3)
         self.sl_att = slice(3, o)
         self.sl_V = slice(o, o + 3)
         self.sl_omega = slice(o + 3, o + 6)
         self.sl_eta = slice(o + 6, o + 6 + N)
         self.sl_eta_dot = slice(o + 6 + N, o + 6 + 2 * N)
-        self.sl_dyn = slice(o, self.nx)        # the dynamic part [V, omega, eta, eta_dot]
+        self.sl_dyn = slice(o, o + 6 + 2 * N)   # the dynamic part [V, omega, eta, eta_dot]
+        self.sl_wheels = slice(o + 6 + 2 * N, self.nx)   # wheel momenta h (empty without wheels)
 
     def pack(self, omega=(0.0, 0.0, 0.0), eta=None, eta_dot=None, V=(0.0, 0.0, 0.0),
-             R=(0.0, 0.0, 0.0), attitude=None) -> np.ndarray:
-        """A state vector; the quaternion is normalised, identity attitude when omitted."""
+             R=(0.0, 0.0, 0.0), attitude=None, wheel_momentum=None) -> np.ndarray:
+        """A state vector; the quaternion is normalised, identity attitude when omitted;
+        ``wheel_momentum`` [N m s] (absolute axial momenta, zero when omitted)."""
         N = self.n_elastic
         x = np.zeros(self.nx)
         x[self.sl_R] = _vec("R", R, 3)
@@ -77,13 +85,17 @@ class StateLayout:
         x[self.sl_omega] = _vec("omega", omega, 3)
         x[self.sl_eta] = np.zeros(N) if eta is None else _vec("eta", eta, N)
         x[self.sl_eta_dot] = np.zeros(N) if eta_dot is None else _vec("eta_dot", eta_dot, N)
+        if wheel_momentum is not None:
+            x[self.sl_wheels] = _vec("wheel_momentum", wheel_momentum, self.n_wheels)
         return x
 
     def unpack(self, x: np.ndarray) -> State:
-        """Named views ``.R .attitude .V .omega .eta .eta_dot`` of a state or a batch."""
+        """Named views ``.R .attitude .V .omega .eta .eta_dot`` (and ``.wheel_momentum`` with
+        wheels) of a state or a batch."""
         x = self.check_state(x)
+        h = x[..., self.sl_wheels] if self.n_wheels else None
         return State(x[..., self.sl_R], x[..., self.sl_att], x[..., self.sl_V],
-                     x[..., self.sl_omega], x[..., self.sl_eta], x[..., self.sl_eta_dot])
+                     x[..., self.sl_omega], x[..., self.sl_eta], x[..., self.sl_eta_dot], h)
 
     def check_state(self, x, any_batch: bool = False) -> np.ndarray:
         """``x`` as an array of shape ``(nx,)`` or ``(B, nx)`` (any leading dimensions with

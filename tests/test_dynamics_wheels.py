@@ -215,7 +215,6 @@ def test_env_step_drift_with_wheels_driven_is_that_of_idle_wheels(rng):
     assert driven <= 2.0 * idle + 1e-9
 
 
-@pytest.mark.slow
 def test_motor_work_balances_the_energy(rng):
     """No friction, damping nor stiffening: the change in kinetic + strain energy equals the
     motor work  sum_i int tau_i Omega_i dt  (Eq. W6) to 1e-8 relative (reference integrator,

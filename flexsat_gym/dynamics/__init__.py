@@ -14,11 +14,20 @@ the fixed-step and reference integrators.
 from .integrators import SimulationDivergedError, simulate
 from .model import DEFAULT_DT, HybridModel, State
 from .modes import cantilever_frequency, cantilever_roots, cantilever_shapes
-from .params import MAX_ELASTIC_COORDINATES, Appendage, Hub, ReactionWheel, Spacecraft, check_elastic_coordinates
+from .params import (
+    MAX_ELASTIC_COORDINATES,
+    Appendage,
+    CircularOrbit,
+    Hub,
+    ReactionWheel,
+    Spacecraft,
+    check_elastic_coordinates,
+)
 from .presets import default_spacecraft, kane_beam, kane_spacecraft, pyramid_wheels
 
 __all__ = [
-    "Appendage", "Hub", "Spacecraft", "ReactionWheel", "pyramid_wheels", "HybridModel", "State", "DEFAULT_DT",
+    "Appendage", "Hub", "Spacecraft", "ReactionWheel", "pyramid_wheels", "CircularOrbit",
+    "HybridModel", "State", "DEFAULT_DT",
     "SimulationDivergedError", "simulate", "cantilever_frequency", "cantilever_roots",
     "cantilever_shapes", "default_spacecraft", "kane_beam", "kane_spacecraft",
     "MAX_ELASTIC_COORDINATES", "check_elastic_coordinates",

@@ -277,6 +277,10 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
             like ``torque``, held the same way), ``progress`` (``progress(done, total)`` after
             each control step).
 
+    A model with an ``orbit`` gets the gravity-gradient torque (Eq. G1) added to ``torque``:
+    at every derivative evaluation with ``"reference"``, at the control instants and held over
+    the control step with the fixed-step methods.
+
     Returns:
         ``(len(t), nx)`` or ``(len(t), B, nx)``.
 
@@ -362,6 +366,8 @@ def _run_fixed_step(model, X, t, dt, method, substeps, drive: _Drive, out) -> No
         tk = t0 + k * dt
         tq, fo = drive.at(tk, X)
         wt = drive.wheels_at(tk, X)
+        if model.orbit is not None:     # held over the control step, like the torque (Eq. G1)
+            tq = model.check_input("torque", tq, X.shape[0]) + model.gravity_gradient_torque(X, tk)
         if stepper is not None:
             for _ in range(substeps):
                 X = stepper.step(X, tq, fo, wt)
@@ -392,7 +398,9 @@ def _run_reference(model, X, t, dt, tols, drive: _Drive, out) -> None:
         wt = model.check_wheel_torque(drive.wheels_at(ta, X), B)
 
         def fun(_t, y, tq=tq, fo=fo, wt=wt):
-            d = model.rhs(y.reshape(B, nx), tq, fo, wheel_torque=wt)
+            Y = y.reshape(B, nx)
+            g = tq if model.orbit is None else tq + model.gravity_gradient_torque(Y, _t)   # (G1)
+            d = model.rhs(Y, g, fo, wheel_torque=wt)
             if not np.all(np.isfinite(d)):   # fail now: DOP853 would shrink its step forever
                 check_finite(model, y.reshape(B, nx), _t)
                 check_finite(model, d, _t)

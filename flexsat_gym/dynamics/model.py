@@ -36,7 +36,7 @@ from . import integrators, kernels
 from .diagnostics import StateDiagnostics
 from .invariants import Invariants, compute_invariants
 from .modes import cantilever_shapes
-from .params import Spacecraft
+from .params import CircularOrbit, Spacecraft
 from .state import State, StateLayout
 
 __all__ = ["HybridModel", "State", "DEFAULT_DT"]
@@ -57,6 +57,9 @@ class HybridModel(StateDiagnostics):
         n_quad: Gauss points per appendage (default: enough for rounding-level invariants).
         force_stations: ``[(appendage_index, s), ...]`` points [m from the root] where point
             forces (Eq. 21) may be applied; ``rhs(..., point_forces=(B, n, 3))``.
+        orbit: a :class:`~.params.CircularOrbit` for the gravity-gradient torque (Eq. G1;
+            :meth:`gravity_gradient_torque`), which :meth:`simulate` then adds to the body
+            torque; ``None`` (default): no gravity.
     """
 
     def __init__(
@@ -67,6 +70,7 @@ class HybridModel(StateDiagnostics):
         dt: float = DEFAULT_DT,
         n_quad: int | None = None,
         force_stations: tuple[tuple[int, float], ...] = (),
+        orbit: CircularOrbit | None = None,
     ) -> None:
         if not isinstance(spacecraft, Spacecraft):
             raise ValueError(
@@ -74,6 +78,10 @@ class HybridModel(StateDiagnostics):
             )
         if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
             raise ValueError(f"HybridModel.dt: expected a positive time step [s], found {dt!r}")
+        if orbit is not None and not isinstance(orbit, CircularOrbit):
+            raise ValueError(f"HybridModel.orbit: expected a CircularOrbit or None, found "
+                             f"{type(orbit).__name__}")
+        self.orbit = orbit
         self.spacecraft = spacecraft
         self.geometric_stiffening = bool(geometric_stiffening)
         self.attitude = attitude
@@ -153,6 +161,23 @@ class HybridModel(StateDiagnostics):
         """The wheels' speeds relative to the hub Omega [rad/s] (..., n_wheels) (Eq. W1)."""
         x = self.check_state(x, any_batch=True)
         return eq.wheel_speeds(self.wheel_arrays, x[..., self.sl_omega], x[..., self.sl_wheels])
+
+    def gravity_gradient_torque(self, x, t) -> np.ndarray:
+        """The gravity-gradient torque about O, body axes [N m] (..., 3), of Eq. (G1) at time
+        ``t`` [s] in the model's orbit: ``3 n² r^ x (I r^)`` with the deformed inertia
+        ``I = J(eta)`` (Eq. 14b) plus the wheels' axial inertia ``sum I_w a a^T``, ``r^`` the
+        zenith in body axes.  The point-mass force on the first moment c(eta) is not modelled
+        (its torque about O is of order (|c| / m) / r_orbit smaller)."""
+        if self.orbit is None:
+            raise ValueError("HybridModel.gravity_gradient_torque: the model has no orbit "
+                             "(HybridModel(orbit=CircularOrbit(...)))")
+        x = self.check_state(x, any_batch=True)
+        _, J, _ = eq.mass_properties(self.inv, x[..., self.sl_eta])
+        wa = self.wheel_arrays
+        J = J + np.einsum("i,ia,ib->ab", wa.inertia, wa.axes, wa.axes)
+        C = self.body_to_inertial(x)
+        r_b = np.einsum("...ba,...b->...a", C, self.orbit.zenith(t))       # C^T r^
+        return eq.gravity_gradient_torque(J, r_b, self.orbit.rate)
 
     def rhs(self, x, torque=None, force=None, point_forces=None, wheel_torque=None) -> np.ndarray:
         """State derivative. ``torque``/``force``: body-axis hub torque [N m] / force [N] at O,

@@ -32,7 +32,7 @@ import numpy as np
 
 Profile = Union[float, Callable[[np.ndarray], np.ndarray]]  # noqa: UP007 (runtime alias, py3.10)
 
-__all__ = ["Hub", "Appendage", "Spacecraft", "ReactionWheel", "Profile", "MAX_ELASTIC_COORDINATES",
+__all__ = ["Hub", "Appendage", "Spacecraft", "ReactionWheel", "CircularOrbit", "Profile", "MAX_ELASTIC_COORDINATES",
            "check_elastic_coordinates"]
 
 
@@ -306,6 +306,46 @@ class ReactionWheel:
     def max_momentum(self) -> float:
         """Axial momentum I_w Omega_max at the speed limit with the hub at rest [N m s]."""
         return self.inertia * self.max_speed
+
+
+@dataclass(frozen=True)
+class CircularOrbit:
+    """A circular orbit, for the gravity-gradient torque (docs/physics.md § 2.5).
+
+    The orbit lies in the inertial X–Y plane, its normal along +Z; the unit vector from the
+    Earth's centre to the spacecraft (zenith) is ``r^ = (cos u, sin u, 0)`` with the argument of
+    latitude ``u = phase + rate t``.  The LVLH frame (the usual target): z nadir (``-r^``), y
+    against the orbit normal (``-Z``), x along the velocity (``Z x r^``).
+
+    Attributes:
+        rate: orbital rate n [rad/s] (n² = mu / r³; 1.1e-3 rad/s is a 95-minute low orbit), > 0.
+        phase: argument of latitude u at t = 0 [rad].
+    """
+
+    rate: float
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "rate", _positive("CircularOrbit", "rate", self.rate, "rad/s"))
+        try:
+            ph = float(self.phase)
+        except (TypeError, ValueError):
+            ph = math.nan
+        if not math.isfinite(ph):
+            raise ValueError(f"CircularOrbit.phase: expected a finite angle [rad], found {self.phase!r}")
+        object.__setattr__(self, "phase", ph)
+
+    def zenith(self, t) -> np.ndarray:
+        """``r^`` in inertial axes at times ``t`` [s]: (..., 3)."""
+        u = self.phase + self.rate * np.asarray(t, dtype=float)
+        return np.stack([np.cos(u), np.sin(u), np.zeros_like(u)], -1)
+
+    def lvlh_matrix(self, t) -> np.ndarray:
+        """LVLH-to-inertial rotation matrix at times ``t`` [s] (columns x, y, z of LVLH): (..., 3, 3)."""
+        r = self.zenith(t)
+        y = np.broadcast_to(np.array([0.0, 0.0, -1.0]), r.shape)
+        z = -r
+        return np.stack([np.cross(y, z), y, z], -1)
 
 
 #: Most elastic coordinates N (the sum of 2 n_modes over the appendages) a spacecraft may have.

@@ -1,6 +1,7 @@
 """Speed and accuracy benchmark of the physics core (prints; no assertions).
 
     python -m flexsat_gym.dynamics.speed [--modes 4] [--dt 0.05] [--batch 1024] [--repeat 5]
+                                         [--wheels]
 
 For the default spacecraft it prints: control steps per second for one state and per env in a
 batch, RHS evaluations per second, and the error of the env's integrator ("rk4", ETDRK4, one
@@ -10,6 +11,9 @@ the tip deflection's RMS.  Plain RK4 is measured alongside at the smallest stabl
 Timings are the median of ``--repeat`` runs on this machine, wall time and CPU time of the
 process (all threads; on a shared machine the CPU figure is the steadier one); batches of
 ``kernels.PARALLEL_MIN_BATCH`` or more run on all of numba's threads, and once more on one.
+``--wheels`` instead times, side by side in one run, the control step of the default spacecraft
+driven by a body torque and of the same spacecraft with the four pyramid reaction wheels driven
+by wheel torques (one state, and a batch), interleaved repeat by repeat, and prints the ratios.
 """
 
 from __future__ import annotations
@@ -98,6 +102,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--repeat", type=int, default=5, help="timing repeats; the median is printed (default 5)")
     p.add_argument("--duration", type=float, default=20.0, help="slew duration for the accuracy check [s]")
     p.add_argument("--skip-accuracy", action="store_true", help="timings only")
+    p.add_argument("--wheels", action="store_true",
+                   help="time the step with four reaction wheels against the torque step, and stop")
     args = p.parse_args(argv)
     for name, (lo, hi) in LIMITS.items():
         v = getattr(args, name)
@@ -114,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
 
     from . import HybridModel, default_spacecraft
 
+    if args.wheels:
+        _print_wheel_rows(args)
+        return 0
     model = HybridModel(default_spacecraft(n_modes=args.modes), dt=args.dt)
     print(f"flexsat_gym physics benchmark — {platform.processor() or platform.machine()}, "
           f"python {platform.python_version()}, numpy {np.__version__}")
@@ -169,6 +178,41 @@ def _timing_rows(model, args: argparse.Namespace):
     t_c1 = _median_time(lambda: classic_rk4_step(model, x1, tq1, args.dt, nsub), 100, args.repeat)
     rows.append((f"control step (classic RK4, {nsub} sub-steps), one state", t_c1, 1))
     return rows, nsub
+
+
+def _print_wheel_rows(args: argparse.Namespace) -> None:
+    """The torque step and the reaction-wheel step timed side by side (repeats interleaved, so
+    both see the same machine load), with their ratios."""
+    import numpy as np
+
+    from . import HybridModel, default_spacecraft
+
+    plain = HybridModel(default_spacecraft(n_modes=args.modes), dt=args.dt)
+    wheels = HybridModel(default_spacecraft(n_modes=args.modes, wheels=True), dt=args.dt)
+    rng = np.random.default_rng(0)
+    eta = rng.normal(size=plain.n_elastic) * 1e-3
+    x_p = plain.state(omega=(0.01, -0.02, 0.03), eta=eta)
+    x_w = wheels.state(omega=(0.01, -0.02, 0.03), eta=eta, wheel_speed=[100.0, -50.0, 30.0, 0.0])
+    tq, wt = np.array([0.1, -0.2, 0.3]), np.array([0.1, -0.05, 0.02, 0.2])
+    B = args.batch
+    cases = {
+        "one state": (lambda: plain.step(x_p, tq), lambda: wheels.step(x_w, wheel_torque=wt), 500, 1),
+        f"batch {B}": (lambda: plain.step(np.tile(x_p, (B, 1)), np.tile(tq, (B, 1))),
+                       lambda: wheels.step(np.tile(x_w, (B, 1)), wheel_torque=np.tile(wt, (B, 1))), 10, B),
+    }
+    print(f"control step (rk4 = ETDRK4), default spacecraft (N = {plain.n_elastic}): torque-driven vs "
+          f"four reaction wheels driven (nx {plain.nx} vs {wheels.nx}); median of {args.repeat} "
+          f"interleaved repeats")
+    print(f"{'what':<14} {'torque':>12} {'wheels':>12} {'ratio (wall)':>13} {'ratio (CPU)':>12} "
+          f"{'throughput drop':>16}")
+    for name, (fp, fw, n, states) in cases.items():
+        tp, tw = [], []
+        for _ in range(args.repeat):
+            tp.append(_median_time(fp, n, 1))
+            tw.append(_median_time(fw, n, 1))
+        (wp, cp), (ww, cw) = np.median(tp, axis=0), np.median(tw, axis=0)
+        print(f"{name:<14} {wp / states * 1e6:>9.2f} µs {ww / states * 1e6:>9.2f} µs {ww / wp:>13.3f} "
+              f"{cw / cp:>12.3f} {100 * (1 - wp / ww):>15.1f} %")
 
 
 def _print_accuracy(model, args: argparse.Namespace, nsub: int) -> None:

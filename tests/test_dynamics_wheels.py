@@ -260,3 +260,35 @@ def test_power_balance_with_wheels(seed):
     C = model.body_to_inertial(x)
     ext = C @ tq + np.cross(x[model.sl_R], C @ fo)
     np.testing.assert_allclose(dH, ext, atol=1e-6 * (1 + np.abs(model.angular_momentum(x)).max()))
+
+
+# ------------------------------------------------------------------ linearisation, diagnostics
+def test_linearisation_holds_the_wheel_momentum():
+    """Rigid gyrostat at rest with stored momentum h along a: d(omega_dot)/d(omega) =
+    J^-1 (a h)~ (from -omega x (a h)); idle wheels linearise like no wheels; the linear part
+    of the exponential integrators has zero wheel rows and columns."""
+    w = ReactionWheel(axis=(0.0, 0.6, 0.8), inertia=0.05, max_torque=1.0, max_speed=1000.0)
+    model, J = rigid_gyrostat((w,))
+    bare, _ = rigid_gyrostat(())
+    x = model.state(wheel_speed=[400.0])
+    A, Bm = model.linearize(x)
+    ah = w.axis * 0.05 * 400.0
+    skew = np.array([[0.0, -ah[2], ah[1]], [ah[2], 0.0, -ah[0]], [-ah[1], ah[0], 0.0]])
+    np.testing.assert_allclose(A[9:12, 9:12], np.linalg.solve(J, skew), rtol=1e-12, atol=1e-15)
+    A0, B0 = model.linearize(model.state())
+    Ab, Bb = bare.linearize(bare.state())
+    np.testing.assert_allclose(A0, Ab, atol=1e-15)
+    np.testing.assert_allclose(Bm, Bb, atol=1e-15)
+    L = model.linear_part()
+    assert L.shape == (model.nx, model.nx) and not L[model.sl_wheels].any() and not L[:, model.sl_wheels].any()
+
+
+def test_a_diverged_wheel_is_named():
+    from flexsat_gym.dynamics.integrators import SimulationDivergedError, check_finite, describe_component
+
+    model = wheeled()
+    assert describe_component(model, model.sl_wheels.start + 1) == "h_wheel[1] (wheel 'b')"
+    x = model.state()
+    x[model.sl_wheels.start + 2] = np.nan
+    with pytest.raises(SimulationDivergedError, match=r"h_wheel\[2\] \(wheel 'c'\)"):
+        check_finite(model, x, 1.0)

@@ -178,7 +178,7 @@ def wheel_speeds(wa: WheelArrays, omega: np.ndarray, h: np.ndarray) -> np.ndarra
 
 def wheel_rates(wa: WheelArrays, omega: np.ndarray, h: np.ndarray, command: np.ndarray):
     """The motor torques ``tau`` and the momentum rates ``h_dot`` (..., nw) [N m] of the wheels
-    (Eqs. W2–W4) for commanded torques ``command`` (..., nw):
+    (Eqs. W2–W4) for commanded torques ``command`` (..., nw)::
 
         tau_i = clip(command_i, -max_torque_i, max_torque_i)                          (W2)
                 and 0 if Omega_i >= max_speed_i with tau_i > 0 (or <= -max_speed_i, < 0)

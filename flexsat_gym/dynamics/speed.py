@@ -13,7 +13,10 @@ process (all threads; on a shared machine the CPU figure is the steadier one); b
 ``kernels.PARALLEL_MIN_BATCH`` or more run on all of numba's threads, and once more on one.
 ``--wheels`` instead times, side by side in one run, the control step of the default spacecraft
 driven by a body torque and of the same spacecraft with the four pyramid reaction wheels driven
-by wheel torques (one state, and a batch), interleaved repeat by repeat, and prints the ratios.
+by wheel torques (one state, and a batch), interleaved repeat by repeat, and prints the ratios;
+then (unless ``--skip-accuracy``) the relative drift of the total angular momentum over
+``--duration`` s with the wheels commanded at random within their limits, with the env's
+integrator (wheels driven and idle) and with the reference one.
 """
 
 from __future__ import annotations
@@ -122,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.wheels:
         _print_wheel_rows(args)
+        if not args.skip_accuracy:
+            _print_wheel_conservation(args)
         return 0
     model = HybridModel(default_spacecraft(n_modes=args.modes), dt=args.dt)
     print(f"flexsat_gym physics benchmark — {platform.processor() or platform.machine()}, "
@@ -213,6 +218,34 @@ def _print_wheel_rows(args: argparse.Namespace) -> None:
         (wp, cp), (ww, cw) = np.median(tp, axis=0), np.median(tw, axis=0)
         print(f"{name:<14} {wp / states * 1e6:>9.2f} µs {ww / states * 1e6:>9.2f} µs {ww / wp:>13.3f} "
               f"{cw / cp:>12.3f} {100 * (1 - wp / ww):>15.1f} %")
+
+
+def _print_wheel_conservation(args: argparse.Namespace) -> None:
+    """Relative drift of the total angular momentum (hub + beams + wheels) of the default
+    spacecraft with its pyramid wheels, torque-free, wheels commanded at random."""
+    import numpy as np
+
+    from . import HybridModel, default_spacecraft
+
+    model = HybridModel(default_spacecraft(n_modes=args.modes, wheels=True), dt=args.dt)
+    rng = np.random.default_rng(1)
+    x0 = model.state(omega=(0.02, -0.03, 0.05), wheel_speed=[100.0, -50.0, 20.0, 0.0],
+                     eta=rng.normal(size=model.n_elastic) * 0.02)
+    t = np.arange(0.0, args.duration + 0.5 * args.dt, args.dt)
+    cmds = rng.uniform(-1, 1, size=(len(t), model.n_wheels)) * model.wheel_arrays.max_torque
+
+    def drift(method, driven):
+        wt = (lambda tk, x: cmds[int(round(tk / args.dt))]) if driven else None
+        H = model.angular_momentum(model.simulate(x0, t, method=method, wheel_torque=wt))
+        return np.abs(H - H[0]).max() / np.linalg.norm(H[0])
+
+    print()
+    print(f"total angular momentum, {args.duration:g} s torque-free, wheels commanded at random "
+          f"within their limits, relative drift:")
+    idle, driven = drift("rk4", False), drift("rk4", True)
+    print(f"  rk4 (ETDRK4, {args.dt:g} s): wheels idle {idle:.2e}, driven {driven:.2e} "
+          f"(driven / (2 idle + 1e-9) = {driven / (2 * idle + 1e-9):.3f})")
+    print(f"  reference (DOP853, rtol 1e-11), driven: {drift('reference', True):.2e}")
 
 
 def _print_accuracy(model, args: argparse.Namespace, nsub: int) -> None:

@@ -198,10 +198,11 @@ def test_total_angular_momentum_is_conserved_with_the_wheels_driven(rng):
 
 def test_env_step_drift_with_wheels_driven_is_that_of_idle_wheels(rng):
     """ETDRK4 at the env step 0.05 s for 20 s: driving the wheels adds no angular-momentum
-    drift beyond the same craft's with the wheels idle (at most 2x plus 1e-9)."""
+    drift beyond the same craft's with the wheels idle (at most 2x plus 1e-9).  The beams start
+    at rest (an initial deflection of every mode, the top one at 131 rad/s, makes the idle drift
+    alone ~1e-3 and the comparison empty)."""
     model = HybridModel(default_spacecraft(wheels=True))
-    x0 = model.state(omega=(0.02, -0.03, 0.05), wheel_speed=[100.0, -50.0, 20.0, 0.0],
-                     eta=rng.normal(size=16) * 0.02)
+    x0 = model.state(omega=(0.02, -0.03, 0.05), wheel_speed=[100.0, -50.0, 20.0, 0.0])
     t = np.arange(0.0, 20.0 + 1e-9, 0.05)
     cmds = rng.uniform(-1, 1, size=(len(t), 4)) * 0.25
 
@@ -212,6 +213,7 @@ def test_env_step_drift_with_wheels_driven_is_that_of_idle_wheels(rng):
 
     idle = drift(None)
     driven = drift(lambda tk, x: cmds[int(round(tk / 0.05))])
+    assert idle < 1e-6                  # measured 2.4e-8 (the same craft without wheels: 1.3e-8)
     assert driven <= 2.0 * idle + 1e-9
 
 

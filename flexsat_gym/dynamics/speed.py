@@ -222,15 +222,15 @@ def _print_wheel_rows(args: argparse.Namespace) -> None:
 
 def _print_wheel_conservation(args: argparse.Namespace) -> None:
     """Relative drift of the total angular momentum (hub + beams + wheels) of the default
-    spacecraft with its pyramid wheels, torque-free, wheels commanded at random."""
+    spacecraft with its pyramid wheels, torque-free, beams initially at rest, wheels commanded
+    at random."""
     import numpy as np
 
     from . import HybridModel, default_spacecraft
 
     model = HybridModel(default_spacecraft(n_modes=args.modes, wheels=True), dt=args.dt)
     rng = np.random.default_rng(1)
-    x0 = model.state(omega=(0.02, -0.03, 0.05), wheel_speed=[100.0, -50.0, 20.0, 0.0],
-                     eta=rng.normal(size=model.n_elastic) * 0.02)
+    x0 = model.state(omega=(0.02, -0.03, 0.05), wheel_speed=[100.0, -50.0, 20.0, 0.0])   # beams at rest
     t = np.arange(0.0, args.duration + 0.5 * args.dt, args.dt)
     cmds = rng.uniform(-1, 1, size=(len(t), model.n_wheels)) * model.wheel_arrays.max_torque
 

@@ -294,3 +294,15 @@ def test_a_diverged_wheel_is_named():
     x[model.sl_wheels.start + 2] = np.nan
     with pytest.raises(SimulationDivergedError, match=r"h_wheel\[2\] \(wheel 'c'\)"):
         check_finite(model, x, 1.0)
+
+
+def test_simulate_takes_wheel_torque_constant_batch_or_callable(rng):
+    model = wheeled()
+    X = random_states(model, rng, 3)
+    W = rng.normal(size=(3, 3)) * 0.2
+    t = [0.0, 0.05, 0.1]
+    a = model.simulate(X, t, wheel_torque=W)
+    np.testing.assert_array_equal(a, model.simulate(X, t, wheel_torque=lambda tk, x: W))
+    np.testing.assert_array_equal(a[-1], model.step(model.step(X, wheel_torque=W), wheel_torque=W))
+    np.testing.assert_array_equal(model.simulate(X[1], t, wheel_torque=W[1])[-1], a[-1, 1])
+    assert np.abs(a[-1] - model.simulate(X, t)[-1]).max() > 1e-6      # the torques act

@@ -49,6 +49,8 @@ SCRIPT_KEYS = {
     "observe_estimate": "with residual: lqg: append the LQG's state estimate, actuator copy and command clip "
                         "to the observation (scaled; from the env's sensors only)",
     "observe_sensors": "false: with observe_estimate, the policy observes the estimate, not the raw sensor channels",
+    "action_increments": "the policy commands the torque rate: the agent integrates its action, at most the env's "
+                         "rate limit (true) or the rate given [N m/s], and observes the command (agents.wrappers)",
     "frame_stack": "stack the last N observations (SB3 VecFrameStack, after VecNormalize, as rl-zoo3)",
 }
 
@@ -239,6 +241,8 @@ _SCRIPT_CHECKS = {
     else f"false or a baseline ({', '.join(BASELINE_POLICIES)})",
     "residual_steps": _optional(_count(1)), "observe_base": _flag, "observe_estimate": _flag,
     "observe_sensors": _flag, "frame_stack": _optional(_count(1)),
+    "action_increments": lambda v: None if isinstance(v, bool) or (_is_num(v) and v > 0)
+    else "true/false or a rate limit in N m/s > 0",
 }
 
 #: algorithm arguments with a range beyond their default's type

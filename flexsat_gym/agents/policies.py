@@ -569,7 +569,7 @@ def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, 
 # --------------------------------------------------------------------------- policies
 #: hyperparameters that shape a trained policy's inputs and outputs (agents.wrappers)
 IO_KEYS = ("action_scale", "residual", "time_feature", "observe_base", "frame_stack",
-           "residual_steps", "observe_estimate", "observe_sensors")
+           "residual_steps", "observe_estimate", "observe_sensors", "action_increments")
 
 
 class TrainedPolicy:
@@ -606,6 +606,8 @@ class TrainedPolicy:
             name += "+base_obs"
         if spec.get("observe_estimate"):
             name += "+estimate" if spec.get("observe_sensors", True) else "+estimate_only"
+        if spec.get("action_increments"):
+            name += "+increments"
         if spec.get("time_feature"):
             name += "+time"
         if int(spec.get("frame_stack") or 1) > 1:
@@ -615,7 +617,7 @@ class TrainedPolicy:
     @property
     def needs_bind(self) -> bool:
         return bool(self.io_spec.get("residual") or self.io_spec.get("time_feature")
-                    or self.io_spec["action_scale"] != 1.0)
+                    or self.io_spec.get("action_increments") or self.io_spec["action_scale"] != 1.0)
 
     def bind(self, env) -> TrainedPolicy:
         """Attach the env (single or vector): needed by a residual policy's base controller

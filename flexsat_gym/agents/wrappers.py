@@ -26,9 +26,16 @@
 * ``residual_steps`` N (with ``residual``): the correction acts in the first N steps of each
   episode only; afterwards the env gets the base command alone (a learned start-up correction
   of a classical controller).
+* ``action_increments`` (not with ``residual``): the policy commands the torque's rate, not the
+  torque: the agent holds a command u (3 entries, action units, 0 at every episode start) and
+  per step sets u <- clip(u + s·a·r·dt / T_max, -1, 1) and sends u to the env (a in [-1, 1],
+  s the ``action_scale``, dt [s] the env's step, T_max [N m] its torque bound per axis, r
+  [N m/s] the env's actuator rate limit for ``true`` or the number given); the observation
+  also holds u.  Exploration noise on a then moves the command as a random walk of steps no
+  larger than the rate limit allows, instead of jumping by the whole torque range each step.
 
 Order of the policy's observation: [raw env observation], [time feature], [base command],
-[base estimate];
+[integrated command], [base estimate];
 then (outside this module) VecNormalize, then frame stacking.
 """
 
@@ -43,10 +50,29 @@ from flexsat_gym.control import make_baseline
 
 
 def extra_dims(io: dict, n_estimate: int = 0) -> int:
-    """Entries the ``time_feature``, ``observe_base`` and ``observe_estimate`` settings add to the
-    observation (``n_estimate``: the base controller's number of estimate features)."""
+    """Entries the ``time_feature``, ``observe_base``, ``action_increments`` and
+    ``observe_estimate`` settings add to the observation (``n_estimate``: the base controller's
+    number of estimate features)."""
     return (int(bool(io.get("time_feature"))) + (3 if io.get("observe_base") else 0)
+            + (3 if io.get("action_increments") else 0)
             + (int(n_estimate) if io.get("observe_estimate") else 0))
+
+
+def increment_bound(env, rate: bool | float = True) -> np.ndarray:
+    """The largest change of the torque command per step (3,) in action units,
+    ``r·dt / T_max`` (``r`` [N m/s]: the actuator's rate limit of ``env`` (single or vector
+    FlexSat env) for ``True``, else ``rate``; ``dt`` [s] the env's step, ``T_max`` [N m] its
+    torque bound per axis).  ValueError when ``rate`` is ``True`` and the env has no rate limit."""
+    cfg = getattr(getattr(env, "unwrapped", env), "config", None)
+    if cfg is None:
+        raise ValueError("action_increments: needs the FlexSat env (its step, torque bound and "
+                         "rate limit)")
+    if rate is True:
+        rate = cfg.actuator.rate_limit
+        if rate is None:
+            raise ValueError("action_increments: true needs an env with an actuator rate limit; "
+                             "give the rate in N m/s instead (action_increments: 0.5)")
+    return (float(rate) * float(cfg.dt) / np.asarray(cfg.actuator.max_torque, dtype=float)).astype(np.float32)
 
 
 def estimate_size(io: dict, env) -> int:
@@ -74,8 +100,9 @@ def augmented_space(space: spaces.Box, extra: int, n_stack: int = 1, n_estimate:
 class AgentIOSpec:
     """The agent-side transforms of a run (see the module doc): ``scale`` (``action_scale``),
     ``residual`` (the base controller's name), ``time_feature`` (true, or a horizon in steps),
-    ``observe_base``, ``residual_steps``, ``observe_estimate``, ``observe_sensors``; combinations
-    that cannot work are a ValueError."""
+    ``observe_base``, ``residual_steps``, ``observe_estimate``, ``observe_sensors``,
+    ``action_increments`` (true: the env's rate limit, or a rate in N m/s); combinations that
+    cannot work are a ValueError."""
 
     scale: float = 1.0
     residual: str | None = None
@@ -84,9 +111,18 @@ class AgentIOSpec:
     residual_steps: int | None = None
     observe_estimate: bool = False
     observe_sensors: bool = True
+    action_increments: bool | float = False
 
     def __post_init__(self) -> None:
         residual = self.residual or None
+        inc = self.action_increments
+        if not isinstance(inc, bool) and (not isinstance(inc, (int, float)) or not np.isfinite(inc)
+                                          or inc <= 0):
+            raise ValueError(f"action_increments: expected true/false or a rate limit in N m/s > 0, "
+                             f"found {inc!r}")
+        if inc is not False and residual:
+            raise ValueError(f"action_increments: not with a residual base controller (the policy "
+                             f"would integrate a correction), found residual: {residual!r}")
         if self.observe_base and not residual:
             raise ValueError("observe_base: needs a residual base controller (residual: NAME)")
         if self.observe_estimate and residual != "lqg":
@@ -109,13 +145,14 @@ class AgentIOSpec:
     def from_hyperparams(cls, hp: dict) -> AgentIOSpec:
         """The transforms of a run's hyperparameters (``action_scale``, ``residual``,
         ``time_feature``, ``observe_base``, ``observe_estimate``, ``observe_sensors``,
-        ``residual_steps``)."""
+        ``residual_steps``, ``action_increments``)."""
         return cls(float(hp.get("action_scale", 1.0)), hp.get("residual") or None,
                    time_feature=hp.get("time_feature") or False,
                    observe_base=bool(hp.get("observe_base", False)),
                    residual_steps=hp.get("residual_steps"),
                    observe_estimate=bool(hp.get("observe_estimate", False)),
-                   observe_sensors=bool(hp.get("observe_sensors", True)))
+                   observe_sensors=bool(hp.get("observe_sensors", True)),
+                   action_increments=hp.get("action_increments") or False)
 
 
 class AgentIO:
@@ -124,7 +161,8 @@ class AgentIO:
     (``max_steps``: the env's step limit, for the time feature).
 
     Per step: ``obs = io.observe(raw, episode_start)`` (augmented observation for the
-    policy), then ``env_action = io.act(policy_action)``."""
+    policy), then ``env_action = io.act(policy_action)``.  With ``action_increments``,
+    ``command`` (B, 3) is the integrated command the env received last (0 after a start)."""
 
     def __init__(self, spec: AgentIOSpec, env=None, max_steps: int | None = None) -> None:
         self.spec = spec
@@ -142,19 +180,25 @@ class AgentIO:
         self.state = None           # the base controller's state
         self.steps = None           # (B,) steps since the episode started
         self._cmd = None            # (B, 3) the base command for the current observation
+        self.command = None         # (B, 3) the integrated command (action_increments)
+        self.increment = None       # (3,) its largest change per step [action units]
+        if spec.action_increments is not False:
+            self.increment = increment_bound(env, spec.action_increments)
         if self.residual:
             self.base = make_baseline(self.residual, env)
         self.n_estimate = int(sum(self.base.feature_sizes().values())) if self.observe_estimate else 0
 
     @property
     def identity(self) -> bool:
-        return self.base is None and self.scale == 1.0 and not self.time_feature and self.observe_sensors
+        return (self.base is None and self.scale == 1.0 and not self.time_feature and self.observe_sensors
+                and self.increment is None)
 
     @property
     def extra_dims(self) -> int:
         """Entries added to the observation."""
         return extra_dims({"time_feature": self.time_feature, "observe_base": self.observe_base,
-                           "observe_estimate": self.observe_estimate}, self.n_estimate)
+                           "observe_estimate": self.observe_estimate,
+                           "action_increments": self.increment is not None}, self.n_estimate)
 
     def observation_space(self, space: spaces.Box) -> spaces.Box:
         return augmented_space(space, self.extra_dims, n_estimate=self.n_estimate,
@@ -170,6 +214,8 @@ class AgentIO:
             parts.append((1.0 - np.minimum(steps, self.max_steps) / self.max_steps)[:, None])
         if self.observe_base:
             parts.append(cmd)
+        if self.increment is not None:
+            parts.append(self.command)
         if self.observe_estimate:
             parts.append(self.base.estimate_features(state))
         return np.concatenate(parts, axis=1).astype(np.float32)
@@ -182,10 +228,12 @@ class AgentIO:
         B = raw.shape[0]
         if self.steps is None or self.steps.shape[0] != B:
             self.steps = np.zeros(B, dtype=np.int64)
+            self.command = np.zeros((B, 3), dtype=np.float32)
             start = np.ones(B, dtype=bool)
         else:
             self.steps = self.steps + 1
         self.steps[start] = 0
+        self.command[start] = 0.0
         if self.base is not None:
             self._cmd, self.state = self.base.predict(raw, state=self.state, episode_start=start,
                                                       deterministic=True)
@@ -207,8 +255,12 @@ class AgentIO:
         return self._features(raw, np.asarray(steps), cmd, st)
 
     def act(self, a: np.ndarray) -> np.ndarray:
-        """The env's action for the policy's action ``a`` (B, 3) at the last observation."""
+        """The env's action for the policy's action ``a`` (B, 3) at the last observation (with
+        ``action_increments``: advances the integrated command, which is the env's action)."""
         a = np.clip(np.asarray(a, dtype=np.float32), -1.0, 1.0) * self.scale
+        if self.increment is not None:
+            self.command = np.clip(self.command + a * self.increment, -1.0, 1.0).astype(np.float32)
+            return self.command.copy()
         if self.residual_steps is not None:
             a = np.where((self.steps < self.residual_steps)[:, None], a, 0.0)
         if self.base is not None:

@@ -32,7 +32,9 @@
   s the ``action_scale``, dt [s] the env's step, T_max [N m] its torque bound per axis, r
   [N m/s] the env's actuator rate limit for ``true`` or the number given); the observation
   also holds u.  Exploration noise on a then moves the command as a random walk of steps no
-  larger than the rate limit allows, instead of jumping by the whole torque range each step.
+  larger than the rate limit allows, instead of jumping by the whole torque range each step;
+  a bias of the policy's mean integrates as well (b per step ramps u by b·r·dt/T_max per
+  step), so the policy has to learn feedback on u to hold the torque.
 
 Order of the policy's observation: [raw env observation], [time feature], [base command],
 [integrated command], [base estimate];

@@ -228,6 +228,12 @@ def _exercises(z: Path, tmp: Path) -> dict:
         "flexsat_gym.agents.train.train":
             lambda: train.train(train.TrainSpec(ENV_ID, "ppo", 64, 0, tmp / "tr", resume=str(z),
                                                 progress=False, quiet=True)),
+        "flexsat_gym.agents.train.make_training":
+            lambda: train.make_training(train.TrainSpec(ENV_ID, "ppo", 64, 0, tmp / "mt", resume=str(z)),
+                                        {"n_envs": 2, "n_steps": 32, "batch_size": 32}, tmp, z),
+        "flexsat_gym.agents.train.run_hyperparams":
+            lambda: train.run_hyperparams(train.TrainSpec(ENV_ID, "ppo", 64, 0, tmp / "rh", hyperparams_file=z),
+                                          ENV_ID, "ppo"),
         "flexsat_gym.agents.hyperparams.read_config": lambda: hyperparams.read_config(z),
         "flexsat_gym.agents.hyperparams.hyperparams_file": lambda: hyperparams.hyperparams_file("ppo", z),
         "flexsat_gym.agents.hyperparams.resolve_hyperparams":

@@ -28,7 +28,8 @@ from .flexsat_envs import flexsat_env_ids
 from .policy_names import BASELINE_POLICIES
 
 __all__ = ["SCRIPT_KEYS", "hyperparams_file", "algo_params", "parse_overrides", "read_config",
-           "resolve_hyperparams", "numbers", "check_hyperparams", "check_run_config", "schedule"]
+           "resolve_hyperparams", "numbers", "check_hyperparams", "check_combination", "check_run_config",
+           "schedule", "OFF_POLICY"]
 
 #: hyperparameter keys handled by the scripts rather than passed to the SB3 algorithm
 SCRIPT_KEYS = {
@@ -159,9 +160,7 @@ def resolve_hyperparams(algo: str, env_id: str, path=None, overrides: dict | Non
             raise AgentsError(f"--hyperparams: {suggest(key, sorted(allowed), algo.upper() + ' hyperparameter')}")
         hp[key], origin[key] = numbers(value), "--hyperparams"
     check_hyperparams(algo, hp, origin.get)
-    if algo in ("ppo", "recurrent_ppo") and hp.get("n_steps", 2) * hp.get("n_envs", 8) < 2:
-        raise AgentsError(f"{origin.get('n_steps', origin.get('n_envs'))}: n_steps x n_envs: expected >= 2 "
-                          f"(a rollout of one step cannot be trained on), found {hp['n_steps'] * hp.get('n_envs', 8)}")
+    check_combination(algo, hp, origin.get)
     hp["_source"] = str(f.path)
     return hp
 
@@ -316,6 +315,38 @@ def check_hyperparams(algo: str, hp: dict, where=None) -> None:
         if problem:
             place = where(key) if where is not None else "hyperparameters"
             raise AgentsError(f"{place}: {key}: expected {problem}, found {_short(value)}")
+
+
+#: the algorithms that learn from a replay buffer (noise_type and noise_std apply to them only)
+OFF_POLICY = ("sac", "td3", "tqc")
+
+
+def check_combination(algo: str, hp: dict, where=None) -> None:
+    """AgentsError ``"WHERE: KEY: ..."`` for values the algorithm would not use as written,
+    which would otherwise be dropped without a word: ``noise_type``/``noise_std`` on an
+    on-policy algorithm, ``noise_std`` without ``noise_type``; for PPO, a rollout
+    (``n_steps x n_envs``) of fewer than two steps or smaller than ``batch_size`` (SB3 would
+    train on the whole rollout as one minibatch).  Defaults are SB3's (``n_steps`` 2048,
+    ``batch_size`` 64) and ``n_envs`` 8 when a key is absent."""
+    place = (lambda key: where(key) or "hyperparameters") if where is not None else (lambda key: "hyperparameters")
+    noise = [k for k in ("noise_type", "noise_std") if hp.get(k) is not None]
+    if noise and algo not in OFF_POLICY:
+        raise AgentsError(f"{place(noise[0])}: {noise[0]}: {algo} explores by its own policy's noise and "
+                          f"would ignore it (exploration noise is for {', '.join(OFF_POLICY)}); remove it")
+    if hp.get("noise_std") is not None and not hp.get("noise_type"):
+        raise AgentsError(f"{place('noise_std')}: noise_std: without noise_type no noise is added; set "
+                          f"noise_type (normal or ornstein-uhlenbeck) or remove noise_std")
+    if algo not in ("ppo", "recurrent_ppo"):
+        return
+    n_envs = hp.get("n_envs", 8)
+    rollout = hp.get("n_steps", 2048) * n_envs
+    key = "n_steps" if "n_steps" in hp else "n_envs"
+    if rollout < 2:
+        raise AgentsError(f"{place(key)}: n_steps x n_envs: expected >= 2 (a rollout of one step cannot "
+                          f"be trained on), found {rollout}")
+    if hp.get("batch_size", 64) > rollout:
+        raise AgentsError(f"{place('batch_size')}: batch_size: expected <= n_steps x n_envs = {rollout} "
+                          f"(a minibatch cannot be larger than the rollout), found {hp.get('batch_size', 64)}")
 
 
 def check_run_config(run: Any, where: str = "config.yaml") -> dict:

@@ -12,7 +12,8 @@ them, so every consumer sees the same policy.
   ``data`` JSON).  :func:`load_model` never unpickles them: it supplies every such entry through
   SB3's ``custom_objects`` from safe sources (the policy class of the algorithm, matched by the
   names in the readable part of the entry; the spaces from the readable shape/dtype/bounds; the
-  schedules from the run's plain-YAML hyperparameters or the readable constant).  An entry it
+  schedules, and ``policy_kwargs`` holding an ``activation_fn`` class, from the run's plain-YAML
+  hyperparameters; a schedule also from the readable constant).  An entry it
   cannot supply is an error.  Network weights are read by torch with ``weights_only=True``.
 * Normalisation statistics are plain arrays in ``.npz`` (read with ``allow_pickle=False``).
   SB3's own ``vecnormalize.pkl`` (a pickle) is read only with ``trust_pickle=True``
@@ -459,6 +460,9 @@ def _custom_objects(data: dict, algo: str, path: Path, hyperparams: dict, obs_sp
             if v == "auto":   # the algorithm's own rule: -dim(action space)
                 v = -float(np.prod(_space_shape(data.get("action_space") or {}, "action_space", path)))
             out[key] = float(v)
+        elif key == "policy_kwargs" and hyperparams.get("policy_kwargs") is not None:
+            # pickled by SB3 when it holds a class (activation_fn): the run's own value, parsed
+            out[key] = parse_policy_kwargs(hyperparams["policy_kwargs"])
         elif key in ("_last_obs", "_last_original_obs", "_last_episode_starts",
                      "ep_info_buffer", "ep_success_buffer", "action_noise"):
             out[key] = None     # training-loop state: rebuilt by learn(); noise from the run
@@ -556,7 +560,7 @@ def load_model(path: str | os.PathLike, algo: str, *, env=None, obs_space=None, 
             obs_space, act_space = env.observation_space, env.action_space
         data = _zip_data(p)
         custom = _custom_objects(data, algo, p, hyperparams or {}, obs_space, act_space)
-        _check_net_arch(data, p)
+        _check_net_arch({**data, **custom}, p)
     try:
         return cls.load(str(p), env=env, device=device, custom_objects=custom)
     except AgentsError:

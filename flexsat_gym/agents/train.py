@@ -23,7 +23,7 @@ from .algorithms import algo_class, check_algo
 from .errors import AgentsError
 from .evaluate import rollout
 from .flexsat_envs import check_env_id
-from .hyperparams import SCRIPT_KEYS, resolve_hyperparams, schedule
+from .hyperparams import SCRIPT_KEYS, check_combination, resolve_hyperparams, schedule
 from .metrics import aggregate, episode_metrics, root_strain_columns
 from .outputs import atomic_dir, to_plain, write_json
 from .policies import (
@@ -45,10 +45,16 @@ from .progress import training_callback
 from .run_info import command_line, hardware, versions
 from .wrappers import agent_io_from_hyperparams
 
-__all__ = ["TrainSpec", "train", "build_algo_kwargs", "make_callbacks", "save_model", "DEFAULT_POLICY", "EVAL_SEED"]
+__all__ = ["TrainSpec", "train", "build_algo_kwargs", "make_callbacks", "save_model", "make_training",
+           "run_hyperparams", "DEFAULT_POLICY", "EVAL_SEED", "TORCH_THREADS"]
 
 #: the policy class when the hyperparameters name none
 DEFAULT_POLICY = {"recurrent_ppo": "MlpLstmPolicy", "ars": "LinearPolicy"}
+
+#: torch's intra-op threads during training: the networks are small (64-unit layers, minibatches of
+#: a few thousand rows), so a second thread gains little and competes with the physics kernels,
+#: which use every core for the vector env's step (see docs/speed.md)
+TORCH_THREADS = 1
 
 #: held-out evaluation seeds: episode i of every periodic evaluation uses EVAL_SEED + i
 EVAL_SEED = 100_000
@@ -238,12 +244,14 @@ def make_callbacks(tmp: Path, spec: TrainSpec, hp: dict, n_envs: int, eval_env_k
     return cbs
 
 
-def _hyperparams(spec: TrainSpec, env_id: str, algo: str) -> tuple[dict, int]:
-    """The run's hyperparameters and its budget."""
+def run_hyperparams(spec: TrainSpec, env_id: str, algo: str) -> tuple[dict, int]:
+    """The run's hyperparameters (``spec.hp_resolved``, else the file's for ``env_id``, with
+    ``spec.hyperparams`` over them) and its budget [env steps]."""
     if spec.hp_resolved is not None:
         hp = dict(spec.hp_resolved)
         hp.update(spec.hyperparams or {})
         hp.setdefault("_source", "embedded defaults")
+        check_combination(algo, hp)
     else:
         hp = resolve_hyperparams(algo, env_id, spec.hyperparams_file, spec.hyperparams)
     timesteps = spec.timesteps
@@ -320,6 +328,16 @@ def _model(spec: TrainSpec, env_id: str, algo: str, hp: dict, venv, resume_path:
         raise AgentsError(f"--resume {spec.resume}: {exc}") from None
 
 
+def make_training(spec: TrainSpec, hp: dict, tmp: Path, resume_path: Path | None = None):
+    """``(venv, model)`` of a run of ``spec.algo`` on ``spec.env_id`` with the resolved
+    hyperparameters ``hp`` (:func:`run_hyperparams`): the SB3 vector env over the native batched
+    env (agent-side transforms, ``VecMonitor`` writing ``tmp/monitor.csv``, normalisation, frame
+    stacking) and a new model, or the one of ``resume_path``."""
+    env_id, algo = check_env_id(spec.env_id), check_algo(spec.algo)
+    venv = _training_env(spec, env_id, hp, tmp, resume_path)
+    return venv, _model(spec, env_id, algo, hp, venv, resume_path)
+
+
 def _write_config(tmp: Path, spec: TrainSpec, resolved: dict) -> None:
     """config.yaml (the resolved run) and command.txt (the equivalent command line)."""
     (tmp / "config.yaml").write_text(yaml.safe_dump(_plain_yaml(resolved), sort_keys=False))
@@ -351,8 +369,8 @@ def train(spec: TrainSpec) -> dict:
     import torch  # the train extra
 
     env_id, algo = check_env_id(spec.env_id), check_algo(spec.algo)
-    hp, timesteps = _hyperparams(spec, env_id, algo)
-    torch.set_num_threads(1)
+    hp, timesteps = run_hyperparams(spec, env_id, algo)
+    torch.set_num_threads(TORCH_THREADS)
     n_envs = int(hp.get("n_envs", 8))
     eval_env_kwargs = dict(hp["eval_env_kwargs"] or {}) if "eval_env_kwargs" in hp else dict(hp.get("env_kwargs") or {})
     resume_path = _resume_path(spec.resume) if spec.resume else None
@@ -360,8 +378,7 @@ def train(spec: TrainSpec) -> dict:
         _check_resume_env(spec.resume, resume_path, env_id)
     out = Path(spec.out)
     with atomic_dir(out, force=spec.force, command="train") as tmp:
-        venv = _training_env(spec, env_id, hp, tmp, resume_path)
-        model = _model(spec, env_id, algo, hp, venv, resume_path)
+        venv, model = make_training(spec, hp, tmp, resume_path)
         from stable_baselines3.common.logger import configure  # the train extra
 
         tb = _tensorboard_available()

@@ -1,5 +1,5 @@
 """``flexsat physics`` (a quick simulation of the default spacecraft) and ``flexsat bench`` (the
-speed tables of the physics core and of the envs)."""
+speed tables of the physics core, of the envs and of training)."""
 
 from __future__ import annotations
 
@@ -46,21 +46,31 @@ def _cmd_physics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _train_speed():
+    """:mod:`flexsat_gym.agents.train_speed` (needs the train extra: imported when asked for)."""
+    from flexsat_gym.agents import train_speed
+
+    return train_speed
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
-    """The physics table (flexsat_gym.dynamics.speed), then the env table (flexsat_gym.envs.speed)."""
-    parts = {"physics": (physics_speed, "--physics-args", args.physics_args),
-             "envs": (env_speed, "--env-args", args.env_args)}
+    """The physics table (flexsat_gym.dynamics.speed), the env table (flexsat_gym.envs.speed),
+    then the training table (flexsat_gym.agents.train_speed), as ``--part`` asks."""
+    parts = {"physics": (lambda: physics_speed, "--physics-args", args.physics_args),
+             "envs": (lambda: env_speed, "--env-args", args.env_args),
+             "train": (_train_speed, "--train-args", args.train_args)}
+    chosen = [name for name in parts if args.part in ("all", name)]
     for mod, flag, text in parts.values():   # every argument checked before anything runs
         try:
-            mod.parse_args(shlex.split(text))
+            mod().parse_args(shlex.split(text))
         except ValueError as exc:
             raise ValueError(f"{flag}: {exc}") from None
     rc = 0
-    if args.part in ("all", "physics"):
-        rc |= physics_speed.main(shlex.split(args.physics_args))
-        print()
-    if args.part in ("all", "envs"):
-        rc |= env_speed.main(shlex.split(args.env_args))
+    for i, name in enumerate(chosen):
+        mod, _, text = parts[name]
+        if i:
+            print()
+        rc |= mod().main(shlex.split(text))
     return rc
 
 
@@ -73,14 +83,18 @@ example:
   flexsat physics --duration 20 --torque 1"""
 
 _BENCH_DESCRIPTION = """\
-Measure the speed on this machine and print two tables: the physics core (right-hand-side
-evaluations and control steps per second, for one state and a batch; integrator error against
-the reference solver) and the environments (env steps per second of the single env against
-Pendulum-v1 and of the vector env against CartPoleVectorEnv at N = 1, 64, 1024, measured in the
-same run, with their ratio). Writes no files.
+Measure the speed on this machine and print up to three tables: the physics core
+(right-hand-side evaluations and control steps per second, for one state and a batch;
+integrator error against the reference solver), the environments (env steps per second of the
+single env against Pendulum-v1 and of the vector env against CartPoleVectorEnv at N = 1, 64,
+1024, measured in the same run, with their ratio) and training (env steps per second of SB3's
+learn, rollouts and updates, with the hyperparameters of `flexsat train`, for PPO and the
+off-policy algorithms, against SB3 PPO on Pendulum-v1 in the same run; needs the train extra).
+Writes no files.
 
-example:
-  flexsat bench --part envs --env-args '--seconds 2'"""
+examples:
+  flexsat bench --part envs --env-args '--seconds 2'
+  flexsat bench --part train --train-args '--algos ppo sac --utd 1/64 1'"""
 
 
 def _physics_arguments(q: argparse.ArgumentParser) -> None:
@@ -90,13 +104,16 @@ def _physics_arguments(q: argparse.ArgumentParser) -> None:
 
 
 def _bench_arguments(b: argparse.ArgumentParser) -> None:
-    b.add_argument("--part", choices=("all", "physics", "envs"), default="all", help="which tables (default all)")
+    b.add_argument("--part", choices=("all", "physics", "envs", "train"), default="all",
+                   help="which tables (default all)")
     b.add_argument("--physics-args", default="", help="arguments for the physics benchmark, e.g. '--repeat 3'")
     b.add_argument("--env-args", default="", help="arguments for the env benchmark, e.g. '--seconds 2'")
+    b.add_argument("--train-args", default="",
+                   help="arguments for the training benchmark, e.g. '--algos ppo sac --updates 3'")
 
 
 def add_commands(subparsers) -> None:
     add_command(subparsers, "physics", "simulate a bang-bang yaw slew of the default spacecraft (a quick check)",
                 _PHYSICS_DESCRIPTION, _physics_arguments, _cmd_physics)
-    add_command(subparsers, "bench", "speed benchmark on this machine: physics core, then the envs vs gymnasium "
-                "peers", _BENCH_DESCRIPTION, _bench_arguments, _cmd_bench)
+    add_command(subparsers, "bench", "speed benchmark on this machine: physics core, the envs and training vs "
+                "gymnasium and SB3 peers", _BENCH_DESCRIPTION, _bench_arguments, _cmd_bench)

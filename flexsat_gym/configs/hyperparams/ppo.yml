@@ -6,14 +6,17 @@
 # `<<: *default` (rl-zoo3 reads only the env's own section).  Keys: any argument of
 # stable_baselines3.PPO plus n_envs, n_timesteps, policy, normalize, env_kwargs (both tools);
 # `flexsat train` also knows eval_env_kwargs, action_scale and residual (not for rl-zoo3).
+# The default trains at batch speed (docs/training.md, "Training at batch speed"): many envs of
+# the native vector env, short rollouts, large minibatches, few epochs; `flexsat bench --part
+# train` measures it.
 default: &default
-  n_envs: 16                 # native batched vector env
+  n_envs: 256                # native batched vector env: one physics call steps all of them
   n_timesteps: 500000
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
-  n_steps: 256               # x n_envs = 4096 steps per update
-  batch_size: 512
-  n_epochs: 10
+  n_steps: 16                # x n_envs = 4096 steps per update
+  batch_size: 1024           # 4 minibatches per epoch
+  n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: 3.0e-4

@@ -5,8 +5,11 @@ timing is asserted)."""
 
 from __future__ import annotations
 
+import json
 import math
 import re
+import shutil
+import zipfile
 
 import pytest
 from _need import need
@@ -66,6 +69,7 @@ def test_default_ppo_trains_on_the_batched_env_and_loads(tmp_path, capsys):
     model loads through agents.policies and acts."""
     need("stable_baselines3")
     import numpy as np
+    import torch
 
     from flexsat_gym.agents.policies import load_trained
     from flexsat_gym.agents.train import TrainSpec, train
@@ -84,7 +88,31 @@ def test_default_ppo_trains_on_the_batched_env_and_loads(tmp_path, capsys):
     obs, _ = env.reset(seed=0)
     act, _ = pol.predict(obs)
     assert np.all(np.isfinite(act)) and np.shape(act) == (3,) and np.all(np.abs(act) <= 1)
+    # moved out of its run folder: SB3 pickled policy_kwargs (a ReLU class); the loader reads
+    # the entry's readable keys and activation name instead, and acts the same
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    for name in ("model.zip", "vecnormalize.npz"):
+        shutil.copy(tmp_path / "run" / name, bare / name)
+    moved = load_trained(bare / "model.zip", "ppo", env=env)
+    assert isinstance(moved.model.policy.mlp_extractor.policy_net[1], torch.nn.ReLU)
+    np.testing.assert_allclose(moved.predict(obs)[0], act, rtol=0, atol=1e-6)
     env.close()
+
+
+def test_an_unknown_class_in_policy_kwargs_is_refused(tmp_path):
+    """A readable ``activation_fn`` that names no known activation (or another object) is not
+    guessed: one error naming the key."""
+    need("stable_baselines3")
+    from flexsat_gym.agents.policies import load_model
+
+    z = tmp_path / "m.zip"
+    data = {"policy_kwargs": {":type:": "<class 'dict'>", ":serialized:": "gARLAC4=", "net_arch": [8],
+                              "activation_fn": "<class 'os.system'>"}}
+    with zipfile.ZipFile(z, "w") as f:
+        f.writestr("data", json.dumps(data))
+    with pytest.raises(AgentsError, match=r"policy_kwargs\.activation_fn"):
+        load_model(z, "ppo")
 
 
 @pytest.mark.parametrize("args, word", [

@@ -12,8 +12,8 @@ them, so every consumer sees the same policy.
   ``data`` JSON).  :func:`load_model` never unpickles them: it supplies every such entry through
   SB3's ``custom_objects`` from safe sources (the policy class of the algorithm, matched by the
   names in the readable part of the entry; the spaces from the readable shape/dtype/bounds; the
-  schedules, and ``policy_kwargs`` holding an ``activation_fn`` class, from the run's plain-YAML
-  hyperparameters; a schedule also from the readable constant).  An entry it
+  schedules and a ``policy_kwargs`` holding an ``activation_fn`` class from the run's plain-YAML
+  hyperparameters, else from the readable constant or keys and activation name).  An entry it
   cannot supply is an error.  Network weights are read by torch with ``weights_only=True``.
 * Normalisation statistics are plain arrays in ``.npz`` (read with ``allow_pickle=False``).
   SB3's own ``vecnormalize.pkl`` (a pickle) is read only with ``trust_pickle=True``
@@ -460,9 +460,8 @@ def _custom_objects(data: dict, algo: str, path: Path, hyperparams: dict, obs_sp
             if v == "auto":   # the algorithm's own rule: -dim(action space)
                 v = -float(np.prod(_space_shape(data.get("action_space") or {}, "action_space", path)))
             out[key] = float(v)
-        elif key == "policy_kwargs" and hyperparams.get("policy_kwargs") is not None:
-            # pickled by SB3 when it holds a class (activation_fn): the run's own value, parsed
-            out[key] = parse_policy_kwargs(hyperparams["policy_kwargs"])
+        elif key == "policy_kwargs":    # pickled by SB3 when it holds a class (activation_fn)
+            out[key] = _policy_kwargs(entry, hyperparams, path)
         elif key in ("_last_obs", "_last_original_obs", "_last_episode_starts",
                      "ep_info_buffer", "ep_success_buffer", "action_noise"):
             out[key] = None     # training-loop state: rebuilt by learn(); noise from the run
@@ -470,6 +469,30 @@ def _custom_objects(data: dict, algo: str, path: Path, hyperparams: dict, obs_sp
             raise AgentsError(f"policy {str(path)!r}: its entry {key!r} holds a pickled object "
                               f"this loader does not supply; if you trust the file, pass "
                               f"--trust-pickle")
+    return out
+
+
+#: how SB3 writes a torch activation class in the readable part of a serialised entry
+_ACTIVATION_REPR = re.compile(r"<class 'torch\.nn\.modules\.activation\.(\w+)'>")
+
+
+def _policy_kwargs(entry: dict, hyperparams: dict, path: Path) -> dict:
+    """``policy_kwargs`` of a model whose entry SB3 pickled: the run's own value when its config
+    gives one, else the entry's readable part, where an ``activation_fn`` is the name of one
+    of :data:`ACTIVATIONS`; anything else unreadable is an error."""
+    if hyperparams.get("policy_kwargs") is not None:
+        return parse_policy_kwargs(hyperparams["policy_kwargs"])
+    out = {}
+    for k, v in entry.items():
+        if k.startswith(":"):
+            continue
+        m = _ACTIVATION_REPR.fullmatch(v) if k == "activation_fn" and isinstance(v, str) else None
+        if m is not None and m.group(1) in ACTIVATIONS:
+            v = _activation(m.group(1))
+        elif isinstance(v, str) and v.startswith("<"):
+            raise AgentsError(f"policy {str(path)!r}: its policy_kwargs.{k} {v[:60]!r} is a pickled object "
+                              f"this loader does not supply; if you trust the file, pass --trust-pickle")
+        out[k] = v
     return out
 
 

@@ -7,8 +7,8 @@
 # stable_baselines3.PPO plus n_envs, n_timesteps, policy, normalize, env_kwargs (both tools);
 # `flexsat train` also knows eval_env_kwargs, action_scale and residual (not for rl-zoo3).
 # The default trains at batch speed (docs/training.md, "Training at batch speed"): many envs of
-# the native vector env, short rollouts, large minibatches, few epochs; `flexsat bench --part
-# train` measures it.
+# the native vector env, short rollouts, large minibatches, few epochs, ReLU (with tanh these
+# settings diverged); `flexsat bench --part train` measures it.
 default: &default
   n_envs: 256                # native batched vector env: one physics call steps all of them
   n_timesteps: 500000
@@ -23,7 +23,7 @@ default: &default
   clip_range: 0.2
   ent_coef: 0.0
   max_grad_norm: 0.5
-  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}
+  policy_kwargs: "dict(net_arch=[64, 64], log_std_init=-1.0, activation_fn=nn.ReLU)"
 
 FlexSat-Vibration-v0:
   <<: *default

@@ -4,6 +4,7 @@ speed tables of the physics core, of the envs and of training)."""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import shlex
 
 import numpy as np
@@ -60,6 +61,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
              "envs": (lambda: env_speed, "--env-args", args.env_args),
              "train": (_train_speed, "--train-args", args.train_args)}
     chosen = [name for name in parts if args.part in ("all", name)]
+    if "train" in chosen and not all(importlib.util.find_spec(m) for m in ("stable_baselines3", "torch")):
+        if args.part == "train":
+            raise ValueError("--part train: needs stable-baselines3 and torch (pip install 'flexsat-gym[train]')")
+        chosen.remove("train")
+        print("flexsat bench: the training table is skipped (pip install 'flexsat-gym[train]')")
     for mod, flag, text in parts.values():   # every argument checked before anything runs
         try:
             mod().parse_args(shlex.split(text))

@@ -32,11 +32,12 @@ SEEDS = (0, 1)
 EPISODES = 10
 EVAL_SEED = 1000
 #: PPO hyperparameters of the main job (the same as configs/hyperparams/ppo.yml's default)
+#: (the batch-speed path: 256 envs of the native vector env per physics call, 4096 steps per update)
 PPO = {
-    "n_envs": 16, "policy": "MlpPolicy", "normalize": {"norm_obs": True, "norm_reward": True},
-    "n_steps": 256, "batch_size": 512, "n_epochs": 10, "gamma": 0.99, "gae_lambda": 0.95,
+    "n_envs": 256, "policy": "MlpPolicy", "normalize": {"norm_obs": True, "norm_reward": True},
+    "n_steps": 16, "batch_size": 1024, "n_epochs": 5, "gamma": 0.99, "gae_lambda": 0.95,
     "learning_rate": 3.0e-4, "clip_range": 0.2, "ent_coef": 0.0, "max_grad_norm": 0.5,
-    "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0},
+    "policy_kwargs": {"net_arch": [64, 64], "log_std_init": -1.0, "activation_fn": "relu"},
 }
 #: the residual learner of the main job: ARS (agents.ars) of a linear residual on the LQG, observing
 #: the LQG's command and estimate (as configs/benchmark.yaml's ars_residual_lqg)

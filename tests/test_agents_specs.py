@@ -67,7 +67,7 @@ def test_policy_names_come_from_the_control_registry():
     from flexsat_gym.control.oracle import PRIVILEGED
 
     assert BASELINE_POLICIES == tuple(BASELINES) and PRIVILEGED_POLICIES == tuple(PRIVILEGED)
-    assert NON_PRIVILEGED_CLASSICAL == ("pd", "lqg", "shaped")
+    assert NON_PRIVILEGED_CLASSICAL == ("pd", "lqg", "shaped", "mpc")
 
 
 def test_resolve_policy_names_baselines_and_suggests_for_typos():

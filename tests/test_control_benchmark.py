@@ -144,7 +144,7 @@ def test_oracle_solver_failure_names_the_episode_seed(monkeypatch):
     def fail(self, s0, W, u_prev):
         return None, "infeasible", 0.0
 
-    monkeypatch.setattr(oracle._Problem, "solve", fail)
+    monkeypatch.setattr(oracle.ConvexProblem, "solve", fail)
     with pytest.raises(AgentsError, match=r"solve failed \(infeasible\) for env 0 .*episode seed 1007"):
         rollout("FlexSat-VibrationActuator-v0", "oracle", 1, 1007, {"max_episode_steps": 20})
 

@@ -17,7 +17,7 @@ def _help(capsys, *argv) -> str:
 
 def test_viz_help(capsys):
     out = _help(capsys, "viz")
-    for s in ("ENV_ID", "--policy", "PATH|zero|pd|lqr|lqg|shaped", "--episodes", "--seed",
+    for s in ("ENV_ID", "--policy", "PATH|zero|pd|lqr|lqg|shaped|mpc", "--episodes", "--seed",
               "--out", "FILE.rrd", "--spawn", "--exaggeration", "sim_time", "flexsat replay"):
         assert s in out, s
 

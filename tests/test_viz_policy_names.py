@@ -55,7 +55,7 @@ def test_resolve_policy_names_baselines_and_rejects_the_unknown(tmp_path):
     pd, name = resolve_policy("pd", env)
     assert isinstance(pd, PDController) and name == "pd"
     with pytest.raises(AgentsError, match=r"unknown policy 'nonsense'; expected one of: zero, pd, lqr, "
-                                          r"lqg, shaped, oracle, PATH/model.zip"):
+                                          r"lqg, shaped, mpc, oracle, PATH/model.zip"):
         resolve_policy("nonsense", env)
     with pytest.raises(AgentsError, match="no such model file"):
         resolve_policy(str(tmp_path / "missing.zip"), env)

@@ -62,7 +62,9 @@ class EvalSpec:
     ``force``: replace ``out``).  ``algo``: the algorithm of a saved model when its run does not
     say; ``progress``: show the progress of long evaluations on stderr; ``trust_pickle``: also
     read pickled statistics / model entries (runs the code they hold; see
-    :mod:`flexsat_gym.agents.policies`); ``normalize``: add the normalised score."""
+    :mod:`flexsat_gym.agents.policies`); ``normalize``: add the normalised score;
+    ``policy_options``: the options of a baseline given by name (``make_baseline(name, env,
+    **policy_options)``, e.g. ``{"mpc_horizon": 300, "mpc_replan_every": 200}``)."""
 
     env_id: str
     policy: Any
@@ -81,6 +83,7 @@ class EvalSpec:
     progress: bool = False
     trust_pickle: bool = False
     normalize: bool = True
+    policy_options: dict | None = None
 
     def __post_init__(self) -> None:
         _need(isinstance(self.env_id, str), "env_id", "an env id string", self.env_id)
@@ -99,35 +102,74 @@ class EvalSpec:
               self.algo)
         for name in ("deterministic", "force", "plots", "progress", "trust_pickle", "normalize"):
             _need(isinstance(getattr(self, name), bool), name, "true or false", getattr(self, name))
+        opts = self.policy_options
+        _need(opts is None or (isinstance(opts, dict) and all(isinstance(k, str) for k in opts)),
+              "policy_options", "a mapping of option names to values", opts)
+        if opts:
+            _need(isinstance(self.policy, str) and self.policy in BASELINE_POLICIES, "policy_options",
+                  f"options of a baseline given by name ({', '.join(BASELINE_POLICIES)}); the policy "
+                  f"is {self.policy!r}", opts)
+            _need(not self.rerun, "policy_options", "no --rerun recording (it records the baseline "
+                  "at its default options)", opts)
 
 
 @dataclass(frozen=True)
 class RolloutOptions:
     """How :func:`rollout` acts: ``deterministic`` actions, ``algo`` of a saved model,
-    ``progress`` (the episode-steps done, on stderr, for work longer than two seconds) and
-    ``batch`` (episodes per vector env)."""
+    ``progress`` (the episode-steps done, on stderr, for work longer than two seconds),
+    ``batch`` (episodes per vector env) and ``policy_options`` (of a baseline by name)."""
 
     deterministic: bool = True
     algo: str | None = None
     progress: bool = False
     batch: int = 32
+    policy_options: dict | None = None
 
 
 # --------------------------------------------------------------------------- rollouts
 def _add_solver_stats(stats: dict, pol) -> None:
-    """Move the solve counters of a policy that solves optimisation problems into ``stats``."""
+    """Move the solve counters of the oracle into ``stats``."""
     stats["solve_time_s"] = stats.get("solve_time_s", 0.0) + pol.solve_time_s
     stats["solves"] = stats.get("solves", 0) + pol.solves
     stats["inaccurate_solves"] = stats.get("inaccurate_solves", 0) + getattr(pol, "inaccurate_solves", 0)
     pol.solve_time_s, pol.solves, pol.episodes, pol.inaccurate_solves = 0.0, 0, 0, 0
 
 
+#: at most this many fallback events are listed in metrics.json (all are counted)
+MAX_FALLBACK_EVENTS = 100
+
+
+def _add_mpc_stats(stats: dict, pol, seed: int) -> None:
+    """Add the solve counters and the fallbacks of the ``mpc`` baseline (a batch whose first
+    episode has seed ``seed``) to ``stats["mpc"]``."""
+    m = stats.setdefault("mpc", {"solves": 0, "solve_time_s": 0.0, "solve_cpu_s": 0.0, "max_solve_s": 0.0,
+                                 "max_solve_cpu_s": 0.0, "fallbacks": 0, "events": []})
+    for key in ("solves", "solve_time_s", "solve_cpu_s", "fallbacks"):
+        m[key] += getattr(pol, key)
+    for key in ("max_solve_s", "max_solve_cpu_s"):
+        m[key] = max(m[key], getattr(pol, key))
+    m["events"] += [{"seed": seed + i, "step": k, "status": st} for i, k, st in pol.fallback_events]
+    m["options"] = {"mpc_horizon": pol.options.horizon, "mpc_replan_every": pol.options.replan_every}
+
+
+def _mpc_metrics(m: dict) -> dict:
+    """The ``mpc_*`` entries of metrics.json from ``stats["mpc"]``."""
+    n = max(m["solves"], 1)
+    return {"mpc_fallbacks": m["fallbacks"], "mpc_fallback_events": m["events"][:MAX_FALLBACK_EVENTS],
+            "mpc_solves": m["solves"], "mpc_options": m["options"],
+            "mpc_solve_ms": {"mean": 1e3 * m["solve_time_s"] / n, "max": 1e3 * m["max_solve_s"],
+                             "cpu_mean": 1e3 * m["solve_cpu_s"] / n, "cpu_max": 1e3 * m["max_solve_cpu_s"]}}
+
+
 def rollout(env_id: str, policy: Any, episodes: int, seed: int = 0, env_kwargs: dict | None = None,
             options: RolloutOptions | None = None, stats: dict | None = None):
     """Run ``episodes`` episodes (episode i reset with ``seed + i``) on the native vector env, in
     batches; returns ``(trajectories, policy name, strain labels)``.  ``stats`` (a dict, filled
-    in): ``solve_time_s`` and ``solves`` of a policy that solves optimisation problems (the
-    oracle), and ``privileged``."""
+    in): ``solve_time_s`` and ``solves`` of the oracle, ``mpc`` (the solves and fallbacks of the
+    ``mpc`` baseline), ``privileged``, and ``policy_s``, ``policy_steps``, ``policy_max_s``: the
+    wall time of the policy's ``predict`` calls in all, the env-steps they acted for, and the
+    largest time per env-step of one call (a call for a batch of B envs counts B env-steps
+    and its time divided by B)."""
     opt = options or RolloutOptions()
     trajs: list[Trajectory] = []
     name, labels = str(policy), []
@@ -140,24 +182,31 @@ def rollout(env_id: str, policy: Any, episodes: int, seed: int = 0, env_kwargs: 
         venv = make_vec(env_id, n, env_kwargs)
         try:
             if pol is None or not isinstance(pol, TrainedPolicy):
-                pol, name = resolve_policy(policy, venv, algo=opt.algo)
+                pol, name = resolve_policy(policy, venv, algo=opt.algo, options=opt.policy_options)
             else:
                 pol.bind(venv)
             layout = venv.observation_layout()
             labels = list(layout["strain"].labels) if "strain" in layout else []
-            trajs.extend(_run_batch(venv, pol, seed + start, opt.deterministic, meter))
+            trajs.extend(_run_batch(venv, pol, seed + start, opt.deterministic, meter, stats))
         finally:
             venv.close()
-        if stats is not None and hasattr(pol, "solve_time_s"):
+        if stats is not None and getattr(pol, "privileged", False) and hasattr(pol, "solve_time_s"):
             _add_solver_stats(stats, pol)
+        elif stats is not None and hasattr(pol, "fallback_events"):
+            _add_mpc_stats(stats, pol, seed + start)
     meter.close()
     if stats is not None:
         stats["privileged"] = bool(getattr(pol, "privileged", False))
     return trajs, name, labels
 
 
-def _run_batch(venv, pol, seed: int, deterministic: bool, meter=None) -> list[Trajectory]:
+def _run_batch(venv, pol, seed: int, deterministic: bool, meter=None, stats=None) -> list[Trajectory]:
+    """The episodes of one batch (env i reset with ``seed + i``); ``stats``: the timing of
+    ``predict`` is added to it (see :func:`rollout`)."""
     n = venv.num_envs
+    timing = {"policy_s": 0.0, "policy_steps": 0, "policy_max_s": 0.0} if stats is None else stats
+    for key in ("policy_s", "policy_steps", "policy_max_s"):
+        timing.setdefault(key, 0)
     obs, info = venv.reset(seed=seed)
     keys = ("time", "attitude_error", "elastic_energy", "strain", "torque")
     rec = {k: [] for k in (*keys, "reward")}
@@ -168,12 +217,17 @@ def _run_batch(venv, pol, seed: int, deterministic: bool, meter=None) -> list[Tr
     state, first = None, np.ones(n, dtype=bool)
     while alive.any():
         try:
+            t0 = time.perf_counter()
             action, state = pol.predict(obs, state=state, episode_start=first, deterministic=deterministic)
+            dt = time.perf_counter() - t0
         except ValueError as exc:   # the oracle's solver failures name the env of the batch
             i = getattr(exc, "env_index", None)
             if i is None:
                 raise
             raise AgentsError(f"{exc} (episode seed {seed + i})") from None
+        timing["policy_s"] += dt
+        timing["policy_steps"] += n
+        timing["policy_max_s"] = max(timing["policy_max_s"], dt / n)
         first = np.zeros(n, dtype=bool)
         obs, reward, te, tr, info = venv.step(np.asarray(action, dtype=np.float32).reshape(n, -1))
         for k in keys:
@@ -324,7 +378,7 @@ def _metrics(spec: EvalSpec, policy: Any, log=None) -> tuple[dict, list[dict], l
     """Run the episodes: ``(metrics, per-episode rows, trajectories, strain labels)``."""
     t0 = time.perf_counter()
     stats: dict = {}
-    opt = RolloutOptions(spec.deterministic, spec.algo, spec.progress)
+    opt = RolloutOptions(spec.deterministic, spec.algo, spec.progress, policy_options=spec.policy_options)
     trajs, name, labels = rollout(spec.env_id, policy, spec.episodes, spec.seed, spec.env_kwargs, opt, stats)
     wall = time.perf_counter() - t0
     cols = root_strain_columns(labels)
@@ -333,7 +387,10 @@ def _metrics(spec: EvalSpec, policy: Any, log=None) -> tuple[dict, list[dict], l
     given = spec.policy
     metrics = {"env_id": spec.env_id, "policy": name,
                "policy_spec": str(given) if not hasattr(given, "predict") else name,
-               "privileged": bool(stats.get("privileged")), "seed": spec.seed, **aggregate(rows),
+               "privileged": bool(stats.get("privileged")), "policy_options": spec.policy_options or {},
+               "policy_ms_per_step": {"mean": 1e3 * stats["policy_s"] / max(stats["policy_steps"], 1),
+                                      "max": 1e3 * stats["policy_max_s"]},
+               "seed": spec.seed, **aggregate(rows),
                "settling": {"pointing_tol_rad": spec.pointing_tol, "energy_tol_j": spec.energy_tol},
                "deterministic": spec.deterministic, "env_kwargs": spec.env_kwargs or {},
                "wall_time_s": wall, "hardware": hardware(), "per_episode": rows}
@@ -341,6 +398,8 @@ def _metrics(spec: EvalSpec, policy: Any, log=None) -> tuple[dict, list[dict], l
         metrics["oracle_solve_time_s_per_episode"] = stats["solve_time_s"] / spec.episodes
         metrics["oracle_solves"] = stats["solves"]
         metrics["oracle_inaccurate_solves"] = stats.get("inaccurate_solves", 0)
+    if "mpc" in stats:
+        metrics.update(_mpc_metrics(stats["mpc"]))
     if spec.normalize:
         known = ({r["seed"]: r["return"] for r in rows} if name == "oracle" and spec.deterministic
                  and not hasattr(policy, "predict") else None)

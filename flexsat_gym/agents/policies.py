@@ -828,12 +828,14 @@ def check_spaces(policy: TrainedPolicy, env) -> None:
                           f"{tuple(act_space.shape)}")
 
 
-def resolve_policy(spec: Any, env, *, algo: str | None = None) -> tuple[Any, str]:
+def resolve_policy(spec: Any, env, *, algo: str | None = None,
+                   options: dict | None = None) -> tuple[Any, str]:
     """``(policy, name)`` for a policy spec on ``env`` (single or vector FlexSat env): a baseline
-    name (zero, pd, lqr, lqg, shaped), the privileged ``oracle``, the path of a saved model (a
-    ``model.zip`` or its run folder; ``algo``: its algorithm when the run does not say), or an
-    object with ``predict`` (a :class:`TrainedPolicy` is checked against ``env`` and bound to
-    it).  Anything else is an AgentsError suggesting the nearest name."""
+    name (those of :data:`flexsat_gym.control.BASELINES`; ``options``: its keyword options), the
+    privileged ``oracle``, the path of a saved model (a ``model.zip`` or its run folder;
+    ``algo``: its algorithm when the run does not say), or an object with ``predict`` (a
+    :class:`TrainedPolicy` is checked against ``env`` and bound to it).  Anything else is an
+    AgentsError suggesting the nearest name; so is an option the baseline does not take."""
     if hasattr(spec, "predict"):
         if isinstance(spec, TrainedPolicy):
             env_id = _env_id(env)
@@ -846,8 +848,10 @@ def resolve_policy(spec: Any, env, *, algo: str | None = None) -> tuple[Any, str
     s = str(spec)
     if s in BASELINE_POLICIES or s in PRIVILEGED_POLICIES:
         try:
-            return make_baseline(s, env), s
-        except ValueError as exc:
+            return make_baseline(s, env, **(options or {})), s
+        except (ValueError, TypeError) as exc:   # TypeError: an option it does not take
+            if isinstance(exc, TypeError) and not options:
+                raise
             raise AgentsError(f"{'policy' if s in PRIVILEGED_POLICIES else 'baseline'} {s!r} on "
                               f"{_env_id(env)}: {exc}") from None
     if is_model_path(s):

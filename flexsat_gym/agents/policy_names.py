@@ -9,7 +9,7 @@ from flexsat_gym.control.oracle import PRIVILEGED
 __all__ = ["BASELINE_POLICIES", "PRIVILEGED_POLICIES", "TRUE_STATE_BASELINES",
            "NON_PRIVILEGED_CLASSICAL"]
 
-#: the classical baselines (zero, pd, lqr, lqg, shaped)
+#: the non-privileged baselines (zero, pd, lqr, lqg, shaped, mpc)
 BASELINE_POLICIES = tuple(BASELINES)
 #: privileged reference policies (flexsat_gym.control.oracle): the 100 of the normalised score,
 #: never ranked as controllers

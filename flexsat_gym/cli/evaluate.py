@@ -40,7 +40,9 @@ them, and normalized_score is null with the reason where the oracle cannot model
 
 Writes into --out (created atomically; nothing is left on error):
   metrics.json    mean_return, std_return, normalized_score, zero_return, oracle_return,
-                  privileged (true for the oracle; its oracle_solve_time_s_per_episode), episodes, mean_settling_time_s (null where no episode
+                  privileged (true for the oracle; its oracle_solve_time_s_per_episode),
+                  policy_ms_per_step (mean, max: wall time of predict per env step); mpc's
+                  mpc_fallbacks and mpc_solve_ms, episodes, mean_settling_time_s (null where no episode
                   settles), settled_fraction, final/rms/max pointing error [rad], peak and RMS
                   root strain [m/m], rms_torque_nm, control effort [N m s], and "per_episode" rows
   episodes.csv    the per-episode rows
@@ -53,6 +55,8 @@ ends outside them).
 
 examples:
   flexsat evaluate FlexSat-Vibration-v0 --policy lqr --episodes 10 --seed 0 --out runs/eval_lqr
+  flexsat evaluate FlexSat-VibrationRateLimited-v0 --policy mpc --episodes 10 --seed 1000 \\
+      --baseline-options mpc_horizon=300,mpc_replan_every=200 --out runs/eval_mpc_best_effort
   flexsat evaluate FlexSat-Vibration-v0 --policy runs/ppo_vib/model.zip --episodes 10 --seed 0 \\
       --out runs/eval_ppo --rerun runs/eval_ppo.rrd
 """
@@ -64,6 +68,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    metavar="|".join(["DIR/model.zip", *BASELINE_POLICIES, *PRIVILEGED_POLICIES]),
                    help="a saved model (.zip of `flexsat train`, or its run folder), a baseline, or the "
                         "privileged oracle (needs the oracle extra: cvxpy, clarabel)")
+    p.add_argument("--baseline-options", default=None, metavar="K=V,...",
+                   help="options of a baseline given by name, e.g. mpc_horizon=300,mpc_replan_every=200 "
+                        "(integers, numbers, true/false or words)")
     p.add_argument("--episodes", type=int, default=10, metavar="N", help="episodes (default 10)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="episode i is reset with seed S+i (default 0)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (must not exist unless --force)")
@@ -90,6 +97,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "entries): they can run code; only for files you trust")
 
 
+def _value(text: str):
+    """An option's value: an integer, a number, true/false, else the word itself."""
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text.strip()
+
+
+def baseline_options(text: str | None) -> dict | None:
+    """``"k=v,k2=v2"`` -> ``{"k": v, "k2": v2}`` (``--baseline-options``); bad input is an
+    AgentsError naming the item."""
+    if text is None:
+        return None
+    out: dict = {}
+    for item in text.split(","):
+        key, eq, val = item.partition("=")
+        key = key.strip()
+        if not eq or not key.isidentifier() or not val.strip():
+            raise AgentsError(f"--baseline-options: expected NAME=VALUE items separated by commas, "
+                              f"found {item!r} in {text!r}")
+        if key in out:
+            raise AgentsError(f"--baseline-options: {key!r} is given twice in {text!r}")
+        out[key] = _value(val)
+    return out
+
+
 def env_kwargs_from(args) -> dict:
     kw: dict = {}
     if getattr(args, "env_config", None):
@@ -111,7 +149,8 @@ def run(args: argparse.Namespace) -> int:
     spec = EvalSpec(args.env_id, args.policy, args.episodes, args.seed, args.out, env_kwargs_from(args),
                     float(np.radians(args.pointing_tol_deg)), args.energy_tol_j, not args.stochastic,
                     args.rerun, args.rerun_episodes, args.algo, args.force, not args.no_plots, progress=True,
-                    trust_pickle=args.trust_pickle, normalize=not args.no_normalize)
+                    trust_pickle=args.trust_pickle, normalize=not args.no_normalize,
+                    policy_options=baseline_options(args.baseline_options))
     m = evaluate(spec, log=lambda msg: print(msg, file=sys.stderr))
     st = m["mean_settling_time_s"]
     print(f"{m['env_id']} {m['policy']}: return {m['mean_return']:.2f} ± {m['std_return']:.2f} over "

@@ -86,10 +86,13 @@ def add_commands(subparsers) -> None:
     v.add_argument("env_id", metavar="ENV_ID",
                    help="environment id, e.g. FlexSat-Vibration-v0, FlexSat-Slew-v0, "
                         "FlexSat-Disturbance-v0")
-    v.add_argument("--policy", default="zero", metavar="PATH|zero|pd|lqr|lqg|shaped",
+    from flexsat_gym.agents.policy_names import BASELINE_POLICIES  # the control registry's names
+
+    v.add_argument("--policy", default="zero", metavar="|".join(["PATH", *BASELINE_POLICIES]),
                    type=_not_blank("a model file or a policy name"),
                    help="a saved Stable-Baselines3 model (.zip), 'zero' (no torque), or a "
-                        "baseline controller: pd, lqr, lqg, shaped (default: zero)")
+                        f"baseline controller: {', '.join(b for b in BASELINE_POLICIES if b != 'zero')} "
+                        "(default: zero)")
     v.add_argument("--algo", default=None, metavar="NAME",
                    help="SB3 algorithm of a saved model (PPO, SAC, TD3, A2C, DDPG; default: "
                         "read from the file)")
@@ -187,10 +190,11 @@ def _default_out(args: argparse.Namespace) -> str | None:
         return args.out
     from pathlib import Path
 
+    from flexsat_gym.agents.policy_names import BASELINE_POLICIES, PRIVILEGED_POLICIES
     from flexsat_gym.envs.naming import entity_name
 
-    pol = Path(args.policy).stem if args.policy not in ("zero", "pd", "lqr", "lqg",
-                                                        "shaped") else args.policy
+    names = (*BASELINE_POLICIES, *PRIVILEGED_POLICIES)
+    pol = args.policy if args.policy in names else Path(args.policy).stem
     return f"flexsat_{entity_name(args.env_id, 'env')}_{entity_name(pol, 'policy')}" \
            f"_seed{args.seed}.rrd"
 

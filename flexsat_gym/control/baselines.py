@@ -7,7 +7,8 @@ Every controller has the stable-baselines3 policy signature::
 for one observation ``(n_obs,)`` or a batch ``(B, n_obs)`` (a vector env), returning actions in
 the env's ``[-1, 1]`` units.  ``state`` carries per-env memory (estimator, clock) exactly like
 an SB3 recurrent policy; ``episode_start`` (B,) resets it.  Build one with
-:func:`make_baseline` (``"zero"``, ``"pd"``, ``"lqr"``, ``"lqg"``, ``"shaped"``).
+:func:`.registry.make_baseline` (``"zero"``, ``"pd"``, ``"lqr"``, ``"lqg"``, ``"shaped"``, and
+``"mpc"``: :mod:`.mpc`).
 
 Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
 
@@ -44,7 +45,6 @@ Designs (all from ``model.linearize`` and the env's config; see :mod:`.design`):
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,10 +61,9 @@ from .design import (
     kalman_gain,
     reward_weights,
 )
-from .oracle import make_oracle
 
 __all__ = ["Controller", "ZeroController", "PDController", "LQRController", "LQGController",
-           "ShapedSlewController", "make_baseline", "BASELINES"]
+           "ShapedSlewController"]
 
 class ZeroController(Controller):
     name = "zero"
@@ -133,10 +132,11 @@ class LQRController(Controller):
         strain = None
         if cfg.reward.vibration == "strain":
             strain, _ = strain_map(self.model, cfg.sensors.strain_stations)
-        options = WeightOptions(self.pointing_ref,
-                                rate_weight if ac.rate_limit is not None else 0.0, ac.rate_limit)
+        #: the design's weights (the mpc baseline's cost-to-go uses them too)
+        self.weight_options = WeightOptions(self.pointing_ref,
+                                            rate_weight if ac.rate_limit is not None else 0.0, ac.rate_limit)
         self.Q, self.R, self.N = reward_weights(cfg.reward, self.model, self.dm, self.am,
-                                                self.max_torque, strain, options)
+                                                self.max_torque, strain, self.weight_options)
         self.K = dlqr_cross(self.am.A, self.am.B, self.Q, self.R, self.N)
         self.sat = self.max_torque if ac.saturation is None else np.asarray(ac.saturation, float)
         self.max_delta = None if ac.rate_limit is None else float(ac.rate_limit) * self.dt
@@ -372,7 +372,7 @@ class LQGController(LQRController):
     def feature_sizes(self) -> dict[str, int]:
         """Entries per group of :meth:`estimate_features`."""
         N, d = self.dm.n_elastic, self.am.delay
-        return dict(zip(self.FEATURE_GROUPS, (3, 3, N, N, 3, 3 * d, 3, 3, 3)))
+        return dict(zip(self.FEATURE_GROUPS, (3, 3, N, N, 3, 3 * d, 3, 3, 3), strict=True))
 
     def feature_scales(self) -> np.ndarray:
         """One scale per feature (F,): each group's largest RMS over an episode of the linear
@@ -396,7 +396,7 @@ class LQGController(LQRController):
         rms_s, rms_u = np.sqrt(S / steps), np.sqrt(U / steps)
         sizes = self.feature_sizes()
         ends = np.cumsum([sizes[g] for g in self.FEATURE_GROUPS[:6]])   # the groups of s, in order
-        rms = {g: rms_s[e - sizes[g]:e].max(initial=0.0) for g, e in zip(self.FEATURE_GROUPS, ends)}
+        rms = {g: rms_s[e - sizes[g]:e].max(initial=0.0) for g, e in zip(self.FEATURE_GROUPS, ends, strict=False)}
         rms["clip_deficit"] = rms_u.max()
         top = max(rms.values())
         if top < 1e-12:        # the task starts at rest (Disturbance): no excursion to scale by
@@ -543,18 +543,3 @@ class ShapedSlewController(Controller):
                       - self.pd.Kd @ (w[i] - w_ref))
         st.t += self.dt
         return tau, st
-
-
-BASELINES = {"zero": ZeroController, "pd": PDController, "lqr": LQRController,
-             "lqg": LQGController, "shaped": ShapedSlewController}
-
-
-def make_baseline(name: str, env, **kwargs) -> Controller:
-    """A baseline controller for ``env`` (single or vector FlexSat env) by name."""
-    if name == "oracle":   # privileged (flexsat_gym.control.oracle); never ranked as a controller
-        return make_oracle(env, **kwargs)
-    if name not in BASELINES:
-        hint = difflib.get_close_matches(name, [*BASELINES, "oracle"], n=1)
-        extra = f"; did you mean {hint[0]!r}?" if hint else ""
-        raise ValueError(f"baseline: expected one of {sorted(BASELINES)}, found {name!r}{extra}")
-    return BASELINES[name](env, **kwargs)

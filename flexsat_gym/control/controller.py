@@ -37,6 +37,8 @@ class Controller:
     """Base class: batching, clipping to the action box and the SB3 ``predict`` signature."""
 
     name = "controller"
+    #: True only for the oracle (it reads the true state, the episode's model, the disturbances)
+    privileged = False
 
     def __init__(self, env) -> None:
         base = base_env(env)

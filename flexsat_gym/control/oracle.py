@@ -31,12 +31,20 @@ Parameters hold the initial state and the disturbance; past the episode end the 
 disturbance), which removes what the linearisation misses (geometric stiffening, large slews).
 ``replan_every >= H`` is open-loop replay of the first plan.  Every solve starts a fresh
 solver, so a plan depends on its problem's data only, not on the episodes solved before it in
-the same batch (:meth:`_Problem.solve`).
+the same batch (:meth:`ConvexProblem.solve`).
+
+**Solvers.**  Clarabel (interior point) at tight tolerances; a solve it fails is retried at
+its defaults, then with more equilibration passes (the problem rescaled further: where the first
+factorisation fails numerically, as on one Slew episode's re-plan), then with SCS (first order,
+slower); :data:`ORACLE_SOLVERS`.  The count of such retries is ``solve_retries``.
 
 It needs the ``oracle`` extra (cvxpy with the Clarabel solver).  Build it with
 ``make_oracle(env)`` or ``make_baseline("oracle", env)``; it has the SB3 ``predict`` signature.
-A solver failure raises :class:`OracleError` naming the env index (the evaluation scripts name
-the episode's seed); it never returns NaN.
+A solve that every attempt fails raises :class:`OracleError` naming the env index and the step
+(the evaluation scripts name the episode's seed); it never returns NaN.
+
+The same problem, on the nominal model and from an estimate, is what the non-privileged
+:mod:`.mpc` baseline solves (:class:`ConvexProblem`, :class:`ProblemOptions`).
 """
 
 from __future__ import annotations
@@ -55,7 +63,8 @@ from flexsat_gym.envs.sensors import strain_map
 from .controller import Controller, base_env, design_state
 from .design import WeightOptions, actuated_model, design_model, reward_weights
 
-__all__ = ["OracleController", "OracleError", "make_oracle", "PRIVILEGED"]
+__all__ = ["OracleController", "OracleError", "make_oracle", "PRIVILEGED", "ConvexProblem", "seed_sweep",
+           "ProblemOptions", "ORACLE_SOLVERS"]
 
 #: names of the privileged policies (never ranked as controllers)
 PRIVILEGED = ("oracle",)
@@ -75,39 +84,149 @@ class _OracleState:
     solve_time: np.ndarray    # (B,) solver wall time of the current episode so far [s]
 
 
-class _Problem:
-    """The compiled problem for one model (cvxpy Parameters: initial state, disturbance)."""
+#: the oracle's solver attempts, in order (the first that solves is used; see ConvexProblem.solve):
+#: Clarabel at tight tolerances, at its own defaults, with more equilibration passes (a better
+#: rescaled problem where the first factorisation fails numerically), then SCS (first order)
+ORACLE_SOLVERS = (
+    ("CLARABEL", {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6}),
+    ("CLARABEL", {}),
+    ("CLARABEL", {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6,
+                  "equilibrate_max_iter": 50}),
+    ("SCS", {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 200_000}),
+)
 
-    def __init__(self, model, cfg, dt: float, H: int, solver: str, terminal: bool,
-                 options: dict) -> None:
+
+@dataclass(frozen=True)
+class ProblemOptions:
+    """How :class:`ConvexProblem` models and solves the oracle's problem.
+
+    ``horizon`` [steps] ``H``; ``terminal``: close the horizon with the reward-matched LQR's
+    cost-to-go ``s_H^T P s_H`` (``terminal_stage``: P counts the stage cost of ``s_H`` again, as
+    the oracle's long horizons do; else ``P - Q``, the cost-to-go after it, so that a problem
+    whose constraints are inactive is solved by the LQR gain exactly; ``terminal_weights``: the
+    :class:`.design.WeightOptions` of that LQR, default ``WeightOptions(pointing_ref)``); ``pointing``:
+    ``"norm"`` (the reward's exact ``|e|``: a second-order cone) or ``"quadratic"`` (its
+    tangent quadratic at ``pointing_ref`` [rad], as the LQR design does: the problem is then a
+    QP); ``disturbance``: a Parameter for the disturbance torque of every step (else none);
+    ``solvers``: ``(cvxpy solver name, options)`` attempts in order; ``warm_start``: reuse the
+    previous solve's solver object (fast, but a plan then depends on what was solved before);
+    ``condensed``: the dynamics eliminated (the commands the only variables: small, dense; for
+    short horizons) rather than equality constraints (sparse; for long horizons)."""
+
+    horizon: int
+    terminal: bool = True
+    terminal_stage: bool = True
+    terminal_weights: WeightOptions | None = None
+    pointing: str = "norm"
+    pointing_ref: float = 1e-3
+    disturbance: bool = True
+    solvers: tuple = ORACLE_SOLVERS
+    warm_start: bool = False
+    condensed: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.horizon, (int, np.integer)) or self.horizon < 1:
+            raise ValueError(f"ProblemOptions.horizon: expected an integer >= 1, found {self.horizon!r}")
+        if self.pointing not in ("norm", "quadratic"):
+            raise ValueError(f"ProblemOptions.pointing: expected 'norm' or 'quadratic', found "
+                             f"{self.pointing!r}")
+        if not (np.isfinite(self.pointing_ref) and self.pointing_ref > 0):
+            raise ValueError(f"ProblemOptions.pointing_ref: expected a number > 0 [rad], found "
+                             f"{self.pointing_ref!r}")
+        if not self.solvers or not all(isinstance(s, str) and isinstance(o, dict)
+                                       for s, o in self.solvers):
+            raise ValueError(f"ProblemOptions.solvers: expected (solver name, options) pairs, "
+                             f"found {self.solvers!r}")
+
+
+class ConvexProblem:
+    """The convex problem of the module docstring for one model, compiled once (cvxpy
+    Parameters: the initial state ``s0``, the disturbance ``W``, the previous command
+    ``u_prev``); the oracle and :mod:`.mpc` both solve it."""
+
+    def __init__(self, model, cfg, dt: float, options: ProblemOptions) -> None:
         import cvxpy as cp  # the optional 'oracle' extra
 
         self.dm = dm = design_model(model, dt)
         self.am = am = actuated_model(dm, cfg.actuator, dt)
-        self.H, self.solver, self.options = H, solver, options
-        self.retries = 0     # solves that needed the fallback attempt (see solve)
-        rc, ac = cfg.reward, cfg.actuator
-        N, nz, ns = dm.n_elastic, dm.nz, am.ns
+        self.options, H = options, int(options.horizon)
+        self.H = H
+        self.retries = 0     # solves that needed a later attempt (see solve)
+        self.last_cpu_s = 0.0    # CPU time of the last solve [s]
+        ac = cfg.actuator
         tmax = np.asarray(ac.max_torque, dtype=float)
-        sat = tmax if ac.saturation is None else np.asarray(ac.saturation, dtype=float)
-        Bw = np.zeros((ns, 3))
-        Bw[:nz] = dm.Bd
-        self.s0 = cp.Parameter(ns)
-        self.W = cp.Parameter((H, 3))
+        self.s0 = cp.Parameter(am.ns)
         self.u_prev = cp.Parameter(3)
-        S = cp.Variable((H + 1, ns))
+        self.W = cp.Parameter((H, 3)) if options.disturbance else None
         U = cp.Variable((H, 3))
-        Wd = self.W @ Bw.T
-        cons = [S[0] == self.s0, S[1:] == S[:-1] @ am.A.T + U @ am.B.T + Wd,
-                cp.abs(U) <= np.tile(tmax, (H, 1))]
+        S = self._condensed_states(U) if options.condensed else cp.Variable((H + 1, am.ns))
+        Smap, _ = strain_map(model, cfg.sensors.strain_stations)
+        cons = self._constraints(cfg, S, U, tmax, Smap, dt)
+        cost = self._cost(cfg.reward, model, S, U, tmax, Smap)
+        self.U = U
+        self.prob = cp.Problem(cp.Minimize(cost), cons)
+
+    def _condensed_states(self, U):
+        """The states ``s_0..s_H`` (H+1, ns) as affine expressions of the commands ``U`` (and
+        ``s0``, ``W``): the dynamics eliminated, ``s_k = A^k s_0 + sum_j A^(k-1-j) (B u_j +
+        Bw w_j)``."""
+        import cvxpy as cp  # the optional 'oracle' extra
+
+        am, H, ns = self.am, self.H, self.am.ns
+        Ak = [np.eye(ns)]
+        for _ in range(H):
+            Ak.append(am.A @ Ak[-1])
+        F = np.vstack(Ak[1:])                                   # (H ns, ns)
+        G = np.zeros((H * ns, 3 * H))
+        for k in range(1, H + 1):
+            for j in range(k):
+                G[(k - 1) * ns:k * ns, 3 * j:3 * j + 3] = Ak[k - 1 - j] @ am.B
+        flat = F @ self.s0 + G @ cp.vec(U, order="C")
+        if self.W is not None:
+            Bw = np.zeros((ns, 3))
+            Bw[:self.dm.nz] = self.dm.Bd
+            Gw = np.zeros((H * ns, 3 * H))
+            for k in range(1, H + 1):
+                for j in range(k):
+                    Gw[(k - 1) * ns:k * ns, 3 * j:3 * j + 3] = Ak[k - 1 - j] @ Bw
+            flat = flat + Gw @ cp.vec(self.W, order="C")
+        return cp.vstack([cp.reshape(self.s0, (1, ns), order="C"),
+                          cp.reshape(flat, (H, ns), order="C")])
+
+    def _constraints(self, cfg, S, U, tmax, Smap, dt: float) -> list:
+        """Dynamics, the action bound, the rate limit, the saturation and the strain limit."""
+        import cvxpy as cp  # the optional 'oracle' extra
+
+        dm, am, H = self.dm, self.am, self.H
+        ac, N = cfg.actuator, dm.n_elastic
+        sat = tmax if ac.saturation is None else np.asarray(ac.saturation, dtype=float)
+        cons = [cp.abs(U) <= np.tile(tmax, (H, 1))]
+        if not self.options.condensed:
+            drive = S[:-1] @ am.A.T + U @ am.B.T
+            if self.W is not None:
+                Bw = np.zeros((am.ns, 3))
+                Bw[:dm.nz] = dm.Bd
+                drive = drive + self.W @ Bw.T
+            cons = [S[0] == self.s0, S[1:] == drive, *cons]
         T = S[:, am.sl_T]
         cons.append(cp.abs(T[1:]) <= np.tile(sat, (H, 1)))
         if ac.rate_limit is not None:
             cons.append(cp.abs(T[1:] - T[:-1]) <= ac.rate_limit * dt)
-        Smap, _ = strain_map(model, cfg.sensors.strain_stations)
-        eta = S[1:, 6:6 + N]
-        cons.append(cp.abs(eta @ Smap) <= rc.max_strain)
-        cost = rc.pointing_weight / rc.pointing_scale * cp.sum(cp.norm(S[1:, 0:3], 2, axis=1))
+        cons.append(cp.abs(S[1:, 6:6 + N] @ Smap) <= cfg.reward.max_strain)
+        return cons
+
+    def _cost(self, rc, model, S, U, tmax, Smap):
+        """The negated reward summed over the horizon (+ the LQR cost-to-go)."""
+        import cvxpy as cp  # the optional 'oracle' extra
+
+        dm, am, opt = self.dm, self.am, self.options
+        N, nz, ns = dm.n_elastic, dm.nz, am.ns
+        eta, T = S[1:, 6:6 + N], S[:, am.sl_T]
+        if opt.pointing == "norm":
+            cost = rc.pointing_weight / rc.pointing_scale * cp.sum(cp.norm(S[1:, 0:3], 2, axis=1))
+        else:   # tangent quadratic at pointing_ref: |e| ~ (|e|² / e_ref + e_ref) / 2
+            cost = rc.pointing_weight / (2.0 * rc.pointing_scale * opt.pointing_ref) * \
+                cp.sum_squares(S[1:, 0:3])
         if rc.vibration == "modal_energy":
             Lk = np.linalg.cholesky(model.inv.K + 1e-12 * np.eye(N))
             Lm = np.linalg.cholesky(model.inv.Mee + 1e-12 * np.eye(N))
@@ -116,37 +235,45 @@ class _Problem:
         else:
             cost += rc.vibration_weight / (Smap.shape[1] * rc.strain_scale**2) * cp.sum_squares(eta @ Smap)
         cost += rc.effort_weight / 3.0 * cp.sum_squares(T[1:] @ np.diag(1.0 / tmax))
-        if terminal:   # cost-to-go beyond the horizon: the reward-matched LQR's (unconstrained)
-            Q, R, Nx = reward_weights(rc, model, dm, am, tmax, Smap, WeightOptions(pointing_ref=1e-3))
+        if opt.terminal:   # cost-to-go beyond the horizon: the reward-matched LQR's (unconstrained)
+            weights = opt.terminal_weights or WeightOptions(pointing_ref=opt.pointing_ref)
+            Q, R, Nx = reward_weights(rc, model, dm, am, tmax, Smap, weights)
             P = solve_discrete_are(am.A, am.B, Q, R, s=Nx)
+            if not opt.terminal_stage:   # the stage cost of s_H is in the horizon's sum already
+                P = P - reward_weights(rc, model, dm, am, tmax, Smap,
+                                       WeightOptions(pointing_ref=opt.pointing_ref))[0]
             Lp = np.linalg.cholesky(0.5 * (P + P.T) + 1e-12 * np.eye(ns))
-            cost += cp.sum_squares(Lp.T @ S[H])
+            cost += cp.sum_squares(Lp.T @ S[self.H])
         if rc.action_rate_weight > 0:
             dU = cp.vstack([cp.reshape(U[0] - self.u_prev, (1, 3), order="C"), U[1:] - U[:-1]])
             cost += rc.action_rate_weight / 3.0 * cp.sum_squares(dU @ np.diag(1.0 / tmax))
-        self.U = U
-        self.prob = cp.Problem(cp.Minimize(cost), cons)
+        return cost
 
     def solve(self, s0, W, u_prev):
+        """``(commands (H, 3) [N m] or None, status, wall time [s])`` from the state ``s0``, the
+        disturbance ``W`` (H, 3) [N m] (ignored without the Parameter) and the previous command
+        ``u_prev`` [N m]: the attempts of ``options.solvers`` in order, the first that solves."""
         import cvxpy as cp  # the optional 'oracle' extra
 
-        self.s0.value, self.W.value, self.u_prev.value = s0, W, u_prev
-        t0 = time.perf_counter()
-        # Every solve starts a fresh solver (warm_start=False), so a plan is a function of this
+        self.s0.value, self.u_prev.value = s0, u_prev
+        if self.W is not None:
+            self.W.value = W
+        t0, c0 = time.perf_counter(), time.process_time()
+        # Without warm_start every solve starts a fresh solver, so a plan is a function of this
         # problem's data alone, whatever was solved before it.  cvxpy's default (warm_start=True)
         # keeps the Clarabel solver object of the previous solve and overwrites its data
         # (Clarabel starts from its own initial point either way), and such a reused solver can
         # fail numerically on a problem a fresh one solves; it would also keep the tight
-        # settings on the retry below.  The fresh setup (a symbolic factorisation) costs ~0.2 s
+        # settings on the retries.  The fresh setup (a symbolic factorisation) costs ~0.2 s
         # per 300-step Slew solve of ~1 s, at the same iterations.
-        # The configured tolerances first; where that fails, the solver's own defaults: the
-        # status and the count of such retries (solve_retries) say so.
-        attempts = [(self.solver, self.options)] + ([(self.solver, {})] if self.options else [])
-        for n, (solver, options) in enumerate(attempts):
+        # A failed attempt is followed by the next (the status and the count of such retries
+        # say so); a problem that none solves returns None.
+        ok, status = False, "not solved"
+        for n, (solver, options) in enumerate(self.options.solvers):
             try:
                 with warnings.catch_warnings():   # "may be inaccurate": the status says so
                     warnings.simplefilter("ignore", UserWarning)
-                    self.prob.solve(solver=solver, warm_start=False, **options)
+                    self.prob.solve(solver=solver, warm_start=self.options.warm_start, **options)
                 status = self.prob.status
             except cp.error.SolverError as exc:
                 status = f"solver error: {exc}"
@@ -156,6 +283,7 @@ class _Problem:
                 self.retries += n
                 break
         dt = time.perf_counter() - t0
+        self.last_cpu_s = time.process_time() - c0     # CPU time of this process [s]
         return (self.U.value.copy() if ok else None), status, dt
 
 
@@ -201,13 +329,16 @@ class OracleController(Controller):
                 horizon = {t: s for t, s, _ in ENV_IDS.values()}[cfg.task.kind]
         self.H = int(horizon)
         self.plan_horizon = min(int(plan_horizon), self.H)
-        if solver_options is None:
-            solver_options = ({"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6}
-                              if solver == "CLARABEL" else {})
-        self.solver_options = dict(solver_options)
+        if solver == "CLARABEL" and solver_options is None:
+            attempts = ORACLE_SOLVERS
+        else:
+            options = dict(solver_options or {})
+            attempts = ((solver, options),) + (((solver, {}),) if options else ())
+        installed = set(cp.installed_solvers())
+        self.solvers = tuple((s, dict(o)) for s, o in attempts if s in installed)
         self.replan_every = max(1, int(replan_every))
         self.solver = solver
-        self._problems: dict[int, _Problem] = {}
+        self._problems: dict[int, ConvexProblem] = {}
         #: solves done, episodes started, and the solver wall time summed over them [s]
         self.solves = 0
         self.inaccurate_solves = 0      # accepted with cvxpy status "optimal_inaccurate"
@@ -228,19 +359,20 @@ class OracleController(Controller):
 
     @property
     def solve_retries(self) -> int:
-        """Solves that failed at the configured tolerances and succeeded at the solver's
-        defaults (see :meth:`_Problem.solve`)."""
+        """Solves that failed at the first solver attempt and succeeded at a later one (see
+        :data:`ORACLE_SOLVERS` and :meth:`ConvexProblem.solve`)."""
         return sum(pb.retries for pb in self._problems.values())
 
-    def _problem(self, i: int) -> _Problem:
+    def _problem(self, i: int) -> ConvexProblem:
         model = self.core.model_of(i)
         key = id(model)
         if key not in self._problems:
-            self._problems[key] = _Problem(model, self.cfg, self.dt, self.plan_horizon, self.solver,
-                                           self.plan_horizon < self.H, self.solver_options)
+            opt = ProblemOptions(self.plan_horizon, terminal=self.plan_horizon < self.H,
+                                 solvers=self.solvers)
+            self._problems[key] = ConvexProblem(model, self.cfg, self.dt, opt)
         return self._problems[key]
 
-    def _initial(self, i: int, pb: _Problem) -> np.ndarray:
+    def _initial(self, i: int, pb: ConvexProblem) -> np.ndarray:
         core, m = self.core, self.core.model_of(i)
         x = core.x[i]
         z = design_state(m, x, core.q_target[i])
@@ -259,7 +391,8 @@ class OracleController(Controller):
         self.solves += 1
         self.inaccurate_solves += status == "optimal_inaccurate"
         if U is None:
-            raise OracleError(f"oracle: the {self.solver} solve failed ({status}) for env {i} at "
+            names = "/".join(dict.fromkeys(n for n, _ in self.solvers))
+            raise OracleError(f"oracle: the {names} solve failed ({status}) for env {i} at "
                               f"step {k}", env_index=i)
         return U, dt
 
@@ -296,3 +429,45 @@ class OracleController(Controller):
 def make_oracle(env, **kwargs) -> OracleController:
     """The privileged oracle for ``env`` (single or vector FlexSat env); see the module docstring."""
     return OracleController(env, **kwargs)
+
+
+def seed_sweep(env_id: str, seeds, env_kwargs: dict | None = None, log=None) -> dict:
+    """Run the oracle on the episodes ``seeds`` of ``env_id`` (each on its own env, so a
+    failure ends only its episode) and report what failed: ``{"env_id", "episodes",
+    "failures": [{"seed", "step", "message"}], "solves", "solve_retries",
+    "inaccurate_solves", "solve_time_s"}``.  ``env_kwargs`` go to the env (e.g.
+    ``max_episode_steps`` for a shorter sweep); ``log(line)``: one line per episode."""
+    import gymnasium as gym
+
+    report = {"env_id": env_id, "episodes": 0, "failures": [], "solves": 0, "solve_retries": 0,
+              "inaccurate_solves": 0, "solve_time_s": 0.0}
+    for seed in seeds:
+        venv = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point",
+                            **(env_kwargs or {}))
+        try:
+            orc = make_oracle(venv)
+            obs, _ = venv.reset(seed=int(seed))
+            state, first, k, error = None, np.ones(1, dtype=bool), 0, None
+            while True:
+                try:
+                    act, state = orc.predict(obs, state, episode_start=first)
+                except OracleError as exc:
+                    error = str(exc)
+                    break
+                first[:] = False
+                obs, _, te, tr, _ = venv.step(act)
+                k += 1
+                if te[0] or tr[0]:
+                    break
+        finally:
+            venv.close()
+        report["episodes"] += 1
+        for key in ("solves", "solve_retries", "inaccurate_solves"):
+            report[key] += int(getattr(orc, key))
+        report["solve_time_s"] += orc.solve_time_s
+        if error is not None:
+            report["failures"].append({"seed": int(seed), "step": k, "message": error})
+        if log:
+            outcome = f"FAILED at step {k}: {error}" if error else "ok"
+            log(f"{env_id} seed {seed}: {outcome} ({orc.solves} solves, {orc.solve_retries} retried)")
+    return report

@@ -1,0 +1,192 @@
+"""``mpc``: receding-horizon model-predictive control from the LQG's Kalman estimate.
+
+**Not privileged.**  It reads only what the ``lqg`` baseline reads: the env's sensors (through
+the LQG's Kalman filter: :class:`.baselines.LQGController`, whose estimate and actuator copy it
+plans from), the nominal design model and the env's config (reward weights, actuator, structural
+limit).  It never reads the true state, the episode's own (randomised) model or the disturbance
+stream.
+
+**Problem.**  The privileged oracle's convex problem (:class:`.oracle.ConvexProblem`: the same
+builder, so the same cost and constraints) on the *nominal* model, from the estimate
+``s0 = [z_hat, T_hat, buffer]``: over ``H = mpc_horizon`` steps, maximise the env's reward
+(vibration and effort exact quadratics) subject to the linear actuated model, the action bound,
+the rate limit, the saturation and the strain limit; the reward-matched LQR's cost-to-go closes
+the horizon.  No disturbance forecast: on a task with a constant torque bias (Disturbance) the
+LQG's estimate of the bias is held constant over the horizon.
+
+**Receding horizon.**  Every ``mpc_replan_every`` steps the plan is recomputed from the current
+estimate; in between, the plan's next commands are applied (open loop), while the Kalman filter
+keeps running on every measurement.
+
+**Settings.**
+
+* real time (the default, ``mpc_horizon=10``, ``mpc_replan_every=1``): the pointing term
+  ``|e|`` is replaced by its tangent quadratic at the LQG's ``pointing_ref`` (as the LQR design
+  does), so the problem is a QP; the dynamics are eliminated (condensed: the commands are the
+  only variables); solved by Clarabel, keeping its solver object between solves (cvxpy
+  ``warm_start``).  Each solve takes a few ms of CPU time on one core, well inside one control
+  period (``dt`` = 50 ms); :attr:`MPCController.solve_ms` has the measured mean and max.
+* best effort (e.g. ``mpc_horizon=300``, ``mpc_replan_every=200``): with ``mpc_horizon > 20``
+  the problem is the oracle's own (exact norm pointing term, a second-order cone; sparse
+  dynamics constraints; Clarabel from a fresh solver with the oracle's retries), seconds per
+  solve: a yardstick of what planning on the nominal model from the estimate can reach, not a
+  real-time controller.
+
+**Fallback.**  A solve that fails (infeasible from an estimate outside the strain limit, a
+numerical failure) warns once, naming the env index and the step, and that step's command is
+the LQG's; the next step re-plans.  Every fallback is counted (:attr:`MPCController.fallbacks`,
+the events in :attr:`MPCController.fallback_events`), and the evaluation writes them to
+``metrics.json`` (``mpc_fallbacks``).
+
+It needs the ``oracle`` extra (cvxpy, clarabel).  Build it with ``make_baseline("mpc", env,
+mpc_horizon=..., mpc_replan_every=...)``; it has the SB3 ``predict`` signature.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from .baselines import LQGController
+from .controller import Controller, base_env
+from .design import WeightOptions
+from .oracle import ORACLE_SOLVERS, ConvexProblem, OracleError, ProblemOptions
+
+__all__ = ["MPCController", "MPCOptions", "REALTIME_HORIZON", "CONDENSED_UP_TO"]
+
+#: the real-time default horizon [steps]
+REALTIME_HORIZON = 10
+#: horizons up to this use the real-time QP (condensed, tangent pointing); longer the oracle's problem
+CONDENSED_UP_TO = 20
+
+
+@dataclass(frozen=True)
+class MPCOptions:
+    """``horizon`` [steps] (``mpc_horizon``), ``replan_every`` [steps] (``mpc_replan_every``)."""
+
+    horizon: int = REALTIME_HORIZON
+    replan_every: int = 1
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "replan_every"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"mpc_{name}: expected an integer >= 1, found {v!r}")
+        if self.replan_every > self.horizon:
+            raise ValueError(f"mpc_replan_every: expected at most mpc_horizon ({self.horizon}): the "
+                             f"plan has no commands past it; found {self.replan_every}")
+
+    @property
+    def realtime(self) -> bool:
+        """The real-time formulation (condensed QP) rather than the oracle's SOCP."""
+        return self.horizon <= CONDENSED_UP_TO
+
+    def problem_options(self, weights: WeightOptions, estimate_bias: bool) -> ProblemOptions:
+        """The :class:`ProblemOptions` of this setting; ``weights``: the LQG design's (its
+        cost-to-go closes the horizon, its ``pointing_ref`` places the tangent quadratic)."""
+        if self.realtime:
+            return ProblemOptions(self.horizon, terminal_stage=False, terminal_weights=weights,
+                                  pointing="quadratic", pointing_ref=weights.pointing_ref,
+                                  disturbance=estimate_bias, solvers=(("CLARABEL", {}),),
+                                  condensed=True)
+        return ProblemOptions(self.horizon, terminal_stage=False, terminal_weights=weights,
+                              pointing="norm", pointing_ref=weights.pointing_ref,
+                              disturbance=estimate_bias, solvers=ORACLE_SOLVERS)
+
+
+@dataclass
+class _MPCState:
+    lqg: object                # the LQG's state (estimate, actuator copy, last command)
+    plan: np.ndarray           # (B, H, 3) planned commands [N m]
+    planned_at: np.ndarray     # (B,) step of the plan's first command (-1: no valid plan)
+    steps: np.ndarray          # (B,) steps since the episode started
+
+
+class MPCController(Controller):
+    """See the module docstring.  ``mpc_horizon`` [steps], ``mpc_replan_every`` [steps]; the
+    other arguments go to the LQG (its estimator and its fallback command)."""
+
+    name = "mpc"
+
+    def __init__(self, env, mpc_horizon: int = REALTIME_HORIZON, mpc_replan_every: int = 1,
+                 **lqg_kwargs) -> None:
+        super().__init__(env)
+        self.options = opt = MPCOptions(mpc_horizon, mpc_replan_every)
+        try:
+            import cvxpy  # noqa: F401  (the optional 'oracle' extra)
+        except ImportError as exc:
+            raise OracleError(f"mpc: needs the 'oracle' extra (pip install "
+                              f"'flexsat-gym[oracle]': cvxpy, clarabel): {exc}") from None
+        base = base_env(env)
+        self.cfg = base.config
+        self.lqg = LQGController(env, **lqg_kwargs)
+        self.problem_options = opt.problem_options(self.lqg.weight_options, bool(self.lqg.nw))
+        self.problem = ConvexProblem(self.model, self.cfg, self.dt, self.problem_options)
+        # one solve now, so that the first control step does not pay cvxpy's first compilation
+        self.problem.solve(np.zeros(self.problem.am.ns), np.zeros((opt.horizon, 3)), np.zeros(3))
+        self.H = opt.horizon
+        #: solves, their wall and CPU time [s] in all, the largest, and the fallbacks
+        self.solves = 0
+        self.solve_time_s = 0.0
+        self.solve_cpu_s = 0.0
+        self.max_solve_s = 0.0
+        self.max_solve_cpu_s = 0.0
+        self.fallbacks = 0
+        self.fallback_events: list[tuple[int, int, str]] = []   # (env index, step, status)
+        self.episodes = 0
+
+    @property
+    def solve_ms(self) -> dict:
+        """Per solve: ``{"mean", "max"}`` wall time and ``{"cpu_mean", "cpu_max"}`` CPU time [ms]."""
+        n = max(self.solves, 1)
+        return {"mean": 1e3 * self.solve_time_s / n, "max": 1e3 * self.max_solve_s,
+                "cpu_mean": 1e3 * self.solve_cpu_s / n, "cpu_max": 1e3 * self.max_solve_cpu_s}
+
+    def _solve(self, s0: np.ndarray, bias: np.ndarray | None, u_prev: np.ndarray):
+        pb = self.problem
+        W = np.zeros((pb.H, 3)) if bias is None else np.tile(bias, (pb.H, 1))
+        U, status, dt = pb.solve(s0, W, u_prev)
+        self.solves += 1
+        self.solve_time_s += dt
+        self.solve_cpu_s += pb.last_cpu_s
+        self.max_solve_s = max(self.max_solve_s, dt)
+        self.max_solve_cpu_s = max(self.max_solve_cpu_s, pb.last_cpu_s)
+        return U, status
+
+    def _fallback(self, i: int, step: int, status: str) -> None:
+        if not self.fallbacks:
+            warnings.warn(f"mpc: the solve failed ({status}) for env {i} at step {step}; that "
+                          f"step's command is the LQG's (every fallback is counted: "
+                          f"mpc_fallbacks in metrics.json)", RuntimeWarning, stacklevel=4)
+        self.fallbacks += 1
+        self.fallback_events.append((i, step, status))
+
+    def torque(self, obs, state, episode_start):
+        B, nz = obs.shape[0], self.lqg.dm.nz
+        if state is None or state.plan.shape[0] != B:
+            state = _MPCState(None, np.zeros((B, self.H, 3)), np.full(B, -1), np.zeros(B, dtype=int))
+        u_lqg, lqg = self.lqg.torque(obs, state.lqg, episode_start)
+        act = lqg.before                                   # the actuator copy now
+        plan, planned_at = state.plan.copy(), state.planned_at.copy()
+        steps = np.where(episode_start, 0, state.steps)
+        self.episodes += int(np.count_nonzero(episode_start))
+        u = np.empty((B, 3))
+        for i in range(B):
+            k = int(steps[i])
+            if episode_start[i] or planned_at[i] < 0 or k - planned_at[i] >= self.options.replan_every:
+                s0 = np.concatenate([lqg.z[i, :nz], act.torque[i], act.buffer[i].reshape(-1)])
+                bias = lqg.z[i, nz + 3:] if self.lqg.nw else None
+                u_prev = np.zeros(3) if episode_start[i] else state.lqg.cmd[i]
+                U, status = self._solve(s0, bias, u_prev)
+                if U is None:
+                    self._fallback(i, k, status)
+                    planned_at[i] = -1
+                    u[i] = u_lqg[i]
+                    continue
+                plan[i], planned_at[i] = U, k
+            u[i] = plan[i, k - planned_at[i]]
+        u = np.clip(u, -self.max_torque, self.max_torque)
+        return u, _MPCState(dataclasses.replace(lqg, cmd=u), plan, planned_at, steps + 1)

@@ -1,0 +1,36 @@
+"""The one registry of controllers by name: :func:`make_baseline` and :data:`BASELINES` (the
+classical baselines and ``mpc``), plus the privileged ``oracle`` (built by name, never listed
+among the baselines)."""
+
+from __future__ import annotations
+
+import difflib
+
+from .baselines import (
+    LQGController,
+    LQRController,
+    PDController,
+    ShapedSlewController,
+    ZeroController,
+)
+from .controller import Controller
+from .mpc import MPCController
+from .oracle import PRIVILEGED, make_oracle
+
+__all__ = ["BASELINES", "make_baseline"]
+
+#: name -> controller class of every non-privileged baseline (the names every command accepts)
+BASELINES = {"zero": ZeroController, "pd": PDController, "lqr": LQRController,
+             "lqg": LQGController, "shaped": ShapedSlewController, "mpc": MPCController}
+
+
+def make_baseline(name: str, env, **kwargs) -> Controller:
+    """A baseline controller for ``env`` (single or vector FlexSat env) by name; ``kwargs``: the
+    controller's options (e.g. ``mpc_horizon``, ``mpc_replan_every`` for ``mpc``)."""
+    if name in PRIVILEGED:   # flexsat_gym.control.oracle; never ranked as a controller
+        return make_oracle(env, **kwargs)
+    if name not in BASELINES:
+        hint = difflib.get_close_matches(name, [*BASELINES, *PRIVILEGED], n=1)
+        extra = f"; did you mean {hint[0]!r}?" if hint else ""
+        raise ValueError(f"baseline: expected one of {sorted(BASELINES)}, found {name!r}{extra}")
+    return BASELINES[name](env, **kwargs)

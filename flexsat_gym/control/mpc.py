@@ -8,11 +8,14 @@ stream.
 
 **Problem.**  The privileged oracle's convex problem (:class:`.oracle.ConvexProblem`: the same
 builder, so the same cost and constraints) on the *nominal* model, from the estimate
-``s0 = [z_hat, T_hat, buffer]``: over ``H = mpc_horizon`` steps, maximise the env's reward
+``s0 = [z_hat, T_hat, buffer]`` (the Kalman estimate after this step's measurement and the
+LQG's copy of the actuator): over ``H = mpc_horizon`` steps, maximise the env's reward
 (vibration and effort exact quadratics) subject to the linear actuated model, the action bound,
-the rate limit, the saturation and the strain limit; the reward-matched LQR's cost-to-go closes
-the horizon.  No disturbance forecast: on a task with a constant torque bias (Disturbance) the
-LQG's estimate of the bias is held constant over the horizon.
+the rate limit, the saturation and the strain limit.  The LQG's own LQR cost-to-go (its
+weights, with its soft torque-rate penalty) closes the horizon, counted after the stage cost of
+``s_H`` (so that, without a rate limit and where no constraint is active, the plan's first
+command is the LQG's: a test checks it).  No disturbance forecast: on a task with a constant torque bias
+(Disturbance) the LQG's estimate of the bias is held constant over the horizon.
 
 **Receding horizon.**  Every ``mpc_replan_every`` steps the plan is recomputed from the current
 estimate; in between, the plan's next commands are applied (open loop), while the Kalman filter
@@ -20,16 +23,18 @@ keeps running on every measurement.
 
 **Settings.**
 
-* real time (the default, ``mpc_horizon=10``, ``mpc_replan_every=1``): the pointing term
-  ``|e|`` is replaced by its tangent quadratic at the LQG's ``pointing_ref`` (as the LQR design
-  does), so the problem is a QP; the dynamics are eliminated (condensed: the commands are the
-  only variables); solved by Clarabel, keeping its solver object between solves (cvxpy
-  ``warm_start``).  Each solve takes a few ms of CPU time on one core, well inside one control
-  period (``dt`` = 50 ms); :attr:`MPCController.solve_ms` has the measured mean and max.
-* best effort (e.g. ``mpc_horizon=300``, ``mpc_replan_every=200``): with ``mpc_horizon > 20``
-  the problem is the oracle's own (exact norm pointing term, a second-order cone; sparse
-  dynamics constraints; Clarabel from a fresh solver with the oracle's retries), seconds per
-  solve: a yardstick of what planning on the nominal model from the estimate can reach, not a
+* real time (the default, ``mpc_horizon=10``, ``mpc_replan_every=1``; any ``mpc_horizon <=
+  20``): the pointing term ``|e|`` is replaced by its tangent quadratic at the LQG's
+  ``pointing_ref`` (as the LQR design does), so the problem is a QP, and the dynamics are
+  eliminated (condensed: the 3 H commands are the only variables); Clarabel solves it from a
+  fresh solver each time (a plan depends on its data only).  A solve takes about 10 ms of CPU
+  time on one core at ``H = 10`` (about 25 ms at ``H = 20``), inside one control period
+  (``dt`` = 50 ms); :attr:`MPCController.solve_ms` has the measured wall and CPU times (mean
+  and max), and the evaluation writes them (``mpc_solve_ms``).
+* best effort (``mpc_horizon > 20``, e.g. ``mpc_horizon=300``, ``mpc_replan_every=200``): the
+  oracle's own formulation (the exact norm pointing term, a second-order cone; sparse dynamics
+  constraints; Clarabel from a fresh solver, with the oracle's retries :data:`.oracle.ORACLE_SOLVERS`),
+  seconds per solve: what planning on the nominal model from the estimate can reach, not a
   real-time controller.
 
 **Fallback.**  A solve that fails (infeasible from an estimate outside the strain limit, a

@@ -431,12 +431,15 @@ def make_oracle(env, **kwargs) -> OracleController:
     return OracleController(env, **kwargs)
 
 
-def seed_sweep(env_id: str, seeds, env_kwargs: dict | None = None, log=None) -> dict:
+def seed_sweep(env_id: str, seeds, env_kwargs: dict | None = None, max_steps: int | None = None,
+               log=None) -> dict:
     """Run the oracle on the episodes ``seeds`` of ``env_id`` (each on its own env, so a
     failure ends only its episode) and report what failed: ``{"env_id", "episodes",
     "failures": [{"seed", "step", "message"}], "solves", "solve_retries",
     "inaccurate_solves", "solve_time_s"}``.  ``env_kwargs`` go to the env (e.g.
-    ``max_episode_steps`` for a shorter sweep); ``log(line)``: one line per episode."""
+    ``max_episode_steps``, which changes the problem's horizon); ``max_steps``: stop each
+    episode after that many steps (the same problems, fewer of them: ``1`` solves the first
+    plan only); ``log(line)``: one line per episode."""
     import gymnasium as gym
 
     report = {"env_id": env_id, "episodes": 0, "failures": [], "solves": 0, "solve_retries": 0,
@@ -457,7 +460,7 @@ def seed_sweep(env_id: str, seeds, env_kwargs: dict | None = None, log=None) -> 
                 first[:] = False
                 obs, _, te, tr, _ = venv.step(act)
                 k += 1
-                if te[0] or tr[0]:
+                if te[0] or tr[0] or (max_steps is not None and k >= max_steps):
                     break
         finally:
             venv.close()

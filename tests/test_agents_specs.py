@@ -80,7 +80,7 @@ def test_resolve_policy_names_baselines_and_suggests_for_typos():
             action, _ = pol.predict(venv.reset(seed=0)[0])
             assert np.asarray(action).shape == (2, 3) and np.all(np.abs(action) <= 1.0)
         same, label = resolve_policy(pol, env)
-        assert same is pol and label == policy_name(pol) == "shaped"    # an object: its label
+        assert same is pol and label == policy_name(pol) == BASELINE_POLICIES[-1]   # an object: its label
         with pytest.raises(AgentsError, match="unknown policy 'lqgg'.*did you mean 'lqg'.*no such model file"):
             resolve_policy("lqgg", venv)
     finally:

@@ -176,3 +176,25 @@ def test_oracle_solves_slew_seed_5000_at_step_200():
     run(venv, orc, 5000, 201)
     assert orc.solves == 2 and orc.inaccurate_solves == 0
     assert orc.solve_retries >= 1
+
+
+def test_seed_sweep_reports_each_failed_episode_with_its_seed_and_step(monkeypatch):
+    from flexsat_gym.control import oracle
+
+    kw = {"max_episode_steps": 12}
+    ok = oracle.seed_sweep("FlexSat-VibrationActuator-v0", [1000], env_kwargs=kw, max_steps=4)
+    assert ok["episodes"] == 1 and ok["failures"] == [] and ok["solves"] == 1
+    real, calls = oracle.ConvexProblem.solve, []
+
+    def odd_calls_fail(self, s0, W, u):
+        calls.append(1)
+        return (None, "infeasible", 0.0) if len(calls) % 2 else real(self, s0, W, u)
+
+    monkeypatch.setattr(oracle.ConvexProblem, "solve", odd_calls_fail)
+    lines = []
+    rep = oracle.seed_sweep("FlexSat-VibrationActuator-v0", [1000, 1001, 1002], env_kwargs=kw,
+                            max_steps=2, log=lines.append)
+    assert rep["episodes"] == 3 and len(lines) == 3 and "seed 1000: FAILED at step 0" in lines[0]
+    assert [(f["seed"], f["step"]) for f in rep["failures"]] == [(1000, 0), (1002, 0)]
+    assert all("solve failed (infeasible) for env 0 at step 0" in f["message"] for f in rep["failures"])
+    assert rep["solves"] == 3

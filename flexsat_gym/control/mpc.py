@@ -23,14 +23,15 @@ keeps running on every measurement.
 
 **Settings.**
 
-* real time (the default, ``mpc_horizon=10``, ``mpc_replan_every=1``; any ``mpc_horizon <=
-  20``): the pointing term ``|e|`` is replaced by its tangent quadratic at the LQG's
-  ``pointing_ref`` (as the LQR design does), so the problem is a QP, and the dynamics are
-  eliminated (condensed: the 3 H commands are the only variables); Clarabel solves it from a
-  fresh solver each time (a plan depends on its data only).  A solve takes about 10 ms of CPU
-  time on one core at ``H = 10`` (about 25 ms at ``H = 20``), inside one control period
-  (``dt`` = 50 ms); :attr:`MPCController.solve_ms` has the measured wall and CPU times (mean
-  and max), and the evaluation writes them (``mpc_solve_ms``).
+* real time (the default, ``mpc_horizon=10``, ``mpc_replan_every=1``): the pointing term
+  ``|e|`` is replaced by its tangent quadratic at the LQG's ``pointing_ref`` (as the LQR design
+  does), so the problem is a QP, and the dynamics are eliminated (condensed: the 3 H commands
+  are the only variables); Clarabel solves it from a fresh solver each time (a plan depends on
+  its data only).  A solve at ``H = 10`` takes about 10 ms of CPU time on one core (at most
+  about 20 ms), inside one control period (``dt`` = 50 ms).  The same formulation serves any
+  ``mpc_horizon <= 20`` (:data:`CONDENSED_UP_TO`); its solve time grows with ``H``, and at
+  ``H = 20`` the slowest solves exceed the period.  :attr:`MPCController.solve_ms` has the
+  wall and CPU times (mean and max), and the evaluation writes them (``mpc_solve_ms``).
 * best effort (``mpc_horizon > 20``, e.g. ``mpc_horizon=300``, ``mpc_replan_every=200``): the
   oracle's own formulation (the exact norm pointing term, a second-order cone; sparse dynamics
   constraints; Clarabel from a fresh solver, with the oracle's retries :data:`.oracle.ORACLE_SOLVERS`),

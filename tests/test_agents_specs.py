@@ -11,13 +11,13 @@ from flexsat_gym.agents.evaluate import EvalSpec
 from flexsat_gym.agents.flexsat_envs import make_vec
 from flexsat_gym.agents.main_job import MainJobSpec
 from flexsat_gym.agents.policies import resolve_policy
-from flexsat_gym.envs.episodes import policy_name
 from flexsat_gym.agents.policy_names import (
     BASELINE_POLICIES,
     NON_PRIVILEGED_CLASSICAL,
     PRIVILEGED_POLICIES,
 )
 from flexsat_gym.agents.train import TrainSpec
+from flexsat_gym.envs.episodes import policy_name
 
 ENV = "FlexSat-Vibration-v0"
 

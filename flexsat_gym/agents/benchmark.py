@@ -10,6 +10,7 @@ import multiprocessing as mp
 import os
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -24,18 +25,22 @@ from .errors import AgentsError, suggest
 from .evaluate import EvalSpec, evaluate, reference_returns
 from .flexsat_envs import check_env_id
 from .hyperparams import read_config
+from .leaderboard import leaderboard_table
 from .outputs import check_out, write_json
 from .policy_names import BASELINE_POLICIES, NON_PRIVILEGED_CLASSICAL, PRIVILEGED_POLICIES
 from .progress import Board, Interrupted, exit_if_orphaned, ignore_sigint, stop_requested
 from .run_info import git_state, hardware
+from .statistics import StatsOptions, benchmark_statistics, fair_bar, performance_profile
 from .train import EVAL_SEED, TrainSpec, train
 
-__all__ = ["load_benchmark_config", "run_benchmark", "markdown_table", "group", "headroom",
+__all__ = ["load_benchmark_config", "run_benchmark", "markdown_table", "group", "from_scratch",
            "learning_curves", "short_name", "NON_PRIVILEGED_CLASSICAL"]
 
-_TOP = {"tasks", "algos", "agents", "seeds", "eval", "train", "hyperparams", "jobs", "settling"}
+_TOP = {"tasks", "algos", "agents", "seeds", "eval", "heldout", "statistics", "train", "hyperparams", "jobs",
+        "settling"}
 _TASK = {"timesteps", "baselines"}
 _EVAL = {"episodes", "seed"}
+_STATS = {"reps", "confidence", "seed"}
 _TRAIN = {"eval_every", "eval_episodes", "checkpoint_every"}
 _SETTLING = {"pointing_tol_deg", "energy_tol_j"}
 
@@ -122,6 +127,36 @@ def _section(c: _Checks, d: dict, name: str, allowed: set) -> dict:
     return body
 
 
+def _episode_set(c: _Checks, d: dict, name: str, default: dict | None) -> dict | None:
+    """``eval`` or ``heldout``: ``{episodes: N >= 1, seed: S >= 0}`` (episode seeds S..S+N-1);
+    ``default`` when the key is absent."""
+    if name not in d:
+        return default
+    body = _section(c, d, name, _EVAL)
+    out = {**(default or {}), **body}
+    for key in ("episodes", "seed"):
+        v = out.get(key)
+        low = 1 if key == "episodes" else 0
+        c.need(isinstance(v, int) and not isinstance(v, bool) and v >= low,
+               f"{name}.{key}: expected an integer >= {low}, found {v!r}", name, *([key] if key in body else []))
+    return {"episodes": out["episodes"], "seed": out["seed"]}
+
+
+def _evaluation_sections(c: _Checks, d: dict) -> tuple[dict, dict | None, dict]:
+    """``eval`` (default 20 episodes from seed 1000), ``heldout`` (None when absent; its episodes
+    apart from eval's) and ``statistics`` (:class:`~flexsat_gym.agents.statistics.StatsOptions`)."""
+    ev = _episode_set(c, d, "eval", {"episodes": 20, "seed": 1000})
+    held = _episode_set(c, d, "heldout", None)
+    last = ev["seed"] + ev["episodes"] - 1
+    c.need(held is None or held["seed"] > last or held["seed"] + held["episodes"] <= ev["seed"],
+           f"heldout: its episodes must not overlap eval's ({ev['seed']}..{last})", "heldout")
+    stats = _section(c, d, "statistics", _STATS)
+    try:
+        return ev, held, asdict(StatsOptions(**stats))
+    except AgentsError as exc:
+        raise AgentsError(f"{c.f.where('statistics')}: {exc}") from None
+
+
 def load_benchmark_config(path: str | os.PathLike) -> dict:
     """Read and check a benchmark file: unknown keys and bad values name the file and line."""
     f = read_config(config_path(path))   # configs/benchmark.yaml: also from an installed package
@@ -134,7 +169,7 @@ def load_benchmark_config(path: str | os.PathLike) -> dict:
     c.need(isinstance(seeds, list) and all(isinstance(s, int) for s in seeds) and seeds,
            "seeds: expected a list of integers", "seeds")
     tasks = _tasks(c, d, algos)
-    ev = _section(c, d, "eval", _EVAL)
+    ev, held, stats = _evaluation_sections(c, d)
     tr = _section(c, d, "train", _TRAIN)
     st = d.get("settling") or {}
     c.unknown(st, _SETTLING, "settling")
@@ -143,8 +178,8 @@ def load_benchmark_config(path: str | os.PathLike) -> dict:
     c.unknown(hp, set(ALGOS), "hyperparams")
     jobs = d.get("jobs", 1)
     c.need(isinstance(jobs, int) and jobs >= 1, "jobs: expected an integer >= 1", "jobs")
-    return {"tasks": tasks, "algos": algos, "agents": agents, "seeds": seeds,
-            "eval": {"episodes": int(ev.get("episodes", 10)), "seed": int(ev.get("seed", 1000))},
+    return {"tasks": tasks, "algos": algos, "agents": agents, "seeds": seeds, "eval": ev, "heldout": held,
+            "statistics": stats,
             "train": {"eval_every": int(tr.get("eval_every", 25_000)), "eval_episodes": int(tr.get("eval_episodes", 8)),
                       "checkpoint_every": int(tr.get("checkpoint_every", 0))},
             "settling": {"pointing_tol_rad": float(np.radians(st.get("pointing_tol_deg", 0.01))),
@@ -321,9 +356,15 @@ def _trained_results(cfg: dict, jobs: list[dict], runs: list[dict], out: Path, l
         m = ms[k] if ray else _evaluate_job(evals[k])
         results.append({"env_id": job["env_id"], "policy": job["agent"], "algo": job["algo"], "seed": job["seed"],
                         "timesteps": job["timesteps"], "wall_time_s": r["wall_time_s"], "metrics": _summary(m),
-                        "run": job["out"]})
+                        "run": job["out"], "from_scratch": from_scratch(r)})
         log(f"  evaluated {Path(job['out']).name}: return {m['mean_return']:.2f}")
     return results
+
+
+def from_scratch(run: dict) -> bool:
+    """True when no classical controller is inside a trained policy: its run's hyperparameters
+    (run.json) name no ``residual``."""
+    return not (run.get("hyperparams") or {}).get("residual")
 
 
 def _references(t: dict) -> list[str]:
@@ -341,8 +382,8 @@ def _baseline_results(cfg: dict, out: Path, log) -> tuple[list[dict], dict]:
     for env_id, t in cfg["tasks"].items():
         for b in _references(t):
             m = next(bms)
-            results.append({"env_id": env_id, "policy": b, "seed": None, "timesteps": 0,
-                            "wall_time_s": 0.0, "metrics": _summary(m)})
+            results.append({"env_id": env_id, "policy": b, "seed": None, "timesteps": 0, "wall_time_s": 0.0,
+                            "metrics": _summary(m), "run": None, "from_scratch": False})
             n_curve = cfg["train"]["eval_episodes"]
             if b in PRIVILEGED_POLICIES:    # the oracle's returns are cached per episode seed
                 curve = float(np.mean(reference_returns(env_id, n_curve, EVAL_SEED, log=log)[1]))
@@ -353,6 +394,29 @@ def _baseline_results(cfg: dict, out: Path, log) -> tuple[list[dict], dict]:
             log(f"  evaluated {env_id} {b}: return {m['mean_return']:.2f}"
                 + (f", normalised score {score:.1f}" if score is not None else ""))
     return results, curve_baselines
+
+
+def _heldout_results(cfg: dict, trained: list[dict], baselines: list[dict], out: Path, log) -> list[dict]:
+    """Every trained run and the fair bar of its task (chosen on the evaluation episodes) on the
+    held-out episodes of ``cfg["heldout"]`` (none without it): rows as ``results``'."""
+    held, st = cfg.get("heldout"), cfg["settling"]
+    if not held or not trained:
+        return []
+    rows, evals = [], []
+    for r in trained:
+        rows.append(r)
+        evals.append((r["env_id"], str(Path(r["run"]) / "model.zip"), held["episodes"], held["seed"],
+                      str(out / "eval" / f"{Path(r['run']).name}_heldout"), st))
+    for env_id in dict.fromkeys(r["env_id"] for r in trained):
+        bar = fair_bar([b for b in baselines if b["env_id"] == env_id])
+        if bar:
+            rows.append(next(b for b in baselines if b["env_id"] == env_id and b["policy"] == bar[0]))
+            evals.append((env_id, bar[0], held["episodes"], held["seed"],
+                          str(out / "eval" / f"{short_name(env_id)}_{bar[0]}_heldout"), st))
+    ms = _map(_evaluate_job, evals, cfg, log, "held-out evaluation")
+    log(f"  evaluated {len(evals)} policies on the held-out episodes {held['seed']}…"
+        f"{held['seed'] + held['episodes'] - 1}")
+    return [{**row, "metrics": _summary(m)} for row, m in zip(rows, ms, strict=True)]
 
 
 def _benchmark_folder(out: str | os.PathLike) -> Path:
@@ -391,35 +455,39 @@ def _run_benchmark(cfg: dict, out: Path, log) -> dict:
     runs = _train_runs(cfg, jobs, out, log)
     results = _trained_results(cfg, jobs, runs, out, log)
     baselines, curve_baselines = _baseline_results(cfg, out, log)
+    heldout = _heldout_results(cfg, results, baselines, out, log)
+    opt = StatsOptions(**(cfg.get("statistics") or {}))
     summary = {"config": cfg, "hardware": hardware(), "code": git_state(), "wall_time_s": time.perf_counter() - t0,
-               "results": results + baselines, "curve_baselines": curve_baselines}
+               "results": results + baselines, "heldout_results": heldout, "curve_baselines": curve_baselines,
+               "statistics": benchmark_statistics(results + baselines, heldout, opt)}
     plots = {env_id: learning_curves(out, env_id, cfg, curve_baselines.get(env_id, {})) for env_id in cfg["tasks"]}
     summary["plots"] = {k: str(v) for k, v in plots.items() if v}
+    profiles = {env_id: performance_profile(summary["results"], env_id,
+                                            out / f"performance_profile_{short_name(env_id)}.png", opt)
+                for env_id in cfg["tasks"]}
+    summary["profiles"] = {k: str(v) for k, v in profiles.items() if v}
     write_json(out / "results.json", summary)
     atomic_write_text(out / "results.md", markdown_table(summary, out))
     return summary
 
 
 def _summary(m: dict) -> dict:
+    """A results row's ``metrics``: what the table and the statistics read of an evaluation's
+    metrics (with every episode's return and seed, the pairs of the paired differences)."""
+    for k in ("privileged", "policy_ms_per_step"):
+        if k not in m:
+            raise AgentsError(f"evaluation of {m.get('policy')!r} on {m.get('env_id')}: its metrics have no {k!r} "
+                              f"(flexsat_gym.agents.evaluate writes it)")
     out = {k: m[k] for k in ("mean_return", "std_return", "episodes", "mean_settling_time_s", "settled_fraction",
                              "rms_pointing_error_rad", "final_pointing_error_rad", "peak_root_strain",
-                             "rms_torque_nm", "final_elastic_energy_j", "terminated_fraction")}
-    for k in ("normalized_score", "zero_return", "oracle_return", "normalization_error", "privileged",
+                             "rms_torque_nm", "final_elastic_energy_j", "terminated_fraction", "privileged",
+                             "policy_ms_per_step")}
+    out["episode_seeds"] = [int(r["seed"]) for r in m["per_episode"]]
+    out["episode_returns"] = [float(r["return"]) for r in m["per_episode"]]
+    for k in ("normalized_score", "zero_return", "oracle_return", "normalization_error",
               "oracle_solve_time_s_per_episode"):
         if k in m:
             out[k] = m[k]
-    return out
-
-
-def headroom(rows: list[dict]) -> dict:
-    """{env id: (headroom, best non-privileged classical policy)}: 100 minus the best normalised
-    score of :data:`NON_PRIVILEGED_CLASSICAL` among ``rows`` (of :func:`group`)."""
-    out: dict = {}
-    for r in rows:
-        if r["policy"] in NON_PRIVILEGED_CLASSICAL and r.get("normalized_score") is not None:
-            best = out.get(r["env_id"])
-            if best is None or 100.0 - r["normalized_score"] < best[0]:
-                out[r["env_id"]] = (100.0 - r["normalized_score"], r["policy"])
     return out
 
 
@@ -460,8 +528,10 @@ def group(results: list[dict]) -> list[dict]:
 
 
 def markdown_table(summary: dict, out: Path) -> str:
+    """results.md: how the benchmark was run, the leaderboard
+    (:func:`~flexsat_gym.agents.leaderboard.leaderboard_table`), the detailed table, the plots."""
     cfg = summary["config"]
-    ev, st = cfg["eval"], cfg["settling"]
+    ev, held = cfg["eval"], cfg.get("heldout")
     lines = [
         "# FlexSat benchmark", "",
         f"Hardware: {summary['hardware']}; torch single-threaded per training process; "
@@ -470,47 +540,45 @@ def markdown_table(summary: dict, out: Path) -> str:
         f"{summary['wall_time_s'] / 60:.1f} min (completed runs are reused). Config: `{cfg['source']}`. "
         f"Code: {summary.get('code') or '?'}.", "",
         f"Evaluation: {ev['episodes']} deterministic episodes per policy, seeds {ev['seed']}…"
-        f"{ev['seed'] + ev['episodes'] - 1}, randomisation as the env id defines it (on only for the *Randomized ids). Trained policies: mean ± std over training seeds "
-        f"{cfg['seeds']} of each seed's mean return; baselines (deterministic controllers): mean ± std over the "
-        f"episodes. Settling: pointing error < {np.degrees(st['pointing_tol_rad']):g}° and elastic energy < "
-        f"{st['energy_tol_j']:g} J for the rest of the episode; the mean is over the episodes that settle "
-        f"('settled' is the fraction that does; '—' none does).", "",
-        "Score: the normalised score 100 (R − R_zero) / (R_oracle − R_zero) of the mean returns on the same "
-        "episodes (zero torque = 0, the privileged oracle = 100; trained policies: mean ± std over seeds). "
-        "The oracle knows each episode's true state, model and disturbances: a reference, not a controller. "
-        "Headroom: 100 − the best score of a classical controller on the env's own sensors (pd, lqg, shaped; "
-        "lqr reads the true state).", "",
-        "| task | policy | score | return | settling [s] | settled | RMS pointing [deg] | peak root strain [µε] | "
-        "RMS torque [N m] | budget [steps] | train wall [min] |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    rows = group(summary["results"])
-    for r in rows:
-        s = r["mean_settling_time_s"]
-        sc = r.get("normalized_score")
+        f"{ev['seed'] + ev['episodes'] - 1}" + (f"; learned policies and each task's fair bar also on the held-out "
+                                               f"seeds {held['seed']}…{held['seed'] + held['episodes'] - 1}"
+                                               if held else "") +
+        f"; randomisation as the env id defines it. Training seeds {cfg['seeds']}.", "",
+        "Score: 100 (R − R_zero) / (R_oracle − R_zero) on the same episodes (zero torque 0, the privileged "
+        "oracle 100). Intervals: 95 % stratified bootstrap over training seeds (rliable) for the score and "
+        "its IQM; the paired difference against the task's fair bar (the best classical controller on the "
+        "env's own sensors) per episode, averaged over seeds, with a bootstrap interval over the episodes.", "",
+        "## Leaderboard", "", leaderboard_table(summary), "## Details", "",
+        "Trained policies: mean ± std over seeds of each seed's mean; baselines: mean ± std over the episodes. "
+        f"Settling: pointing error < {np.degrees(cfg['settling']['pointing_tol_rad']):g}° and elastic energy < "
+        f"{cfg['settling']['energy_tol_j']:g} J for the rest of the episode ('—': no episode settles).", "",
+        *_detail_table(summary["results"]), ""]
+    for kind, plots in (("learning curves", summary.get("plots", {})),
+                        ("performance profile", summary.get("profiles", {}))):
+        for env_id, p in plots.items():
+            lines += [f"![{kind} {env_id}]({Path(p).relative_to(out)})", ""]
+    return "\n".join(lines)
+
+
+def _detail_table(results: list[dict]) -> list[str]:
+    """The detailed table: score, return, settling, pointing, strain, torque, budget per row."""
+    lines = ["| task | policy | score | return | settling [s] | settled | RMS pointing [deg] | "
+             "peak root strain [µε] | RMS torque [N m] | budget [steps] | train wall [min] |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in group(results):
+        s, sc = r["mean_settling_time_s"], r.get("normalized_score")
         score = "—" if sc is None else (f"{sc:.1f} ± {r['std_normalized_score']:.1f}" if r["trained"] else f"{sc:.1f}")
         pol = r["policy"]
         if r.get("privileged"):
             t_ = r.get("oracle_solve_time_s_per_episode")
             pol = f"{pol} (privileged{f'; solve {t_:.0f} s/episode' if t_ else ''})"
+        budget = f"{r['timesteps']} | {r['wall_time_s'] / 60:.1f}" if r["trained"] else "— | —"
         lines.append(
             f"| {short_name(r['env_id'])} | {pol} | {score} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
             f"{'—' if s is None else f'{s:.2f}'} | {r['settled_fraction']:.0%} | "
             f"{np.degrees(r['rms_pointing_error_rad']):.4f} | {r['peak_root_strain'] * 1e6:.2f} | "
-            f"{r['rms_torque_nm']:.3f} | {r['timesteps'] if r['trained'] else '—'} | "
-            f"{r['wall_time_s'] / 60:.1f} |" if r["trained"] else
-            f"| {short_name(r['env_id'])} | {pol} | {score} | {r['mean_return']:.1f} ± {r['std_return']:.1f} | "
-            f"{'—' if s is None else f'{s:.2f}'} | {r['settled_fraction']:.0%} | "
-            f"{np.degrees(r['rms_pointing_error_rad']):.4f} | {r['peak_root_strain'] * 1e6:.2f} | "
-            f"{r['rms_torque_nm']:.3f} | — | — |")
-    lines.append("")
-    for env_id, (h, best) in headroom(rows).items():
-        lines.append(f"Headroom of {env_id}: {h:.1f} (best classical on sensors: {best}).")
-    lines.append("")
-    for env_id, p in summary.get("plots", {}).items():
-        lines += [f"![learning curves {env_id}]({Path(p).relative_to(out)})", ""]
-    return "\n".join(lines)
-
+            f"{r['rms_torque_nm']:.3f} | {budget} |")
+    return lines
 
 
 #: dash patterns of the baselines' lines

@@ -21,6 +21,7 @@ from .benchmark import group, markdown_table, run_benchmark, short_name
 from .errors import AgentsError
 from .evaluate import record
 from .outputs import atomic_dir
+from .policy_names import NON_PRIVILEGED_CLASSICAL, TRUE_STATE_BASELINES
 from .progress import Interrupted
 
 #: embedded defaults of the main job (their results: README "Results")
@@ -157,8 +158,9 @@ def _fmt_settle(r: dict) -> str:
     return "never settles" if s is None else f"{s:.2f} s ({r['settled_fraction']:.0%} of episodes settle)"
 
 
-def _score_lines(by: dict, names: list[str]) -> list[str]:
-    """The normalised scores of the baselines and of each learner against the LQG."""
+def _score_lines(by: dict, names: list[str], stats: dict | None = None) -> list[str]:
+    """The normalised scores of the baselines and of each learner against the task's fair bar
+    (``stats``: the task's entry of results.json's ``statistics``)."""
     pd_, lqr, lqg, orc = by.get("pd"), by.get("lqr"), by.get("lqg"), by.get("oracle")
     lines = []
     if orc and lqr and pd_ and lqg and lqg.get("normalized_score") is not None:
@@ -166,19 +168,21 @@ def _score_lines(by: dict, names: list[str]) -> list[str]:
                   f"mean ± std over seeds): the actuator-aware LQG on the env's sensors "
                   f"{lqg['normalized_score']:.1f}, full-state LQR {lqr['normalized_score']:.1f}, "
                   f"PD {pd_['normalized_score']:.1f}.", ""]
+    bar = (stats or {}).get("fair_bar")
+    missing = [b for b in NON_PRIVILEGED_CLASSICAL if b not in TRUE_STATE_BASELINES and b not in by]
     for name in names:
-        rl = by.get(name)
-        if not rl:
+        rl, vs = by.get(name), ((stats or {}).get("policies", {}).get(name) or {}).get("vs_bar")
+        if not rl or rl.get("normalized_score") is None or not bar or not vs:
             continue
-        if rl.get("normalized_score") is not None and lqg and lqg.get("normalized_score") is not None:
-            d = rl["normalized_score"] - lqg["normalized_score"]
-            sd = rl.get("std_normalized_score") or 0.0
-            verdict = ("is above" if d > sd else "is not above (by more than the std over seeds)")
-            lines += [f"- `{name}` {rl['normalized_score']:.1f} ± {sd:.1f} over seeds {rl['seeds']} "
-                      f"(per seed {', '.join(f'{v:.1f}' for v in rl['per_seed_normalized_score'])}): it "
-                      f"{verdict} the LQG ({lqg['normalized_score']:.1f}; {d:+.1f} points). The LQG is "
-                      f"not the best classical controller: MPC on its Kalman estimate scores higher on "
-                      f"this task (docs/benchmark.md), so this is not a win over classical control."]
+        sd = rl.get("std_normalized_score") or 0.0
+        ci = f"95 % interval [{vs['ci'][0]:+.1f}, {vs['ci'][1]:+.1f}]" if vs["ci"] else vs["note"]
+        verdict = {"above": "above it", "below": "below it", "tie": "not distinguishable from it"}[vs["verdict"]]
+        lines += [f"- `{name}` {rl['normalized_score']:.1f} ± {sd:.1f} over seeds {rl['seeds']}: against the fair "
+                  f"bar (`{bar['policy']}`, {bar['score']:.1f}, the best controller on the env's sensors run here) "
+                  f"{vs['value']:+.1f} points per episode ({ci}): {verdict}."
+                  + (f" Not run here: {', '.join(missing)}; docs/benchmark.md compares with every fair "
+                     f"controller (MPC on the Kalman estimate scores higher on this task), so this is no win "
+                     f"over classical control." if missing and vs["verdict"] == "above" else "")]
     lines.append("")
     return lines
 
@@ -217,7 +221,7 @@ def _report(summary: dict, rows: list[dict], names: list[str], tmp: Path, best: 
     by = {r["policy"]: r for r in rows}
     lines = [f"# FlexSat main job: {', '.join(names)} on {ENV_ID}", "",
              f"Total wall time {wall / 60:.1f} min on {summary['hardware']}.", ""]
-    lines += _score_lines(by, names)
+    lines += _score_lines(by, names, summary.get("statistics", {}).get("tasks", {}).get(ENV_ID))
     lines += _return_lines(by, names)
     lines += [markdown_table(summary, tmp).split("\n", 2)[2], ""]
     lines += ["## Time histories", "",

@@ -1,6 +1,6 @@
 # flexsat benchmark --config configs/benchmark.yaml --out runs/benchmark
 # The benchmark tasks: those with headroom >= 5 (100 - the best normalised score of a classical
-# controller on the env's own sensors; see docs/benchmark.md), each with the classical baselines
+# controller on the env's own sensors, the fair bar; see docs/benchmark.md), each with the classical baselines
 # and, always, the privileged oracle (the 100 of the normalised score).
 # Keys are checked (file:line errors); see `flexsat benchmark --help`.
 agents:
@@ -27,7 +27,7 @@ agents:
     algo: ars                 # residual on the LQG that observes the LQG's command and its estimate from the sensors
     eval_every: 3072000       # every 20 iterations (153,600 env steps each)
     hyperparams: {residual: lqg, observe_base: true, observe_estimate: true, observe_sensors: false}
-seeds: [0, 1, 2]
+seeds: [0, 1, 2, 3, 4]                # training seeds of every learned row (intervals need >= 2)
 tasks:
   # Left out (registered, measured in docs/benchmark.md): FlexSat-VibrationActuator-v0 (headroom
   # 3.5, lqg 96.5) and FlexSat-VibrationActuatorRandomized-v0 (headroom 4.9, lqg 95.1) are below
@@ -40,7 +40,9 @@ tasks:
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
                 ars_residual_lqg: 0}
     baselines: [zero, pd, lqr, lqg, shaped]
-eval: {episodes: 10, seed: 1000}      # final evaluation: episodes 1000..1009, deterministic, same for every policy
+eval: {episodes: 20, seed: 1000}      # final evaluation: episodes 1000..1019, deterministic, same for every policy
+heldout: {episodes: 20, seed: 2000}   # learned rows and each task's fair bar again on episodes 2000..2019
+statistics: {reps: 10000, confidence: 0.95, seed: 0}   # bootstrap of the intervals (docs/benchmark.md)
 train: {eval_every: 25000, eval_episodes: 8, checkpoint_every: 0}
 settling: {pointing_tol_deg: 0.01, energy_tol_j: 0.01}
 jobs: 2                               # training processes at a time (the measured run used 2)

@@ -133,7 +133,13 @@ def test_tiny_benchmark(tmp_path, capsys):
     assert by["zero"]["normalized_score"] == 0.0 and abs(by["oracle"]["normalized_score"] - 100.0) < 1e-9
     assert by["oracle"]["privileged"] is True and by["pd"]["privileged"] is False
     assert by["ppo"]["oracle_return"] == by["pd"]["oracle_return"] == by["oracle"]["mean_return"]
-    assert "| vibration | oracle (privileged" in md and "Headroom of FlexSat-Vibration-v0:" in md
+    assert "| vibration | oracle (privileged" in md
+    # the statistics: pd is the fair bar; one training seed gives no interval, and says so
+    st = res["statistics"]["tasks"]["FlexSat-Vibration-v0"]
+    assert st["fair_bar"]["policy"] == "pd" and st["policies"]["ppo"]["note"] == "interval needs ≥ 2 seeds"
+    assert "interval needs ≥ 2 seeds" in md and "fair bar `pd`" in md
+    assert by["ppo"]["policy_ms_per_step"]["mean"] > 0 and (out / "performance_profile_vibration.png").exists()
+    assert [r["from_scratch"] for r in res["results"] if r["policy"] in ("ppo", "pd")] == [True, False]
     # a second call reuses the completed run
     assert main(["benchmark", "--config", str(cfg), "--out", str(out)]) == 0
 

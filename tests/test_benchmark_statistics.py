@@ -24,24 +24,22 @@ from flexsat_gym.agents.statistics import (  # noqa: E402
 
 OPT = StatsOptions(reps=400, seed=3)
 ENV = "FlexSat-VibrationRateLimited-v0"
-ZERO, ORACLE = -300.0, -200.0          # mean returns: a score s is the return ZERO + s (ORACLE - ZERO) / 100
 
 
 def row(policy, seed, scores, privileged=False, from_scratch=False, first=1000, env=ENV):
     """A results row whose episodes have the normalised ``scores``."""
     scores = np.asarray(scores, dtype=float)
-    rets = ZERO + scores * (ORACLE - ZERO) / 100.0
     return {"env_id": env, "policy": policy, "seed": seed, "run": None if seed is None else f"runs/{policy}_s{seed}",
             "from_scratch": from_scratch,
             "metrics": {"privileged": privileged, "policy_ms_per_step": {"mean": 0.5, "max": 2.0},
-                        "episode_returns": rets.tolist(), "episode_seeds": list(range(first, first + len(rets))),
-                        "zero_return": ZERO, "oracle_return": ORACLE, "normalized_score": float(scores.mean())}}
+                        "episode_scores": scores.tolist(), "episode_seeds": list(range(first, first + len(scores))),
+                        "normalized_score": float(scores.mean())}}
 
 
-def test_episode_scores_invert_the_scale_and_average_to_the_row_score():
+def test_episode_scores_are_the_rows_or_none():
     r = row("lqg", None, [90.0, 95.0, 100.0])
-    np.testing.assert_allclose(episode_scores(r["metrics"]), [90.0, 95.0, 100.0], atol=1e-10)
-    assert episode_scores({**r["metrics"], "normalized_score": None}) is None
+    np.testing.assert_allclose(episode_scores(r["metrics"]), [90.0, 95.0, 100.0], atol=1e-12)
+    assert episode_scores({**r["metrics"], "episode_scores": [90.0, None, 100.0]}) is None
 
 
 def test_iqm_and_mean_of_a_known_matrix():

@@ -484,6 +484,7 @@ def _summary(m: dict) -> dict:
                              "policy_ms_per_step")}
     out["episode_seeds"] = [int(r["seed"]) for r in m["per_episode"]]
     out["episode_returns"] = [float(r["return"]) for r in m["per_episode"]]
+    out["episode_scores"] = [r.get("normalized_score") for r in m["per_episode"]]
     for k in ("normalized_score", "zero_return", "oracle_return", "normalization_error",
               "oracle_solve_time_s_per_episode"):
         if k in m:

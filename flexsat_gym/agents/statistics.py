@@ -2,11 +2,13 @@
 with stratified-bootstrap intervals, paired differences against the best fair classical controller,
 performance profiles.
 
-Scores.  Each evaluation episode ``i`` of a row gets the normalised score
-``100 (R_i - R_zero) / (R_oracle - R_zero)`` with ``R_zero`` and ``R_oracle`` the row's mean zero-torque
-and oracle returns on the same episodes (``metrics.zero_return``, ``metrics.oracle_return``): the
-mean of a row's episode scores is its ``normalized_score``, and a difference of two rows on one
-episode is their difference of returns on that episode, on the task's scale.
+Scores.  Each evaluation episode ``i`` has its own normalised score
+``100 (R_i - R_zero,i) / (R_oracle,i - R_zero,i)`` against zero torque and the oracle on that same
+episode (``metrics.episode_scores``, from the per-episode rows of ``flexsat evaluate``): zero torque
+scores 0 and the oracle 100 on every episode, so an episode's difficulty does not enter the score,
+and a difference of two policies on one episode is their difference of returns on that episode's
+scale.  (A row's ``normalized_score``, of its mean returns, differs slightly from the mean of its
+episode scores; the statistics use the episode scores throughout.)
 
 The scores matrix of a learned policy on one task is training seeds (rliable's "runs") x
 evaluation episodes (rliable's "tasks"): the episodes are fixed conditions every policy meets (the
@@ -15,7 +17,7 @@ resamples the seeds within each episode, so the interval says how much the aggre
 with other training seeds on these episodes; it needs at least two seeds (one seed gives no
 interval, and the summary says so).  A deterministic classical controller is one run: no interval.
 
-Fair bar.  The best fair classical controller of a task is the one with the highest mean score among
+Fair bar.  The best fair classical controller of a task is the one with the highest mean episode score among
 :data:`~flexsat_gym.agents.policy_names.NON_PRIVILEGED_CLASSICAL` (controllers on the env's own
 sensors: pd, lqg, shaped and those the registry adds, such as mpc) present in the task, excluding any
 row whose metrics say ``privileged`` (the oracle) and the full-state LQR (it reads the env's true
@@ -45,8 +47,7 @@ FEW_SEEDS = "interval needs ≥ 2 seeds"
 #: what a paired difference on a single episode shows instead of an interval
 FEW_EPISODES = "interval needs ≥ 2 episodes"
 #: keys every results row's ``metrics`` must hold (written by ``flexsat evaluate``)
-ROW_METRICS = ("privileged", "policy_ms_per_step", "episode_returns", "episode_seeds", "zero_return",
-               "oracle_return", "normalized_score")
+ROW_METRICS = ("privileged", "policy_ms_per_step", "episode_seeds", "episode_scores", "normalized_score")
 
 
 @dataclass(frozen=True)
@@ -85,12 +86,12 @@ def check_rows(rows: list[dict], where: str = "results") -> None:
 
 
 def episode_scores(metrics: dict) -> np.ndarray | None:
-    """The normalised score of every episode of one evaluation (module docstring); None when the
-    row has no normalised score (its ``normalization_error`` says why)."""
-    if metrics.get("normalized_score") is None:
+    """The normalised score of every episode of one evaluation (module docstring); None when an
+    episode has none (the row's ``normalization_error`` says why)."""
+    scores = metrics["episode_scores"]
+    if any(s is None for s in scores):
         return None
-    z, o = float(metrics["zero_return"]), float(metrics["oracle_return"])
-    return 100.0 * (np.asarray(metrics["episode_returns"], dtype=float) - z) / (o - z)
+    return np.asarray(scores, dtype=float)
 
 
 def score_matrix(rows: list[dict]) -> np.ndarray | None:
@@ -174,13 +175,13 @@ def is_fair_classical(row: dict) -> bool:
 
 
 def fair_bar(rows: list[dict]) -> tuple[str, float] | None:
-    """``(policy, mean score)`` of the best fair classical controller among the rows of one task
-    (chosen by mean score), or None when none has a score."""
+    """``(policy, mean episode score)`` of the best fair classical controller among the rows of one
+    task, or None when none has scores."""
     best = None
     for r in rows:
-        sc = r["metrics"].get("normalized_score")
-        if is_fair_classical(r) and sc is not None and (best is None or sc > best[1]):
-            best = (r["policy"], float(sc))
+        sc = episode_scores(r["metrics"]) if is_fair_classical(r) else None
+        if sc is not None and (best is None or sc.mean() > best[1]):
+            best = (r["policy"], float(sc.mean()))
     return best
 
 
@@ -269,7 +270,7 @@ def benchmark_statistics(results: list[dict], heldout: list[dict] | None = None,
     held = _grouped(heldout)
     tasks = {env_id: _task_statistics(by_policy, held.get(env_id, {}), opt)
              for env_id, by_policy in _grouped(results).items()}
-    return {"method": {"score": "per episode 100 (R_i - mean R_zero) / (mean R_oracle - mean R_zero)",
+    return {"method": {"score": "per episode 100 (R_i - R_zero,i) / (R_oracle,i - R_zero,i)",
                        "matrix": "training seeds (runs) x evaluation episodes (tasks)",
                        "intervals": "rliable stratified bootstrap over seeds (IQM, mean); percentile bootstrap "
                                     "over episodes (paired difference)",

@@ -13,35 +13,39 @@ from .parsers import Command
 
 __all__ = ["HELP", "DESCRIPTION", "add_arguments", "run", "COMMAND", "add_commands", "main"]
 
-HELP = "algorithms x seeds x tasks plus every baseline: markdown table, learning curves"
+HELP = "algorithms x seeds x tasks plus every baseline: leaderboard with intervals, learning curves"
 
 DESCRIPTION = """\
 Run the benchmark described by a YAML file (configs/benchmark.yaml):
 
   tasks:                         # env id -> settings
-    FlexSat-Vibration-v0:
-      timesteps: {ppo: 400000, sac: 30000}    # step budget per algorithm (or one number)
-      baselines: [zero, pd, lqr, lqg]
-  algos: [ppo, sac, td3]
-  seeds: [0, 1]
-  eval: {episodes: 10, seed: 1000}             # final evaluation of every policy
+    FlexSat-VibrationRateLimited-v0:
+      timesteps: {ppo: 400000, sac: 30000}    # step budget per agent (or one number)
+      baselines: [zero, pd, lqr, lqg]         # names of the control registry (+ oracle)
+  agents: [ppo, sac]                           # or name -> {algo, hyperparams, eval_every}
+  seeds: [0, 1, 2, 3, 4]                       # training seeds (intervals need >= 2)
+  eval: {episodes: 20, seed: 1000}             # final evaluation of every policy (default)
+  heldout: {episodes: 20, seed: 2000}          # learned policies and the fair bar again (optional)
+  statistics: {reps: 10000, confidence: 0.95, seed: 0}   # the bootstrap (default)
   train: {eval_every: 25000, eval_episodes: 8, checkpoint_every: 0}
   hyperparams: {ppo: {n_envs: 16}}             # overrides per algorithm (optional)
   jobs: 1                                      # training runs in parallel (processes)
 
-Into --out: runs/<task>_<algo>_s<seed>/ (train run folders; an existing complete run is reused,
-so an interrupted benchmark continues where it stopped), eval/<task>_<policy>[_s<seed>]/
-(evaluate folders), results.md (the table: mean ± std over seeds for trained policies, over
-episodes for the deterministic baselines; budget, training wall time and hardware stated),
-results.json, and learning_curves_<task>.png (deterministic evaluation return vs. steps, mean
-and range over seeds, with the baselines and the oracle on the same evaluation episodes as
-lines).
+Into --out: runs/<task>_<agent>_s<seed>/ (train run folders; an existing complete run is reused,
+so an interrupted benchmark continues where it stopped), eval/<task>_<policy>[_s<seed>][_heldout]/
+(evaluate folders), results.json (rows with env_id, policy, seed, run, from_scratch and metrics;
+heldout_results; the statistics section), results.md (the leaderboard, then the detailed table),
+learning_curves_<task>.png (evaluation return vs. steps, mean and range over seeds, the baselines
+as lines) and performance_profile_<task>.png (rliable: fraction of seed x episode scores above
+each threshold).
 
-Every task also gets the privileged oracle (flexsat_gym.control.oracle: optimal control of the
-env's reward with each episode's true state, model and disturbances), evaluated on the same
-episodes: it is the 100 of the normalised score (zero torque the 0), a reference that is never
-ranked.  Each row shows its normalised score; each task its headroom, 100 minus the best score of
-a non-privileged classical controller (pd, lqg, shaped; lqr reads the true state).
+Every task also gets the privileged oracle (optimal control of the env's reward with each
+episode's true state, model and disturbances), evaluated on the same episodes: it is the 100 of
+the normalised score (zero torque the 0), a reference that is never ranked.  The fair bar of a
+task is its best classical controller on the env's own sensors (pd, lqg, shaped, mpc; not lqr,
+which reads the true state); its headroom is 100 minus the bar's score.  Learned rows get the mean
+and IQM of their episode scores with 95 % stratified-bootstrap intervals over training seeds
+(rliable) and the paired per-episode difference against the fair bar with its interval.
 
 While it trains, every training run shows its steps, steps/s and ETA (redrawn in a terminal; a
 line every 25 s otherwise). Ctrl-C stops the runs, each saving its model, and says what was kept.

@@ -24,6 +24,10 @@ def test_page_table_is_the_generated_one():
     assert generator.page_table(text) == generator.table(), \
         "docs/benchmark.md's leaderboard is out of date: run python docs/_ext/leaderboard.py"
     assert text.count("\n") <= 150
+    for page in generator.PAGES[1:]:          # README.md, once it shows the table
+        other = page.read_text(encoding="utf-8")
+        if generator.BEGIN in other:
+            assert generator.page_table(other) == generator.table(), f"{page.name}'s leaderboard is out of date"
 
 
 def test_committed_rows_have_what_the_statistics_need():

@@ -2,6 +2,7 @@
 Ctrl-C, observation-space mismatch, a tiny benchmark."""
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -140,6 +141,7 @@ def test_tiny_benchmark(tmp_path, capsys):
     assert "interval needs ≥ 2 seeds" in md and "fair bar `pd`" in md
     assert by["ppo"]["policy_ms_per_step"]["mean"] > 0 and (out / "performance_profile_vibration.png").exists()
     assert [r["from_scratch"] for r in res["results"] if r["policy"] in ("ppo", "pd")] == [True, False]
+    assert all((Path(r["run"]) / "model.zip").exists() for r in res["results"] if r["seed"] is not None)
     # a second call reuses the completed run
     assert main(["benchmark", "--config", str(cfg), "--out", str(out)]) == 0
 

@@ -224,7 +224,7 @@ def _policy_statistics(rows: list[dict], bar: np.ndarray | None, opt: StatsOptio
                 "note": r0["metrics"].get("normalization_error") or "no normalised score"}
     if learned:
         out.update(interval_estimates(m, opt))
-        if bar is not None and r0["policy"] != "oracle":
+        if bar is not None:
             out["vs_bar"] = paired_difference(m, bar, opt)
         return out
     from rliable import metrics

@@ -138,6 +138,7 @@ NOT_READING_MODELS = {
     "flexsat_gym.agents.progress.stop_requested": "reads a JSON progress file",
     "flexsat_gym.agents.progress.training_callback": "writes a JSON progress file",
     "flexsat_gym.agents.outputs.write_json": "writes JSON",
+    "flexsat_gym.agents.statistics.performance_profile": "writes a PNG of results rows",
     "flexsat_gym.agents.policies.save_normalizer": "writes an .npz",
     "flexsat_gym.agents.policies.TrainedPolicy": "takes a loaded model object",
     "flexsat_gym.agents.policies.check_spaces": "takes a loaded policy object",

@@ -51,6 +51,7 @@ import numpy as np
 
 from flexsat_gym.envs.sensors import strain_map
 
+from .allocation import WheelAllocatedController
 from .controller import Controller, base_env, design_state, physical
 from .design import (
     WeightOptions,
@@ -550,11 +551,18 @@ BASELINES = {"zero": ZeroController, "pd": PDController, "lqr": LQRController,
 
 
 def make_baseline(name: str, env, **kwargs) -> Controller:
-    """A baseline controller for ``env`` (single or vector FlexSat env) by name."""
+    """A baseline controller for ``env`` (single or vector FlexSat env) by name.  On an env with
+    ``actuator.kind: reaction_wheels`` the baseline's body torque is allocated to the wheels
+    (:class:`flexsat_gym.control.allocation.WheelAllocatedController`; keywords ``null_gain``,
+    ``null_share`` go to its allocation)."""
     if name == "oracle":   # privileged (flexsat_gym.control.oracle); never ranked as a controller
         return make_oracle(env, **kwargs)
     if name not in BASELINES:
         hint = difflib.get_close_matches(name, [*BASELINES, "oracle"], n=1)
         extra = f"; did you mean {hint[0]!r}?" if hint else ""
         raise ValueError(f"baseline: expected one of {sorted(BASELINES)}, found {name!r}{extra}")
+    if getattr(base_env(env).config.actuator, "kind", "torque") == "reaction_wheels":
+        # the baseline computes body torque; the allocation maps it to wheel commands
+        opts = {k: kwargs.pop(k) for k in ("null_gain", "null_share") if k in kwargs}
+        return WheelAllocatedController(env, lambda view: BASELINES[name](view, **kwargs), **opts)
     return BASELINES[name](env, **kwargs)

@@ -4,10 +4,11 @@ Registered on ``import flexsat_gym``::
 
     FlexSat-Vibration-v0   FlexSat-Slew-v0   FlexSat-Disturbance-v0
     FlexSat-VibrationActuator-v0   FlexSat-VibrationRateLimited-v0
-    FlexSat-VibrationActuatorRandomized-v0
+    FlexSat-VibrationActuatorRandomized-v0   FlexSat-WheelSlew-v0
 
-(the last three: the Vibration task with actuator dynamics, the env presets of
-:data:`ENV_PRESETS`; see docs/benchmark.md)
+(VibrationActuator, VibrationRateLimited, VibrationActuatorRandomized: the Vibration task with
+actuator dynamics; WheelSlew: a 30-45 deg slew about z with reaction wheels whose momentum
+limit binds; the env presets of :data:`ENV_PRESETS`; see docs/benchmark.md)
 
 each with a ``vector_entry_point`` (:class:`FlexSatVectorEnv`); the stable-baselines3 adapter is
 :class:`flexsat_gym.envs.sb3.FlexSatSB3VecEnv` (imported on demand: it needs the ``train``
@@ -39,6 +40,10 @@ ENV_IDS = {
     "FlexSat-VibrationActuator-v0": ("vibration", 600, -16.0),
     "FlexSat-VibrationRateLimited-v0": ("vibration", 600, -300.0),
     "FlexSat-VibrationActuatorRandomized-v0": ("vibration", 600, -16.0),
+    # reaction wheels with a null-space bias momentum (configs/env/wheel_slew.yaml): threshold
+    # at the mean return of the pd baseline with wheel allocation (5 episodes from seed 0:
+    # -3073; zero torque -4490), rounded towards easier
+    "FlexSat-WheelSlew-v0": ("slew", 2000, -3200.0),
 }
 
 #: id -> env preset (configs/env/<name>.yaml) that the
@@ -47,6 +52,7 @@ ENV_PRESETS = {
     "FlexSat-VibrationActuator-v0": "vibration_realistic_actuator",
     "FlexSat-VibrationRateLimited-v0": "vibration_rate_limited",
     "FlexSat-VibrationActuatorRandomized-v0": "vibration_actuator_randomized",
+    "FlexSat-WheelSlew-v0": "wheel_slew",
 }
 
 _LAZY = {"FlexSatEnv": "env", "FlexSatVectorEnv": "vector", "REWARD_TERMS": "rewards"}

@@ -1,5 +1,5 @@
-"""The torque actuator (batched): action validation, delay, first-order lag, rate limit,
-saturation.  See :class:`ActuatorConfig` for the order of the stages."""
+"""The actuator (batched; body torque or reaction-wheel commands): action validation, delay,
+first-order lag, rate limit, saturation.  See :class:`ActuatorConfig` for the order of the stages."""
 
 from __future__ import annotations
 
@@ -41,24 +41,34 @@ def _kind(a: np.ndarray) -> str:
 
 
 class Actuator:
-    """Maps actions (B, 3) in [-1, 1] to the applied body torque (B, 3) [N m], with state."""
+    """Maps actions (B, n) in [-1, 1] to the applied commands (B, n), with state: body torques
+    [N m] (n = 3), or with ``wheel_limit`` (the reaction wheels' torque limits (n_wheels,)
+    [N m]) the wheels' motor torque commands, scaled and saturated by those limits."""
 
-    def __init__(self, cfg: ActuatorConfig, dt: float, num_envs: int) -> None:
+    def __init__(self, cfg: ActuatorConfig, dt: float, num_envs: int,
+                 wheel_limit: np.ndarray | None = None) -> None:
         self.cfg = cfg
-        self.max_torque = np.asarray(cfg.max_torque, dtype=np.float64)
-        self.sat = self.max_torque if cfg.saturation is None else np.asarray(cfg.saturation, float)
+        if wheel_limit is None:
+            self.max_torque = np.asarray(cfg.max_torque, dtype=np.float64)
+            self.sat = self.max_torque if cfg.saturation is None else \
+                np.asarray(cfg.saturation, float)
+        else:
+            self.max_torque = np.array(wheel_limit, dtype=np.float64)
+            self.sat = self.max_torque
+        n = self.max_torque.shape[0]
+        self.n = n
         tc = cfg.lag_time_constant
         self.alpha = 1.0 - np.exp(-dt / tc) if tc > 0 else 1.0
         self.max_delta = None if cfg.rate_limit is None else cfg.rate_limit * dt
-        self.torque = np.zeros((num_envs, 3))               # applied torque (held) [N m]
-        self.buffer = np.zeros((num_envs, cfg.delay_steps, 3))
+        self.torque = np.zeros((num_envs, n))               # applied command (held) [N m]
+        self.buffer = np.zeros((num_envs, cfg.delay_steps, n))
 
     def reset(self, idx) -> None:
         self.torque[idx] = 0.0
         self.buffer[idx] = 0.0
 
     def apply(self, action: np.ndarray) -> np.ndarray:
-        """The applied torque (B, 3) [N m] for validated actions (B, 3) (float64, C order); the
+        """The applied commands (B, n) [N m] for validated actions (B, n) (float64, C order); the
         stages are compiled (:func:`flexsat_gym.envs.step_kernels.actuate`)."""
         out = np.empty_like(self.torque)
         step_kernels.actuate(action, self.max_torque, self.buffer, self.torque, float(self.alpha),

@@ -43,7 +43,7 @@ from flexsat_gym.util.yaml_io import load as load_yaml
 __all__ = [
     "ConfigError", "HubConfig", "AppendageConfig", "SpacecraftConfig", "VibrationTaskConfig",
     "SlewTaskConfig", "DisturbanceTaskConfig", "SensorConfig", "ActuatorConfig", "RewardConfig",
-    "RandomizationConfig", "EnvConfig", "TASKS", "load_config", "default_config",
+    "RandomizationConfig", "EnvConfig", "TASKS", "ACTUATOR_KINDS", "load_config", "default_config",
     "load_spacecraft", "spacecraft_presets", "env_presets", "preset_dir", "read_yaml",
 ]
 
@@ -276,13 +276,15 @@ class SpacecraftConfig:
                    appendages=tuple(AppendageConfig.from_appendage(a) for a in craft.appendages))
 
     def to_spacecraft(self, stiffness_scale: float = 1.0, mass_scale: float = 1.0,
-                      inertia_scale: float = 1.0, damping_ratio: float | None = None) -> Spacecraft:
-        """The physical description, with optional domain-randomisation factors applied."""
+                      inertia_scale: float = 1.0, damping_ratio: float | None = None,
+                      wheels: tuple = ()) -> Spacecraft:
+        """The physical description, with optional domain-randomisation factors applied and
+        the reaction ``wheels`` (:class:`flexsat_gym.dynamics.ReactionWheel`) added."""
         return Spacecraft(
             hub=self.hub.to_hub(inertia_scale),
             appendages=[a.to_appendage(stiffness_scale, mass_scale, damping_ratio)
                         for a in self.appendages],
-            name=self.name)
+            name=self.name, wheels=tuple(wheels))
 
 
 # --------------------------------------------------------------------------- tasks
@@ -317,8 +319,16 @@ class SlewTaskConfig:
     kind: str = "slew"
     angle_range_deg: tuple = (2.0, 10.0)              # [deg]
     axis: Any = "z"
+    #: the reaction wheels' speeds relative to the hub at the start [rad/s], one per wheel
+    #: (empty: at rest); only with ``actuator.kind: reaction_wheels``
+    initial_wheel_speed: tuple = ()
 
     def __post_init__(self) -> None:
+        ws = self.initial_wheel_speed
+        if isinstance(ws, (str, bytes)) or not isinstance(ws, Sequence):
+            raise _FieldError("initial_wheel_speed", "a list of wheel speeds [rad/s]", ws)
+        _set(self, "initial_wheel_speed", tuple(
+            _num(f"initial_wheel_speed[{i}]", v, "rad/s") for i, v in enumerate(ws)))
         _set(self, "angle_range_deg",
              _range("angle_range_deg", self.angle_range_deg, "deg", lo=0.0, hi=180.0))
         ax = self.axis
@@ -358,6 +368,8 @@ _TASK_CLASSES = {"vibration": VibrationTaskConfig, "slew": SlewTaskConfig,
 TaskConfig = VibrationTaskConfig | SlewTaskConfig | DisturbanceTaskConfig
 
 SENSORS = ("gyro", "attitude", "strain", "previous_action")
+#: ``actuator.kind`` values
+ACTUATOR_KINDS = ("torque", "reaction_wheels", "thrusters")
 
 
 # --------------------------------------------------------------------------- sensors
@@ -372,6 +384,9 @@ class SensorConfig:
     * ``strain``: surface strain [m/m] at ``strain_stations`` (fractions of each appendage's
       length, 0 = root) on every appendage, both bending directions, plus noise.
     * ``previous_action``: the last (clipped) action [-].
+    * ``wheel_speed`` (present whenever ``actuator.kind`` is ``"reaction_wheels"``, after the
+      channels above): tachometer rotor speeds relative to the hub [rad/s] plus white noise of
+      ``wheel_speed_noise_std``, scaled by ``wheel_speed_scale``.
     * ``include_true_state``: append the true linearisation state
       ``[R, e, V, omega, eta, eta_dot]`` (the layout of ``model.linearize``; unscaled SI) for
       full-state control.  Off by default.
@@ -390,6 +405,8 @@ class SensorConfig:
     strain_scale: float = 1e-5            # [m/m] (10 microstrain)
     obs_clip: float = 100.0               # [-] scaled observations are clipped to +-obs_clip
     include_true_state: bool = False
+    wheel_speed_noise_std: float = 0.1    # [rad/s] tachometer white noise (reaction wheels)
+    wheel_speed_scale: float = 628.3      # [rad/s] (6000 rpm, the default wheels' limit)
 
     def __post_init__(self) -> None:
         s = self.sensors
@@ -406,10 +423,11 @@ class SensorConfig:
         _set(self, "include_true_state", _bool("include_true_state", self.include_true_state))
         for nm, unit in (("gyro_noise_std", "rad/s"), ("gyro_bias_std", "rad/s"),
                          ("gyro_bias_walk", "rad/s/sqrt(s)"), ("attitude_noise_std", "rad"),
-                         ("strain_noise_std", "m/m")):
+                         ("strain_noise_std", "m/m"), ("wheel_speed_noise_std", "rad/s")):
             _set(self, nm, _nonneg(nm, getattr(self, nm), unit))
         for nm, unit in (("rate_scale", "rad/s"), ("attitude_scale", "rad"),
-                         ("strain_scale", "m/m"), ("obs_clip", "-")):
+                         ("strain_scale", "m/m"), ("obs_clip", "-"),
+                         ("wheel_speed_scale", "rad/s")):
             _set(self, nm, _pos(nm, getattr(self, nm), unit))
         st = self.strain_stations
         if isinstance(st, (str, bytes)) or not isinstance(st, Sequence) or len(st) == 0:
@@ -431,8 +449,18 @@ class ActuatorConfig:
     rate_limit: float | None = None       # [N m/s]
     delay_steps: int = 0                  # [steps]
     saturation: Any = None                # [N m], number, 3 numbers or None
+    #: what the action drives: ``"torque"`` (a body-axis hub torque, the default),
+    #: ``"reaction_wheels"`` (the motor torque commands of the dynamics' four-wheel pyramid,
+    #: :func:`flexsat_gym.dynamics.pyramid_wheels`, added to the spacecraft: the action has one
+    #: entry per wheel, scaled by the wheels' torque limit, and the same delay, lag and rate
+    #: limit apply to each wheel's command) or ``"thrusters"`` (not available yet)
+    kind: str = "torque"
 
     def __post_init__(self) -> None:
+        _choice("kind", self.kind, ACTUATOR_KINDS)
+        if self.kind == "thrusters":
+            raise _FieldError("kind", "", self.kind, message="'thrusters' is not implemented yet; "
+                              "expected 'torque' or 'reaction_wheels'")
         _set(self, "max_torque", self._per_axis("max_torque", self.max_torque))
         _set(self, "lag_time_constant", _nonneg("lag_time_constant", self.lag_time_constant, "s"))
         if self.rate_limit is not None:
@@ -441,6 +469,12 @@ class ActuatorConfig:
                                        integer=True))
         if self.saturation is not None:
             _set(self, "saturation", self._per_axis("saturation", self.saturation))
+        if self.kind == "reaction_wheels" and (self.max_torque != (1.0, 1.0, 1.0)
+                                               or self.saturation is not None):
+            name = "saturation" if self.saturation is not None else "max_torque"
+            raise _FieldError(name, "", getattr(self, name), message=(
+                "with kind 'reaction_wheels' the wheels' own torque limit scales and saturates "
+                f"the action; leave {name} at its default, found {getattr(self, name)!r}"))
 
     @staticmethod
     def _per_axis(name, v) -> tuple[float, float, float]:
@@ -557,6 +591,10 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if not isinstance(self.task, tuple(_TASK_CLASSES.values())):
             raise _FieldError("task", "a task config (kind: " + ", ".join(TASKS) + ")", self.task)
+        if getattr(self.task, "initial_wheel_speed", ()) and self.actuator.kind != "reaction_wheels":
+            raise _FieldError("task", "", self.task.initial_wheel_speed, message=(
+                "initial_wheel_speed needs actuator.kind 'reaction_wheels', found "
+                f"{self.actuator.kind!r}"))
         _set(self, "dt", _num("dt", self.dt, "s", lo=0.0, lo_open=True, hi=1.0))
         _set(self, "geometric_stiffening", _bool("geometric_stiffening",
                                                  self.geometric_stiffening))

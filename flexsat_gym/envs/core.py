@@ -28,7 +28,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from flexsat_gym.dynamics import HybridModel, kernels
+from flexsat_gym.dynamics import HybridModel, kernels, pyramid_wheels
 from flexsat_gym.dynamics.integrators import SimulationDivergedError, describe_component
 from flexsat_gym.dynamics.rotations import quat_multiply
 from flexsat_gym.util.progress import CompileNotice
@@ -101,6 +101,8 @@ class FlexSatCore:
         self.B = B = int(num_envs)
         self.dt = cfg.dt
         self.task = make_task(cfg.task)
+        #: the reaction wheels added to the spacecraft (actuator.kind "reaction_wheels")
+        self.wheels = pyramid_wheels() if cfg.actuator.kind == "reaction_wheels" else ()
         self._entries: list[_ModelEntry] = []
         self._param_rows = np.zeros((0, len(PHYSICS_KEYS)))   # entry -> params, for params_batch
         self._keys: dict[tuple, int] = {}
@@ -121,13 +123,15 @@ class FlexSatCore:
         self._use = {n: (n in self.layout) for n in ("gyro", "attitude", "strain",
                                                      "previous_action", "true_state")}
         # per-step random numbers: [gyro noise (3), bias walk (3), attitude noise (3),
-        # strain noise (n_strain), task normals] and [task uniforms]
+        # strain noise (n_strain), wheel tachometer noise (n_wheels), task normals] and
+        # [task uniforms]
         o = 0
         self._rn: dict[str, slice] = {}
         if sc.noise:
             for name, n, used in (("gyro", 3, self._use["gyro"]), ("bias", 3, self._use["gyro"]),
                                   ("attitude", 3, self._use["attitude"]),
-                                  ("strain", self.layout.n_strain, self._use["strain"])):
+                                  ("strain", self.layout.n_strain, self._use["strain"]),
+                                  ("wheel_speed", m.n_wheels, m.n_wheels > 0)):
                 if used:
                     self._rn[name] = slice(o, o + n)
                     o += n
@@ -142,10 +146,13 @@ class FlexSatCore:
         self.q_target = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (B, 1))
         self._Lt = np.tile(np.eye(4), (B, 1, 1))       # left product by q_target*
         self.gyro_bias = np.zeros((B, 3))
-        self.prev_action = np.zeros((B, 3))
+        self.actuator = Actuator(cfg.actuator, cfg.dt, B,
+                                 m.wheel_arrays.max_torque if m.n_wheels else None)
+        #: the action width: 3 body axes, or one command per reaction wheel
+        self.n_action = self.actuator.n
+        self.prev_action = np.zeros((B, self.n_action))
         self.dist_bias = np.zeros((B, 3))
         self.steps = np.zeros(B, dtype=np.int64)
-        self.actuator = Actuator(cfg.actuator, cfg.dt, B)
         self._blockN = np.zeros((B, NOISE_BLOCK, self.n_normal))
         self._blockU = np.zeros((B, NOISE_BLOCK, self.n_uniform))
         self._ptr = np.full(B, NOISE_BLOCK, dtype=np.intp)
@@ -201,14 +208,15 @@ class FlexSatCore:
         if key not in self._keys:
             cfg = self.cfg
             shared = (cfg.spacecraft, key, cfg.geometric_stiffening, cfg.dt,
-                      cfg.sensors.strain_stations, cfg.integrator)
+                      cfg.sensors.strain_stations, cfg.integrator, cfg.actuator.kind)
             entry = _SHARED_MODELS.get(shared)
             if entry is None:
                 try:   # finite scales can still overflow the beam data (e.g. 1e304 x stiffness)
                     sc = cfg.spacecraft.to_spacecraft(
                         stiffness_scale=full["bending_stiffness_scale"],
                         mass_scale=full["mass_per_length_scale"],
-                        inertia_scale=full["hub_inertia_scale"], damping_ratio=full["damping_ratio"])
+                        inertia_scale=full["hub_inertia_scale"], damping_ratio=full["damping_ratio"],
+                        wheels=self.wheels)
                     model = HybridModel(sc, geometric_stiffening=cfg.geometric_stiffening, dt=cfg.dt)
                     if full["damping_ratio"] is None:
                         full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
@@ -427,10 +435,12 @@ class FlexSatCore:
             rn, ru = full_n, full_u
         tq = self.actuator.apply(action)
         dist = self.task.disturbance(rn[:, self._rn["task"]], ru, self.dist_bias, self.dt)
-        total = tq if dist is None else tq + dist
+        wheels = tq if self.wheels else None
+        body = np.zeros((B, 3)) if wheels is not None else tq
+        total = body if dist is None else body + dist
         x = self.x
         groups = self.groups()
-        xn = self._step_models(groups, x, total)
+        xn = self._step_models(groups, x, total, wheels)
         prev, self.prev_action = self.prev_action, action.copy()
         obs = np.empty((B, self.layout.size), dtype=np.float32)
         err, strain = np.empty((B, 3)), np.empty((B, self.layout.n_strain))
@@ -461,34 +471,55 @@ class FlexSatCore:
         info = self._info(self._all, {"err": err, "energy": energy, "strain": strain},
                           dist if dist is not None else np.zeros((B, 3)), terms, reason)
         info["fastest_rate"] = fastest
+        if self.wheels:
+            self._wheel_info(info, tq)
         if detail:
             info["reason_detail"] = detail
         return obs, reward, terminated, info
 
-    def _step_models(self, groups, x: np.ndarray, total: np.ndarray) -> np.ndarray:
-        """The states after one control step under the body torques ``total`` (B, 3) [N m]:
+    def _step_models(self, groups, x: np.ndarray, total: np.ndarray,
+                     wheels: np.ndarray | None = None) -> np.ndarray:
+        """The states after one control step under the body torques ``total`` (B, 3) [N m]
+        and the reaction-wheel commands ``wheels`` (B, n_wheels) [N m] (None: no wheels):
         ``model.step`` of each model group."""
         if len(groups) == 1:
-            return self._step_group(self._entries[groups[0][0]], x, total)
+            return self._step_group(self._entries[groups[0][0]], x, total, wheels)
         xn = np.empty_like(x)
         for k, g in groups:
-            xn[g] = self._step_group(self._entries[k], x[g], total[g])
+            xn[g] = self._step_group(self._entries[k], x[g], total[g],
+                                     None if wheels is None else wheels[g])
         return xn
+
+    def _wheel_info(self, info: dict, command: np.ndarray) -> None:
+        """``info`` entries of the reaction wheels after a step: ``wheel_speed`` (B, n_wheels)
+        true rotor speeds relative to the hub [rad/s] (Eq. W1), ``wheel_momentum`` (B, n_wheels)
+        [N m s], and ``wheel_clipped`` (B,) int: how many wheels the speed limit stops from
+        taking their command (at ``|Omega| >= max_speed`` a command that would speed the rotor
+        up further is cut to zero, Eq. W2)."""
+        m = self.model
+        om = m.wheel_speeds(self.x)
+        lim = m.wheel_arrays.max_speed
+        blocked = ((om >= lim) & (command > 0)) | ((om <= -lim) & (command < 0))
+        info["wheel_speed"] = om
+        info["wheel_momentum"] = self.x[:, m.sl_wheels].copy()
+        info["wheel_clipped"] = blocked.sum(axis=1)
 
     # ----------------------------------------------------------------- divergence
     @staticmethod
-    def _step_group(entry: _ModelEntry, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def _step_group(entry: _ModelEntry, x: np.ndarray, u: np.ndarray,
+                    w: np.ndarray | None = None) -> np.ndarray:
         """``model.step`` of a group (its cached integrator); a member whose step diverges (the
         kernel raises :class:`SimulationDivergedError`) comes back as NaN rows, the others are
-        stepped."""
+        stepped.  ``w``: the reaction-wheel commands (B, n_wheels) [N m], or None."""
         step = entry.integrator.step
         try:
-            return step(x, u)
+            return step(x, u) if w is None else step(x, u, wheel_torque=w)
         except SimulationDivergedError:
             out = np.full_like(x, np.nan)
             for r in range(len(x)):    # only after a divergence: find the member(s)
                 try:
-                    out[r] = step(x[r:r + 1], u[r:r + 1])[0]
+                    out[r] = (step(x[r:r + 1], u[r:r + 1]) if w is None else
+                              step(x[r:r + 1], u[r:r + 1], wheel_torque=w[r:r + 1]))[0]
                 except SimulationDivergedError:
                     pass
             return out

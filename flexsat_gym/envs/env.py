@@ -213,7 +213,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
         self.core = FlexSatCore(self.config, 1)
         high = self.core.layout.high
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (3,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, (self.core.n_action,), dtype=np.float32)
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt))}
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: expected None or one of "
@@ -251,7 +251,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
     def step(self, action):
         if not self._has_reset:
             raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
-        a = validate_action(action, (3,))
+        a = validate_action(action, (self.core.n_action,))
         obs, reward, terminated, info = self.core.step(a[None], [self.np_random])
         out = unbatch_info(info) if self.info_format == "nested" else self._flat(info)
         if self._plugin is not None:

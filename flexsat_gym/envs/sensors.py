@@ -11,7 +11,10 @@ channel                        size       unit    value
                                                   q_target* ⊗ q (body axes) + white noise
 ``strain``                     2 n_g      m/m     gauge strain at each (appendage, station,
                                per app            bending direction e2 / e3) + white noise
-``previous_action``            3          none    last clipped action
+``previous_action``            3 (n_w)    none    last clipped action (one per wheel with
+                                                  reaction wheels)
+``wheel_speed`` (wheels only)  n_w        rad/s   tachometer: h_i / I_i - a_i . omega (Eq. W1)
+                                                  + white noise
 ``true_state`` (optional)      12+2N      SI      [R, e, V, omega, eta, eta_dot] (the
                                                   ``model.linearize`` layout), unscaled
 =============================  =========  ======  =============================================
@@ -104,8 +107,15 @@ class ObservationLayout:
                 specs.append((name, self.n_strain, "m/m", cfg.strain_scale, cfg.strain_noise_std,
                               tuple(gauge_labels), "gauge surface strain + white noise"))
             elif name == "previous_action":
-                specs.append((name, 3, "-", 1.0, 0.0, ("a_x", "a_y", "a_z"),
+                labels = tuple(f"a_{w.name}" for w in model.spacecraft.wheels) \
+                    if model.n_wheels else ("a_x", "a_y", "a_z")
+                specs.append((name, len(labels), "-", 1.0, 0.0, labels,
                               "previous clipped action"))
+        if model.n_wheels:
+            specs.append(("wheel_speed", model.n_wheels, "rad/s", cfg.wheel_speed_scale,
+                          cfg.wheel_speed_noise_std,
+                          tuple(f"Omega_{w.name}" for w in model.spacecraft.wheels),
+                          "tachometer: wheel speed relative to the hub + white noise"))
         if cfg.include_true_state:
             n = model.n_lin
             labels = (["R_x", "R_y", "R_z", "e_x", "e_y", "e_z", "V_x", "V_y", "V_z",

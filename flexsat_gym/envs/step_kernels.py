@@ -43,12 +43,17 @@ __all__ = ["pack", "reward_params", "column_ranges", "clip_action", "take_rows",
  # reward (see reward_params)
  P_POINT_W, P_POINT_SCALE, P_VIB_W, P_ENERGY_SCALE, P_VIB_STRAIN_W, P_EFFORT_W, P_RATE_W,
  P_SETTLE_BONUS, P_SETTLE_ANGLE, P_SETTLE_RATE, P_SETTLE_ENERGY, P_TERM_W, P_MAX_STRAIN,
- P_VIB_STRAIN, N_P) = range(25)
+ P_VIB_STRAIN,
+ # reaction-wheel tachometer: scale, noise [rad/s]
+ P_WHEEL_SCALE, P_WHEEL_STD, N_P) = range(27)
+#: with reaction wheels, P continues with (1 / inertia [1/(kg m²)], axis (3)) per wheel
 P_REWARD = P_POINT_W   # the reward parameters are P[P_REWARD:]
 # ------------------------------------------------------------------ integer layout I
 (I_ATT, I_OMEGA, I_V, I_ETA, I_ETAD, I_N, I_NS,
  I_OBS_GYRO, I_OBS_ATT, I_OBS_STRAIN, I_OBS_PREV, I_OBS_TRUE,
- I_RN_GYRO, I_RN_BIAS, I_RN_ATT, I_RN_STRAIN, N_I) = range(17)
+ I_RN_GYRO, I_RN_BIAS, I_RN_ATT, I_RN_STRAIN,
+ # reaction wheels: count, state offset of the momenta, observation and noise offsets
+ I_NW, I_WHEEL, I_OBS_WHEEL, I_RN_WHEEL, I_NA, N_I) = range(22)
 
 #: reward terms in the order of ``rewards.REWARD_TERMS`` (rows of the terms array)
 N_TERMS = 6
@@ -62,14 +67,16 @@ _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 COMPILE_SECONDS = {"sense": 4.0, "actuate": 1.0, "post_step": 2.0}
 
 
-def reward_params(cfg, n_strain: int) -> np.ndarray:
-    """The reward part of ``P`` (from index ``P_REWARD``) for a :class:`RewardConfig` and
-    ``n_strain`` gauges; the coefficients are formed as in the documented formulas."""
+def reward_params(cfg, n_strain: int, n_action: int = 3) -> np.ndarray:
+    """The reward part of ``P`` (from index ``P_REWARD`` to ``P_VIB_STRAIN``) for a
+    :class:`RewardConfig`, ``n_strain`` gauges and an action of width ``n_action``; the
+    coefficients are formed as in the documented formulas."""
+    na = float(n_action)
     return np.array([
         -cfg.pointing_weight, cfg.pointing_scale,
         -cfg.vibration_weight, cfg.energy_scale,
         -cfg.vibration_weight / cfg.strain_scale ** 2 / max(n_strain, 1),
-        -cfg.effort_weight / 3.0, -cfg.action_rate_weight / 3.0,
+        -cfg.effort_weight / na, -cfg.action_rate_weight / na,
         cfg.settle_bonus, cfg.settle_angle, cfg.settle_rate, cfg.settle_energy,
         -cfg.termination_penalty, cfg.max_strain,
         1.0 if cfg.vibration == "strain" else 0.0], dtype=np.float64)
@@ -82,24 +89,32 @@ def pack(cfg, layout, model, rn: dict, max_rotation: float) -> tuple[np.ndarray,
     if model.sl_att.stop - model.sl_att.start != 4:
         raise ValueError("the env needs the quaternion attitude (HybridModel attitude='quaternion')")
     sc = cfg.sensors
-    P = np.zeros(N_P)
+    nw = model.n_wheels
+    P = np.zeros(N_P + 4 * nw)
     P[P_RATE_SCALE], P[P_ATT_SCALE], P[P_STRAIN_SCALE] = sc.rate_scale, sc.attitude_scale, \
         sc.strain_scale
     P[P_GYRO_STD], P[P_ATT_STD], P[P_STRAIN_STD] = sc.gyro_noise_std, sc.attitude_noise_std, \
         sc.strain_noise_std
     P[P_BIAS_STEP] = sc.gyro_bias_walk * np.sqrt(cfg.dt)      # random-walk step [rad/s]
     P[P_OBS_CLIP], P[P_DT], P[P_MAX_ROT] = sc.obs_clip, cfg.dt, max_rotation
-    P[P_REWARD:] = reward_params(cfg.reward, layout.n_strain)
+    na = nw if cfg.actuator.kind == "reaction_wheels" else 3
+    P[P_REWARD:P_VIB_STRAIN + 1] = reward_params(cfg.reward, layout.n_strain, na)
+    P[P_WHEEL_SCALE], P[P_WHEEL_STD] = sc.wheel_speed_scale, sc.wheel_speed_noise_std
+    wa = model.wheel_arrays
+    for i in range(nw):
+        P[N_P + 4 * i] = 1.0 / wa.inertia[i]
+        P[N_P + 4 * i + 1:N_P + 4 * i + 4] = wa.axes[i]
     I = np.full(N_I, -1, dtype=np.int64)
     I[I_ATT], I[I_OMEGA], I[I_V] = model.sl_att.start, model.sl_omega.start, model.sl_V.start
     I[I_ETA], I[I_ETAD], I[I_N] = model.sl_eta.start, model.sl_eta_dot.start, model.n_elastic
-    I[I_NS] = layout.n_strain
+    I[I_NS], I[I_NW], I[I_WHEEL], I[I_NA] = layout.n_strain, nw, model.sl_wheels.start, na
     for name, k in (("gyro", I_OBS_GYRO), ("attitude", I_OBS_ATT), ("strain", I_OBS_STRAIN),
-                    ("previous_action", I_OBS_PREV), ("true_state", I_OBS_TRUE)):
+                    ("previous_action", I_OBS_PREV), ("true_state", I_OBS_TRUE),
+                    ("wheel_speed", I_OBS_WHEEL)):
         if name in layout:
             I[k] = layout[name].slice.start
     for name, k in (("gyro", I_RN_GYRO), ("bias", I_RN_BIAS), ("attitude", I_RN_ATT),
-                    ("strain", I_RN_STRAIN)):
+                    ("strain", I_RN_STRAIN), ("wheel_speed", I_RN_WHEEL)):
         if name in rn:
             I[k] = rn[name].start
     return P, I
@@ -149,14 +164,15 @@ def take_rows(ptr, blockN, blockU, rn, ru):
 
 @njit(**_OPTS)
 def actuate(action, max_torque, buffer, torque, alpha, max_delta, sat, out):
-    """The actuator stages of :class:`~flexsat_gym.envs.actuator.Actuator` for actions (B, 3):
-    command ``action * max_torque``; delay (``buffer`` (B, d, 3), a FIFO shifted in place); lag
+    """The actuator stages of :class:`~flexsat_gym.envs.actuator.Actuator` for actions (B, n)
+    (n: the action width, 3 body axes or one per reaction wheel):
+    command ``action * max_torque``; delay (``buffer`` (B, d, n), a FIFO shifted in place); lag
     ``prev + alpha (cmd - prev)`` from the held ``torque`` (skipped when ``alpha`` is 1); rate
     limit ``prev + clip(tq - prev, -max_delta, max_delta)`` (skipped when ``max_delta`` < 0);
-    saturation ``clip(tq, -sat, sat)``.  Writes the applied torque into ``out`` (B, 3)."""
+    saturation ``clip(tq, -sat, sat)``.  Writes the applied torque into ``out`` (B, n)."""
     d = buffer.shape[1]
     for e in range(action.shape[0]):
-        for c in range(3):
+        for c in range(action.shape[1]):
             cmd = action[e, c] * max_torque[c]
             if d:
                 held = buffer[e, 0, c]
@@ -284,8 +300,18 @@ def _sense_row(e, o, X, Lt, RN, bias, prev, smap, Mee, K, cols, P, I, obs, err, 
             obs[o, c0 + g] = _clipped(v / P[P_STRAIN_SCALE], lim)
     c0 = I[I_OBS_PREV]
     if c0 >= 0:
-        for c in range(3):
+        for c in range(I[I_NA]):
             obs[o, c0 + c] = _clipped(prev[e, c], lim)
+    c0 = I[I_OBS_WHEEL]
+    if c0 >= 0:        # tachometer: Omega_i = h_i / I_i - a_i . omega (Eq. W1) + noise
+        rw, hw = I[I_RN_WHEEL], I[I_WHEEL]
+        for i in range(I[I_NW]):
+            k = N_P + 4 * i
+            v = x[hw + i] * P[k] - (P[k + 1] * x[om] + P[k + 2] * x[om + 1]
+                                    + P[k + 3] * x[om + 2])
+            if rw >= 0:
+                v = v + P[P_WHEEL_STD] * RN[o, rw + i]
+            obs[o, c0 + i] = _clipped(v / P[P_WHEEL_SCALE], lim)
     c0 = I[I_OBS_TRUE]
     if c0 >= 0:        # [R, e, V, omega, eta, eta_dot], clipped to 1e6
         for c in range(3):
@@ -321,7 +347,7 @@ def _terms(R, err, rate, energy, strain, tq, max_tq, a, a_prev, terminated, term
         vib = R[P_VIB_W - P0] * energy / R[P_ENERGY_SCALE - P0]
     u = 0.0
     d = 0.0
-    for c in range(3):
+    for c in range(tq.shape[0]):
         f = tq[c] / max_tq[c]
         u += f * f
         dc = a[c] - a_prev[c]

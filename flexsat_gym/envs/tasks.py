@@ -115,7 +115,12 @@ class SlewTask(Task):
             axis = np.eye(3)["xyz".index(ax)]
         else:
             axis = np.asarray(ax, dtype=float)
-        return model.state(), quat_from_rotvec(angle * axis), np.zeros(3)
+        ws = self.cfg.initial_wheel_speed
+        if ws and len(ws) != model.n_wheels:
+            raise ValueError(f"task.initial_wheel_speed: expected {model.n_wheels} wheel speeds "
+                             f"[rad/s], found {list(ws)!r}")
+        x0 = model.state(wheel_speed=ws) if ws else model.state()
+        return x0, quat_from_rotvec(angle * axis), np.zeros(3)
 
 
 class DisturbanceTask(Task):

@@ -41,9 +41,9 @@ ENV_IDS = {
     "FlexSat-VibrationRateLimited-v0": ("vibration", 600, -300.0),
     "FlexSat-VibrationActuatorRandomized-v0": ("vibration", 600, -16.0),
     # reaction wheels with a null-space bias momentum (configs/env/wheel_slew.yaml): threshold
-    # at the mean return of the pd baseline with wheel allocation (5 episodes from seed 0:
-    # -3073; zero torque -4490), rounded towards easier
-    "FlexSat-WheelSlew-v0": ("slew", 2000, -3200.0),
+    # at the mean return of the best classical baseline, shaped with wheel allocation (5
+    # episodes from seed 0: -3458; pd -3883, zero torque -7479), rounded towards easier
+    "FlexSat-WheelSlew-v0": ("slew", 2000, -3500.0),
 }
 
 #: id -> env preset (configs/env/<name>.yaml) that the

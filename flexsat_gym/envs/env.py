@@ -58,9 +58,19 @@ class FlexSatEnv(DesignAPI, gym.Env):
       ``task.angle_range_deg``, about ``task.axis``), arriving with small residual vibration.
     * ``FlexSat-Disturbance-v0`` — hold the attitude against a random bias torque, white torque
       noise and random impulses.
+    * ``FlexSat-WheelSlew-v0`` — a large slew (30–45° about body z) with reaction wheels whose
+      momentum limit binds (``actuator.kind: reaction_wheels``, preset ``wheel_slew``): the
+      default four-wheel pyramid (0.05 kg m², 0.25 N m, 6000 rpm = 628.3 rad/s, friction) starts
+      with a null-space bias momentum (±565.5 rad/s, 90 % of the limit, no net body momentum).
+      The yaw inertia is 1264 kg m² and the wheels' body torque about z at most
+      4 × 0.25 / √3 = 0.577 N m, so the minimum-time bang-bang slew takes T = 2 √(Iθ/τ) =
+      68–83 s with a peak momentum τT/2 = 19.5–23.9 N m s, i.e. 8.5–10.4 N m s (169–207 rad/s)
+      on every wheel, while two of them have 3.1 N m s (62.8 rad/s) left before their limit: a
+      naive bang-bang (all four wheels at full torque) stops those two after 12.6 s.  Managing
+      the null-space momentum (or any other use of the wheels' redundancy) is part of the task.
 
     The default spacecraft is a 400 kg hub (inertia 200 kg m², radius 1 m) with two 10 m
-    Kane–Ryan–Banerjee beams as wings along ±x (yaw inertia ≈ 1270 kg m², first free-free modes
+    Kane–Ryan–Banerjee beams as wings along ±x (yaw inertia ≈ 1264 kg m², first free-free modes
     0.6 Hz and 1.3 Hz, 16 elastic coordinates); presets ``kane`` and ``two_arrays_antenna`` and
     any YAML file can replace it.  Control step ``dt`` = 0.05 s (20 Hz), fourth-order
     exponential integrator.
@@ -78,6 +88,14 @@ class FlexSatEnv(DesignAPI, gym.Env):
     | 0   | torque about body x      | -1  | 1   | N m (× max_torque[0])     |
     | 1   | torque about body y      | -1  | 1   | N m (× max_torque[1])     |
     | 2   | torque about body z      | -1  | 1   | N m (× max_torque[2])     |
+
+    With ``actuator={"kind": "reaction_wheels"}`` the action is ``Box(-1, 1, (4,), float32)``:
+    the motor torque commands of the four pyramid wheels (rw1..rw4, spin axes at azimuths
+    45°, 135°, 225°, 315°, 54.7° from body z), as fractions of the wheels' torque limit
+    (0.25 N m); the same delay, lag and rate limit act on each wheel's command
+    (``max_torque`` and ``saturation`` stay at their defaults: the wheel limit scales and
+    saturates).  A wheel at its speed limit takes no command that would speed it up further
+    (Eq. W2 of the dynamics).  ``actuator.kind: thrusters`` is not available yet.
 
     ## Observation Space
 
@@ -98,6 +116,10 @@ class FlexSatEnv(DesignAPI, gym.Env):
     layout ``[R (m), e (rad), V (m/s), omega (rad/s), eta (m), eta_dot (m/s)]`` (12 + 2N values,
     unscaled) is appended (for full-state control); it is never observed otherwise, but is
     always in ``info["state"]``.  ``sensors={"noise": False}`` switches all noise off.
+    With reaction wheels the previous action has one entry per wheel and a ``wheel_speed``
+    channel follows it: tachometer speeds of the rotors relative to the hub [rad/s], scale
+    ``sensors.wheel_speed_scale`` (628.3), white noise ``sensors.wheel_speed_noise_std``
+    (0.1 rad/s).
 
     ## Rewards
 
@@ -107,7 +129,8 @@ class FlexSatEnv(DesignAPI, gym.Env):
     * ``pointing = -w_p |e| / e_ref`` [w_p = 0.1, e_ref = 1 deg]; e = rotvec(q_target* ⊗ q);
     * ``vibration = -w_v E_el / E_ref`` [w_v = 0.1, E_ref = 0.01 J], E_el = ½ η̇ᵀM η̇ + ½ ηᵀK η
       (``reward.vibration: strain`` uses the mean squared gauge strain / (1e-5)² instead);
-    * ``effort = -w_u mean((τ / τ_max)²)`` [w_u = 0.01], τ the applied torque;
+    * ``effort = -w_u mean((τ / τ_max)²)`` [w_u = 0.01], τ the applied torque (with reaction
+      wheels: the wheels' applied motor commands over their torque limit, mean over the wheels);
     * ``action_rate = -w_r mean((a - a_prev)²)`` [w_r = 0, off];
     * ``settle = +b`` while |e| < 0.1°, |ω| < 1e-3 rad/s and E_el < 1e-4 J [b = 0, off];
     * ``termination = -100`` on a terminating step.
@@ -120,6 +143,9 @@ class FlexSatEnv(DesignAPI, gym.Env):
       rest), scaled to an elastic energy uniform in [0.005, 0.05] J (tip deflections of a few
       cm); hub velocity and rate make the total momentum zero.
     * ``FlexSat-Slew-v0`` — rest, undeformed, at the identity; target = rotation by U(2°, 10°)
+      (random sign) about body z.
+    * ``FlexSat-WheelSlew-v0`` — rest, undeformed, at the identity, wheels at
+      (565.5, −565.5, 565.5, −565.5) rad/s relative to the hub; target = rotation by U(30°, 45°)
       (random sign) about body z.
     * ``FlexSat-Disturbance-v0`` — rest, undeformed, at the (identity) target; bias torque
       N(0, 0.05²) N m per axis, white torque noise N(0, 0.05²) N m, impulses of 0.05–0.3 N m s
@@ -143,14 +169,17 @@ class FlexSatEnv(DesignAPI, gym.Env):
       is kept and the reward stays finite; ``info["fastest_rate"]`` is ``|omega|`` [rad/s]).
       ``info["reason_detail"]`` explains.  ``info["reason"]`` is ``""`` otherwise.
     * Truncation: by the ``TimeLimit`` wrapper, at the id's ``max_episode_steps``.
-    * ``reward_threshold`` (default settings): about the mean return of the classical
-      full-state LQR baseline, rounded towards easier.
+    * ``reward_threshold`` (default settings): about the mean return of a classical baseline
+      (the full-state LQR; with reaction wheels the best one, see below), rounded towards
+      easier.
     * ``FlexSat-Vibration-v0`` — 600 steps (30 s); ``reward_threshold`` -10 (LQR -6.2, zero
       torque -33).
     * ``FlexSat-Slew-v0`` — 1000 steps (50 s); ``reward_threshold`` -120 (LQR -98, zero torque
       -435).
     * ``FlexSat-Disturbance-v0`` — 600 steps (30 s); ``reward_threshold`` -5 (LQR -4.2, zero
       torque -107).
+    * ``FlexSat-WheelSlew-v0`` — 2000 steps (100 s); ``reward_threshold`` -3500 (shaped
+      slew with wheel allocation -3458, PD -3883, zero torque -7479).
 
     ## Info
 
@@ -158,7 +187,11 @@ class FlexSatEnv(DesignAPI, gym.Env):
     ``target_attitude`` (quaternion), ``torque`` (applied, [N m]), ``disturbance_torque``
     [N m], ``elastic_energy`` [J], ``strain`` (true gauge strains [m/m]), ``time`` [s],
     ``model_index``; after a step also ``fastest_rate`` (``|omega|`` of the stepped state
-    [rad/s]); after reset also ``physics`` (the parameters of this episode's model).
+    [rad/s]); after reset also ``physics`` (the parameters of this episode's model).  With
+    reaction wheels ``torque`` holds the applied wheel commands [N m], and a step adds
+    ``wheel_speed`` (true rotor speeds relative to the hub [rad/s]), ``wheel_momentum`` (axial
+    momenta [N m s]) and ``wheel_clipped`` (how many wheels the speed limit stops from taking
+    their command).
     ``info_format="flat"`` gives the same content as numbers only, without nesting
     (``reward_<term>``, ``physics_<field>``, ``reason_code``; :mod:`flexsat_gym.envs.info_format`),
     the layout TorchRL's ``GymEnv(id, num_envs=N)`` can read.
@@ -173,7 +206,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
     | ``spacecraft``    | ``"default"``    | preset name, YAML path or mapping                 |
     | ``task``          | the id's task    | task name or mapping (``kind`` + task settings)   |
     | ``sensors``       | see above        | mapping of :class:`SensorConfig` fields           |
-    | ``actuator``      | 1 N m, ideal     | mapping of :class:`ActuatorConfig` fields         |
+    | ``actuator``      | 1 N m, ideal     | mapping of :class:`ActuatorConfig` fields (``kind``) |
     | ``reward``        | see above        | mapping of :class:`RewardConfig` fields           |
     | ``randomization`` | off              | mapping of :class:`RandomizationConfig` fields    |
     | ``dt``            | 0.05             | control step [s]                                  |

@@ -51,7 +51,7 @@ def test_reward_terms_sum_to_reward(env_id):
     assert set(info["reward_terms"]) == set(REWARD_TERMS)
     rng = np.random.default_rng(0)
     for _ in range(30):
-        _, r, term, trunc, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        _, r, term, trunc, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
         assert set(info["reward_terms"]) == set(REWARD_TERMS)
         assert r == pytest.approx(sum(info["reward_terms"].values()), rel=1e-12, abs=1e-15)
         assert r <= 0.1 + 1e-12

@@ -9,9 +9,10 @@ import pytest
 
 import flexsat_gym  # noqa: F401  (registers the ids)
 from flexsat_gym.control import make_baseline
-from flexsat_gym.control.allocation import WheelAllocation, body_torque_capacity
+from flexsat_gym.control.allocation import WheelAllocation
 from flexsat_gym.dynamics import pyramid_wheels
 from flexsat_gym.envs import ConfigError, FlexSatEnv, FlexSatVectorEnv, load_config
+from flexsat_gym.envs.actuator import body_torque_capacity
 
 ID = "FlexSat-WheelSlew-v0"
 QUIET = {"noise": False}
@@ -60,7 +61,20 @@ def test_tachometer_reads_the_wheel_speed_and_commands_drive_the_wheels():
     w = pyramid_wheels()[0]
     expect = cmd * w.max_torque * 10 * env.config.dt / w.inertia       # rad/s from rest
     np.testing.assert_allclose(true, expect, rtol=0, atol=0.02 * np.abs(expect).max())
-    np.testing.assert_allclose(info["torque"], cmd * w.max_torque, rtol=1e-7)
+    np.testing.assert_allclose(info["wheel_torque"], cmd * w.max_torque, rtol=1e-7)
+    axes = np.array([wh.axis for wh in pyramid_wheels()])
+    np.testing.assert_allclose(info["torque"], -(cmd * w.max_torque) @ axes, rtol=1e-7,
+                               atol=1e-12)
+
+
+def test_body_torque_capacity_and_render():
+    """Each pyramid axis has |a_c| = 1/sqrt(3) on every body axis: 4 x 0.25 / sqrt(3) N m."""
+    env = _wheel_env(render_mode="rgb_array")
+    np.testing.assert_allclose(env.body_max_torque, 1.0 / np.sqrt(3.0), rtol=1e-12)
+    np.testing.assert_array_equal(env.max_torque, 0.25)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 0
 
 
 def test_the_lag_applies_to_the_wheel_commands():
@@ -68,7 +82,7 @@ def test_the_lag_applies_to_the_wheel_commands():
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.ones(4, np.float32))
     alpha = 1.0 - np.exp(-env.config.dt / 0.5)
-    np.testing.assert_allclose(info["torque"], alpha * 0.25, rtol=1e-12)
+    np.testing.assert_allclose(info["wheel_torque"], alpha * 0.25, rtol=1e-12)
 
 
 def test_speed_limit_stops_the_wheels_and_is_counted():
@@ -150,3 +164,15 @@ def test_baselines_drive_a_wheel_env(name):
             done = te or tr
         errs[who] = float(np.linalg.norm(info["attitude_error"]))
     assert errs[name] < errs["zero"] - np.radians(0.5)
+
+
+def test_wheel_info_keys_after_reset_and_step_in_both_layouts():
+    for fmt in ("nested", "flat"):
+        env = gym.make(ID, info_format=fmt)
+        _, i0 = env.reset(seed=0)
+        _, _, _, _, i1 = env.step(np.zeros(4, np.float32))
+        for k in ("wheel_torque", "wheel_speed", "wheel_momentum", "wheel_clipped"):
+            assert k in i0 and k in i1, (fmt, k)
+        if fmt == "flat":
+            assert set(i0) == set(i1)
+        np.testing.assert_allclose(i0["wheel_speed"], [565.5, -565.5, 565.5, -565.5], rtol=1e-12)

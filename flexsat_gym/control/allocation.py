@@ -25,14 +25,7 @@ import numpy as np
 
 from .controller import base_env, physical
 
-__all__ = ["WheelAllocation", "WheelAllocatedController", "body_torque_capacity"]
-
-
-def body_torque_capacity(axes: np.ndarray, max_torque: np.ndarray) -> np.ndarray:
-    """The largest body torque [N m] about each body axis (3,) that wheels with spin ``axes``
-    (n_wheels, 3) and torque limits ``max_torque`` (n_wheels,) [N m] can exert:
-    ``sum_i |a_i,c| max_torque_i``."""
-    return np.abs(np.asarray(axes, float)).T @ np.asarray(max_torque, float)
+__all__ = ["WheelAllocation", "WheelAllocatedController"]
 
 
 @dataclass(frozen=True)
@@ -123,7 +116,7 @@ def _fit(add: np.ndarray, base: np.ndarray, lim: np.ndarray) -> np.ndarray:
 
 class _BodyTorqueView:
     """The env as the body-torque baselines see it: everything of the env, but ``max_torque``
-    is the wheels' body-torque capacity per axis (:func:`body_torque_capacity`) and the
+    is the wheels' body-torque capacity per axis (the env's ``body_max_torque``) and the
     observation layout has no ``previous_action`` channel (that holds wheel commands)."""
 
     def __init__(self, env, capacity: np.ndarray) -> None:
@@ -157,7 +150,7 @@ class WheelAllocatedController:
         wa = model.wheel_arrays
         self.wheels = wa
         self.allocation = WheelAllocation(wa.axes, wa.max_torque, null_gain, null_share)
-        self.inner = make(_BodyTorqueView(base, body_torque_capacity(wa.axes, wa.max_torque)))
+        self.inner = make(_BodyTorqueView(base, base.body_max_torque))
         self.name = self.inner.name
         self.layout = base.observation_layout()
         if "gyro" not in self.layout:

@@ -8,7 +8,14 @@ import numpy as np
 from . import step_kernels
 from .config import ActuatorConfig
 
-__all__ = ["Actuator", "validate_action"]
+__all__ = ["Actuator", "validate_action", "body_torque_capacity"]
+
+
+def body_torque_capacity(axes: np.ndarray, max_torque: np.ndarray) -> np.ndarray:
+    """The largest body torque [N m] about each body axis (3,) that reaction wheels with spin
+    ``axes`` (n_wheels, 3) and torque limits ``max_torque`` (n_wheels,) [N m] can exert (their
+    torque on the hub is ``-A^T h_dot``, Eq. 15b'): ``sum_i |a_i,c| max_torque_i``."""
+    return np.abs(np.asarray(axes, float)).T @ np.asarray(max_torque, float)
 
 
 def validate_action(action, shape: tuple[int, ...]) -> np.ndarray:
@@ -43,10 +50,12 @@ def _kind(a: np.ndarray) -> str:
 class Actuator:
     """Maps actions (B, n) in [-1, 1] to the applied commands (B, n), with state: body torques
     [N m] (n = 3), or with ``wheel_limit`` (the reaction wheels' torque limits (n_wheels,)
-    [N m]) the wheels' motor torque commands, scaled and saturated by those limits."""
+    [N m]; ``wheel_axes`` (n_wheels, 3) their spin axes) the wheels' motor torque commands,
+    scaled and saturated by those limits."""
 
     def __init__(self, cfg: ActuatorConfig, dt: float, num_envs: int,
-                 wheel_limit: np.ndarray | None = None) -> None:
+                 wheel_limit: np.ndarray | None = None,
+                 wheel_axes: np.ndarray | None = None) -> None:
         self.cfg = cfg
         if wheel_limit is None:
             self.max_torque = np.asarray(cfg.max_torque, dtype=np.float64)
@@ -57,6 +66,9 @@ class Actuator:
             self.sat = self.max_torque
         n = self.max_torque.shape[0]
         self.n = n
+        #: the largest body torque about each body axis [N m] (3,)
+        self.body_max_torque = self.max_torque if wheel_axes is None else \
+            body_torque_capacity(wheel_axes, self.max_torque)
         tc = cfg.lag_time_constant
         self.alpha = 1.0 - np.exp(-dt / tc) if tc > 0 else 1.0
         self.max_delta = None if cfg.rate_limit is None else cfg.rate_limit * dt

@@ -122,21 +122,8 @@ class FlexSatCore:
         sc = cfg.sensors
         self._use = {n: (n in self.layout) for n in ("gyro", "attitude", "strain",
                                                      "previous_action", "true_state")}
-        # per-step random numbers: [gyro noise (3), bias walk (3), attitude noise (3),
-        # strain noise (n_strain), wheel tachometer noise (n_wheels), task normals] and
-        # [task uniforms]
-        o = 0
-        self._rn: dict[str, slice] = {}
-        if sc.noise:
-            for name, n, used in (("gyro", 3, self._use["gyro"]), ("bias", 3, self._use["gyro"]),
-                                  ("attitude", 3, self._use["attitude"]),
-                                  ("strain", self.layout.n_strain, self._use["strain"]),
-                                  ("wheel_speed", m.n_wheels, m.n_wheels > 0)):
-                if used:
-                    self._rn[name] = slice(o, o + n)
-                    o += n
-        self._rn["task"] = slice(o, o + self.task.n_normal)
-        self.n_normal = o + self.task.n_normal
+        self._rn = self._noise_columns(sc.noise, m.n_wheels)
+        self.n_normal = self._rn["task"].stop
         self.n_uniform = self.task.n_uniform
         # packed parameters of the compiled sensors, divergence check and reward terms
         self._P, self._I = step_kernels.pack(cfg, self.layout, m, self._rn, MAX_ROTATION_PER_STEP)
@@ -146,8 +133,9 @@ class FlexSatCore:
         self.q_target = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (B, 1))
         self._Lt = np.tile(np.eye(4), (B, 1, 1))       # left product by q_target*
         self.gyro_bias = np.zeros((B, 3))
-        self.actuator = Actuator(cfg.actuator, cfg.dt, B,
-                                 m.wheel_arrays.max_torque if m.n_wheels else None)
+        wa = m.wheel_arrays
+        self.actuator = Actuator(cfg.actuator, cfg.dt, B, wa.max_torque if m.n_wheels else None,
+                                 wa.axes if m.n_wheels else None)
         #: the action width: 3 body axes, or one command per reaction wheel
         self.n_action = self.actuator.n
         self.prev_action = np.zeros((B, self.n_action))
@@ -160,6 +148,23 @@ class FlexSatCore:
         self._all = np.arange(B)
         self._active_all = np.ones(B, dtype=np.bool_)
         self._no_reason = np.full(B, "", dtype=object)
+
+    def _noise_columns(self, noise: bool, n_wheels: int) -> dict[str, slice]:
+        """The columns of the per-step random numbers: [gyro noise (3), bias walk (3), attitude
+        noise (3), strain noise (n_strain), wheel tachometer noise (n_wheels), task normals]
+        (the sensor noises only with ``noise`` on and the channel observed)."""
+        o = 0
+        rn: dict[str, slice] = {}
+        if noise:
+            for name, n, used in (("gyro", 3, self._use["gyro"]), ("bias", 3, self._use["gyro"]),
+                                  ("attitude", 3, self._use["attitude"]),
+                                  ("strain", self.layout.n_strain, self._use["strain"]),
+                                  ("wheel_speed", n_wheels, n_wheels > 0)):
+                if used:
+                    rn[name] = slice(o, o + n)
+                    o += n
+        rn["task"] = slice(o, o + self.task.n_normal)
+        return rn
 
     @property
     def noise_columns(self) -> dict[str, slice]:
@@ -435,12 +440,9 @@ class FlexSatCore:
             rn, ru = full_n, full_u
         tq = self.actuator.apply(action)
         dist = self.task.disturbance(rn[:, self._rn["task"]], ru, self.dist_bias, self.dt)
-        wheels = tq if self.wheels else None
-        body = np.zeros((B, 3)) if wheels is not None else tq
-        total = body if dist is None else body + dist
         x = self.x
         groups = self.groups()
-        xn = self._step_models(groups, x, total, wheels)
+        xn = self._step_models(groups, x, tq, dist)
         prev, self.prev_action = self.prev_action, action.copy()
         obs = np.empty((B, self.layout.size), dtype=np.float32)
         err, strain = np.empty((B, 3)), np.empty((B, self.layout.n_strain))
@@ -471,17 +473,18 @@ class FlexSatCore:
         info = self._info(self._all, {"err": err, "energy": energy, "strain": strain},
                           dist if dist is not None else np.zeros((B, 3)), terms, reason)
         info["fastest_rate"] = fastest
-        if self.wheels:
-            self._wheel_info(info, tq)
         if detail:
             info["reason_detail"] = detail
         return obs, reward, terminated, info
 
-    def _step_models(self, groups, x: np.ndarray, total: np.ndarray,
-                     wheels: np.ndarray | None = None) -> np.ndarray:
-        """The states after one control step under the body torques ``total`` (B, 3) [N m]
-        and the reaction-wheel commands ``wheels`` (B, n_wheels) [N m] (None: no wheels):
-        ``model.step`` of each model group."""
+    def _step_models(self, groups, x: np.ndarray, command: np.ndarray,
+                     dist: np.ndarray | None) -> np.ndarray:
+        """The states after one control step under the actuator's ``command`` (B, n) [N m]
+        (body torques, or reaction-wheel commands) plus the disturbance torques ``dist`` (B, 3)
+        [N m] (None: none): ``model.step`` of each model group."""
+        wheels = command if self.wheels else None
+        total = command if wheels is None else np.zeros((x.shape[0], 3))
+        total = total if dist is None else total + dist
         if len(groups) == 1:
             return self._step_group(self._entries[groups[0][0]], x, total, wheels)
         xn = np.empty_like(x)
@@ -490,21 +493,28 @@ class FlexSatCore:
                                      None if wheels is None else wheels[g])
         return xn
 
-    def _wheel_info(self, info: dict, command: np.ndarray) -> None:
-        """``info`` entries of the reaction wheels after a step: ``wheel_speed`` (B, n_wheels)
-        true rotor speeds relative to the hub [rad/s] (Eq. W1), ``wheel_momentum`` (B, n_wheels)
-        [N m s], and ``wheel_clipped`` (B,) int: how many wheels the speed limit stops from
-        taking their command (at ``|Omega| >= max_speed`` a command that would speed the rotor
-        up further is cut to zero, Eq. W2)."""
+    def body_torque(self, command: np.ndarray) -> np.ndarray:
+        """The body torque [N m] (B, 3) of the actuator's applied ``command`` (B, n): the
+        command itself, or with reaction wheels the motor torques' reaction on the hub
+        ``-A^T tau_w`` (Eq. 15b' without friction and the gyroscopic ``omega x (A h)``)."""
+        if not self.wheels:
+            return command
+        return -(command @ self.model.wheel_arrays.axes)
+
+    def _wheel_info(self, x: np.ndarray, command: np.ndarray) -> dict:
+        """``info`` entries of the reaction wheels in states ``x`` (B, nx) under the applied
+        motor commands ``command`` (B, n_wheels) [N m] (also ``wheel_torque``):
+        ``wheel_speed`` (B, n_wheels) true rotor speeds relative to the hub [rad/s] (Eq. W1),
+        ``wheel_momentum`` (B, n_wheels) [N m s], and ``wheel_clipped`` (B,) int: how many wheels
+        the speed limit stops from taking their command (at ``|Omega| >= max_speed`` a command
+        that would speed the rotor up further is cut to zero, Eq. W2)."""
         m = self.model
-        om = m.wheel_speeds(self.x)
+        om = m.wheel_speeds(x)
         lim = m.wheel_arrays.max_speed
         blocked = ((om >= lim) & (command > 0)) | ((om <= -lim) & (command < 0))
-        info["wheel_speed"] = om
-        info["wheel_momentum"] = self.x[:, m.sl_wheels].copy()
-        info["wheel_clipped"] = blocked.sum(axis=1)
+        return {"wheel_torque": command.copy(), "wheel_speed": om,
+                "wheel_momentum": x[:, m.sl_wheels].copy(), "wheel_clipped": blocked.sum(axis=1)}
 
-    # ----------------------------------------------------------------- divergence
     @staticmethod
     def _step_group(entry: _ModelEntry, x: np.ndarray, u: np.ndarray,
                     w: np.ndarray | None = None) -> np.ndarray:
@@ -598,19 +608,22 @@ class FlexSatCore:
         else:
             def rows(a):
                 return a[idx]                          # (fancy indexing copies)
-        return {
+        out = {
             "state": rows(self.x),
             "reward_terms": terms,
             "reason": reason,
             "attitude_error": meas["err"],
             "target_attitude": rows(self.q_target),
-            "torque": rows(self.actuator.torque),
+            "torque": self.body_torque(rows(self.actuator.torque)),
             "disturbance_torque": dist,
             "elastic_energy": meas["energy"],
             "strain": meas["strain"],
             "time": rows(self.steps) * self.dt,
             "model_index": rows(self.model_idx),
         }
+        if self.wheels:
+            out.update(self._wheel_info(rows(self.x), rows(self.actuator.torque)))
+        return out
 
 
 class DesignAPI:
@@ -634,8 +647,14 @@ class DesignAPI:
 
     @property
     def max_torque(self) -> np.ndarray:
-        """Per-axis torque [N m] of action +1."""
+        """Per-axis torque [N m] of action +1 (with reaction wheels: per wheel)."""
         return self.core.actuator.max_torque.copy()
+
+    @property
+    def body_max_torque(self) -> np.ndarray:
+        """The largest body torque [N m] about each body axis (3,): ``max_torque``, or with
+        reaction wheels what the wheels can exert together."""
+        return self.core.actuator.body_max_torque.copy()
 
     @property
     def nominal_model(self) -> HybridModel:

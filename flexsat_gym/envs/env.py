@@ -188,8 +188,9 @@ class FlexSatEnv(DesignAPI, gym.Env):
     [N m], ``elastic_energy`` [J], ``strain`` (true gauge strains [m/m]), ``time`` [s],
     ``model_index``; after a step also ``fastest_rate`` (``|omega|`` of the stepped state
     [rad/s]); after reset also ``physics`` (the parameters of this episode's model).  With
-    reaction wheels ``torque`` holds the applied wheel commands [N m], and a step adds
-    ``wheel_speed`` (true rotor speeds relative to the hub [rad/s]), ``wheel_momentum`` (axial
+    reaction wheels ``torque`` is the body torque of the applied wheel commands, ``-A^T tau_w``
+    [N m] (friction and the gyroscopic term left out), and a step adds ``wheel_torque`` (the
+    applied motor commands [N m]), ``wheel_speed`` (true rotor speeds relative to the hub [rad/s]), ``wheel_momentum`` (axial
     momenta [N m s]) and ``wheel_clipped`` (how many wheels the speed limit stops from taking
     their command).
     ``info_format="flat"`` gives the same content as numbers only, without nesting
@@ -305,7 +306,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
                 self._frames = FrameRenderer(strain_limit=self.config.reward.max_strain)
             return self._frames.render(self.model, self.core.x[0], self.core.q_target[0],
                                        t=float(self.core.steps[0]) * self.config.dt,
-                                       max_torque=self.core.actuator.max_torque)
+                                       max_torque=self.core.actuator.body_max_torque)
         return None
 
     def close(self) -> None:

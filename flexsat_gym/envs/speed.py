@@ -11,6 +11,8 @@ Rows (``FlexSat-<task>-v0``, default the Vibration task):
   stable-baselines3/torch are not installed);
 * the native vector env at N = 1024 (``gym.make_vec(..., vectorization_mode="vector_entry_point")``,
   total env-steps/s, presampled actions) against gymnasium's ``CartPoleVectorEnv``;
+* with ``--wheels``: the single env and the native vector env with reaction wheels
+  (``actuator.kind: reaction_wheels``) against the same id with body torque;
 
 then the first-ever JIT compile time of the physics and the env kernels (a subprocess with an
 empty numba cache) and a fresh process's latency to its first ``env.step`` with a warm cache (from
@@ -26,6 +28,7 @@ Usage::
 
     python -m flexsat_gym.envs.speed [--task vibration] [--seconds 1.0] [--sizes 1024]
                                      [--ppo-steps 4096] [--rounds 3] [--no-ppo] [--no-startup]
+                                     [--wheels]
 """
 
 from __future__ import annotations
@@ -177,10 +180,11 @@ def _paired(flexsat, peer, rounds: int) -> tuple[float, float, float]:
 
 
 def run(task: str = "vibration", seconds: float = 1.0, sizes=(1024,), ppo_steps: int = 4096,
-        ppo: bool = True, rounds: int = 3) -> list[tuple]:
+        ppo: bool = True, rounds: int = 3, wheels: bool = False) -> list[tuple]:
     """The benchmark rows ``(what, flexsat rate, peer, peer rate, ratio)``.  The single-env and
     PPO rows (one thread each) are rates per second of process CPU time, ``rounds`` alternating
-    pairs (medians); the vector rows are wall-clock rates (they use both cores)."""
+    pairs (medians); the vector rows are wall-clock rates (they use both cores).  ``wheels``:
+    also the rows of :func:`wheel_rows`."""
     import gymnasium as gym
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
@@ -212,6 +216,27 @@ def run(task: str = "vibration", seconds: float = 1.0, sizes=(1024,), ppo_steps:
                          n, seconds)
         c = bench_vector(lambda k: CartPoleVectorEnv(num_envs=k), n, seconds)
         rows.append((f"native vector env, N = {n} [env-steps/s]", f, "CartPoleVectorEnv", c, f / c))
+    return rows + (wheel_rows(env_id, seconds, sizes, rounds) if wheels else [])
+
+
+def wheel_rows(env_id: str, seconds: float, sizes, rounds: int) -> list[tuple]:
+    """The id with reaction wheels (``actuator.kind: reaction_wheels``, four wheels) against
+    the same id with body torque: the single env (presampled actions, CPU time, ``rounds``
+    alternating pairs) and the native vector env at each of ``sizes`` (wall clock)."""
+    import gymnasium as gym
+
+    rw = {"actuator": {"kind": "reaction_wheels"}}
+    f, p, q = _paired(lambda: bench_single(env_id, seconds, inline=False, **rw),
+                      lambda: bench_single(env_id, seconds, inline=False), rounds)
+    rows = [("single env with reaction wheels, actions presampled [steps per CPU s]", f,
+             "body torque", p, q)]
+    for n in sizes:
+        f = bench_vector(lambda k: gym.make_vec(env_id, num_envs=k, vectorization_mode="vector_entry_point",
+                                                **rw), n, seconds)
+        c = bench_vector(lambda k: gym.make_vec(env_id, num_envs=k,
+                                                vectorization_mode="vector_entry_point"), n, seconds)
+        rows.append((f"native vector env with reaction wheels, N = {n} [env-steps/s]", f,
+                     "body torque", c, f / c))
     return rows
 
 
@@ -264,6 +289,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="alternating flexsat/peer pairs per one-thread row; the table shows "
                          "medians (default 3)")
     ap.add_argument("--no-ppo", action="store_true", help="skip the SB3 PPO row")
+    ap.add_argument("--wheels", action="store_true",
+                    help="also time the task with reaction wheels against body torque")
     ap.add_argument("--no-startup", action="store_true",
                     help="skip the compile-time and first-step subprocess measurements")
     a = ap.parse_args(argv)
@@ -278,7 +305,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark (ValueError for bad arguments, before anything runs)."""
     a = parse_args(argv)
-    rows = run(a.task, a.seconds, tuple(a.sizes), a.ppo_steps, not a.no_ppo, a.rounds)
+    rows = run(a.task, a.seconds, tuple(a.sizes), a.ppo_steps, not a.no_ppo, a.rounds, a.wheels)
     startup = None if a.no_startup else startup_times(f"FlexSat-{a.task.capitalize()}-v0")
     print(format_table(rows, f"FlexSat-{a.task.capitalize()}-v0", startup))
     return 0

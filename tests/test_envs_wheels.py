@@ -62,6 +62,8 @@ def test_tachometer_reads_the_wheel_speed_and_commands_drive_the_wheels():
     expect = cmd * w.max_torque * 10 * env.config.dt / w.inertia       # rad/s from rest
     np.testing.assert_allclose(true, expect, rtol=0, atol=0.02 * np.abs(expect).max())
     np.testing.assert_allclose(info["wheel_torque"], cmd * w.max_torque, rtol=1e-7)
+    effort = -env.config.reward.effort_weight * np.mean(cmd.astype(float) ** 2)
+    assert info["reward_terms"]["effort"] == pytest.approx(effort, rel=1e-12)
     axes = np.array([wh.axis for wh in pyramid_wheels()])
     np.testing.assert_allclose(info["torque"], -(cmd * w.max_torque) @ axes, rtol=1e-7,
                                atol=1e-12)

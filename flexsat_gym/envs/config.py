@@ -439,7 +439,9 @@ class SensorConfig:
 # --------------------------------------------------------------------------- actuator
 @dataclass(frozen=True)
 class ActuatorConfig:
-    """Body-axis hub torque.  ``action in [-1, 1]³`` (clipped) times ``max_torque`` is the command;
+    """The actuator (``kind``): body-axis hub torque by default, ``action in [-1, 1]³`` (clipped)
+    times ``max_torque`` is the command (with reaction wheels: one entry per wheel, times the
+    wheel's torque limit);
     then, in this order: ``delay_steps`` pure delay, first-order lag with ``lag_time_constant``
     (0 = none), ``rate_limit`` [N m/s] (``null`` = none), saturation at ``saturation`` [N m]
     (``null`` = ``max_torque``).  The result is held constant over the control step."""
@@ -494,6 +496,8 @@ class RewardConfig:
         vibration   = -vibration_weight * E_el / energy_scale          ("modal_energy", [J])
                     = -vibration_weight * mean(eps²) / strain_scale²   ("strain", gauges, [m/m])
         effort      = -effort_weight * mean((tau / max_torque)²)       tau: applied torque
+                      (reaction wheels: the applied wheel commands over the wheels' limit,
+                      mean over the wheels)
         action_rate = -action_rate_weight * mean((a - a_prev)²)
         settle      = +settle_bonus  while |e| < settle_angle, |omega| < settle_rate and
                       E_el < settle_energy

@@ -28,7 +28,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from flexsat_gym.dynamics import HybridModel, kernels
+from flexsat_gym.dynamics import HybridModel, kernels, pyramid_wheels
 from flexsat_gym.dynamics.integrators import SimulationDivergedError, describe_component
 from flexsat_gym.dynamics.rotations import quat_multiply
 from flexsat_gym.util.progress import CompileNotice
@@ -101,6 +101,8 @@ class FlexSatCore:
         self.B = B = int(num_envs)
         self.dt = cfg.dt
         self.task = make_task(cfg.task)
+        #: the reaction wheels added to the spacecraft (actuator.kind "reaction_wheels")
+        self.wheels = pyramid_wheels() if cfg.actuator.kind == "reaction_wheels" else ()
         self._entries: list[_ModelEntry] = []
         self._param_rows = np.zeros((0, len(PHYSICS_KEYS)))   # entry -> params, for params_batch
         self._keys: dict[tuple, int] = {}
@@ -120,19 +122,8 @@ class FlexSatCore:
         sc = cfg.sensors
         self._use = {n: (n in self.layout) for n in ("gyro", "attitude", "strain",
                                                      "previous_action", "true_state")}
-        # per-step random numbers: [gyro noise (3), bias walk (3), attitude noise (3),
-        # strain noise (n_strain), task normals] and [task uniforms]
-        o = 0
-        self._rn: dict[str, slice] = {}
-        if sc.noise:
-            for name, n, used in (("gyro", 3, self._use["gyro"]), ("bias", 3, self._use["gyro"]),
-                                  ("attitude", 3, self._use["attitude"]),
-                                  ("strain", self.layout.n_strain, self._use["strain"])):
-                if used:
-                    self._rn[name] = slice(o, o + n)
-                    o += n
-        self._rn["task"] = slice(o, o + self.task.n_normal)
-        self.n_normal = o + self.task.n_normal
+        self._rn = self._noise_columns(sc.noise, m.n_wheels)
+        self.n_normal = self._rn["task"].stop
         self.n_uniform = self.task.n_uniform
         # packed parameters of the compiled sensors, divergence check and reward terms
         self._P, self._I = step_kernels.pack(cfg, self.layout, m, self._rn, MAX_ROTATION_PER_STEP)
@@ -142,10 +133,14 @@ class FlexSatCore:
         self.q_target = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (B, 1))
         self._Lt = np.tile(np.eye(4), (B, 1, 1))       # left product by q_target*
         self.gyro_bias = np.zeros((B, 3))
-        self.prev_action = np.zeros((B, 3))
+        wa = m.wheel_arrays
+        self.actuator = Actuator(cfg.actuator, cfg.dt, B, wa.max_torque if m.n_wheels else None,
+                                 wa.axes if m.n_wheels else None)
+        #: the action width: 3 body axes, or one command per reaction wheel
+        self.n_action = self.actuator.n
+        self.prev_action = np.zeros((B, self.n_action))
         self.dist_bias = np.zeros((B, 3))
         self.steps = np.zeros(B, dtype=np.int64)
-        self.actuator = Actuator(cfg.actuator, cfg.dt, B)
         self._blockN = np.zeros((B, NOISE_BLOCK, self.n_normal))
         self._blockU = np.zeros((B, NOISE_BLOCK, self.n_uniform))
         self._ptr = np.full(B, NOISE_BLOCK, dtype=np.intp)
@@ -153,6 +148,23 @@ class FlexSatCore:
         self._all = np.arange(B)
         self._active_all = np.ones(B, dtype=np.bool_)
         self._no_reason = np.full(B, "", dtype=object)
+
+    def _noise_columns(self, noise: bool, n_wheels: int) -> dict[str, slice]:
+        """The columns of the per-step random numbers: [gyro noise (3), bias walk (3), attitude
+        noise (3), strain noise (n_strain), wheel tachometer noise (n_wheels), task normals]
+        (the sensor noises only with ``noise`` on and the channel observed)."""
+        o = 0
+        rn: dict[str, slice] = {}
+        if noise:
+            for name, n, used in (("gyro", 3, self._use["gyro"]), ("bias", 3, self._use["gyro"]),
+                                  ("attitude", 3, self._use["attitude"]),
+                                  ("strain", self.layout.n_strain, self._use["strain"]),
+                                  ("wheel_speed", n_wheels, n_wheels > 0)):
+                if used:
+                    rn[name] = slice(o, o + n)
+                    o += n
+        rn["task"] = slice(o, o + self.task.n_normal)
+        return rn
 
     @property
     def noise_columns(self) -> dict[str, slice]:
@@ -201,14 +213,15 @@ class FlexSatCore:
         if key not in self._keys:
             cfg = self.cfg
             shared = (cfg.spacecraft, key, cfg.geometric_stiffening, cfg.dt,
-                      cfg.sensors.strain_stations, cfg.integrator)
+                      cfg.sensors.strain_stations, cfg.integrator, cfg.actuator.kind)
             entry = _SHARED_MODELS.get(shared)
             if entry is None:
                 try:   # finite scales can still overflow the beam data (e.g. 1e304 x stiffness)
                     sc = cfg.spacecraft.to_spacecraft(
                         stiffness_scale=full["bending_stiffness_scale"],
                         mass_scale=full["mass_per_length_scale"],
-                        inertia_scale=full["hub_inertia_scale"], damping_ratio=full["damping_ratio"])
+                        inertia_scale=full["hub_inertia_scale"], damping_ratio=full["damping_ratio"],
+                        wheels=self.wheels)
                     model = HybridModel(sc, geometric_stiffening=cfg.geometric_stiffening, dt=cfg.dt)
                     if full["damping_ratio"] is None:
                         full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
@@ -427,10 +440,9 @@ class FlexSatCore:
             rn, ru = full_n, full_u
         tq = self.actuator.apply(action)
         dist = self.task.disturbance(rn[:, self._rn["task"]], ru, self.dist_bias, self.dt)
-        total = tq if dist is None else tq + dist
         x = self.x
         groups = self.groups()
-        xn = self._step_models(groups, x, total)
+        xn = self._step_models(groups, x, tq, dist)
         prev, self.prev_action = self.prev_action, action.copy()
         obs = np.empty((B, self.layout.size), dtype=np.float32)
         err, strain = np.empty((B, 3)), np.empty((B, self.layout.n_strain))
@@ -465,30 +477,59 @@ class FlexSatCore:
             info["reason_detail"] = detail
         return obs, reward, terminated, info
 
-    def _step_models(self, groups, x: np.ndarray, total: np.ndarray) -> np.ndarray:
-        """The states after one control step under the body torques ``total`` (B, 3) [N m]:
-        ``model.step`` of each model group."""
+    def _step_models(self, groups, x: np.ndarray, command: np.ndarray,
+                     dist: np.ndarray | None) -> np.ndarray:
+        """The states after one control step under the actuator's ``command`` (B, n) [N m]
+        (body torques, or reaction-wheel commands) plus the disturbance torques ``dist`` (B, 3)
+        [N m] (None: none): ``model.step`` of each model group."""
+        wheels = command if self.wheels else None
+        total = command if wheels is None else np.zeros((x.shape[0], 3))
+        total = total if dist is None else total + dist
         if len(groups) == 1:
-            return self._step_group(self._entries[groups[0][0]], x, total)
+            return self._step_group(self._entries[groups[0][0]], x, total, wheels)
         xn = np.empty_like(x)
         for k, g in groups:
-            xn[g] = self._step_group(self._entries[k], x[g], total[g])
+            xn[g] = self._step_group(self._entries[k], x[g], total[g],
+                                     None if wheels is None else wheels[g])
         return xn
 
-    # ----------------------------------------------------------------- divergence
+    def body_torque(self, command: np.ndarray) -> np.ndarray:
+        """The body torque [N m] (B, 3) of the actuator's applied ``command`` (B, n): the
+        command itself, or with reaction wheels the motor torques' reaction on the hub
+        ``-A^T tau_w`` (Eq. 15b' without friction and the gyroscopic ``omega x (A h)``)."""
+        if not self.wheels:
+            return command
+        return -(command @ self.model.wheel_arrays.axes)
+
+    def _wheel_info(self, x: np.ndarray, command: np.ndarray) -> dict:
+        """``info`` entries of the reaction wheels in states ``x`` (B, nx) under the applied
+        motor commands ``command`` (B, n_wheels) [N m] (also ``wheel_torque``):
+        ``wheel_speed`` (B, n_wheels) true rotor speeds relative to the hub [rad/s] (Eq. W1),
+        ``wheel_momentum`` (B, n_wheels) [N m s], and ``wheel_clipped`` (B,) int: how many wheels
+        the speed limit stops from taking their command (at ``|Omega| >= max_speed`` a command
+        that would speed the rotor up further is cut to zero, Eq. W2)."""
+        m = self.model
+        om = m.wheel_speeds(x)
+        lim = m.wheel_arrays.max_speed
+        blocked = ((om >= lim) & (command > 0)) | ((om <= -lim) & (command < 0))
+        return {"wheel_torque": command.copy(), "wheel_speed": om,
+                "wheel_momentum": x[:, m.sl_wheels].copy(), "wheel_clipped": blocked.sum(axis=1)}
+
     @staticmethod
-    def _step_group(entry: _ModelEntry, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+    def _step_group(entry: _ModelEntry, x: np.ndarray, u: np.ndarray,
+                    w: np.ndarray | None = None) -> np.ndarray:
         """``model.step`` of a group (its cached integrator); a member whose step diverges (the
         kernel raises :class:`SimulationDivergedError`) comes back as NaN rows, the others are
-        stepped."""
+        stepped.  ``w``: the reaction-wheel commands (B, n_wheels) [N m], or None."""
         step = entry.integrator.step
         try:
-            return step(x, u)
+            return step(x, u) if w is None else step(x, u, wheel_torque=w)
         except SimulationDivergedError:
             out = np.full_like(x, np.nan)
             for r in range(len(x)):    # only after a divergence: find the member(s)
                 try:
-                    out[r] = step(x[r:r + 1], u[r:r + 1])[0]
+                    out[r] = (step(x[r:r + 1], u[r:r + 1]) if w is None else
+                              step(x[r:r + 1], u[r:r + 1], wheel_torque=w[r:r + 1]))[0]
                 except SimulationDivergedError:
                     pass
             return out
@@ -567,19 +608,22 @@ class FlexSatCore:
         else:
             def rows(a):
                 return a[idx]                          # (fancy indexing copies)
-        return {
+        out = {
             "state": rows(self.x),
             "reward_terms": terms,
             "reason": reason,
             "attitude_error": meas["err"],
             "target_attitude": rows(self.q_target),
-            "torque": rows(self.actuator.torque),
+            "torque": self.body_torque(rows(self.actuator.torque)),
             "disturbance_torque": dist,
             "elastic_energy": meas["energy"],
             "strain": meas["strain"],
             "time": rows(self.steps) * self.dt,
             "model_index": rows(self.model_idx),
         }
+        if self.wheels:
+            out.update(self._wheel_info(rows(self.x), rows(self.actuator.torque)))
+        return out
 
 
 class DesignAPI:
@@ -603,8 +647,14 @@ class DesignAPI:
 
     @property
     def max_torque(self) -> np.ndarray:
-        """Per-axis torque [N m] of action +1."""
+        """Per-axis torque [N m] of action +1 (with reaction wheels: per wheel)."""
         return self.core.actuator.max_torque.copy()
+
+    @property
+    def body_max_torque(self) -> np.ndarray:
+        """The largest body torque [N m] about each body axis (3,): ``max_torque``, or with
+        reaction wheels what the wheels can exert together."""
+        return self.core.actuator.body_max_torque.copy()
 
     @property
     def nominal_model(self) -> HybridModel:

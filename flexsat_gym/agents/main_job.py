@@ -49,7 +49,7 @@ ARS = {
     "n_eval_episodes": 8, "delta_std": 0.002, "learning_rate": 0.002, "zero_policy": True,
 }
 ARS_IO = {"residual": "lqg", "observe_base": True, "observe_estimate": True, "observe_sensors": False}
-BASELINES = ("zero", "pd", "lqr", "lqg")     # + the privileged oracle (always, as the 100)
+BASELINES = ("zero", "pd", "lqr", "lqg", "mpc")   # + the privileged oracle (always, as the 100)
 #: what the main job trains and how long it takes (the command line's help says so)
 LEARNERS = "PPO and an ARS residual on the LQG"
 DURATION = "about 7 minutes on two idle CPU cores"

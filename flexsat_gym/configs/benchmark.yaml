@@ -13,7 +13,7 @@ agents:
     algo: ppo                 # env action = LQG + policy there, LQG alone afterwards (docs/benchmark.md)
     eval_every: 50000
     hyperparams: {residual: lqg, residual_steps: 5, time_feature: 5, observe_base: true, action_scale: 1.0,
-                  gamma: 0.995, n_steps: 100, batch_size: 400, learning_rate: lin_3.0e-4,
+                  gamma: 0.995, n_envs: 16, n_steps: 100, batch_size: 400, learning_rate: lin_3.0e-4,
                   env_kwargs: {max_episode_steps: 100},   # 5 s training episodes (LQG alone after step 5) ...
                   eval_env_kwargs: {},                    # ... evaluated on the full 30 s episodes
                   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.0}}
@@ -35,11 +35,11 @@ tasks:
   FlexSat-VibrationRateLimited-v0:       # headroom 7.8 (lqg 92.2)
     timesteps: {ppo: 1500000,            # the main job's budget
                 ars_residual_lqg: 18432000}   # 120 iterations: 2.5 min per seed on an idle core
-    baselines: [zero, pd, lqr, lqg]
+    baselines: [zero, pd, lqr, lqg, mpc]
   FlexSat-Slew-v0:                       # headroom 5.7 (shaped 94.3, lqg 84.6); classical baselines only
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
                 ars_residual_lqg: 0}
-    baselines: [zero, pd, lqr, lqg, shaped]
+    baselines: [zero, pd, lqr, lqg, shaped, mpc]
 eval: {episodes: 20, seed: 1000}      # final evaluation: episodes 1000..1019, deterministic, same for every policy
 heldout: {episodes: 20, seed: 2000}   # learned rows and each task's fair bar again on episodes 2000..2019
 statistics: {reps: 10000, confidence: 0.95, seed: 0}   # bootstrap of the intervals (docs/benchmark.md)

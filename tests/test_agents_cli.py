@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
     ("train", ["--algo", "--timesteps", "--hyperparams", "--resume", "vecnormalize.npz", "Ctrl-C"]),
     ("evaluate", ["--policy", "--episodes", "metrics.json", "--pointing-tol-deg", "--energy-tol-j", "--rerun"]),
     ("benchmark", ["--config", "results.md", "learning_curves"]),
-    ("run", ["--timesteps", "report", "7 minutes"]),
+    ("run", ["--timesteps", "report", "15 minutes"]),
 ])
 def test_help(cmd, words, capsys):
     with pytest.raises(SystemExit) as exc:

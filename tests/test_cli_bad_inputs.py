@@ -35,6 +35,7 @@ BAD = [
     (TRAIN + ["--hyperparams", "net_arch:[-1]"], "net_arch"),
     (TRAIN + ["--hyperparams", "policy_kwargs:{net_arch: [-1]}"], "net_arch"),
     (TRAIN + ["--hyperparams", "normalize:{bogus: 1}"], "normalize"),
+    (TRAIN + ["--hyperparams", "normalize:{norm_obs: false, norm_reward: true}"], "norm_obs"),
     (TRAIN + ["--hyperparams", "env_kwargs:[1]"], "env_kwargs"),
     (TRAIN + ["--hyperparams", "n_envs:true"], "n_envs"),
     (TRAIN + ["--hyperparams", "learning_rate:{a: 1}"], "learning_rate"),
@@ -148,7 +149,7 @@ def test_every_bad_invocation_is_one_line(argv, word, tmp_path, capsys):
 
 def test_the_sweep_count():
     """The number the README's Reliability section states."""
-    assert len(BAD) + len(EARLIER) == 58
+    assert len(BAD) + len(EARLIER) == 59
 
 
 # --------------------------------------------------------------------------- help examples

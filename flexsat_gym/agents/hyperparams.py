@@ -220,6 +220,9 @@ def _normalize(v):
             return f"VecNormalize arguments ({', '.join(_NORMALIZE_ARGS)}), not {k!r}"
         if check(x):
             return f"{k}: {check(x)}"
+    if v.get("norm_obs", True) is False:    # the saved statistics and the loader need observation ones
+        return "norm_obs: true (observation statistics are what a run saves and reloads; for no " \
+               "normalisation at all use normalize: false), not false"
     return None
 
 

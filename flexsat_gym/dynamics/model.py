@@ -265,37 +265,18 @@ class HybridModel(StateDiagnostics):
         if x.ndim != 1:
             raise ValueError(f"linearize: expected one state of shape ({self.nx},), found {x.shape}")
         tq = self.check_input("torque", torque, 1)[0].astype(float)
-        nd = 6 + 2 * self.n_elastic
-        dyn = x[self.sl_dyn]
-        if self.n_wheels:
+        if self.n_wheels:   # the wheel momenta held at their values in x
             hw = x[self.sl_wheels]
-            return self._linearize_wheels(x, tq, lambda Z, T: self._dyn_rhs(Z, T, hw))
+            return self._linearized(x, tq, lambda Z, T: self._dyn_rhs(Z, T, hw))
+        return self._linearized(x, tq, self._dyn_rhs)
+
+    def _linearized(self, x, tq, f):
+        """:meth:`linearize` with ``f(Z, T)`` the dynamic rows' derivative for a batch of dynamic
+        parts ``Z`` and torques ``T`` (with wheels: their momenta held, so their gyroscopic
+        coupling -omega x (A h) is in A; no wheel torque)."""
+        nd = 6 + 2 * self.n_elastic
         h = 1e-30
         # perturb each dynamic variable and each torque component along the imaginary axis
-        Z = np.tile(dyn.astype(complex), (nd + 3, 1))
-        Z[np.arange(nd), np.arange(nd)] += 1j * h
-        T = np.tile(tq.astype(complex), (nd + 3, 1))
-        T[nd + np.arange(3), np.arange(3)] += 1j * h
-        fd = self._dyn_rhs(Z, T)
-        J = (fd.imag / h).T                               # (nd, nd + 3)
-        n = self.n_lin
-        A = np.zeros((n, n))
-        Bm = np.zeros((n, 3))
-        A[6:, 6:] = J[:, :nd]
-        Bm[6:, :] = J[:, nd:]
-        C = self.body_to_inertial(x)
-        V, w = x[self.sl_V], x[self.sl_omega]
-        A[0:3, 6:9] = C
-        A[0:3, 3:6] = -C @ _skew(V)
-        A[3:6, 9:12] = np.eye(3)
-        A[3:6, 3:6] = -_skew(w)
-        return A, Bm
-
-    def _linearize_wheels(self, x, tq, f):
-        """:meth:`linearize` of a spacecraft with wheels: the wheel momenta held at their values
-        in ``x`` (their gyroscopic coupling -omega x (A h) is in A), no wheel torque."""
-        nd = 6 + 2 * self.n_elastic
-        h = 1e-30
         Z = np.tile(x[self.sl_dyn].astype(complex), (nd + 3, 1))
         Z[np.arange(nd), np.arange(nd)] += 1j * h
         T = np.tile(tq.astype(complex), (nd + 3, 1))
@@ -336,7 +317,7 @@ class HybridModel(StateDiagnostics):
         and columns are zero (like the kinematic ones), the wheel terms are all in N(x)."""
         if "L" not in self._linear_cache:
             if self.n_wheels:
-                A, _ = self._linearize_wheels(self.state(), np.zeros(3), self._dyn_rhs)
+                A, _ = self._linearized(self.state(), np.zeros(3), self._dyn_rhs)
             else:
                 A, _ = self.linearize(self.state())
             L = np.zeros((self.nx, self.nx))

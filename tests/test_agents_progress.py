@@ -111,9 +111,10 @@ def test_training_callback_reports_and_stops(tmp_path):
     (pf.parent / STOP_FILE).write_text("stop")
     assert stop_requested(pf)
     with pytest.raises(KeyboardInterrupt):
-        train(TrainSpec("FlexSat-Vibration-v0", "ppo", 10**7, 0, tmp_path / "run2", hyperparams={"n_envs": 2, "n_steps": 32,
-              "batch_size": 32, "n_epochs": 1}, progress=False, quiet=True, checkpoint_every=0, eval_every=10**9,
-              eval_episodes=1, progress_file=str(pf)))
+        train(TrainSpec("FlexSat-Vibration-v0", "ppo", 10**7, 0, tmp_path / "run2",
+                        hyperparams={"n_envs": 2, "n_steps": 32, "batch_size": 32, "n_epochs": 1},
+                        progress=False, quiet=True, checkpoint_every=0, eval_every=10**9,
+                        eval_episodes=1, progress_file=str(pf)))
     run = json.loads((tmp_path / "run2" / "run.json").read_text())
     assert run["status"] == "interrupted" and run["trained_timesteps"] < 10**7
     assert (tmp_path / "run2" / "model.zip").exists()
@@ -121,7 +122,8 @@ def test_training_callback_reports_and_stops(tmp_path):
 
 @pytest.mark.skipif(sys.platform == "win32", reason="needs a pseudo-terminal")
 def test_flexsat_run_shows_progress_in_a_terminal_and_ctrl_c_keeps_the_runs(tmp_path):
-    """The main job in a pseudo-terminal: the board appears at once, the two workers' steps/s
+    """The main job in a pseudo-terminal: something is on screen at once (the board, or the
+    notice of a first-ever compile, after which the board comes), the two workers' steps/s
     soon after; Ctrl-C (SIGINT to the whole process group, as a terminal sends it) stops both
     workers, each saving its run, and the message says what was kept."""
     pytest.importorskip("stable_baselines3")
@@ -160,11 +162,18 @@ def test_flexsat_run_shows_progress_in_a_terminal_and_ctrl_c_keeps_the_runs(tmp_
     def rate(s: str) -> bool:
         return re.search(r"s[01] +\[#* *\] +[\d,]+/5,000,000 steps +\d+% +[\d,]+ steps/s", s) is not None
 
+    def shown(s: str) -> bool:
+        # something on screen: the board, or the notice of the kernels' first-ever compile
+        # (a fresh machine compiles the batch kernel first, about 40 s, before the board)
+        return board(s) or "flexsat_gym: compiling" in s
+
     try:
-        text = read_until(board, t0 + 30)
+        text = read_until(shown, t0 + 30)
+        assert shown(text), text[-2000:]
+        text = read_until(board, t0 + 300)
         seen_board = time.monotonic() - t0
         assert board(text), text[-2000:]
-        text = read_until(rate, t0 + 150)
+        text = read_until(rate, time.monotonic() + 150)
         seen_rate = time.monotonic() - t0
         assert rate(text), text[-3000:]
         os.killpg(p.pid, signal.SIGINT)

@@ -178,3 +178,28 @@ def test_wheel_info_keys_after_reset_and_step_in_both_layouts():
         if fmt == "flat":
             assert set(i0) == set(i1)
         np.testing.assert_allclose(i0["wheel_speed"], [565.5, -565.5, 565.5, -565.5], rtol=1e-12)
+
+
+def test_compiled_wheel_info_matches_the_readable_equations():
+    """The compiled ``info`` of the wheels (``step_kernels.wheel_info``) against the readable
+    forms: Eq. (W1) by ``HybridModel.wheel_speeds``, the speed-limit rule of Eq. (W2) and the
+    hub reaction ``-A^T tau``; random states with rotors below, just at and past their limits and
+    commands of both signs (so each branch of the clipping count is taken)."""
+    venv = FlexSatVectorEnv(64, task="slew", config="wheel_slew")
+    venv.reset(seed=0)
+    core, rng = venv.core, np.random.default_rng(7)
+    m, wa = core.model, core.model.wheel_arrays
+    x = np.repeat(core.x[:1], 64, axis=0)
+    x[:, m.sl_omega] = rng.normal(0, 0.05, (64, 3))
+    speed_wanted = wa.max_speed * rng.choice([-1.2, -1 - 1e-9, -0.5, 0.0, 0.5, 1 + 1e-9, 1.2], (64, 4))
+    x[:, m.sl_wheels] = wa.inertia * (speed_wanted + x[:, m.sl_omega] @ wa.axes.T)
+    cmd = rng.uniform(-1, 1, (64, 4)) * wa.max_torque
+    got = core._wheel_info(x, cmd)
+    om = m.wheel_speeds(x)
+    np.testing.assert_allclose(got["wheel_speed"], om, rtol=1e-12, atol=1e-9)
+    blocked = ((om >= wa.max_speed) & (cmd > 0)) | ((om <= -wa.max_speed) & (cmd < 0))
+    assert 10 < blocked.sum() < 200          # the draw exercises the rule both ways
+    np.testing.assert_array_equal(got["wheel_clipped"], blocked.sum(axis=1))
+    np.testing.assert_allclose(got["torque"], -(cmd @ wa.axes), rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(got["wheel_momentum"], x[:, m.sl_wheels])
+    np.testing.assert_array_equal(got["wheel_torque"], cmd)

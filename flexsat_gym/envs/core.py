@@ -71,7 +71,8 @@ def left_product_matrix(p: np.ndarray) -> np.ndarray:
     return np.stack([quat_multiply(p, np.broadcast_to(E[j], (B, 4))) for j in range(4)], axis=2)
 
 
-# the kinds of core (single or batch physics driver) that stepped in this process: their
+# the kinds of core (single or batch physics driver, with or without reaction wheels) that
+# stepped in this process: their
 # kernels are compiled, so their resets and steps skip the compile notice
 _WARM: set = set()
 
@@ -255,10 +256,20 @@ class FlexSatCore:
     def reset(self, idx: Sequence[int], rngs: Sequence[np.random.Generator],
               options: Mapping | None = None):
         """Reset envs ``idx`` (env ``idx[j]`` draws from ``rngs[j]``); returns their (obs, info)."""
-        if self._path_key() in _WARM:
+        if self._warm_key in _WARM:
             return self._reset(idx, rngs, options)
-        with self._compile_notice(step_kernels.sense):
+        with self._compile_notice(step_kernels.sense, *self._wheel_kernels):
             return self._reset(idx, rngs, options)
+
+    @property
+    def _warm_key(self) -> tuple:
+        """What a first step compiles depends on: the physics driver and the wheel kernels."""
+        return self._path_key(), bool(self.wheels)
+
+    @property
+    def _wheel_kernels(self) -> tuple:
+        """The env kernels only a core with reaction wheels calls."""
+        return (step_kernels.wheel_info,) if self.wheels else ()
 
     def _path_key(self) -> bool:
         """Which physics driver this core's steps use: the batch one (True) or the single one."""
@@ -413,11 +424,11 @@ class FlexSatCore:
     def step(self, action: np.ndarray, rngs: Sequence[np.random.Generator],
              active: np.ndarray | None = None):
         """Advance all envs by one control step (see :meth:`_step`)."""
-        if self._path_key() in _WARM:
+        if self._warm_key in _WARM:
             return self._step(action, rngs, active)
-        with self._compile_notice(step_kernels.actuate, step_kernels.post_step):
+        with self._compile_notice(step_kernels.actuate, step_kernels.post_step, *self._wheel_kernels):
             out = self._step(action, rngs, active)
-        _WARM.add(self._path_key())
+        _WARM.add(self._warm_key)
         return out
 
     def _step(self, action, rngs, active):
@@ -493,27 +504,19 @@ class FlexSatCore:
                                      None if wheels is None else wheels[g])
         return xn
 
-    def body_torque(self, command: np.ndarray) -> np.ndarray:
-        """The body torque [N m] (B, 3) of the actuator's applied ``command`` (B, n): the
-        command itself, or with reaction wheels the motor torques' reaction on the hub
-        ``-A^T tau_w`` (Eq. 15b' without friction and the gyroscopic ``omega x (A h)``)."""
-        if not self.wheels:
-            return command
-        return -(command @ self.model.wheel_arrays.axes)
-
     def _wheel_info(self, x: np.ndarray, command: np.ndarray) -> dict:
         """``info`` entries of the reaction wheels in states ``x`` (B, nx) under the applied
-        motor commands ``command`` (B, n_wheels) [N m] (also ``wheel_torque``):
-        ``wheel_speed`` (B, n_wheels) true rotor speeds relative to the hub [rad/s] (Eq. W1),
-        ``wheel_momentum`` (B, n_wheels) [N m s], and ``wheel_clipped`` (B,) int: how many wheels
-        the speed limit stops from taking their command (at ``|Omega| >= max_speed`` a command
-        that would speed the rotor up further is cut to zero, Eq. W2)."""
-        m = self.model
-        om = m.wheel_speeds(x)
-        lim = m.wheel_arrays.max_speed
-        blocked = ((om >= lim) & (command > 0)) | ((om <= -lim) & (command < 0))
-        return {"wheel_torque": command.copy(), "wheel_speed": om,
-                "wheel_momentum": x[:, m.sl_wheels].copy(), "wheel_clipped": blocked.sum(axis=1)}
+        motor commands ``command`` (B, n_wheels) [N m] (also ``wheel_torque``), from one
+        compiled call (:func:`step_kernels.wheel_info`): ``wheel_speed`` (B, n_wheels) true
+        rotor speeds relative to the hub [rad/s] (Eq. W1), ``wheel_momentum`` (B, n_wheels)
+        [N m s], ``wheel_clipped`` (B,) int: how many wheels the speed limit stops from taking
+        their command (Eq. W2), and ``torque`` (B, 3): the motor torques' reaction on the hub
+        ``-A^T tau_w`` [N m] (Eq. 15b' without friction and the gyroscopic ``omega x (A h)``)."""
+        B = x.shape[0]
+        speed, clipped, body = np.empty((B, len(self.wheels))), np.empty(B, np.int64), np.empty((B, 3))
+        step_kernels.wheel_info(x, command, self._P, self._I, speed, clipped, body)
+        return {"torque": body, "wheel_torque": command, "wheel_speed": speed,
+                "wheel_momentum": x[:, self.model.sl_wheels].copy(), "wheel_clipped": clipped}
 
     @staticmethod
     def _step_group(entry: _ModelEntry, x: np.ndarray, u: np.ndarray,
@@ -614,15 +617,15 @@ class FlexSatCore:
             "reason": reason,
             "attitude_error": meas["err"],
             "target_attitude": rows(self.q_target),
-            "torque": self.body_torque(rows(self.actuator.torque)),
+            "torque": None if self.wheels else rows(self.actuator.torque),
             "disturbance_torque": dist,
             "elastic_energy": meas["energy"],
             "strain": meas["strain"],
             "time": rows(self.steps) * self.dt,
             "model_index": rows(self.model_idx),
         }
-        if self.wheels:
-            out.update(self._wheel_info(rows(self.x), rows(self.actuator.torque)))
+        if self.wheels:    # "torque" is the wheels' reaction on the hub
+            out.update(self._wheel_info(out["state"], rows(self.actuator.torque)))
         return out
 
 

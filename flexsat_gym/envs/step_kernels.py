@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["pack", "reward_params", "column_ranges", "clip_action", "take_rows", "actuate", "sense", "post_step",
-           "reward_rows",
+           "reward_rows", "wheel_info",
            "modal_energy", "N_TERMS", "BAD_NONFINITE", "BAD_FAST", "BAD_STRAIN", "BAD_REWARD",
            "STATUS_SHIFT"]
 
@@ -46,7 +46,9 @@ __all__ = ["pack", "reward_params", "column_ranges", "clip_action", "take_rows",
  P_VIB_STRAIN,
  # reaction-wheel tachometer: scale, noise [rad/s]
  P_WHEEL_SCALE, P_WHEEL_STD, N_P) = range(27)
-#: with reaction wheels, P continues with (1 / inertia [1/(kg m²)], axis (3)) per wheel
+#: with reaction wheels, P continues with (1 / inertia [1/(kg m²)], axis (3), speed limit
+#: [rad/s]) per wheel: P_PER_WHEEL numbers each
+P_PER_WHEEL = 5
 P_REWARD = P_POINT_W   # the reward parameters are P[P_REWARD:]
 # ------------------------------------------------------------------ integer layout I
 (I_ATT, I_OMEGA, I_V, I_ETA, I_ETAD, I_N, I_NS,
@@ -64,7 +66,7 @@ STATUS_SHIFT = 4
 _OPTS = dict(cache=True, nogil=True, error_model="numpy")
 #: approximate first-ever compile time of the kernels a reset or step calls first [s] (2-core
 #: development machine), told by the compile notice of :class:`flexsat_gym.envs.core.FlexSatCore`
-COMPILE_SECONDS = {"sense": 4.0, "actuate": 1.0, "post_step": 2.0}
+COMPILE_SECONDS = {"sense": 4.0, "actuate": 1.0, "post_step": 2.0, "wheel_info": 1.0}
 
 
 def reward_params(cfg, n_strain: int, n_action: int = 3) -> np.ndarray:
@@ -90,7 +92,7 @@ def pack(cfg, layout, model, rn: dict, max_rotation: float) -> tuple[np.ndarray,
         raise ValueError("the env needs the quaternion attitude (HybridModel attitude='quaternion')")
     sc = cfg.sensors
     nw = model.n_wheels
-    P = np.zeros(N_P + 4 * nw)
+    P = np.zeros(N_P + P_PER_WHEEL * nw)
     P[P_RATE_SCALE], P[P_ATT_SCALE], P[P_STRAIN_SCALE] = sc.rate_scale, sc.attitude_scale, \
         sc.strain_scale
     P[P_GYRO_STD], P[P_ATT_STD], P[P_STRAIN_STD] = sc.gyro_noise_std, sc.attitude_noise_std, \
@@ -102,8 +104,10 @@ def pack(cfg, layout, model, rn: dict, max_rotation: float) -> tuple[np.ndarray,
     P[P_WHEEL_SCALE], P[P_WHEEL_STD] = sc.wheel_speed_scale, sc.wheel_speed_noise_std
     wa = model.wheel_arrays
     for i in range(nw):
-        P[N_P + 4 * i] = 1.0 / wa.inertia[i]
-        P[N_P + 4 * i + 1:N_P + 4 * i + 4] = wa.axes[i]
+        k = N_P + P_PER_WHEEL * i
+        P[k] = 1.0 / wa.inertia[i]
+        P[k + 1:k + 4] = wa.axes[i]
+        P[k + 4] = wa.max_speed[i]
     I = np.full(N_I, -1, dtype=np.int64)
     I[I_ATT], I[I_OMEGA], I[I_V] = model.sl_att.start, model.sl_omega.start, model.sl_V.start
     I[I_ETA], I[I_ETAD], I[I_N] = model.sl_eta.start, model.sl_eta_dot.start, model.n_elastic
@@ -306,7 +310,7 @@ def _sense_row(e, o, X, Lt, RN, bias, prev, smap, Mee, K, cols, P, I, obs, err, 
     if c0 >= 0:        # tachometer: Omega_i = h_i / I_i - a_i . omega (Eq. W1) + noise
         rw, hw = I[I_RN_WHEEL], I[I_WHEEL]
         for i in range(I[I_NW]):
-            k = N_P + 4 * i
+            k = N_P + P_PER_WHEEL * i
             v = x[hw + i] * P[k] - (P[k + 1] * x[om] + P[k + 2] * x[om + 1]
                                     + P[k + 3] * x[om + 2])
             if rw >= 0:
@@ -435,3 +439,33 @@ def post_step(envs, X, X0, active, Lt, RN, bias, action, a_prev, tq, max_tq, sma
             flagged += 1
         steps[e] += 1
     return flagged
+
+
+@njit(**_OPTS)
+def wheel_info(X, tq, P, I, speed, clipped, body):
+    """The reaction wheels' ``info`` rows of states ``X`` (B, nx) under the applied motor
+    commands ``tq`` (B, n_wheels) [N m]: ``speed`` (B, n_wheels) rotor speeds relative to the
+    hub [rad/s] (Eq. W1, as the tachometer reads them without noise); ``clipped`` (B,) how many
+    wheels the speed limit stops from taking their command (at ``|Omega| >= max_speed`` a
+    command that would speed the rotor up further is cut to zero, Eq. W2); ``body`` (B, 3) the
+    motor torques' reaction on the hub ``-A^T tau`` [N m] (Eq. 15b' without friction and the
+    gyroscopic ``omega x (A h)``).  The readable form: :func:`flexsat_gym.dynamics.equations.wheel_speeds`
+    and ``-(tq @ axes)`` (``tests/test_envs_wheels.py``)."""
+    om, hw = I[I_OMEGA], I[I_WHEEL]
+    for e in range(X.shape[0]):
+        w0, w1, w2 = X[e, om], X[e, om + 1], X[e, om + 2]
+        b0 = b1 = b2 = 0.0
+        n = 0
+        for i in range(I[I_NW]):
+            k = N_P + P_PER_WHEEL * i
+            a0, a1, a2, lim = P[k + 1], P[k + 2], P[k + 3], P[k + 4]
+            v = X[e, hw + i] * P[k] - (a0 * w0 + a1 * w1 + a2 * w2)
+            speed[e, i] = v
+            c = tq[e, i]
+            if (v >= lim and c > 0.0) or (v <= -lim and c < 0.0):
+                n += 1
+            b0 += c * a0
+            b1 += c * a1
+            b2 += c * a2
+        clipped[e] = n
+        body[e, 0], body[e, 1], body[e, 2] = -b0, -b1, -b2

@@ -49,7 +49,7 @@ class Stage:
 
 
 def _env_kernels() -> tuple:
-    names = ("sense", "actuate", "post_step")
+    names = ("sense", "actuate", "post_step", "wheel_info")
     return tuple((getattr(step_kernels, n), step_kernels.COMPILE_SECONDS[n]) for n in names)
 
 
@@ -68,15 +68,20 @@ STAGES = tuple(s.name for s in stages())
 
 
 def _step_once(num_envs: int) -> None:
-    """One reset and one zero-torque step of the :data:`TASK`: a single env (``num_envs`` 1,
-    what ``gym.make`` builds) or a vector env of ``num_envs``; every kernel such a step calls is
-    compiled (or loaded from the cache) on the way."""
-    env = FlexSatEnv(task=TASK) if num_envs == 1 else FlexSatVectorEnv(num_envs=num_envs, task=TASK)
-    try:
-        env.reset(seed=0)
-        env.step(np.zeros(env.action_space.shape, dtype=env.action_space.dtype))
-    finally:
-        env.close()
+    """One reset and one zero-command step of the :data:`TASK`: a single env (``num_envs`` 1,
+    what ``gym.make`` builds; with body torque, then with reaction wheels) or a vector env of
+    ``num_envs``; every kernel such a step calls is compiled (or loaded from the cache) on the
+    way."""
+    if num_envs == 1:
+        envs = [FlexSatEnv(task=TASK), FlexSatEnv(task=TASK, actuator={"kind": "reaction_wheels"})]
+    else:
+        envs = [FlexSatVectorEnv(num_envs=num_envs, task=TASK)]
+    for env in envs:
+        try:
+            env.reset(seed=0)
+            env.step(np.zeros(env.action_space.shape, dtype=env.action_space.dtype))
+        finally:
+            env.close()
 
 
 def warm_up(names: tuple[str, ...] = STAGES, log: Callable[[str], None] = print) -> dict[str, float]:

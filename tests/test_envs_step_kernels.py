@@ -90,6 +90,38 @@ def test_compiled_sensors_equal_the_numpy_formulation(sensors, n, rng):
         assert np.abs(got["obs"][:, core.layout["gyro"].slice]).max() > 0
 
 
+@pytest.mark.parametrize("noise", [True, False])
+def test_compiled_tachometer_equals_the_numpy_formulation(noise, rng):
+    """Reaction wheels: the tachometer channel (Eq. W1 plus noise, scaled and clipped) and the
+    other channels of the compiled sensors against the readable ones, on random states whose
+    rotors run from standstill to past the clip (so the clip is exercised)."""
+    n = 6
+    env = FlexSatVectorEnv(n, task="slew", config="wheel_slew", sensors={"noise": noise})
+    env.reset(seed=2)
+    core = env.core
+    m = core.model
+    core.x[:] = _random_states(core, rng, n)
+    core.x[:, m.sl_wheels] = rng.normal(0, 1.0, (n, m.n_wheels)) * m.wheel_arrays.max_speed \
+        * m.wheel_arrays.inertia * rng.choice([0.5, 150.0], (n, 1))
+    core.q_target[:] = quat_from_rotvec(rng.normal(0, 0.3, (n, 3)))
+    core._Lt[:] = left_product_matrix(core.q_target * _CONJ)
+    core.prev_action[:] = rng.uniform(-1, 1, (n, m.n_wheels))
+    rn = rng.standard_normal((n, core.n_normal)) * 50.0
+    want = oracle_measure(core, core.x, core.q_target, rn, core.gyro_bias, core.prev_action)
+    got = core._measure(np.arange(n), rn)
+    sl = core.layout["wheel_speed"].slice
+    clip = core.layout.cfg.obs_clip
+    assert (np.abs(want[0][:, sl]) == clip).any() and (np.abs(want[0][:, sl]) < 0.9 * clip).any()
+    # the kernel multiplies by 1 / I where numpy divides by I: equal to float32 rounding
+    np.testing.assert_allclose(got["obs"][:, sl], want[0][:, sl], rtol=3e-7, atol=1e-7)
+    rest = np.ones(core.layout.size, bool)
+    rest[sl] = False
+    np.testing.assert_array_equal(got["obs"][:, rest], want[0][:, rest])
+    if noise:     # the noise reaches the channel: an observation without it differs
+        quiet = oracle_measure(core, core.x, core.q_target, rn * 0, core.gyro_bias, core.prev_action)[0]
+        assert np.abs(quiet[:, sl] - want[0][:, sl]).max() > 1e-6
+
+
 @pytest.mark.parametrize("vibration", ["modal_energy", "strain"])
 def test_compiled_reward_terms_equal_the_formulas(vibration, rng):
     cfg = RewardConfig(vibration=vibration, action_rate_weight=0.3, settle_bonus=2.0,

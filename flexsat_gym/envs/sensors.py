@@ -42,7 +42,7 @@ from .config import SensorConfig
 
 __all__ = ["Channel", "ObservationLayout", "strain_map", "SensorInputs", "attitude_error",
            "gauge_strain", "gyro_reading", "star_tracker_reading", "strain_gauge_reading",
-           "true_state_reading", "sensors_reference", "TRUE_STATE_CLIP"]
+           "tachometer_reading", "true_state_reading", "sensors_reference", "TRUE_STATE_CLIP"]
 
 #: bound of the unscaled ``true_state`` channel (its entries are clipped to +-1e6, SI units)
 TRUE_STATE_CLIP = 1e6
@@ -168,8 +168,9 @@ class SensorInputs:
     attitudes (B, 4), scalar first; gyro_bias: the gyro bias before this measurement (B, 3)
     [rad/s]; prev_action: the last clipped action (B, 3); noise: standard-normal samples per
     noise source, ``"gyro"`` (B, 3), ``"bias"`` (B, 3, the bias random walk), ``"attitude"``
-    (B, 3), ``"strain"`` (B, n_gauges): a source that is absent adds no noise (the env draws a
-    source only when ``sensors.noise`` is on and its channel is observed)."""
+    (B, 3), ``"strain"`` (B, n_gauges), ``"wheel_speed"`` (B, n_wheels, the tachometer): a
+    source that is absent adds no noise (the env draws a source only when ``sensors.noise`` is
+    on and its channel is observed)."""
 
     x: np.ndarray
     q_target: np.ndarray
@@ -211,6 +212,14 @@ def strain_gauge_reading(cfg: SensorConfig, strain: np.ndarray, noise: dict) -> 
     return strain + cfg.strain_noise_std * noise["strain"] if "strain" in noise else strain
 
 
+def tachometer_reading(cfg: SensorConfig, model: HybridModel, x: np.ndarray, noise: dict) -> np.ndarray:
+    """The tachometers' rotor speeds [rad/s] (B, n_wheels): Eq. (W1)
+    ``Omega_i = h_i / I_i - a_i . omega`` (:meth:`HybridModel.wheel_speeds`) plus
+    ``wheel_speed_noise_std n_w``."""
+    om = model.wheel_speeds(x)
+    return om + cfg.wheel_speed_noise_std * noise["wheel_speed"] if "wheel_speed" in noise else om
+
+
 def true_state_reading(model: HybridModel, x: np.ndarray, err: np.ndarray) -> np.ndarray:
     """The ``true_state`` channel (B, 12 + 2N): ``[R, e, V, omega, eta, eta_dot]`` (SI units,
     the ``model.linearize`` layout), clipped to +-:data:`TRUE_STATE_CLIP`."""
@@ -241,6 +250,8 @@ def sensors_reference(layout: ObservationLayout, model: HybridModel, dt: float,
         obs[:, layout["strain"].slice] = strain_gauge_reading(cfg, strain, s.noise) / cfg.strain_scale
     if "previous_action" in layout:
         obs[:, layout["previous_action"].slice] = s.prev_action
+    if "wheel_speed" in layout:
+        obs[:, layout["wheel_speed"].slice] = tachometer_reading(cfg, model, x, s.noise) / cfg.wheel_speed_scale
     obs = np.clip(obs, -cfg.obs_clip, cfg.obs_clip)
     if "true_state" in layout:
         obs[:, layout["true_state"].slice] = true_state_reading(model, x, err)

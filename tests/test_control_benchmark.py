@@ -219,3 +219,62 @@ def test_oracle_solves_slew_seed_1009_after_1008():
     pb = orc._problem(1)
     assert pb.prob.status == "optimal" and orc.solve_retries == 0 and orc.inaccurate_solves == 0
     assert np.all(np.abs(u) <= orc.max_torque + 1e-6)
+
+
+def test_actuated_model_of_the_wheels_predicts_the_env_step():
+    """With reaction wheels the actuator channels are the motor torques and their hub torque is
+    ``-A^T (T - f)``: one step of the wheel ActuatedModel (friction as the known disturbance
+    ``A^T f_0`` the oracle adds) against the env's physics.  Random commands from the task's
+    start catch a wrong sign or transpose of G (1.9e-4 rad/s off); a step at rest with unequal
+    wheel speeds and no command, where friction is all that moves the hub (1.8e-6 rad/s), catches
+    a missing or wrong friction term."""
+    from flexsat_gym.control.controller import design_state
+    from flexsat_gym.control.oracle import ConvexProblem, ProblemOptions
+
+    env = gym.make("FlexSat-WheelSlew-v0")
+    env.reset(seed=1000)
+    core = env.unwrapped.core
+    m = core.model
+    pb = ConvexProblem(m, env.unwrapped.config, core.dt, ProblemOptions(2, wheels=True))
+    am, wa = pb.am, m.wheel_arrays
+    assert am.nu == 4
+    Bw = np.zeros((am.ns, 3))
+    Bw[:pb.dm.nz] = pb.dm.Bd
+
+    def one_step(a):
+        x0 = core.x[0].copy()
+        s0 = np.concatenate([design_state(m, x0, core.q_target[0]), core.actuator.torque[0]])
+        env.step(a)
+        f0 = pb.wheel_friction(x0[m.sl_wheels], x0[m.sl_omega])
+        pred = am.A @ s0 + am.B @ (a * wa.max_torque) + Bw @ (wa.axes.T @ f0)
+        return np.abs(pred[3:6] - design_state(m, core.x[0], core.q_target[0])[3:6]).max()
+
+    rng = np.random.default_rng(0)
+    assert max(one_step(rng.uniform(-1, 1, 4).astype(np.float32)) for _ in range(40)) < 1e-7
+    env.reset(seed=1000)
+    core.x[0, m.sl_wheels] = wa.inertia * np.array([600.0, 100.0, -300.0, 50.0])    # [rad/s]
+    assert one_step(np.zeros(4, np.float32)) < 1e-8
+
+
+def test_oracle_plans_the_wheels_within_their_speed_limits():
+    """The oracle on FlexSat-WheelSlew-v0 plans one motor torque per wheel; from wheels run up
+    near their speed limit, the planned and the flown speeds stay within it (no command is
+    cut by the limit) while the plan still uses the wheels' full torque."""
+    venv = vec("FlexSat-WheelSlew-v0", 1, max_episode_steps=60)
+    orc = make_baseline("oracle", venv, replan_every=20, plan_horizon=40)
+    obs, _ = venv.reset(seed=1000)
+    m, wa = venv.core.model, venv.core.model.wheel_arrays
+    # run wheels 1 and 3 up to 99.5 % of their limit (from the task's 90 %)
+    venv.core.x[0, m.sl_wheels] += wa.inertia * 0.095 * wa.max_speed * np.array([1, 0, 1, 0])
+    state, first, top, clipped, biggest = None, np.ones(1, bool), 0.0, 0, 0.0
+    for _ in range(60):
+        a, state = orc.predict(obs, state, episode_start=first)
+        first[:] = False
+        assert a.shape == (1, 4)
+        biggest = max(biggest, float(np.abs(a).max()))
+        obs, r, te, tr, info = venv.step(a)
+        top = max(top, float(np.abs(info["wheel_speed"]).max()))
+        clipped += int(info["wheel_clipped"].sum())
+    assert orc.solves == 3 and clipped == 0
+    assert 0.99 * wa.max_speed[0] < top <= wa.max_speed[0] * (1 + 1e-6)
+    assert biggest > 0.99

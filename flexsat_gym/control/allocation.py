@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexsat_gym.dynamics.equations import wheel_friction
+
 from .controller import base_env, physical
 
 __all__ = ["WheelAllocation", "WheelAllocatedController"]
@@ -163,7 +165,7 @@ class WheelAllocatedController:
         wa = self.wheels
         om = physical(obs, self.layout["wheel_speed"])
         h = wa.inertia * (om + physical(obs, self.layout["gyro"]) @ wa.axes.T)     # Eq. W1
-        friction = wa.viscous * om + wa.coulomb * np.tanh(om / wa.coulomb_speed)  # Eq. W3
+        friction = wheel_friction(wa, om)                                         # Eq. W3
         return self.allocation.allocate(tau, h, friction), state
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):

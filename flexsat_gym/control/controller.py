@@ -49,7 +49,9 @@ class Controller:
         self.dt = float(base.config.dt)
 
     def torque(self, obs: np.ndarray, state, episode_start: np.ndarray):
-        """Body torque [N m] (B, 3) and the new state, for a batch of observations."""
+        """Commands [N m] (B, nu) and the new state, for a batch of observations: body torque
+        (nu = 3), or with reaction wheels, for a controller that plans them (the oracle), one
+        motor torque per wheel."""
         raise NotImplementedError
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):

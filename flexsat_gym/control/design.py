@@ -113,22 +113,25 @@ def first_flexible_mode(model: HybridModel, axis: np.ndarray, rel_threshold: flo
 class ActuatedModel:
     """The design model with the env's actuator in the loop (rate limit inactive).
 
-    State ``s = [z (nz), T (3), b (3 d)]``: ``z`` the attitude/elastic state, ``T`` the applied
-    torque [N m] (the lag state), ``b`` the delay buffer of commands [N m], oldest first
-    (``d = delay_steps``).  Input: the command ``u = action * max_torque`` [N m].  One control
-    step, exactly as :class:`flexsat_gym.envs.actuator.Actuator` does it while the rate limit
-    and the saturation are inactive::
+    State ``s = [z (nz), T (nu), b (nu d)]``: ``z`` the attitude/elastic state, ``T`` the
+    applied commands [N m] (the lag state), ``b`` the delay buffer of commands [N m], oldest
+    first (``d = delay_steps``).  Input: the command ``u = action * max_torque`` [N m] of the
+    ``nu`` actuator channels: the 3 body axes, or one motor torque per reaction wheel, whose
+    torque on the hub is ``G T`` (``G`` (3, nu): the identity for body torque; ``-A^T`` for
+    wheels with spin axes ``A``, Eq. 15b').  One control step, exactly as
+    :class:`flexsat_gym.envs.actuator.Actuator` does it while the rate limit and the saturation
+    are inactive::
 
         out = b[0] (d > 0) or u (d = 0)          delayed command
         T+  = (1 - alpha) T + alpha out          first-order lag, alpha = 1 - exp(-dt / t_lag)
-        z+  = Ad z + Bd T+                       the torque is held over the step
+        z+  = Ad z + Bd G T+                     the torque is held over the step
         b+  = [b[1:], u]
 
     The rate limit ``|T+ - T| <= rate_limit dt`` is a linear inequality on ``(s, u)`` (the
     oracle imposes it; the LQR controllers clip their command to it)."""
 
     A: np.ndarray          # (ns, ns)
-    B: np.ndarray          # (ns, 3)
+    B: np.ndarray          # (ns, nu)
     nz: int
     delay: int
     alpha: float
@@ -139,33 +142,43 @@ class ActuatedModel:
     def ns(self) -> int:
         return self.A.shape[0]
 
+    @property
+    def nu(self) -> int:
+        """The number of actuator channels (3 body axes, or one per reaction wheel)."""
+        return self.B.shape[1]
 
-def actuated_model(dm: DesignModel, actuator_cfg, dt: float) -> ActuatedModel:
-    """:class:`ActuatedModel` of ``dm`` with the actuator of ``actuator_cfg`` (ActuatorConfig)."""
+
+def actuated_model(dm: DesignModel, actuator_cfg, dt: float, G: np.ndarray | None = None) -> ActuatedModel:
+    """:class:`ActuatedModel` of ``dm`` with the actuator of ``actuator_cfg`` (ActuatorConfig) on
+    the channels whose hub torque is ``G`` (3, nu) times the applied commands (None: body
+    torque, ``nu = 3``)."""
     nz, d = dm.nz, int(actuator_cfg.delay_steps)
+    Bg = dm.Bd if G is None else dm.Bd @ np.asarray(G, dtype=float)
+    nu = Bg.shape[1]
     tc = float(actuator_cfg.lag_time_constant)
     alpha = 1.0 - np.exp(-dt / tc) if tc > 0 else 1.0
-    ns = nz + 3 + 3 * d
-    sl_T, sl_b = slice(nz, nz + 3), slice(nz + 3, ns)
+    ns = nz + nu + nu * d
+    sl_T, sl_b = slice(nz, nz + nu), slice(nz + nu, ns)
     # "out" as a linear map of (s, u)
-    Os, Ou = np.zeros((3, ns)), np.zeros((3, 3))
+    Os, Ou = np.zeros((nu, ns)), np.zeros((nu, nu))
     if d:
-        Os[:, nz + 3:nz + 6] = np.eye(3)
+        Os[:, nz + nu:nz + 2 * nu] = np.eye(nu)
     else:
-        Ou[:] = np.eye(3)
-    Ts = np.zeros((3, ns))
-    Ts[:, sl_T] = (1.0 - alpha) * np.eye(3)
+        Ou[:] = np.eye(nu)
+    Ts = np.zeros((nu, ns))
+    Ts[:, sl_T] = (1.0 - alpha) * np.eye(nu)
     Ts += alpha * Os                     # T+ = Ts s + Tu u
     Tu = alpha * Ou
-    A, B = np.zeros((ns, ns)), np.zeros((ns, 3))
+    A, B = np.zeros((ns, ns)), np.zeros((ns, nu))
     A[:nz, :nz] = dm.Ad
-    A[:nz] += dm.Bd @ Ts
-    B[:nz] = dm.Bd @ Tu
+    A[:nz] += Bg @ Ts
+    B[:nz] = Bg @ Tu
     A[sl_T], B[sl_T] = Ts, Tu
     for j in range(d - 1):               # shift the buffer
-        A[nz + 3 + 3 * j:nz + 6 + 3 * j, nz + 6 + 3 * j:nz + 9 + 3 * j] = np.eye(3)
+        r, c = nz + nu + nu * j, nz + 2 * nu + nu * j
+        A[r:r + nu, c:c + nu] = np.eye(nu)
     if d:
-        B[ns - 3:] = np.eye(3)
+        B[ns - nu:] = np.eye(nu)
     return ActuatedModel(A, B, nz, d, float(alpha), sl_T, sl_b)
 
 
@@ -194,15 +207,15 @@ def reward_weights(reward_cfg, model: HybridModel, dm: DesignModel, am: Actuated
       1/2 eta_dot^T Mee eta_dot`` is already quadratic: ``Q_eta = w_v K / (2 E_s)``,
       ``Q_eta_dot = w_v Mee / (2 E_s)`` (exact).  ``strain``: ``-w_v |S^T eta|² / (n s²)``:
       ``Q_eta = w_v S S^T / (n s²)`` (exact).
-    * effort ``-w_e |T / T_max|² / 3`` on the applied torque (the lag state):
-      ``Q_T = w_e / (3 T_max²)`` per axis (exact).
+    * effort ``-w_e |T / T_max|² / nu`` on the applied commands (the lag state; ``nu`` = 3
+      body axes, or the number of wheels): ``Q_T = w_e / (nu T_max²)`` per channel (exact).
     * pointing ``-w_p |e| / e_s`` is linear in ``|e|``, not quadratic: it is replaced by its
       tangent quadratic at ``|e| = pointing_ref`` (same value and slope there,
       ``|e| ~ (|e|² / e_ref + e_ref) / 2``): ``Q_e = w_p / (2 e_s e_ref)``.  ``pointing_ref``
       [rad] (in ``options``) is the one design choice (the size of the errors the controller should weigh as the
       reward does).
-    * action rate ``-w_r |a - a_prev|² / 3``: ``R`` on the command change is not representable
-      without the previous command as a state, so it enters as ``R = w_r / (3 T_max²)`` on
+    * action rate ``-w_r |a - a_prev|² / nu``: ``R`` on the command change is not representable
+      without the previous command as a state, so it enters as ``R = w_r / (nu T_max²)`` on
       the command (an upper bound of its cost for a zero-mean command).
     * the rate limit (a hard constraint, no reward term): optional soft penalty
       ``rate_weight * |(T+ - T) / (rate_limit dt)|²`` keeps the linear design inside it.
@@ -212,7 +225,7 @@ def reward_weights(reward_cfg, model: HybridModel, dm: DesignModel, am: Actuated
     rc = reward_cfg
     pointing_ref, rate_weight, rate_limit = options.pointing_ref, options.rate_weight, options.rate_limit
     command_weight = options.command_weight
-    N, nz, ns = dm.n_elastic, dm.nz, am.ns
+    N, nz, ns, nu = dm.n_elastic, dm.nz, am.ns, am.nu
     tmax = np.asarray(max_torque, dtype=float)
     Q = np.zeros((ns, ns))
     Q[0:3, 0:3] = np.eye(3) * rc.pointing_weight / (2.0 * rc.pointing_scale * pointing_ref)
@@ -222,20 +235,20 @@ def reward_weights(reward_cfg, model: HybridModel, dm: DesignModel, am: Actuated
     else:
         S = np.asarray(strain_map)
         Q[6:6 + N, 6:6 + N] = rc.vibration_weight * (S @ S.T) / (S.shape[1] * rc.strain_scale**2)
-    Q[am.sl_T, am.sl_T] = np.diag(rc.effort_weight / (3.0 * tmax**2))
-    R = np.diag(rc.action_rate_weight / (3.0 * tmax**2) + command_weight * rc.effort_weight / tmax**2
+    Q[am.sl_T, am.sl_T] = np.diag(rc.effort_weight / (nu * tmax**2))
+    R = np.diag(rc.action_rate_weight / (nu * tmax**2) + command_weight * rc.effort_weight / tmax**2
                 + 1e-12)
     if rate_weight > 0 and rate_limit is not None:
         # T+ - T = (A_T - I_T) s + B_T u
         D = am.A[am.sl_T].copy()
-        D[:, am.sl_T] -= np.eye(3)
+        D[:, am.sl_T] -= np.eye(nu)
         Du = am.B[am.sl_T]
         w = rate_weight / (rate_limit * dm.dt) ** 2
         Q += w * D.T @ D
         R = R + w * Du.T @ Du
         N_ = w * D.T @ Du
         return Q, R, N_
-    return Q, R, np.zeros((ns, 3))
+    return Q, R, np.zeros((ns, nu))
 
 
 def dlqr_cross(Ad, Bd, Q, R, N) -> np.ndarray:

@@ -56,6 +56,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
+from flexsat_gym.dynamics.equations import wheel_friction, wheel_speeds
 from flexsat_gym.envs import ENV_IDS
 from flexsat_gym.envs.core import FlexSatCore
 from flexsat_gym.envs.sensors import strain_map
@@ -79,7 +80,7 @@ class OracleError(ValueError):
 
 @dataclass
 class _OracleState:
-    plan: np.ndarray          # (B, H, 3) planned commands [N m]
+    plan: np.ndarray          # (B, H, nu) planned commands [N m] (body axes, or one per wheel)
     planned_at: np.ndarray    # (B,) step index of the plan's first command
     solve_time: np.ndarray    # (B,) solver wall time of the current episode so far [s]
 
@@ -111,7 +112,10 @@ class ProblemOptions:
     ``solvers``: ``(cvxpy solver name, options)`` attempts in order; ``warm_start``: reuse the
     previous solve's solver object (fast, but a plan then depends on what was solved before);
     ``condensed``: the dynamics eliminated (the commands the only variables: small, dense; for
-    short horizons) rather than equality constraints (sparse; for long horizons)."""
+    short horizons) rather than equality constraints (sparse; for long horizons); ``wheels``:
+    plan the reaction wheels' motor torques (one channel per wheel, their torque limits and
+    Eq. W1–W2 speed limits as constraints: :meth:`ConvexProblem._wheel_constraints`) instead of
+    body torque."""
 
     horizon: int
     terminal: bool = True
@@ -123,6 +127,7 @@ class ProblemOptions:
     solvers: tuple = ORACLE_SOLVERS
     warm_start: bool = False
     condensed: bool = False
+    wheels: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, (int, np.integer)) or self.horizon < 1:
@@ -148,20 +153,26 @@ class ConvexProblem:
         import cvxpy as cp  # the optional 'oracle' extra
 
         self.dm = dm = design_model(model, dt)
-        self.am = am = actuated_model(dm, cfg.actuator, dt)
+        #: the reaction wheels' arrays when the problem plans wheel torques (options.wheels)
+        self.wheels = wa = model.wheel_arrays if options.wheels else None
+        self.am = am = actuated_model(dm, cfg.actuator, dt, None if wa is None else -wa.axes.T)
         self.options, H = options, int(options.horizon)
         self.H = H
         self.retries = 0     # solves that needed a later attempt (see solve)
         self.last_cpu_s = 0.0    # CPU time of the last solve [s]
         ac = cfg.actuator
-        tmax = np.asarray(ac.max_torque, dtype=float)
+        tmax = np.asarray(ac.max_torque if wa is None else wa.max_torque, dtype=float)
         self.s0 = cp.Parameter(am.ns)
-        self.u_prev = cp.Parameter(3)
-        self.W = cp.Parameter((H, 3)) if options.disturbance else None
-        U = cp.Variable((H, 3))
+        self.u_prev = cp.Parameter(am.nu)
+        # the wheels' friction torque on the hub enters as a disturbance (solve)
+        self.W = cp.Parameter((H, 3)) if options.disturbance or wa is not None else None
+        U = cp.Variable((H, am.nu))
         S = self._condensed_states(U) if options.condensed else cp.Variable((H + 1, am.ns))
         Smap, _ = strain_map(model, cfg.sensors.strain_stations)
         cons = self._constraints(cfg, S, U, tmax, Smap, dt)
+        if wa is not None:
+            self.h0, self.f0 = cp.Parameter(len(wa.inertia)), cp.Parameter(len(wa.inertia))
+            cons += self._wheel_constraints(S, dt)
         cost = self._cost(cfg.reward, model, S, U, tmax, Smap)
         self.U = U
         self.prob = cp.Problem(cp.Minimize(cost), cons)
@@ -172,15 +183,15 @@ class ConvexProblem:
         Bw w_j)``."""
         import cvxpy as cp  # the optional 'oracle' extra
 
-        am, H, ns = self.am, self.H, self.am.ns
+        am, H, ns, nu = self.am, self.H, self.am.ns, self.am.nu
         Ak = [np.eye(ns)]
         for _ in range(H):
             Ak.append(am.A @ Ak[-1])
         F = np.vstack(Ak[1:])                                   # (H ns, ns)
-        G = np.zeros((H * ns, 3 * H))
+        G = np.zeros((H * ns, nu * H))
         for k in range(1, H + 1):
             for j in range(k):
-                G[(k - 1) * ns:k * ns, 3 * j:3 * j + 3] = Ak[k - 1 - j] @ am.B
+                G[(k - 1) * ns:k * ns, nu * j:nu * j + nu] = Ak[k - 1 - j] @ am.B
         flat = F @ self.s0 + G @ cp.vec(U, order="C")
         if self.W is not None:
             Bw = np.zeros((ns, 3))
@@ -215,6 +226,27 @@ class ConvexProblem:
         cons.append(cp.abs(S[1:, 6:6 + N] @ Smap) <= cfg.reward.max_strain)
         return cons
 
+    def _wheel_constraints(self, S, dt: float) -> list:
+        """The speed limits ``|Omega_k| <= max_speed`` (Eq. W2) of the wheel momenta
+        ``h_k = h_0 + dt sum_{j=1..k} (T_j - f_0)`` (Eq. W4: the applied motor torque ``T_j`` held
+        over step j, the friction ``f_0`` at the planning instant's speeds held over the
+        horizon), ``Omega_k = h_k / I - A omega_k`` (Eq. W1), k = 1..H."""
+        import cvxpy as cp  # the optional 'oracle' extra
+
+        wa, H = self.wheels, self.H
+        nw = len(wa.inertia)
+        steps = np.arange(1, H + 1, dtype=float)[:, None] * dt                   # (H, 1) [s]
+        h = (np.ones((H, 1)) @ cp.reshape(self.h0, (1, nw), order="C")
+             + dt * cp.cumsum(S[1:, self.am.sl_T], axis=0)
+             - steps @ cp.reshape(self.f0, (1, nw), order="C"))
+        speed = h @ np.diag(1.0 / wa.inertia) - S[1:, 3:6] @ wa.axes.T
+        return [cp.abs(speed) <= np.tile(wa.max_speed, (H, 1))]
+
+    def wheel_friction(self, h0: np.ndarray, omega: np.ndarray) -> np.ndarray:
+        """The wheels' friction torques ``f`` [N m] (Eq. W3) at momenta ``h0`` [N m s] and hub
+        rate ``omega`` [rad/s]."""
+        return wheel_friction(self.wheels, wheel_speeds(self.wheels, omega, h0))
+
     def _cost(self, rc, model, S, U, tmax, Smap):
         """The negated reward summed over the horizon (+ the LQR cost-to-go)."""
         import cvxpy as cp  # the optional 'oracle' extra
@@ -234,7 +266,8 @@ class ConvexProblem:
                 cp.sum_squares(eta @ Lk) + cp.sum_squares(S[1:, 6 + N:nz] @ Lm))
         else:
             cost += rc.vibration_weight / (Smap.shape[1] * rc.strain_scale**2) * cp.sum_squares(eta @ Smap)
-        cost += rc.effort_weight / 3.0 * cp.sum_squares(T[1:] @ np.diag(1.0 / tmax))
+        nu = am.nu     # the reward divides the effort and action-rate terms by the action width
+        cost += rc.effort_weight / nu * cp.sum_squares(T[1:] @ np.diag(1.0 / tmax))
         if opt.terminal:   # cost-to-go beyond the horizon: the reward-matched LQR's (unconstrained)
             weights = opt.terminal_weights or WeightOptions(pointing_ref=opt.pointing_ref)
             Q, R, Nx = reward_weights(rc, model, dm, am, tmax, Smap, weights)
@@ -245,18 +278,25 @@ class ConvexProblem:
             Lp = np.linalg.cholesky(0.5 * (P + P.T) + 1e-12 * np.eye(ns))
             cost += cp.sum_squares(Lp.T @ S[self.H])
         if rc.action_rate_weight > 0:
-            dU = cp.vstack([cp.reshape(U[0] - self.u_prev, (1, 3), order="C"), U[1:] - U[:-1]])
-            cost += rc.action_rate_weight / 3.0 * cp.sum_squares(dU @ np.diag(1.0 / tmax))
+            dU = cp.vstack([cp.reshape(U[0] - self.u_prev, (1, nu), order="C"), U[1:] - U[:-1]])
+            cost += rc.action_rate_weight / nu * cp.sum_squares(dU @ np.diag(1.0 / tmax))
         return cost
 
-    def solve(self, s0, W, u_prev):
-        """``(commands (H, 3) [N m] or None, status, wall time [s])`` from the state ``s0``, the
-        disturbance ``W`` (H, 3) [N m] (ignored without the Parameter) and the previous command
-        ``u_prev`` [N m]: the attempts of ``options.solvers`` in order, the first that solves."""
+    def solve(self, s0, W, u_prev, h0=None):
+        """``(commands (H, nu) [N m] or None, status, wall time [s])`` from the state ``s0``, the
+        disturbance ``W`` (H, 3) [N m] (ignored without the Parameter; None: none), the previous
+        command ``u_prev`` [N m] and, when the problem plans wheel torques, the wheel momenta
+        ``h0`` [N m s] (their friction's reaction ``A^T f_0`` on the hub joins the
+        disturbance): the attempts of ``options.solvers`` in order, the first that solves."""
         import cvxpy as cp  # the optional 'oracle' extra
 
         self.s0.value, self.u_prev.value = s0, u_prev
         if self.W is not None:
+            W = np.zeros((self.H, 3)) if W is None or self.W.shape != np.shape(W) else W
+            if self.wheels is not None:
+                f0 = self.wheel_friction(np.asarray(h0, dtype=float), np.asarray(s0)[3:6])
+                self.h0.value, self.f0.value = h0, f0
+                W = W + self.wheels.axes.T @ f0                 # hub torque -A^T (T - f0)
             self.W.value = W
         t0, c0 = time.perf_counter(), time.process_time()
         # Without warm_start every solve starts a fresh solver, so a plan is a function of this
@@ -320,6 +360,9 @@ class OracleController(Controller):
         if core.task.n_normal + core.task.n_uniform and cfg.task.kind != "disturbance":
             raise OracleError(f"oracle: cannot replay the disturbances of task {cfg.task.kind!r}")
         self.core, self.cfg = core, cfg
+        #: with reaction wheels the plan is the wheels' motor torques (ProblemOptions.wheels)
+        self.wheels = cfg.actuator.kind == "reaction_wheels"
+        self.nu = len(self.max_torque)
         if horizon is None:
             horizon = getattr(base, "max_episode_steps", None)
             spec = getattr(env, "spec", None)
@@ -368,7 +411,7 @@ class OracleController(Controller):
         key = id(model)
         if key not in self._problems:
             opt = ProblemOptions(self.plan_horizon, terminal=self.plan_horizon < self.H,
-                                 solvers=self.solvers)
+                                 solvers=self.solvers, wheels=self.wheels)
             self._problems[key] = ConvexProblem(model, self.cfg, self.dt, opt)
         return self._problems[key]
 
@@ -387,7 +430,10 @@ class OracleController(Controller):
         if k + pb.H > self.H:     # past the episode end: no disturbance
             W[max(self.H - k, 0):] = 0.0
         u_prev = self.core.prev_action[i] * self.max_torque
-        U, status, dt = pb.solve(self._initial(i, pb), W, u_prev)
+        args = (self._initial(i, pb), W, u_prev)
+        if self.wheels:     # the true wheel momenta [N m s]
+            args += (self.core.x[i, self.core.model_of(i).sl_wheels],)
+        U, status, dt = pb.solve(*args)
         self.solves += 1
         self.inaccurate_solves += status == "optimal_inaccurate"
         if U is None:
@@ -400,10 +446,10 @@ class OracleController(Controller):
     def torque(self, obs, state, episode_start):
         B = obs.shape[0]
         if state is None or state.plan.shape[0] != B:
-            state = _OracleState(np.zeros((B, self.H, 3)), np.zeros(B, dtype=int), np.zeros(B))
+            state = _OracleState(np.zeros((B, self.H, self.nu)), np.zeros(B, dtype=int), np.zeros(B))
         st = _OracleState(state.plan.copy(), state.planned_at.copy(), state.solve_time.copy())
         steps = self.core.steps[:B] if B == self.core.B else self.core.steps
-        tau = np.empty((B, 3))
+        tau = np.empty((B, self.nu))
         for i in range(B):
             k = int(steps[i])
             if episode_start[i]:

@@ -50,7 +50,7 @@ import numpy as np
 from . import rotations as rot
 from .invariants import Invariants
 
-__all__ = ["Motion", "Loads", "WheelArrays", "wheel_arrays", "wheel_speeds", "wheel_rates",
+__all__ = ["Motion", "Loads", "WheelArrays", "wheel_arrays", "wheel_speeds", "wheel_friction", "wheel_rates",
            "gyrostat_torque", "gravity_gradient_torque", "mass_properties", "generalized_accelerations",
            "kinematics_rates", "state_rate",
            "exponential_step",
@@ -176,6 +176,12 @@ def wheel_speeds(wa: WheelArrays, omega: np.ndarray, h: np.ndarray) -> np.ndarra
     return h / wa.inertia - omega @ wa.axes.T
 
 
+def wheel_friction(wa: WheelArrays, Om: np.ndarray) -> np.ndarray:
+    """Eq. (W3): the wheels' friction torques  f_i = c_v Omega_i + c_c tanh(Omega_i / Omega_s)
+    [N m] (..., nw) at rotor speeds ``Om`` [rad/s] relative to the hub."""
+    return wa.viscous * Om + wa.coulomb * np.tanh(Om / wa.coulomb_speed)
+
+
 def wheel_rates(wa: WheelArrays, omega: np.ndarray, h: np.ndarray, command: np.ndarray):
     """The motor torques ``tau`` and the momentum rates ``h_dot`` (..., nw) [N m] of the wheels
     (Eqs. W2–W4) for commanded torques ``command`` (..., nw)::
@@ -193,7 +199,7 @@ def wheel_rates(wa: WheelArrays, omega: np.ndarray, h: np.ndarray, command: np.n
     tr, omr = np.real(tau), np.real(Om)
     blocked = ((omr >= wa.max_speed) & (tr > 0)) | ((omr <= -wa.max_speed) & (tr < 0))
     tau = np.where(blocked, 0.0 * tau, tau)
-    return tau, tau - (wa.viscous * Om + wa.coulomb * np.tanh(Om / wa.coulomb_speed))
+    return tau, tau - wheel_friction(wa, Om)
 
 
 def gyrostat_torque(wa: WheelArrays, omega: np.ndarray, h: np.ndarray, h_dot: np.ndarray) -> np.ndarray:

@@ -25,6 +25,16 @@ The pointing term is the exact norm (a second-order cone), the vibration and eff
 exact quadratics, so the reward is modelled exactly up to the linearisation.  The settle bonus
 (an indicator: not convex) cannot be modelled: an env with ``settle_bonus > 0`` is refused.
 
+**Reaction wheels** (``actuator.kind: reaction_wheels``): the commands are the wheels' motor
+torques (``u`` one per wheel, their hub torque ``-A^T (T - f)``, :class:`.design.ActuatedModel`
+with ``G = -A^T``), bounded by the wheels' torque limits, and the wheel momenta join the problem
+with their speed limits (Eq. W1–W2, :meth:`ConvexProblem._wheel_constraints`; friction at the
+planning instant's speeds).  The gyroscopic term ``omega x (A h)`` is left to the linearisation
+(zero at rest and with a null-space bias).  The LQR cost-to-go that closes a horizon knows no
+torque limit: on a torque-limited slew (FlexSat-WheelSlew-v0) a horizon shorter than the
+braking phase plans to arrive too fast, so there the oracle is an upper bound only with a
+horizon that covers it (``plan_horizon=1000``; docs/benchmark.md).
+
 **Closed loop.**  The plan is recomputed from the true state every ``replan_every`` steps
 (receding horizon of fixed length ``H``, so one compiled problem per model: ``cvxpy``
 Parameters hold the initial state and the disturbance; past the episode end the horizon holds no
@@ -228,19 +238,22 @@ class ConvexProblem:
 
     def _wheel_constraints(self, S, dt: float) -> list:
         """The speed limits ``|Omega_k| <= max_speed`` (Eq. W2) of the wheel momenta
-        ``h_k = h_0 + dt sum_{j=1..k} (T_j - f_0)`` (Eq. W4: the applied motor torque ``T_j`` held
-        over step j, the friction ``f_0`` at the planning instant's speeds held over the
-        horizon), ``Omega_k = h_k / I - A omega_k`` (Eq. W1), k = 1..H."""
+        ``h_k = h_{k-1} + dt (T_k - f_0)`` (Eq. W4: the applied motor torque ``T_k`` held over
+        step k, the friction ``f_0`` at the planning instant's speeds held over the horizon),
+        ``Omega_k = h_k / I - A omega_k`` (Eq. W1), k = 1..H.  The momenta are explicit
+        variables (sparse constraints) in units of ``I max_speed``, so that every row is of
+        order one."""
         import cvxpy as cp  # the optional 'oracle' extra
 
         wa, H = self.wheels, self.H
         nw = len(wa.inertia)
-        steps = np.arange(1, H + 1, dtype=float)[:, None] * dt                   # (H, 1) [s]
-        h = (np.ones((H, 1)) @ cp.reshape(self.h0, (1, nw), order="C")
-             + dt * cp.cumsum(S[1:, self.am.sl_T], axis=0)
-             - steps @ cp.reshape(self.f0, (1, nw), order="C"))
-        speed = h @ np.diag(1.0 / wa.inertia) - S[1:, 3:6] @ wa.axes.T
-        return [cp.abs(speed) <= np.tile(wa.max_speed, (H, 1))]
+        unit = wa.inertia * wa.max_speed                       # [N m s] per unit of hn
+        hn = cp.Variable((H + 1, nw))
+        f0 = np.ones((H, 1)) @ cp.reshape(self.f0, (1, nw), order="C")
+        speed = hn[1:] - S[1:, 3:6] @ (wa.axes.T / wa.max_speed)             # Omega / max_speed
+        return [hn[0] == cp.multiply(self.h0, 1.0 / unit),
+                hn[1:] == hn[:-1] + dt * (S[1:, self.am.sl_T] - f0) @ np.diag(1.0 / unit),
+                cp.abs(speed) <= 1.0]
 
     def wheel_friction(self, h0: np.ndarray, omega: np.ndarray) -> np.ndarray:
         """The wheels' friction torques ``f`` [N m] (Eq. W3) at momenta ``h0`` [N m s] and hub

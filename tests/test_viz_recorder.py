@@ -287,3 +287,36 @@ def test_spawn_without_a_display_fails_at_once(model, monkeypatch):
     with pytest.raises(NoDisplayError, match=r"--out FILE\.rrd.*--web"):
         RerunRecorder(model, spawn=True)
     assert time.monotonic() - t0 < 2.0
+
+
+def test_reaction_wheels_are_drawn_and_plotted(tmp_path):
+    """A spacecraft with the four pyramid wheels: ``plots/wheel_speed`` holds the speeds of
+    Eq. (W1), and each wheel's spoke turns by the trapezoidal integral of its speed slowed down
+    ``WHEEL_SPIN_SLOWDOWN`` times, about its own spin axis, from zero at the episode start."""
+    m = HybridModel(default_spacecraft(wheels=True))
+    x0 = m.state()
+    x0[m.sl_wheels] = m.wheel_arrays.inertia * np.array([300.0, -200.0, 100.0, 0.0])   # [rad/s]
+    t = np.arange(0.0, 1.0 + 0.5 * m.dt, m.dt)
+    xs = m.simulate(x0, t, wheel_torque=np.array([0.2, -0.1, 0.0, 0.05]))
+    path = tmp_path / "wheels.rrd"
+    rec = RerunRecorder(m, path=path, exaggeration=1.0)
+    for tk, x in zip(t, xs, strict=True):
+        rec.log_step(tk, x)
+    rec.close()
+    data = read_rrd(path)
+    assert rec.wheel_paths == ["rw1", "rw2", "rw3", "rw4"]
+    _, om = data.column("/plots/wheel_speed", "Scalars:scalars")
+    speeds = m.wheel_speeds(xs)
+    np.testing.assert_allclose(om, speeds, rtol=1e-12, atol=1e-9)
+    assert np.abs(speeds[-1] - speeds[0]).max() > 1.0            # the motors changed the speeds
+    angle = np.sum(0.5 * (speeds[1:] + speeds[:-1]) * np.diff(t)[:, None], axis=0)
+    np.testing.assert_allclose(rec.wheel_angle, angle, rtol=1e-12)
+    centres, radius = scene.wheel_layout(m.spacecraft)
+    _, strips = data.column("/world/spacecraft/wheels/rw1", "LineStrips3D:strips")
+    spoke = np.asarray(strips[-1][1], dtype=float)
+    _, want = scene.wheel_drawing(m.wheel_arrays.axes[0], centres[0], radius,
+                                  angle[0] / scene.WHEEL_SPIN_SLOWDOWN)
+    np.testing.assert_allclose(spoke, want, atol=1e-6)
+    _, first = scene.wheel_drawing(m.wheel_arrays.axes[0], centres[0], radius, 0.0)
+    assert np.abs(np.asarray(strips[0][1], dtype=float) - first).max() < 1e-6
+    assert np.abs(spoke - first).max() > 0.01          # it turned visibly

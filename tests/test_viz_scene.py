@@ -104,3 +104,21 @@ def test_one_naming_helper():
 
     _, labels = strain_map(HybridModel(sc), (0.0, 0.5))
     assert labels[:4] == ["wing_+x@0L/e2", "wing_+x@0L/e3", "wing_+x@0.5L/e2", "wing_+x@0.5L/e3"]
+
+
+def test_wheel_drawing_is_a_rim_about_the_axis_and_a_turning_spoke():
+    """The rim lies in the plane normal to the spin axis at the radius; the spoke turns
+    right-handed about the axis (a quarter turn carries it to axis x spoke)."""
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        a = rng.normal(size=3)
+        a /= np.linalg.norm(a)
+        c = rng.normal(size=3)
+        rim, s0 = scene.wheel_drawing(a, c, 0.3, 0.0)
+        np.testing.assert_allclose(np.linalg.norm(rim - c, axis=1), 0.3, rtol=1e-12)
+        np.testing.assert_allclose((rim - c) @ a, 0.0, atol=1e-12)
+        np.testing.assert_allclose(rim[0], rim[-1], atol=1e-12)       # closed
+        _, s1 = scene.wheel_drawing(a, c, 0.3, np.pi / 2)
+        np.testing.assert_allclose(s1[1] - c, np.cross(a, s0[1] - c), atol=1e-12)
+    np.testing.assert_array_equal(scene.wheel_colors([0.0, 700.0], [628.3, 628.3]),
+                                  [[40, 90, 220], [225, 40, 40]])

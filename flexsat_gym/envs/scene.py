@@ -16,6 +16,11 @@ no rerun, no gymnasium).
   red at ``eps_max``; :func:`strain_legend` gives the legend's stops in µε.
 * **Camera** (:func:`camera`): an orbit eye above and in front of the spacecraft that frames both
   wing tips.
+* **Reaction wheels** (:func:`wheel_layout`, :func:`wheel_drawing`): each wheel is a rim in the
+  plane normal to its spin axis, outside the hub along the axis, with one spoke turned by the
+  wheel's angle relative to the hub slowed down :data:`WHEEL_SPIN_SLOWDOWN` times (at thousands
+  of rpm the true angle would alias from one 50 ms sample to the next), coloured by
+  ``|Omega| / max_speed`` on the strain palette (blue at rest, red at the speed limit).
 """
 
 from __future__ import annotations
@@ -27,8 +32,12 @@ import numpy as np
 __all__ = [
     "TARGET_FRACTION", "STRAIN_DECADES", "DEFAULT_STRAIN_LIMIT", "exaggeration_for",
     "predicted_peak_tip", "peak_tip_deflection", "panel_width", "centerline", "panel_mesh",
-    "strain_unit", "strain_colors", "strain_legend", "camera", "span",
+    "strain_unit", "strain_colors", "strain_legend", "camera", "span", "WHEEL_SPIN_SLOWDOWN",
+    "wheel_layout", "wheel_drawing", "wheel_colors",
 ]
+
+#: the drawn spoke turns this many times slower than the wheel relative to the hub
+WHEEL_SPIN_SLOWDOWN = 200.0
 
 #: Peak tip deflection drawn at this fraction of the wing length (lower, upper, aim).
 TARGET_FRACTION = (0.10, 0.15, 0.125)
@@ -182,3 +191,36 @@ def camera(spacecraft, distance: float = 1.9) -> tuple[np.ndarray, np.ndarray]:
     both wing tips (and the exaggerated deflection) in a square-ish view."""
     d = _EYE_DIR / np.linalg.norm(_EYE_DIR)
     return d * distance * span(spacecraft), np.zeros(3)
+
+
+def wheel_layout(spacecraft) -> tuple[np.ndarray, float]:
+    """``(centres (nw, 3), rim radius)`` [m] body axes: each wheel's rim centred on its spin axis
+    at 1.4 hub radii from the origin (outside the hub), radius 0.35 hub radii."""
+    r = float(spacecraft.hub.radius)
+    axes = np.array([w.axis for w in spacecraft.wheels], dtype=float).reshape(-1, 3)
+    return 1.4 * r * axes, 0.35 * r
+
+
+def wheel_drawing(axis, centre, radius: float, angle: float, n: int = 24) -> tuple[np.ndarray, np.ndarray]:
+    """``(rim (n + 1, 3), spoke (2, 3))`` [m]: the closed rim of a wheel of spin ``axis`` (unit)
+    around ``centre``, and its spoke from the centre at ``angle`` [rad] about the axis
+    (right-handed; angle 0 along the unit vector normal to the axis closest to body x, or to y
+    when the axis is along x)."""
+    a = np.asarray(axis, dtype=float)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = ref - (ref @ a) * a
+    u /= np.linalg.norm(u)
+    v = np.cross(a, u)
+    th = np.linspace(0.0, 2.0 * math.pi, n + 1)
+    c = np.asarray(centre, dtype=float)
+    rim = c + radius * (np.cos(th)[:, None] * u + np.sin(th)[:, None] * v)
+    spoke = np.stack([c, c + radius * (math.cos(angle) * u + math.sin(angle) * v)])
+    return rim, spoke
+
+
+def wheel_colors(speed, max_speed) -> np.ndarray:
+    """RGB ``uint8`` colours of wheel speeds [rad/s] (nw,): ``|speed| / max_speed`` on the strain
+    palette, linear (blue at rest, red at the limit)."""
+    u = np.clip(np.abs(np.asarray(speed, dtype=float)) / np.asarray(max_speed, dtype=float), 0.0, 1.0)
+    rgb = np.stack([np.interp(u, _CMAP_STOPS, _CMAP_RGB[:, c]) for c in range(3)], axis=-1)
+    return np.round(rgb).astype(np.uint8)

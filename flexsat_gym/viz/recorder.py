@@ -15,6 +15,9 @@ What gets logged (entity paths are fixed; the tests read them back; ``<a>`` is t
     world/spacecraft/appendages/<a>/deformed     deformed centre line, per segment     sim_time
     world/spacecraft/appendages/<a>/tip     tip point (labelled once with the name)   sim_time
     world/spacecraft/torque                 commanded torque (body axes)              sim_time
+    world/spacecraft/wheels/<w>             reaction wheel <w>: rim and spoke (the spoke
+                                            turned by the wheel's angle relative to the hub
+                                            slowed 200x), coloured by |Omega| / limit  sim_time
     world/target                            target pose: Transform3D(R, q_target)     sim_time
     world/target/ghost                      wireframe hub + panel outlines (labelled) static
     plots/body_rates                        omega x, y, z [deg/s]                     sim_time
@@ -23,6 +26,8 @@ What gets logged (entity paths are fixed; the tests read them back; ``<a>`` is t
     plots/strain/<a>                        root surface strain along e2, e3 [µε]     sim_time
     plots/tip_deflection/<a>                tip deflection along e2, e3 [mm]          sim_time
     plots/torque                            torque x, y, z [N m]                      sim_time
+    plots/wheel_speed                       reaction-wheel speeds relative to the hub
+                                            [rad/s] (a spacecraft with wheels)        sim_time
     plots/reward/<term>                     each reward term [-]                      sim_time
     plots/strain_gauges                     extras["strain_gauges"] (an env's gauges) [µε]
     plots/extras/<key>                      other caller-supplied numbers             sim_time
@@ -280,6 +285,9 @@ class RerunRecorder(contextlib.AbstractContextManager):
         self._span = scene.span(sc)
         self._r_hub = float(sc.hub.radius)
         self._arrow_len = max(3.0 * self._r_hub, 0.6 * self._L, 1.0)
+        #: the reaction wheels' entity names (``world/spacecraft/wheels/<w>``)
+        self.wheel_paths = [entity_name(w.name, f"wheel_{i}") for i, w in enumerate(sc.wheels)]
+        self._wheel_centres, self._wheel_radius = scene.wheel_layout(sc)
 
     def _init_state(self, spawn: bool) -> None:
         """What the recorder keeps track of while it records (none of it logged yet)."""
@@ -306,6 +314,11 @@ class RerunRecorder(contextlib.AbstractContextManager):
         #: sim_time [s] of the largest tip deflection of each episode ended so far
         self.peak_times: list[float] = []
         self._peak = (-1.0, 0.0)       # (tip deflection [m], sim_time) of the current episode
+        n_w = len(self.wheel_paths)
+        #: each wheel's angle relative to the hub [rad], its speed and the episode time at the
+        #: last sample (the angle integrates the speed by the trapezoidal rule)
+        self.wheel_angle = np.zeros(n_w)
+        self._wheel_last = (np.zeros(n_w), 0.0)
 
     def _open_sinks(self, spawn: bool = False) -> None:
         rr = self._rr
@@ -370,6 +383,8 @@ class RerunRecorder(contextlib.AbstractContextManager):
                       ts("plots/tip_deflection", "tip deflection [mm]"),
                       ts("plots/strain_gauges", "strain gauges (true) [µε]")]),
         ]
+        if self.wheel_paths:
+            tabs.append(("wheels", [ts("plots/wheel_speed", "wheel speeds relative to the hub [rad/s]")]))
         known = {"action": "action [-]", "disturbance_torque": "disturbance torque [N m]",
                  "elastic_energy": "elastic energy [J]"}
         more = [ts("plots/reward", "reward terms [-]")] if self._reward_names else []
@@ -475,6 +490,9 @@ class RerunRecorder(contextlib.AbstractContextManager):
                                                    colors=_AXIS_COLORS), static=True)
         rec.log("plots/torque", rr.SeriesLines(names=["x", "y", "z"], colors=_AXIS_COLORS),
                 static=True)
+        if self.wheel_paths:
+            rec.log("plots/wheel_speed", rr.SeriesLines(
+                names=[w.name for w in self.model.spacecraft.wheels]), static=True)
         rec.log("plots/attitude_error", rr.SeriesLines(names=["attitude error"]), static=True)
         rec.log("plots/pointing_error", rr.SeriesLines(names=["pointing error"]), static=True)
         self._static_done = True
@@ -584,6 +602,8 @@ class RerunRecorder(contextlib.AbstractContextManager):
         self._grow("plots/body_rates", np.degrees(w))
         if target_quaternion is not None:
             self._log_target(x, q, target_quaternion)
+        if self.wheel_paths:
+            self._log_wheels(x, float(t))
         if torque is not None:
             self._log_torque(torque)
         if observation is not None:
@@ -646,6 +666,27 @@ class RerunRecorder(contextlib.AbstractContextManager):
             vectors=[tau * scale], colors=[[255, 0, 255]], radii=0.05))
         rec.log("plots/torque", rr.Scalars(tau))
         self._grow("plots/torque", tau)
+
+    def _log_wheels(self, x: np.ndarray, t: float) -> None:
+        """Each reaction wheel's rim and spoke (:func:`~flexsat_gym.envs.scene.wheel_drawing`;
+        the spoke at the wheel's angle relative to the hub slowed down
+        :data:`~flexsat_gym.envs.scene.WHEEL_SPIN_SLOWDOWN` times) and the wheel speeds' plot,
+        at episode time ``t`` [s]."""
+        rr, rec, model = self._rr, self.recording, self.model
+        om = np.asarray(model.wheel_speeds(x), dtype=float).reshape(-1)
+        last, t_last = self._wheel_last
+        if self._episode_samples > 1:                        # the episode's first sample: no turn
+            self.wheel_angle = self.wheel_angle + 0.5 * (om + last) * (t - t_last)
+        self._wheel_last = (om, t)
+        wa = model.wheel_arrays
+        cols = scene.wheel_colors(om, wa.max_speed)
+        for i, p in enumerate(self.wheel_paths):
+            rim, spoke = scene.wheel_drawing(wa.axes[i], self._wheel_centres[i], self._wheel_radius,
+                                             self.wheel_angle[i] / scene.WHEEL_SPIN_SLOWDOWN)
+            rec.log(f"world/spacecraft/wheels/{p}", rr.LineStrips3D(
+                [rim, spoke], colors=[cols[i], cols[i]], radii=[0.02, 0.04]))
+        rec.log("plots/wheel_speed", rr.Scalars(om))
+        self._grow("plots/wheel_speed", om)
 
     def _log_reward_terms(self, reward_terms: Mapping[str, float]) -> None:
         rr, rec = self._rr, self.recording

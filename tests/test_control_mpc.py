@@ -198,3 +198,32 @@ def test_seed_sweep_reports_each_failed_episode_with_its_seed_and_step(monkeypat
     assert [(f["seed"], f["step"]) for f in rep["failures"]] == [(1000, 0), (1002, 0)]
     assert all("solve failed (infeasible) for env 0 at step 0" in f["message"] for f in rep["failures"])
     assert rep["solves"] == 3
+
+
+def test_mpc_plans_the_wheels_from_the_sensors_and_its_actuator_copy():
+    """On FlexSat-WheelSlew-v0 (here with a lag, so the actuator state matters) mpc plans one
+    motor torque per wheel, its problem holding the wheels' speed limits; its copy of the wheel
+    actuator equals the env's at every step; and it reads only the observations: a second mpc
+    on an env whose hidden true state (wheel momenta included) differs, fed the first env's
+    observations, gives the same actions bit for bit."""
+    kw = {"actuator": {"kind": "reaction_wheels", "lag_time_constant": 0.2}, "max_episode_steps": 30}
+    a_env, b_env = vec("FlexSat-WheelSlew-v0", 1, **kw), vec("FlexSat-WheelSlew-v0", 1, **kw)
+    b_env.reset(seed=77)
+    b_env.core.x[:] = b_env.core.x + 1e-3
+    mpc_a, mpc_b = (make_baseline("mpc", e, mpc_horizon=6) for e in (a_env, b_env))
+    assert mpc_a.nu == 4 and mpc_a.problem.wheels is not None
+    obs, _ = a_env.reset(seed=11)
+    state, first, seen = None, np.ones(1, bool), []
+    for _ in range(12):
+        act, state = mpc_a.predict(obs, state, episode_start=first)
+        np.testing.assert_allclose(state.wheel_before[0], a_env.core.actuator.torque, rtol=1e-12, atol=1e-15)
+        seen.append((obs.copy(), act.copy()))
+        first[:] = False
+        obs, *_ = a_env.step(act)
+    assert act.shape == (1, 4) and np.abs(np.asarray([a for _, a in seen])).max() > 0.5
+    assert np.abs(a_env.core.actuator.torque).max() > 0.05        # the lag state is not zero
+    state, first = None, np.ones(1, bool)
+    for obs, act in seen:
+        got, state = mpc_b.predict(obs, state, episode_start=first)
+        first[:] = False
+        np.testing.assert_array_equal(got, act)

@@ -27,7 +27,7 @@ from flexsat_gym.dynamics.equations import wheel_friction
 
 from .controller import base_env, physical
 
-__all__ = ["WheelAllocation", "WheelAllocatedController"]
+__all__ = ["WheelAllocation", "WheelAllocatedController", "BodyTorqueView"]
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,7 @@ def _fit(add: np.ndarray, base: np.ndarray, lim: np.ndarray) -> np.ndarray:
     return np.clip(np.min(room, axis=1, keepdims=True), 0.0, 1.0) * add
 
 
-class _BodyTorqueView:
+class BodyTorqueView:
     """The env as the body-torque baselines see it: everything of the env, but ``max_torque``
     is the wheels' body-torque capacity per axis (the env's ``body_max_torque``) and the
     observation layout has no ``previous_action`` channel (that holds wheel commands)."""
@@ -152,21 +152,25 @@ class WheelAllocatedController:
         wa = model.wheel_arrays
         self.wheels = wa
         self.allocation = WheelAllocation(wa.axes, wa.max_torque, null_gain, null_share)
-        self.inner = make(_BodyTorqueView(base, base.body_max_torque))
+        self.inner = make(BodyTorqueView(base, base.body_max_torque))
         self.name = self.inner.name
         self.layout = base.observation_layout()
         if "gyro" not in self.layout:
             raise ValueError(f"{self.name} baseline with wheel allocation: the observation has "
                              f"no 'gyro' channel (has {sorted(self.layout)})")
 
+    def sensed_momentum(self, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(h, Omega)``: the wheel momenta [N m s] ``h = I_w (Omega + a . omega)`` (Eq. W1) and
+        speeds [rad/s] (B, n_wheels) as the tachometer and the gyro sense them."""
+        wa = self.wheels
+        om = physical(obs, self.layout["wheel_speed"])
+        return wa.inertia * (om + physical(obs, self.layout["gyro"]) @ wa.axes.T), om
+
     def wheel_torque(self, obs: np.ndarray, state, episode_start: np.ndarray):
         """Wheel torque commands (B, n_wheels) [N m] and the baseline's new state."""
         tau, state = self.inner.torque(obs, state, episode_start)
-        wa = self.wheels
-        om = physical(obs, self.layout["wheel_speed"])
-        h = wa.inertia * (om + physical(obs, self.layout["gyro"]) @ wa.axes.T)     # Eq. W1
-        friction = wheel_friction(wa, om)                                         # Eq. W3
-        return self.allocation.allocate(tau, h, friction), state
+        h, om = self.sensed_momentum(obs)
+        return self.allocation.allocate(tau, h, wheel_friction(self.wheels, om)), state   # (W3)
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """As :meth:`flexsat_gym.control.Controller.predict`, with wheel actions."""

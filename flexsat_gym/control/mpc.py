@@ -38,6 +38,14 @@ keeps running on every measurement.
   seconds per solve: what planning on the nominal model from the estimate can reach, not a
   real-time controller.
 
+**Reaction wheels** (``actuator.kind: reaction_wheels``): the plan is the wheels' motor torques,
+with their torque limits and the speed limits of Eq. W1–W2 as constraints (the oracle's
+:meth:`.oracle.ConvexProblem._wheel_constraints`), from the wheel momenta the tachometer and the
+gyro sense (:meth:`.allocation.WheelAllocatedController.sensed_momentum`) and the controller's copy
+of the wheel actuator (:class:`flexsat_gym.envs.actuator.Actuator`, fed the commands it gave).
+The LQG runs on the env's body-torque view (its estimator is fed the commands' hub torque
+``-A^T u``), and its fallback command is allocated to the wheels as the other baselines' are.
+
 **Fallback.**  A solve that fails (infeasible from an estimate outside the strain limit, a
 numerical failure) warns once, naming the env index and the step, and that step's command is
 the LQG's; the next step re-plans.  Every fallback is counted (:attr:`MPCController.fallbacks`,
@@ -56,6 +64,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexsat_gym.envs.actuator import Actuator
+
+from .allocation import WheelAllocatedController
 from .baselines import LQGController
 from .controller import Controller, base_env
 from .design import WeightOptions
@@ -90,25 +101,31 @@ class MPCOptions:
         """The real-time formulation (condensed QP) rather than the oracle's SOCP."""
         return self.horizon <= CONDENSED_UP_TO
 
-    def problem_options(self, weights: WeightOptions, estimate_bias: bool) -> ProblemOptions:
+    def problem_options(self, weights: WeightOptions, estimate_bias: bool,
+                        wheels: bool = False) -> ProblemOptions:
         """The :class:`ProblemOptions` of this setting; ``weights``: the LQG design's (its
-        cost-to-go closes the horizon, its ``pointing_ref`` places the tangent quadratic)."""
+        cost-to-go closes the horizon, its ``pointing_ref`` places the tangent quadratic);
+        ``wheels``: plan the reaction wheels' motor torques."""
         if self.realtime:
             return ProblemOptions(self.horizon, terminal_stage=False, terminal_weights=weights,
                                   pointing="quadratic", pointing_ref=weights.pointing_ref,
                                   disturbance=estimate_bias, solvers=(("CLARABEL", {}),),
-                                  condensed=True)
+                                  condensed=True, wheels=wheels)
         return ProblemOptions(self.horizon, terminal_stage=False, terminal_weights=weights,
                               pointing="norm", pointing_ref=weights.pointing_ref,
-                              disturbance=estimate_bias, solvers=ORACLE_SOLVERS)
+                              disturbance=estimate_bias, solvers=ORACLE_SOLVERS, wheels=wheels)
 
 
 @dataclass
 class _MPCState:
     lqg: object                # the LQG's state (estimate, actuator copy, last command)
-    plan: np.ndarray           # (B, H, 3) planned commands [N m]
+    plan: np.ndarray           # (B, H, nu) planned commands [N m]
     planned_at: np.ndarray     # (B,) step of the plan's first command (-1: no valid plan)
     steps: np.ndarray          # (B,) steps since the episode started
+    # reaction wheels: the wheel actuator copy before the last command (torque (B, nw), buffer
+    # (B, d, nw)) and that command (B, nw) [N m]; None without wheels
+    wheel_before: tuple | None = None
+    wheel_cmd: np.ndarray | None = None
 
 
 class MPCController(Controller):
@@ -128,11 +145,22 @@ class MPCController(Controller):
                               f"'flexsat-gym[oracle]': cvxpy, clarabel): {exc}") from None
         base = base_env(env)
         self.cfg = base.config
-        self.lqg = LQGController(env, **lqg_kwargs)
-        self.problem_options = opt.problem_options(self.lqg.weight_options, bool(self.lqg.nw))
+        #: with reaction wheels: the allocation that senses the wheel momenta and maps the LQG's
+        #: fallback command to the wheels (its LQG runs on the body-torque view); else None
+        self.alloc = None
+        if self.cfg.actuator.kind == "reaction_wheels":
+            self.alloc = WheelAllocatedController(env, lambda view: LQGController(view, **lqg_kwargs))
+            self.lqg = self.alloc.inner
+        else:
+            self.lqg = LQGController(env, **lqg_kwargs)
+        self.problem_options = opt.problem_options(self.lqg.weight_options, bool(self.lqg.nw),
+                                                   self.alloc is not None)
         self.problem = ConvexProblem(self.model, self.cfg, self.dt, self.problem_options)
+        self.nu = self.problem.am.nu
         # one solve now, so that the first control step does not pay cvxpy's first compilation
-        self.problem.solve(np.zeros(self.problem.am.ns), np.zeros((opt.horizon, 3)), np.zeros(3))
+        self.problem.solve(np.zeros(self.problem.am.ns), np.zeros((opt.horizon, 3)), np.zeros(self.nu),
+                           *(() if self.alloc is None else (np.zeros(self.nu),)))
+        self._wheel_act: Actuator | None = None
         self.H = opt.horizon
         #: solves, their wall and CPU time [s] in all, the largest, and the fallbacks
         self.solves = 0
@@ -151,10 +179,10 @@ class MPCController(Controller):
         return {"mean": 1e3 * self.solve_time_s / n, "max": 1e3 * self.max_solve_s,
                 "cpu_mean": 1e3 * self.solve_cpu_s / n, "cpu_max": 1e3 * self.max_solve_cpu_s}
 
-    def _solve(self, s0: np.ndarray, bias: np.ndarray | None, u_prev: np.ndarray):
+    def _solve(self, s0: np.ndarray, bias: np.ndarray | None, u_prev: np.ndarray, h0=None):
         pb = self.problem
         W = np.zeros((pb.H, 3)) if bias is None else np.tile(bias, (pb.H, 1))
-        U, status, dt = pb.solve(s0, W, u_prev)
+        U, status, dt = pb.solve(s0, W, u_prev, *(() if h0 is None else (h0,)))
         self.solves += 1
         self.solve_time_s += dt
         self.solve_cpu_s += pb.last_cpu_s
@@ -170,23 +198,51 @@ class MPCController(Controller):
         self.fallbacks += 1
         self.fallback_events.append((i, step, status))
 
+    def _wheel_actuator(self, before: tuple, cmd: np.ndarray, start: np.ndarray) -> tuple:
+        """The wheel actuator copy now: ``before`` (torque, buffer) advanced by the last command
+        ``cmd`` [N m] as the env's :class:`Actuator` does it; zero where an episode starts."""
+        B = cmd.shape[0]
+        wa = self.model.wheel_arrays
+        if self._wheel_act is None or self._wheel_act.torque.shape[0] != B:
+            self._wheel_act = Actuator(self.cfg.actuator, self.dt, B, wa.max_torque, wa.axes)
+        act = self._wheel_act
+        act.torque, act.buffer = before[0].copy(), before[1].copy()
+        act.apply(np.ascontiguousarray(np.clip(cmd / wa.max_torque, -1.0, 1.0)))
+        act.torque[start], act.buffer[start] = 0.0, 0.0
+        return act.torque.copy(), act.buffer.copy()
+
+    def _inputs(self, obs, state, episode_start):
+        """The LQG's fallback command (B, nu) [N m] and new state, the actuator copy now
+        (torque (B, nu), buffer (B, d, nu)) and, with wheels, the sensed wheel momenta."""
+        B = obs.shape[0]
+        if self.alloc is None:
+            u_lqg, lqg = self.lqg.torque(obs, state.lqg, episode_start)
+            return u_lqg, lqg, (lqg.before.torque, lqg.before.buffer), None
+        u_lqg, lqg = self.alloc.wheel_torque(obs, state.lqg, episode_start)
+        d = int(self.cfg.actuator.delay_steps)
+        if state.wheel_before is None:
+            act = (np.zeros((B, self.nu)), np.zeros((B, d, self.nu)))
+        else:
+            act = self._wheel_actuator(state.wheel_before, state.wheel_cmd, episode_start)
+        return u_lqg, lqg, act, self.alloc.sensed_momentum(obs)[0]
+
     def torque(self, obs, state, episode_start):
         B, nz = obs.shape[0], self.lqg.dm.nz
         if state is None or state.plan.shape[0] != B:
-            state = _MPCState(None, np.zeros((B, self.H, 3)), np.full(B, -1), np.zeros(B, dtype=int))
-        u_lqg, lqg = self.lqg.torque(obs, state.lqg, episode_start)
-        act = lqg.before                                   # the actuator copy now
+            state = _MPCState(None, np.zeros((B, self.H, self.nu)), np.full(B, -1), np.zeros(B, dtype=int))
+        u_lqg, lqg, act, h = self._inputs(obs, state, episode_start)
         plan, planned_at = state.plan.copy(), state.planned_at.copy()
         steps = np.where(episode_start, 0, state.steps)
         self.episodes += int(np.count_nonzero(episode_start))
-        u = np.empty((B, 3))
+        u = np.empty((B, self.nu))
         for i in range(B):
             k = int(steps[i])
             if episode_start[i] or planned_at[i] < 0 or k - planned_at[i] >= self.options.replan_every:
-                s0 = np.concatenate([lqg.z[i, :nz], act.torque[i], act.buffer[i].reshape(-1)])
+                s0 = np.concatenate([lqg.z[i, :nz], act[0][i], act[1][i].reshape(-1)])
                 bias = lqg.z[i, nz + 3:] if self.lqg.nw else None
-                u_prev = np.zeros(3) if episode_start[i] else state.lqg.cmd[i]
-                U, status = self._solve(s0, bias, u_prev)
+                u_prev = np.zeros(self.nu) if episode_start[i] else (
+                    state.lqg.cmd[i] if self.alloc is None else state.wheel_cmd[i])
+                U, status = self._solve(s0, bias, u_prev, None if h is None else h[i])
                 if U is None:
                     self._fallback(i, k, status)
                     planned_at[i] = -1
@@ -195,4 +251,8 @@ class MPCController(Controller):
                 plan[i], planned_at[i] = U, k
             u[i] = plan[i, k - planned_at[i]]
         u = np.clip(u, -self.max_torque, self.max_torque)
-        return u, _MPCState(dataclasses.replace(lqg, cmd=u), plan, planned_at, steps + 1)
+        if self.alloc is None:
+            return u, _MPCState(dataclasses.replace(lqg, cmd=u), plan, planned_at, steps + 1)
+        # the LQG's estimator is fed the commands' hub torque -A^T u (Eq. 15b')
+        body = -(u @ self.model.wheel_arrays.axes)
+        return u, _MPCState(dataclasses.replace(lqg, cmd=body), plan, planned_at, steps + 1, act, u)

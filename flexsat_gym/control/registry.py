@@ -30,14 +30,15 @@ def make_baseline(name: str, env, **kwargs) -> Controller:
     controller's options (e.g. ``mpc_horizon``, ``mpc_replan_every`` for ``mpc``).  On an env
     with ``actuator.kind: reaction_wheels`` the baseline's body torque is allocated to the wheels
     (:class:`flexsat_gym.control.allocation.WheelAllocatedController`; keywords ``null_gain``,
-    ``null_share`` go to its allocation)."""
+    ``null_share`` go to its allocation), except ``mpc``'s, which plans the wheels' torques
+    itself (:mod:`flexsat_gym.control.mpc`)."""
     if name in PRIVILEGED:   # flexsat_gym.control.oracle; never ranked as a controller
         return make_oracle(env, **kwargs)
     if name not in BASELINES:
         hint = difflib.get_close_matches(name, [*BASELINES, *PRIVILEGED], n=1)
         extra = f"; did you mean {hint[0]!r}?" if hint else ""
         raise ValueError(f"baseline: expected one of {sorted(BASELINES)}, found {name!r}{extra}")
-    if getattr(base_env(env).config.actuator, "kind", "torque") == "reaction_wheels":
+    if getattr(base_env(env).config.actuator, "kind", "torque") == "reaction_wheels" and name != "mpc":
         # the baseline computes body torque; the allocation maps it to wheel commands
         opts = {k: kwargs.pop(k) for k in ("null_gain", "null_share") if k in kwargs}
         return WheelAllocatedController(env, lambda view: BASELINES[name](view, **kwargs), **opts)

@@ -117,7 +117,7 @@ def test_estimate_features_are_scaled_and_from_the_lqg():
     scales = base.feature_scales()
     assert len(scales) == io.n_estimate == sum(sizes.values()) and (scales > 0).all() and np.isfinite(scales).all()
     off = np.cumsum([0, *sizes.values()])
-    g = dict(zip(sizes, zip(off[:-1], off[1:])))
+    g = dict(zip(sizes, zip(off[:-1], off[1:], strict=True), strict=True))
 
     def episode():
         raw, _ = venv.reset(seed=[5, 6, 7, 8])
@@ -131,7 +131,7 @@ def test_estimate_features_are_scaled_and_from_the_lqg():
         return feats
 
     a, b = episode(), episode()
-    assert all(np.array_equal(x[0], y[0]) for x, y in zip(a, b))
+    assert all(np.array_equal(x[0], y[0]) for x, y in zip(a, b, strict=True))
     n0 = venv.single_observation_space.shape[0] + 3
     clipped = free = 0
     for o, st in a:

@@ -138,3 +138,12 @@ def test_architecture_layers_are_the_contract():
     picture = architecture.PAGE.read_text(encoding="utf-8").split("```text", 1)[1].split("```", 1)[0]
     positions = [picture.index(name) for layer in architecture.LAYERS for name in layer.split(" | ")[:1]]
     assert positions == sorted(positions), "the picture lists the layers top to bottom"
+
+
+def test_ruff_finds_nothing():
+    """The package, its tests and its docs extensions pass the linter with the project's rules
+    (``[tool.ruff]`` in pyproject.toml: pycodestyle, pyflakes, isort, bugbear, pyupgrade)."""
+    _need("ruff")
+    out = subprocess.run([sys.executable, "-m", "ruff", "check", "--no-cache", "flexsat_gym", "tests", "docs/_ext"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]

@@ -182,5 +182,5 @@ def test_threads_stepping_one_model_state_by_state_get_their_own_results(rng):
         t.start()
     for t in ts:
         t.join()
-    for a, b in zip(alone, together):
+    for a, b in zip(alone, together, strict=True):
         np.testing.assert_array_equal(a, b)

@@ -118,8 +118,7 @@ def test_reset_mask_resets_only_the_masked_envs():
 
 
 def test_gymnasium_vector_wrappers_run_on_it():
-    from gymnasium.wrappers.vector import (DictInfoToList, NormalizeObservation,
-                                           RecordEpisodeStatistics)
+    from gymnasium.wrappers.vector import DictInfoToList, NormalizeObservation, RecordEpisodeStatistics
 
     venv = gym.make_vec("FlexSat-Slew-v0", num_envs=N, vectorization_mode="vector_entry_point",
                         max_episode_steps=MAX_STEPS)

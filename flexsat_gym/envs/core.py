@@ -469,7 +469,7 @@ class FlexSatCore:
                 *self._entries[k].arrays, self._P, self._I, self.steps, obs, err, strain,
                 energy, fastest, status, terms, reward)
         self.x = xn
-        terms = dict(zip(REWARD_TERMS, terms))
+        terms = dict(zip(REWARD_TERMS, terms, strict=True))
         reason = self._no_reason.copy()
         detail: dict = {}
         if flagged:                   # an episode ends, or a reward came out non-finite

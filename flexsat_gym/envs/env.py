@@ -190,9 +190,9 @@ class FlexSatEnv(DesignAPI, gym.Env):
     [rad/s]); after reset also ``physics`` (the parameters of this episode's model).  With
     reaction wheels ``torque`` is the body torque of the applied wheel commands, ``-A^T tau_w``
     [N m] (friction and the gyroscopic term left out), and a step adds ``wheel_torque`` (the
-    applied motor commands [N m]), ``wheel_speed`` (true rotor speeds relative to the hub [rad/s]), ``wheel_momentum`` (axial
-    momenta [N m s]) and ``wheel_clipped`` (how many wheels the speed limit stops from taking
-    their command).
+    applied motor commands [N m]), ``wheel_speed`` (true rotor speeds relative to the hub
+    [rad/s]), ``wheel_momentum`` (axial momenta [N m s]) and ``wheel_clipped`` (how many
+    wheels the speed limit stops from taking their command).
     ``info_format="flat"`` gives the same content as numbers only, without nesting
     (``reward_<term>``, ``physics_<field>``, ``reason_code``; :mod:`flexsat_gym.envs.info_format`),
     the layout TorchRL's ``GymEnv(id, num_envs=N)`` can read.

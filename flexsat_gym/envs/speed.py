@@ -176,7 +176,7 @@ def _paired(flexsat, peer, rounds: int) -> tuple[float, float, float]:
         fs.append(flexsat())
         ps.append(peer())
     return (statistics.median(fs), statistics.median(ps),
-            statistics.median(f / p for f, p in zip(fs, ps)))
+            statistics.median(f / p for f, p in zip(fs, ps, strict=True)))
 
 
 def run(task: str = "vibration", seconds: float = 1.0, sizes=(1024,), ppo_steps: int = 4096,
@@ -194,8 +194,8 @@ def run(task: str = "vibration", seconds: float = 1.0, sizes=(1024,), ppo_steps:
     rows = []
     for inline, what in ((True, "`gym.make` loop, `action_space.sample()` inline"),
                          (False, "same, actions presampled")):
-        f, p, q = _paired(lambda: bench_single(env_id, seconds, inline=inline),
-                          lambda: bench_single("Pendulum-v1", seconds, inline=inline), rounds)
+        f, p, q = _paired(lambda inline=inline: bench_single(env_id, seconds, inline=inline),
+                          lambda inline=inline: bench_single("Pendulum-v1", seconds, inline=inline), rounds)
         rows.append((what + " [steps per CPU s]", f, "Pendulum-v1", p, q))
     if ppo:
         try:

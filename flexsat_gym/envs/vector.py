@@ -296,7 +296,7 @@ def gym_info(info: dict, mask: np.ndarray) -> dict:
             if mask.all():
                 a = v if v.dtype == dtype else v.astype(dtype)
             else:
-                a = (np.full(n, None, dtype=object) if dtype == object
+                a = (np.full(n, None, dtype=object) if np.dtype(dtype) == np.dtype(object)
                      else np.zeros(v.shape, dtype=dtype))
                 a[mask] = v[mask]
             out[k] = a

@@ -40,6 +40,13 @@ tasks:
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
                 ars_residual_lqg: 0}
     baselines: [zero, pd, lqr, lqg, shaped, mpc]
+  # headroom 12.2 over real-time mpc (87.8; lqg 86.6) on 1000..1019, 28.6 on 2000..2019: the
+  # structure the nominal designs do not know (real-time mpc 97.5 on the nominal structure);
+  # classical baselines only
+  FlexSat-VibrationRateLimitedRandomized-v0:
+    timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
+                ars_residual_lqg: 0}
+    baselines: [zero, pd, lqr, lqg, mpc]
 eval: {episodes: 20, seed: 1000}      # final evaluation: episodes 1000..1019, deterministic, same for every policy
 heldout: {episodes: 20, seed: 2000}   # learned rows and each task's fair bar again on episodes 2000..2019
 statistics: {reps: 10000, confidence: 0.95, seed: 0}   # bootstrap of the intervals (docs/benchmark.md)

@@ -4,10 +4,12 @@ Registered on ``import flexsat_gym``::
 
     FlexSat-Vibration-v0   FlexSat-Slew-v0   FlexSat-Disturbance-v0
     FlexSat-VibrationActuator-v0   FlexSat-VibrationRateLimited-v0
-    FlexSat-VibrationActuatorRandomized-v0   FlexSat-WheelSlew-v0
+    FlexSat-VibrationActuatorRandomized-v0   FlexSat-VibrationRateLimitedRandomized-v0
+    FlexSat-WheelSlew-v0
 
-(VibrationActuator, VibrationRateLimited, VibrationActuatorRandomized: the Vibration task with
-actuator dynamics; WheelSlew: a 30-45 deg slew about z with reaction wheels whose momentum
+(VibrationActuator, VibrationRateLimited, VibrationActuatorRandomized,
+VibrationRateLimitedRandomized: the Vibration task with actuator dynamics, the last two with a
+structure randomised per episode; WheelSlew: a 30-45 deg slew about z with reaction wheels whose momentum
 limit binds; the env presets of :data:`ENV_PRESETS`; see docs/benchmark.md)
 
 each with a ``vector_entry_point`` (:class:`FlexSatVectorEnv`); the stable-baselines3 adapter is
@@ -40,6 +42,10 @@ ENV_IDS = {
     "FlexSat-VibrationActuator-v0": ("vibration", 600, -16.0),
     "FlexSat-VibrationRateLimited-v0": ("vibration", 600, -300.0),
     "FlexSat-VibrationActuatorRandomized-v0": ("vibration", 600, -16.0),
+    # VibrationRateLimited's actuator and a wider structural randomisation: threshold at the
+    # mean return of the actuator-aware lqg baseline (6 episodes from seed 1000: -273.6),
+    # rounded towards easier
+    "FlexSat-VibrationRateLimitedRandomized-v0": ("vibration", 600, -300.0),
     # reaction wheels with a null-space bias momentum (configs/env/wheel_slew.yaml): threshold
     # at the mean return of the best classical baseline, shaped with wheel allocation (5
     # episodes from seed 0: -3458; pd -3883, zero torque -7479), rounded towards easier
@@ -52,6 +58,7 @@ ENV_PRESETS = {
     "FlexSat-VibrationActuator-v0": "vibration_realistic_actuator",
     "FlexSat-VibrationRateLimited-v0": "vibration_rate_limited",
     "FlexSat-VibrationActuatorRandomized-v0": "vibration_actuator_randomized",
+    "FlexSat-VibrationRateLimitedRandomized-v0": "vibration_rate_limited_randomized",
     "FlexSat-WheelSlew-v0": "wheel_slew",
 }
 

@@ -128,8 +128,10 @@ def test_repository_benchmark_config_is_valid():
     from flexsat_gym.agents.benchmark import load_benchmark_config
 
     cfg = load_benchmark_config(ROOT / "configs" / "benchmark.yaml")
-    assert set(cfg["tasks"]) == {"FlexSat-VibrationRateLimited-v0", "FlexSat-Slew-v0"}
-    assert not any(cfg["tasks"]["FlexSat-Slew-v0"]["timesteps"].values())   # classical baselines only
+    assert set(cfg["tasks"]) == {"FlexSat-VibrationRateLimited-v0", "FlexSat-Slew-v0",
+                                 "FlexSat-VibrationRateLimitedRandomized-v0"}
+    for classical_only in ("FlexSat-Slew-v0", "FlexSat-VibrationRateLimitedRandomized-v0"):
+        assert not any(cfg["tasks"][classical_only]["timesteps"].values())
     assert all("lqg" in t["baselines"] for t in cfg["tasks"].values()) and len(cfg["seeds"]) >= 3
 
 

@@ -305,7 +305,7 @@ class ConvexProblem:
 
         self.s0.value, self.u_prev.value = s0, u_prev
         if self.W is not None:
-            W = np.zeros((self.H, 3)) if W is None or self.W.shape != np.shape(W) else W
+            W = np.zeros((self.H, 3)) if W is None else W
             if self.wheels is not None:
                 f0 = self.wheel_friction(np.asarray(h0, dtype=float), np.asarray(s0)[3:6])
                 self.h0.value, self.f0.value = h0, f0

@@ -21,12 +21,14 @@ from .params import (
     Hub,
     ReactionWheel,
     Spacecraft,
+    Thruster,
     check_elastic_coordinates,
 )
-from .presets import default_spacecraft, kane_beam, kane_spacecraft, pyramid_wheels
+from .presets import default_spacecraft, kane_beam, kane_spacecraft, pyramid_wheels, rcs_thrusters
 
 __all__ = [
-    "Appendage", "Hub", "Spacecraft", "ReactionWheel", "pyramid_wheels", "CircularOrbit",
+    "Appendage", "Hub", "Spacecraft", "ReactionWheel", "pyramid_wheels", "Thruster",
+    "rcs_thrusters", "CircularOrbit",
     "HybridModel", "State", "DEFAULT_DT",
     "SimulationDivergedError", "simulate", "cantilever_frequency", "cantilever_roots",
     "cantilever_shapes", "default_spacecraft", "kane_beam", "kane_spacecraft",

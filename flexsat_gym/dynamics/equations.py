@@ -54,7 +54,7 @@ __all__ = ["Motion", "Loads", "WheelArrays", "wheel_arrays", "wheel_speeds", "wh
            "gyrostat_torque", "gravity_gradient_torque", "mass_properties", "generalized_accelerations",
            "kinematics_rates", "state_rate",
            "exponential_step",
-           "point_force_resultants", "quaternion_matrix"]
+           "point_force_resultants", "ThrusterArrays", "thrust_resultants", "quaternion_matrix"]
 
 
 def mass_properties(inv: Invariants, eta: np.ndarray):
@@ -251,6 +251,26 @@ def point_force_resultants(phi: np.ndarray, r: np.ndarray, eta: np.ndarray, forc
     M = np.cross(r + u, forces).sum(axis=-2)
     Q = np.einsum("iaj,...ia->...j", phi, forces)
     return F, M, Q
+
+
+class ThrusterArrays(NamedTuple):
+    """The thrusters' parameters as arrays: ``force`` (nt, 3) thrust times direction [N] (body
+    axes), ``r`` (nt, 3) undeformed points [m], ``phi`` (nt, 3, N) the mode vectors at the points
+    (zero for a thruster on the hub), ``mass_flow`` (nt,) [kg/s] and ``min_on_time`` (nt,) [s]."""
+
+    force: np.ndarray
+    r: np.ndarray
+    phi: np.ndarray
+    mass_flow: np.ndarray
+    min_on_time: np.ndarray
+
+
+def thrust_resultants(ta: ThrusterArrays, eta: np.ndarray, firing: np.ndarray):
+    """Eq. (21a–c) for thrusters firing at levels ``firing`` (..., nt) (1 on, 0 off): the hub
+    force [N], its torque about O with the deformed lever arm [N m] and the modal forces Q [N]
+    (:func:`point_force_resultants`)."""
+    forces = np.asarray(firing)[..., :, None] * ta.force
+    return point_force_resultants(ta.phi, ta.r, eta, forces)
 
 
 def state_rate(model, x: np.ndarray, torque=None, force=None, Q=None,

@@ -39,7 +39,8 @@ from scipy.linalg import expm
 
 from . import kernels
 
-__all__ = ["ExponentialRK4", "ExponentialRK2", "make_integrator", "integrator", "step",
+__all__ = ["ExponentialRK4", "ExponentialRK2", "make_integrator", "integrator", "step", "pulse_step",
+           "check_on_time",
            "FIXED_STEP_METHODS", "SimulationDivergedError", "simulate", "classic_rk4_step",
            "describe_component", "check_finite"]
 
@@ -123,16 +124,19 @@ class _ExponentialIntegrator:
     def _matrices(self, h: float, L: np.ndarray) -> dict:
         raise NotImplementedError
 
-    def step(self, x: np.ndarray, torque=None, force=None, wheel_torque=None) -> np.ndarray:
+    def step(self, x: np.ndarray, torque=None, force=None, wheel_torque=None, Q=None) -> np.ndarray:
         """One step of length h from ``x`` (``(nx,)`` or ``(B, nx)``), inputs held over it: one
         call of the compiled kernel (:mod:`.kernels`), parallel over the cores for large
-        batches.  ``wheel_torque``: reaction-wheel torque commands [N m]."""
+        batches.  ``wheel_torque``: reaction-wheel torque commands [N m]; ``Q``: modal forces
+        (B, N) [N] (Eq. 21c; ``None``: zero)."""
         model = self.model
         x = model.check_state(x)
         X = x[None] if x.ndim == 1 else x
         B = X.shape[0]
+        if Q is not None:
+            Q = model.check_input("Q", Q, B, model.n_elastic)
         out = model.compiled.run(self.KIND, X, model.check_input("torque", torque, B),
-                                 model.check_input("force", force, B), None, self.propagators,
+                                 model.check_input("force", force, B), Q, self.propagators,
                                  model.check_wheel_torque(wheel_torque, B))
         return out[0] if x.ndim == 1 else out
 
@@ -208,6 +212,94 @@ def step(model, x, torque=None, dt: float | None = None, force=None, method: str
     return integrator(model, dt, method).step(x, torque, force, wheel_torque)
 
 
+#: sub-step integrators of thruster pulses, per model and (method, length): a bounded cache, since
+#: on-times are arbitrary (the environments quantise them to their valve resolution)
+_SUBSTEPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_SUBSTEP_CACHE_SIZE = 256
+
+
+def _substep_integrator(model, h: float, method: str):
+    cache = _SUBSTEPS.setdefault(model, {})
+    key = (method, round(float(h), 12))
+    if key not in cache:
+        if len(cache) >= _SUBSTEP_CACHE_SIZE:
+            cache.pop(next(iter(cache)))      # the oldest
+        cache[key] = make_integrator(model, key[1], method)
+    return cache[key]
+
+
+def check_on_time(model, on_time, batch: int, dt: float) -> np.ndarray:
+    """Thruster on-times [s] as ``(batch, n_thrusters)``, each in [0, dt]; ``ValueError`` naming
+    the expected shape or range otherwise."""
+    if not model.n_thrusters:
+        raise ValueError("HybridModel thrust_on_time: the spacecraft has no thrusters "
+                         "(Spacecraft.thrusters is empty)")
+    u = np.asarray(model.check_input("thrust_on_time", on_time, batch, model.n_thrusters), dtype=float)
+    if not np.all(np.isfinite(u)) or np.any(u < 0.0) or np.any(u > dt * (1.0 + 1e-12)):
+        raise ValueError(f"HybridModel thrust_on_time: expected on-times in [0, {dt}] s (the step), "
+                         f"found values in [{np.min(u)}, {np.max(u)}]")
+    return np.minimum(u, dt)
+
+
+def _pulse_breaks(on_time: np.ndarray, dt: float) -> list[float]:
+    """The instants in (0, dt] where some thruster of the batch switches off, and dt."""
+    tol = 1e-12 * dt
+    out: list[float] = []
+    for v in np.unique(on_time):
+        if tol < v < dt - tol and (not out or v - out[-1] > tol):
+            out.append(float(v))
+    return out + [float(dt)]
+
+
+def pulse_step(model, x, on_time, torque=None, dt: float | None = None, force=None,
+               method: str = "rk4", wheel_torque=None) -> np.ndarray:
+    """One control step of ``dt`` [s] in which thruster ``j`` fires from the start of the step
+    for ``on_time[..., j]`` [s] and is off for the rest (docs/physics.md § 2.6).
+
+    The step is cut at every instant one of the state's thrusters switches off; each piece is
+    one exponential step of its own length with the firing set constant over it, so the pulse
+    is integrated as fired, never averaged over the step.  States of a batch with the same cuts
+    step together, so a state's result does not depend on the rest of the batch.  The Eq. (21)
+    resultants use the deformed lever arms at the start of each piece (the deflection's change
+    over a piece moves the lever by a fraction of a millimetre; the reference integrator
+    evaluates it continuously)."""
+    h = integrator(model, dt, method).h
+    x = model.check_state(x)
+    X = x[None] if x.ndim == 1 else x
+    B = X.shape[0]
+    ton = check_on_time(model, on_time, B, h)
+    inputs = (model.check_input("torque", torque, B), model.check_input("force", force, B),
+              model.check_wheel_torque(wheel_torque, B))
+    groups: dict[tuple, list[int]] = {}
+    for i in range(B):
+        groups.setdefault(tuple(_pulse_breaks(ton[i], h)), []).append(i)
+    if len(groups) == 1:
+        out = _pulse_pieces(model, X, ton, inputs, next(iter(groups)), method)
+    else:
+        out = np.empty_like(X)
+        for breaks, rows in groups.items():
+            r = np.asarray(rows)
+            sub = tuple(None if u is None else u[r] for u in inputs)
+            out[r] = _pulse_pieces(model, X[r], ton[r], sub, breaks, method)
+    return out[0] if x.ndim == 1 else out
+
+
+def _pulse_pieces(model, X, ton, inputs, breaks, method: str) -> np.ndarray:
+    """The pieces of :func:`pulse_step` between the switch-off instants ``breaks`` [s] (the last
+    is the step length) for states ``X`` with on-times ``ton`` and ``inputs`` = (torque, force,
+    wheel torque)."""
+    tq, fo, wt = inputs
+    h = breaks[-1]
+    a = 0.0
+    for b in breaks:
+        firing = (ton > a + 1e-12 * h).astype(float)
+        F, M, Q = (fo, tq, None) if not firing.any() else model.thrust_loads(X, firing, fo, tq)
+        stepper = integrator(model, h, method) if b - a == h else _substep_integrator(model, b - a, method)
+        X = stepper.step(X, M, F, wt, Q)
+        a = b
+    return X
+
+
 def _renormalise(model, X: np.ndarray) -> None:
     if model.attitude == "quaternion":
         q = X[:, model.sl_att]
@@ -254,6 +346,7 @@ class SimulateOptions:
     force: Any = None
     progress: Callable[[int, int], None] | None = None
     wheel_torque: Any = None
+    thrust_on_time: Any = None
 
 
 def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = None,
@@ -274,8 +367,11 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
             integrator steps per control step), ``rtol``/``atol`` (``"reference"``), ``force``
             (body-axis hub force [N], constant or callable like ``torque``), ``wheel_torque``
             (reaction-wheel torque commands [N m], ``(n_wheels,)``/``(B, n_wheels)`` or callable
-            like ``torque``, held the same way), ``progress`` (``progress(done, total)`` after
-            each control step).
+            like ``torque``, held the same way), ``thrust_on_time`` (thruster on-times [s] per
+            control step, ``(n_thrusters,)``/``(B, n_thrusters)`` or callable like ``torque``: each
+            thruster fires from the start of the control step for its on-time; the fixed-step
+            methods through :func:`pulse_step`, ``"reference"`` restarting at every switch-off),
+            ``progress`` (``progress(done, total)`` after each control step).
 
     A model with an ``orbit`` gets the gravity-gradient torque (Eq. G1) added to ``torque``:
     at every derivative evaluation with ``"reference"``, at the control instants and held over
@@ -296,7 +392,10 @@ def simulate(model, x0, t, torque=None, method: str = "rk4", dt: float | None = 
     X = np.atleast_2d(x).copy()
     check_finite(model, X, float(t[0]))
     out = np.empty((len(t),) + X.shape)
-    drive = _Drive(torque, opts.force, opts.progress, single, opts.wheel_torque)
+    drive = _Drive(torque, opts.force, opts.progress, single, opts.wheel_torque, opts.thrust_on_time)
+    if opts.thrust_on_time is not None and method == "classic-rk4":
+        raise ValueError("simulate thrust_on_time: expected method 'rk4', 'etd2' or 'reference', "
+                         "found 'classic-rk4'")
     if method != "reference":
         _run_fixed_step(model, X, t, dt, method, opts.substeps, drive, out)
     else:
@@ -314,6 +413,7 @@ class _Drive:
     progress: Callable[[int, int], None] | None
     single: bool
     wheel_torque: Any = None
+    thrust_on_time: Any = None
 
     def at(self, t: float, X: np.ndarray):
         """(torque, force) at time ``t`` [s] for the states ``X`` (B, nx)."""
@@ -323,6 +423,10 @@ class _Drive:
     def wheels_at(self, t: float, X: np.ndarray):
         """The wheel torque commands at time ``t`` [s] for the states ``X`` (B, nx)."""
         return _torque_at(self.wheel_torque, t, X[0] if self.single else X, "wheel_torque")
+
+    def on_times_at(self, t: float, X: np.ndarray):
+        """The thruster on-times [s] of the control step starting at ``t`` [s]."""
+        return _torque_at(self.thrust_on_time, t, X[0] if self.single else X, "thrust_on_time")
 
     def report(self, k: int, n: int) -> None:
         if self.progress is not None:
@@ -368,7 +472,13 @@ def _run_fixed_step(model, X, t, dt, method, substeps, drive: _Drive, out) -> No
         wt = drive.wheels_at(tk, X)
         if model.orbit is not None:     # held over the control step, like the torque (Eq. G1)
             tq = model.check_input("torque", tq, X.shape[0]) + model.gravity_gradient_torque(X, tk)
-        if stepper is not None:
+        ton = drive.on_times_at(tk, X)
+        if ton is not None:
+            ton = check_on_time(model, ton, X.shape[0], dt)
+            hs = dt / substeps
+            for s in range(substeps):    # the part of each pulse within the sub-step
+                X = pulse_step(model, X, np.clip(ton - s * hs, 0.0, hs), tq, hs, fo, method, wt)
+        elif stepper is not None:
             for _ in range(substeps):
                 X = stepper.step(X, tq, fo, wt)
         else:
@@ -381,9 +491,9 @@ def _run_fixed_step(model, X, t, dt, method, substeps, drive: _Drive, out) -> No
 
 
 def _run_reference(model, X, t, dt, tols, drive: _Drive, out) -> None:
-    """DOP853 (``tols`` = (rtol, atol)) over each control step of :func:`simulate`, writing the
-    states at ``t`` into ``out``."""
-    B, nx = X.shape
+    """DOP853 (``tols`` = (rtol, atol)) over each control step of :func:`simulate` (restarted
+    where a thruster switches off), writing the states at ``t`` into ``out``."""
+    B = X.shape[0]
     t0 = t[0]
     n_steps = _n_steps(t, dt)
     j = 0
@@ -394,29 +504,46 @@ def _run_reference(model, X, t, dt, tols, drive: _Drive, out) -> None:
         ta = t0 + k * dt
         tb = min(t0 + (k + 1) * dt, t[-1])
         tq, fo = drive.at(ta, X)
-        tq, fo = model.check_input("torque", tq, B), model.check_input("force", fo, B)
-        wt = model.check_wheel_torque(drive.wheels_at(ta, X), B)
-
-        def fun(_t, y, tq=tq, fo=fo, wt=wt):
-            Y = y.reshape(B, nx)
-            g = tq if model.orbit is None else tq + model.gravity_gradient_torque(Y, _t)   # (G1)
-            d = model.rhs(Y, g, fo, wheel_torque=wt)
-            if not np.all(np.isfinite(d)):   # fail now: DOP853 would shrink its step forever
-                check_finite(model, y.reshape(B, nx), _t)
-                check_finite(model, d, _t)
-            return d.ravel()
-
-        sel = [i for i in range(j, len(t)) if t[i] <= tb + 1e-12]
-        sol = solve_ivp(fun, (ta, tb), X.ravel(), method="DOP853", rtol=tols[0], atol=tols[1],
-                        dense_output=bool(sel))
-        if sol.status < 0:
-            check_finite(model, sol.y[:, -1].reshape(B, nx), float(sol.t[-1]))
-            raise SimulationDivergedError(f"reference integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
-        Xn = sol.y[:, -1].reshape(B, nx).copy()
-        check_finite(model, Xn, tb)
-        for i in sel:
-            out[i] = sol.sol(t[i]).reshape(B, nx) if t[i] < tb else Xn
-        j += len(sel)
-        _renormalise(model, Xn)
-        X = Xn
+        inputs = (model.check_input("torque", tq, B), model.check_input("force", fo, B),
+                  model.check_wheel_torque(drive.wheels_at(ta, X), B))
+        ton = drive.on_times_at(ta, X)
+        ton = None if ton is None else check_on_time(model, ton, B, dt)
+        a = ta
+        for b in ([tb] if ton is None else [min(ta + v, tb) for v in _pulse_breaks(ton, dt)]):
+            if b <= a:
+                continue
+            firing = None if ton is None else (ton > a - ta + 1e-12 * dt).astype(float)
+            X, j = _reference_piece(model, X, (a, b), inputs + (firing,), tols, (t, j, out))
+            a = b
         drive.report(k + 1, n_steps)
+
+
+def _reference_piece(model, X, span, inputs, tols, outputs):
+    """DOP853 over ``span`` = (a, b) [s] with ``inputs`` = (torque, force, wheel torque, thruster
+    firing levels or None) held; writes the output times ``t`` in (a, b] of ``outputs`` =
+    (t, j, out) from index ``j``; returns the renormalised end state and the next ``j``."""
+    B, nx = X.shape
+    tq, fo, wt, firing = inputs
+    (ta, tb), (t, j, out) = span, outputs
+
+    def fun(_t, y):
+        Y = y.reshape(B, nx)
+        g = tq if model.orbit is None else tq + model.gravity_gradient_torque(Y, _t)   # (G1)
+        d = model.rhs(Y, g, fo, wheel_torque=wt, thrust=firing)
+        if not np.all(np.isfinite(d)):   # fail now: DOP853 would shrink its step forever
+            check_finite(model, Y, _t)
+            check_finite(model, d, _t)
+        return d.ravel()
+
+    sel = [i for i in range(j, len(t)) if t[i] <= tb + 1e-12]
+    sol = solve_ivp(fun, (ta, tb), X.ravel(), method="DOP853", rtol=tols[0], atol=tols[1],
+                    dense_output=bool(sel))
+    if sol.status < 0:
+        check_finite(model, sol.y[:, -1].reshape(B, nx), float(sol.t[-1]))
+        raise SimulationDivergedError(f"reference integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+    Xn = sol.y[:, -1].reshape(B, nx).copy()
+    check_finite(model, Xn, tb)
+    for i in sel:
+        out[i] = sol.sol(t[i]).reshape(B, nx) if t[i] < tb else Xn
+    _renormalise(model, Xn)
+    return Xn, j + len(sel)

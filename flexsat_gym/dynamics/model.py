@@ -91,6 +91,7 @@ class HybridModel(StateDiagnostics):
         N = inv.n_elastic
         self.n_elastic = N
         self.n_wheels = spacecraft.n_wheels
+        self.n_thrusters = spacecraft.n_thrusters
         self.wheel_arrays = eq.wheel_arrays(spacecraft.wheels)
         self.layout = lay = StateLayout(attitude, N, self.n_wheels)
         self.nx = lay.nx
@@ -101,6 +102,8 @@ class HybridModel(StateDiagnostics):
         self.compiled = kernels.CompiledModel(self)   # the compiled kernels' arrays
         self._force_stations = tuple((int(k), float(s)) for k, s in force_stations)
         self._setup_force_stations()
+        #: the thrusters' Eq. (21) arrays (:class:`~.equations.ThrusterArrays`)
+        self.thruster_arrays = self._thruster_arrays()
         self._linear_cache: dict = {}
 
     # ------------------------------------------------------------------ state helpers
@@ -179,11 +182,14 @@ class HybridModel(StateDiagnostics):
         r_b = np.einsum("...ba,...b->...a", C, self.orbit.zenith(t))       # C^T r^
         return eq.gravity_gradient_torque(J, r_b, self.orbit.rate)
 
-    def rhs(self, x, torque=None, force=None, point_forces=None, wheel_torque=None) -> np.ndarray:
+    def rhs(self, x, torque=None, force=None, point_forces=None, wheel_torque=None,
+            thrust=None) -> np.ndarray:
         """State derivative. ``torque``/``force``: body-axis hub torque [N m] / force [N] at O,
         ``(3,)`` or ``(B, 3)``; ``point_forces``: ``(n, 3)`` or ``(B, n, 3)`` body-axis forces [N] at
         the model's ``force_stations``; ``wheel_torque``: motor torque commands [N m] of the
-        reaction wheels, ``(n_wheels,)`` or ``(B, n_wheels)`` (clipped to their limits)."""
+        reaction wheels, ``(n_wheels,)`` or ``(B, n_wheels)`` (clipped to their limits);
+        ``thrust``: the thrusters' firing levels now, ``(n_thrusters,)`` or ``(B, n_thrusters)``
+        in [0, 1] (1: firing), through Eq. (21) with the deformed lever arms."""
         x = self.check_state(x)
         single = x.ndim == 1
         X = x[None] if single else x
@@ -193,9 +199,30 @@ class HybridModel(StateDiagnostics):
         Q = None
         if point_forces is not None:
             F, tq, Q = self._point_force_terms(X[:, self.sl_eta], F, tq, point_forces, B)
+        if thrust is not None:
+            F, tq, Qt = self.thrust_loads(X, self.check_thrust(thrust, B), F, tq)
+            Q = Qt if Q is None else Q + Qt
         out = self.compiled.run(kernels.KIND_RHS, X, tq, F, Q,
                                 wheel_torque=self.check_wheel_torque(wheel_torque, B))
         return out[0] if single else out
+
+    def check_thrust(self, levels, batch: int) -> np.ndarray:
+        """Thruster firing levels as ``(batch, n_thrusters)`` in [0, 1]; ``ValueError`` naming the
+        expected shape or range otherwise."""
+        if not self.n_thrusters:
+            raise ValueError("HybridModel thrust: the spacecraft has no thrusters "
+                             "(Spacecraft.thrusters is empty)")
+        u = self.check_input("thrust", levels, batch, self.n_thrusters)
+        if not np.all((u >= 0.0) & (u <= 1.0)):
+            raise ValueError(f"HybridModel thrust: expected firing levels in [0, 1], found values in "
+                             f"[{np.min(u)}, {np.max(u)}]")
+        return u
+
+    def thrust_loads(self, X: np.ndarray, levels: np.ndarray, force: np.ndarray, torque: np.ndarray):
+        """``force`` and ``torque`` (B, 3) plus the Eq. (21) resultants of the thrusters firing at
+        ``levels`` (B, n_thrusters) in states ``X`` (B, nx), and their modal forces Q (B, N) [N]."""
+        Fp, Mp, Q = eq.thrust_resultants(self.thruster_arrays, X[:, self.sl_eta], levels)
+        return force + Fp, torque + Mp, Q
 
     # ------------------------------------------------------------------ integration
     def integrator(self, dt: float | None = None, method: str = "rk4"):
@@ -204,9 +231,14 @@ class HybridModel(StateDiagnostics):
         return integrators.integrator(self, dt, method)
 
     def step(self, x, torque=None, dt: float | None = None, force=None,
-             method: str = "rk4", wheel_torque=None) -> np.ndarray:
+             method: str = "rk4", wheel_torque=None, thrust_on_time=None) -> np.ndarray:
         """Advance ``(nx,)`` or ``(B, nx)`` states by one control step with the inputs held;
-        ``wheel_torque`` [N m] ``(n_wheels,)`` or ``(B, n_wheels)``; :func:`.integrators.step`."""
+        ``wheel_torque`` [N m] ``(n_wheels,)`` or ``(B, n_wheels)``; ``thrust_on_time`` [s]
+        ``(n_thrusters,)`` or ``(B, n_thrusters)``: each thruster fires from the start of the
+        step for its on-time in [0, dt] (:func:`.integrators.pulse_step`); :func:`.integrators.step`."""
+        if thrust_on_time is not None:
+            return integrators.pulse_step(self, x, thrust_on_time, torque, dt, force, method,
+                                          wheel_torque)
         return integrators.step(self, x, torque, dt, force, method, wheel_torque)
 
     def simulate(self, x0, t, torque=None, method: str = "rk4", dt: float | None = None, **kw):
@@ -215,6 +247,17 @@ class HybridModel(StateDiagnostics):
         return integrators.simulate(self, x0, t, torque=torque, method=method, dt=dt, **kw)
 
     # ------------------------------------------------------------------ point forces (Eq. 21)
+    def _station_modes(self, k: int, s: float) -> tuple[np.ndarray, np.ndarray]:
+        """The undeformed point [m] of station ``s`` [m] of appendage ``k`` and its mode vectors
+        (3, N): the displacement there is ``phi @ eta`` (both bending directions)."""
+        a = self.spacecraft.appendages[k]
+        shape = cantilever_shapes(a.n_modes, a.length, np.array([s]))[0][0]
+        ph = np.zeros((3, self.n_elastic))
+        o, n = self.inv.offsets[k], a.n_modes
+        ph[:, o:o + n] = a.bending_axis[:, None] * shape[None]
+        ph[:, o + n:o + 2 * n] = a.second_bending_axis[:, None] * shape[None]
+        return a.root + s * a.axis, ph
+
     def _setup_force_stations(self) -> None:
         apps = self.spacecraft.appendages
         rs, phis = [], []
@@ -222,18 +265,28 @@ class HybridModel(StateDiagnostics):
             if not 0 <= k < len(apps):
                 raise ValueError(f"HybridModel.force_stations[{i}]: expected an appendage index in "
                                  f"[0, {len(apps)}), found {k}")
-            a = apps[k]
-            if not 0.0 <= s <= a.length:
-                raise ValueError(f"HybridModel.force_stations[{i}]: expected s in [0, {a.length}] m, found {s}")
-            phi = cantilever_shapes(a.n_modes, a.length, np.array([s]))[0][0]
-            ph = np.zeros((3, self.n_elastic))
-            o, n = self.inv.offsets[k], a.n_modes
-            ph[:, o:o + n] = a.bending_axis[:, None] * phi[None]
-            ph[:, o + n:o + 2 * n] = a.second_bending_axis[:, None] * phi[None]
-            rs.append(a.root + s * a.axis)
+            if not 0.0 <= s <= apps[k].length:
+                raise ValueError(f"HybridModel.force_stations[{i}]: expected s in [0, {apps[k].length}] m, "
+                                 f"found {s}")
+            r, ph = self._station_modes(k, s)
+            rs.append(r)
             phis.append(ph)
         self._fs_r = np.array(rs).reshape(-1, 3)
         self._fs_phi = np.array(phis).reshape(len(phis), 3, self.n_elastic)
+
+    def _thruster_arrays(self) -> eq.ThrusterArrays:
+        """The spacecraft's thrusters as :class:`~.equations.ThrusterArrays` (Eq. 21 inputs)."""
+        ths = self.spacecraft.thrusters
+        index = {a.name: k for k, a in enumerate(self.spacecraft.appendages)}
+        r, phi = np.zeros((len(ths), 3)), np.zeros((len(ths), 3, self.n_elastic))
+        for i, th in enumerate(ths):
+            if th.appendage is None:
+                r[i] = th.position
+            else:
+                r[i], phi[i] = self._station_modes(index[th.appendage], th.station)
+        return eq.ThrusterArrays(np.array([th.thrust * th.direction for th in ths]).reshape(-1, 3),
+                                 r, phi, np.array([th.mass_flow for th in ths]),
+                                 np.array([th.min_on_time for th in ths]))
 
     def _point_force_terms(self, eta, F, tq, pf, B):
         n = len(self._force_stations)

@@ -32,7 +32,8 @@ import numpy as np
 
 Profile = Union[float, Callable[[np.ndarray], np.ndarray]]  # noqa: UP007 (runtime alias, py3.10)
 
-__all__ = ["Hub", "Appendage", "Spacecraft", "ReactionWheel", "CircularOrbit", "Profile", "MAX_ELASTIC_COORDINATES",
+__all__ = ["Hub", "Appendage", "Spacecraft", "ReactionWheel", "Thruster", "CircularOrbit", "Profile",
+           "MAX_ELASTIC_COORDINATES",
            "check_elastic_coordinates"]
 
 
@@ -308,6 +309,66 @@ class ReactionWheel:
         return self.inertia * self.max_speed
 
 
+#: standard gravity, for the propellant mass flow of a thruster [m/s²]
+STANDARD_GRAVITY = 9.80665
+
+
+@dataclass(frozen=True)
+class Thruster:
+    """An on/off thruster: a body-fixed point force of constant magnitude while it fires
+    (Eq. 21; docs/physics.md § 2.6).
+
+    It sits on the hub at ``position`` or, when ``appendage`` names one, at ``station`` metres
+    from that appendage's root, where it moves with the beam's deflection and its force enters
+    the elastic equations through the mode shapes at the station.  The force direction is fixed
+    in the body axes (the beam's small slope does not turn it).
+
+    Attributes:
+        direction: force direction in body axes (normalised here; a zero vector is refused).
+        thrust: force magnitude while firing [N], > 0.
+        min_on_time: minimum impulse bit [s], >= 0: the valve cannot fire for less.
+        position: hub point [m], body axes (used when ``appendage`` is None).
+        appendage: the name of the appendage carrying the thruster, or None (on the hub).
+        station: distance from the appendage's root [m], in [0, length] (checked by
+            :class:`Spacecraft`).
+        isp: specific impulse [s], > 0: propellant flow thrust / (isp g0) [kg/s] while firing.
+        name: label (unique within a spacecraft).
+    """
+
+    direction: Sequence[float] | np.ndarray
+    thrust: float
+    min_on_time: float = 0.0
+    position: Sequence[float] | np.ndarray = (0.0, 0.0, 0.0)
+    appendage: str | None = None
+    station: float = 0.0
+    isp: float = 220.0
+    name: str = "thruster"
+
+    def __post_init__(self) -> None:
+        own = "Thruster"
+        d = _vector3(own, "direction", self.direction, "-", unit_norm=True)
+        p = _vector3(own, "position", self.position, "m")
+        for a in (d, p):
+            a.setflags(write=False)
+        object.__setattr__(self, "direction", d)
+        object.__setattr__(self, "position", p)
+        object.__setattr__(self, "thrust", _positive(own, "thrust", self.thrust, "N"))
+        object.__setattr__(self, "min_on_time", _positive(own, "min_on_time", self.min_on_time, "s",
+                                                          allow_zero=True))
+        object.__setattr__(self, "station", _positive(own, "station", self.station, "m", allow_zero=True))
+        object.__setattr__(self, "isp", _positive(own, "isp", self.isp, "s"))
+        if self.appendage is not None and (not isinstance(self.appendage, str) or not self.appendage):
+            raise ValueError(f"{own}.appendage: expected an appendage name or None, found "
+                             f"{self.appendage!r}")
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"{own}.name: expected a non-empty string, found {self.name!r}")
+
+    @property
+    def mass_flow(self) -> float:
+        """Propellant mass flow while firing, thrust / (isp g0) [kg/s]."""
+        return self.thrust / (self.isp * STANDARD_GRAVITY)
+
+
 @dataclass(frozen=True)
 class CircularOrbit:
     """A circular orbit, for the gravity-gradient torque (docs/physics.md § 2.5).
@@ -371,13 +432,15 @@ def check_elastic_coordinates(owner: str, n_modes) -> int:
 
 @dataclass(frozen=True)
 class Spacecraft:
-    """A hub with any number of appendages (zero gives a rigid body) and reaction wheels (none
-    by default; their momenta are then appended to the state, docs/physics.md § 3)."""
+    """A hub with any number of appendages (zero gives a rigid body), reaction wheels (none
+    by default; their momenta are then appended to the state, docs/physics.md § 3) and
+    thrusters (none by default; inputs, not states)."""
 
     hub: Hub
     appendages: Sequence[Appendage] = ()
     name: str = "spacecraft"
     wheels: Sequence[ReactionWheel] = ()
+    thrusters: Sequence[Thruster] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.hub, Hub):
@@ -401,6 +464,7 @@ class Spacecraft:
                                  f"{wh.name!r} twice")
             names.add(wh.name)
         object.__setattr__(self, "wheels", wheels)
+        object.__setattr__(self, "thrusters", _checked_thrusters(self.thrusters, apps))
 
     @property
     def n_elastic(self) -> int:
@@ -411,3 +475,33 @@ class Spacecraft:
     def n_wheels(self) -> int:
         """Number of reaction wheels."""
         return len(self.wheels)
+
+    @property
+    def n_thrusters(self) -> int:
+        """Number of thrusters."""
+        return len(self.thrusters)
+
+
+def _checked_thrusters(thrusters, apps) -> tuple:
+    """The thrusters as a tuple: each a :class:`Thruster` with a unique name, on the hub or on
+    a named appendage at a station within its length; ``ValueError`` naming the field otherwise."""
+    out = tuple(thrusters)
+    by_name = {a.name: a for a in apps}
+    names: set = set()
+    for i, th in enumerate(out):
+        own = f"Spacecraft.thrusters[{i}]"
+        if not isinstance(th, Thruster):
+            raise ValueError(f"{own}: expected a Thruster, found {type(th).__name__}")
+        if th.name in names:
+            raise ValueError(f"{own}.name: expected a unique thruster name, found {th.name!r} twice")
+        names.add(th.name)
+        if th.appendage is None:
+            continue
+        if th.appendage not in by_name:
+            raise ValueError(f"{own}.appendage: expected one of {sorted(by_name)} (the appendages' "
+                             f"names), found {th.appendage!r}")
+        L = by_name[th.appendage].length
+        if th.station > L:
+            raise ValueError(f"{own}.station: expected a station on the beam, in [0, {L}] m, "
+                             f"found {th.station}")
+    return out

@@ -13,6 +13,12 @@
   momentum; viscous friction 1e-5 N m s/rad, Coulomb friction 2e-3 N m smoothed over 1 rad/s.
   The pyramid stores about 4 x 31.4 / √3 = 72.6 N m s along any body axis: enough to spin the
   default spacecraft's yaw axis (≈ 1 270 kg m²) at about 0.057 rad/s.
+* :func:`rcs_thrusters` — a reaction-control set for :func:`default_spacecraft`: on the hub
+  surface (radius 1 m), a pure couple of two 0.5 N thrusters for each sign of each body axis
+  (12 thrusters, 1 N m per couple, no net force), and at each wing tip two 0.1 N thrusters
+  firing along ±z, the wings' out-of-plane bending direction (4 thrusters, which push the
+  structure where the first modes move most, and the craft).  Hydrazine monopropellant:
+  Isp 220 s, 20 ms minimum impulse bit.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import math
 
 import numpy as np
 
-from .params import Appendage, Hub, ReactionWheel, Spacecraft
+from .params import Appendage, Hub, ReactionWheel, Spacecraft, Thruster
 
 KANE_LENGTH = 10.0           # [m]
 KANE_RHO = 1.2               # [kg/m]
@@ -72,9 +78,38 @@ def pyramid_wheels(inertia: float = WHEEL_INERTIA, max_torque: float = WHEEL_MAX
     return tuple(out)
 
 
-def default_spacecraft(n_modes: int = 4, damping_ratio: float = 0.005, wheels: bool = False) -> Spacecraft:
+#: the reaction-control thrusters' numbers (module docstring)
+HUB_THRUST = 0.5              # [N]
+TIP_THRUST = 0.1              # [N]
+THRUSTER_MIN_ON_TIME = 0.02   # [s]
+THRUSTER_ISP = 220.0          # [s]
+
+
+def rcs_thrusters(hub_radius: float = 1.0, wings=("wing_+x", "wing_-x"),
+                  wing_length: float = KANE_LENGTH) -> tuple[Thruster, ...]:
+    """The reaction-control set of the module docstring: hub couples at ``hub_radius`` [m] and
+    tip thrusters at ``wing_length`` [m] on the appendages named ``wings``."""
+    out = []
+    axes = np.eye(3)
+    for k in range(3):            # couple about +e_k and -e_k: lever e_l, force e_f, e_l x e_f = e_k
+        l, f = axes[(k + 1) % 3], axes[(k + 2) % 3]
+        for sign, tag in ((1.0, "+"), (-1.0, "-")):
+            for side in (1.0, -1.0):
+                out.append(Thruster(direction=sign * side * f, thrust=HUB_THRUST,
+                                    min_on_time=THRUSTER_MIN_ON_TIME, position=side * hub_radius * l,
+                                    isp=THRUSTER_ISP, name=f"hub_{tag}{'xyz'[k]}_{'ab'[side < 0]}"))
+    for w in wings:
+        for sign, tag in ((1.0, "+z"), (-1.0, "-z")):
+            out.append(Thruster(direction=(0.0, 0.0, sign), thrust=TIP_THRUST,
+                                min_on_time=THRUSTER_MIN_ON_TIME, appendage=w, station=wing_length,
+                                isp=THRUSTER_ISP, name=f"tip_{w}_{tag}"))
+    return tuple(out)
+
+
+def default_spacecraft(n_modes: int = 4, damping_ratio: float = 0.005, wheels: bool = False,
+                       thrusters: bool = False) -> Spacecraft:
     """Hub with two Kane-beam solar-array wings along ±x (bending along y and ±z); ``wheels``
-    adds the four :func:`pyramid_wheels`."""
+    adds the four :func:`pyramid_wheels`, ``thrusters`` the :func:`rcs_thrusters`."""
     hub = Hub(mass=400.0, inertia=[[200.0, 0, 0], [0, 200.0, 0], [0, 0, 200.0]], radius=1.0)
     wings = [
         kane_beam(root=(1.0, 0.0, 0.0), axis=(1.0, 0.0, 0.0), bending_axis=(0.0, 1.0, 0.0),
@@ -83,4 +118,5 @@ def default_spacecraft(n_modes: int = 4, damping_ratio: float = 0.005, wheels: b
                   n_modes=n_modes, damping_ratio=damping_ratio, name="wing_-x"),
     ]
     return Spacecraft(hub=hub, appendages=wings, name="default",
-                      wheels=pyramid_wheels() if wheels else ())
+                      wheels=pyramid_wheels() if wheels else (),
+                      thrusters=rcs_thrusters() if thrusters else ())

@@ -21,17 +21,22 @@ def flexsat_ids() -> list[str]:
     return sorted(i for i in gym.registry if i.startswith("FlexSat-"))
 
 
-def actions(shape: tuple[int, ...]) -> np.ndarray:
-    """The same action sequence for every id of an action shape: uniform in [-1, 1] from a fixed
-    Generator (the body-torque ids share one; a reaction-wheel id has one entry per wheel)."""
-    return np.random.default_rng(12345).uniform(-1.0, 1.0, (STEPS, *shape)).astype(np.float32)
+def actions(space) -> np.ndarray:
+    """The same action sequence for every id of an action space: uniform in [-1, 1] from a fixed
+    Generator (the body-torque ids share one; a reaction-wheel id has one entry per wheel), and
+    for a ``MultiBinary`` space (on/off thrusters; batched, an integer ``Box``) the signs of those
+    numbers as 0/1."""
+    u = np.random.default_rng(12345).uniform(-1.0, 1.0, (STEPS, *space.shape))
+    if isinstance(space, gym.spaces.MultiBinary) or np.issubdtype(space.dtype, np.integer):
+        return (u > 0.0).astype(np.int8)
+    return u.astype(np.float32)
 
 
 def single(env_id: str) -> dict[str, np.ndarray]:
     env = gym.make(env_id)
     obs, _ = env.reset(seed=SEED)
     out = {"obs": [obs], "reward": [], "terminated": []}
-    for a in actions(env.action_space.shape):
+    for a in actions(env.action_space):
         obs, r, term, trunc, _ = env.step(a)
         out["obs"].append(obs)
         out["reward"].append(r)
@@ -46,7 +51,7 @@ def vector(env_id: str) -> dict[str, np.ndarray]:
     env = gym.make_vec(env_id, num_envs=N_VEC, vectorization_mode="vector_entry_point")
     obs, _ = env.reset(seed=SEED)
     out = {"obs": [obs], "reward": [], "terminated": []}
-    for a in actions(env.action_space.shape):
+    for a in actions(env.action_space):
         obs, r, term, _, _ = env.step(a)
         out["obs"].append(obs)
         out["reward"].append(r)

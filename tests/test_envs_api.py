@@ -48,11 +48,13 @@ def test_make_with_module_prefix_and_registry_values():
 def test_reward_terms_sum_to_reward(env_id):
     env = gym.make(env_id, reward={"action_rate_weight": 0.05, "settle_bonus": 0.1})
     _, info = env.reset(seed=3)
-    assert set(info["reward_terms"]) == set(REWARD_TERMS)
-    rng = np.random.default_rng(0)
+    names = set(env.unwrapped.core.reward_terms)
+    assert names == set(REWARD_TERMS) | ({"propellant"} if "Thruster" in env_id else set())
+    assert set(info["reward_terms"]) == names
+    env.action_space.seed(0)
     for _ in range(30):
-        _, r, term, trunc, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
-        assert set(info["reward_terms"]) == set(REWARD_TERMS)
+        _, r, term, trunc, info = env.step(env.action_space.sample())
+        assert set(info["reward_terms"]) == names
         assert r == pytest.approx(sum(info["reward_terms"].values()), rel=1e-12, abs=1e-15)
         assert r <= 0.1 + 1e-12
 

@@ -24,8 +24,7 @@ def _wheel_env(**kw):
 
 def test_actuator_kind_is_validated():
     assert load_config().actuator.kind == "torque"
-    with pytest.raises(ConfigError, match="actuator.kind: 'thrusters' is not implemented"):
-        load_config(actuator={"kind": "thrusters"})
+    assert load_config(actuator={"kind": "thrusters"}).actuator.command == "on_off"
     with pytest.raises(ConfigError, match="actuator.kind: expected one of"):
         load_config(actuator={"kind": "wheels"})
     with pytest.raises(ConfigError, match="actuator.max_torque: with kind 'reaction_wheels'"):

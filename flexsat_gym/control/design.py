@@ -18,7 +18,7 @@ from flexsat_gym.dynamics import HybridModel
 
 __all__ = ["DesignModel", "WeightOptions", "reward_weights",
            "design_model", "dlqr", "kalman_gain", "first_flexible_mode",
-           "reachable_response"]
+           "reachable_response", "thruster_input_map"]
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,28 @@ def design_model(model: HybridModel, dt: float | None = None) -> DesignModel:
     Mx[:n, :n], Mx[:n, n:] = Ar * dt, Br * dt
     E = expm(Mx)
     return DesignModel(Ar, Br, E[:n, :n], E[:n, n:], dt, N, idx)
+
+
+def thruster_input_map(model: HybridModel, dm: DesignModel) -> np.ndarray:
+    """The ZOH-discretised map (nz, n_thrusters) from the thrusters' firing levels, held over a
+    step, to the design state ``z = [e, omega, eta, eta_dot]`` of ``dm``, at rest: the levels
+    enter the derivative linearly (Eq. 21: hub torque and modal forces; their net force moves
+    only the translation, which the design state leaves out), so each column is the derivative
+    with that thruster firing less the derivative without."""
+    x0 = model.state()
+    f0 = model.rhs(x0)
+    N, n = model.n_elastic, model.n_thrusters
+    Bc = np.zeros((dm.nz, n))
+    for j in range(n):
+        level = np.zeros(n)
+        level[j] = 1.0
+        f = model.rhs(x0, thrust=level) - f0
+        Bc[3:6, j] = f[model.sl_omega]
+        Bc[6 + N:, j] = f[model.sl_eta_dot]
+    nz, dt = dm.nz, dm.dt
+    Mx = np.zeros((nz + n, nz + n))
+    Mx[:nz, :nz], Mx[:nz, nz:] = dm.A * dt, Bc * dt
+    return expm(Mx)[:nz, nz:]
 
 
 def reachable_response(dm: DesignModel, C: np.ndarray, max_torque, steps: int) -> np.ndarray:
@@ -148,12 +170,17 @@ class ActuatedModel:
         return self.B.shape[1]
 
 
-def actuated_model(dm: DesignModel, actuator_cfg, dt: float, G: np.ndarray | None = None) -> ActuatedModel:
+def actuated_model(dm: DesignModel, actuator_cfg, dt: float, G: np.ndarray | None = None,
+                   input_map: np.ndarray | None = None) -> ActuatedModel:
     """:class:`ActuatedModel` of ``dm`` with the actuator of ``actuator_cfg`` (ActuatorConfig) on
     the channels whose hub torque is ``G`` (3, nu) times the applied commands (None: body
-    torque, ``nu = 3``)."""
+    torque, ``nu = 3``), or whose discrete map into ``z`` is ``input_map`` (nz, nu) (thrusters:
+    :func:`thruster_input_map`)."""
     nz, d = dm.nz, int(actuator_cfg.delay_steps)
-    Bg = dm.Bd if G is None else dm.Bd @ np.asarray(G, dtype=float)
+    if input_map is not None:
+        Bg = np.asarray(input_map, dtype=float)
+    else:
+        Bg = dm.Bd if G is None else dm.Bd @ np.asarray(G, dtype=float)
     nu = Bg.shape[1]
     tc = float(actuator_cfg.lag_time_constant)
     alpha = 1.0 - np.exp(-dt / tc) if tc > 0 else 1.0

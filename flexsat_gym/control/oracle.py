@@ -72,7 +72,7 @@ from flexsat_gym.envs.core import FlexSatCore
 from flexsat_gym.envs.sensors import strain_map
 
 from .controller import Controller, base_env, design_state
-from .design import WeightOptions, actuated_model, design_model, reward_weights
+from .design import WeightOptions, actuated_model, design_model, reward_weights, thruster_input_map
 
 __all__ = ["OracleController", "OracleError", "make_oracle", "PRIVILEGED", "ConvexProblem", "seed_sweep",
            "ProblemOptions", "ORACLE_SOLVERS"]
@@ -105,6 +105,15 @@ ORACLE_SOLVERS = (
                   "equilibrate_max_iter": 50}),
     ("SCS", {"eps_abs": 1e-6, "eps_rel": 1e-6, "max_iters": 200_000}),
 )
+#: the attempts for a thruster plan (ProblemOptions.thrusters): first Clarabel with ten times
+#: its default static regularisation and more iterations (the duty problem's near-flat optimum
+#: fails the default's factorisation on settled states: measured on FlexSat-ThrusterVibration-v0
+#: seed 1000 at step 400, every ORACLE_SOLVERS Clarabel attempt fails, this one solves in 12 s),
+#: then ORACLE_SOLVERS
+THRUSTER_SOLVERS = (
+    ("CLARABEL", {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "tol_feas": 1e-6, "max_iter": 400,
+                  "static_regularization_constant": 1e-7}),
+) + ORACLE_SOLVERS
 
 
 @dataclass(frozen=True)
@@ -125,7 +134,10 @@ class ProblemOptions:
     short horizons) rather than equality constraints (sparse; for long horizons); ``wheels``:
     plan the reaction wheels' motor torques (one channel per wheel, their torque limits and
     Eq. W1–W2 speed limits as constraints: :meth:`ConvexProblem._wheel_constraints`) instead of
-    body torque."""
+    body torque; ``thrusters``: plan the thrusters' duty cycles in [0, ``max_duty``] (one channel
+    per thruster, their hub torques and modal forces through
+    :func:`.design.thruster_input_map`, the propellant term of the reward exact: linear in the
+    duties) — the convex relaxation of on/off firing."""
 
     horizon: int
     terminal: bool = True
@@ -138,6 +150,8 @@ class ProblemOptions:
     warm_start: bool = False
     condensed: bool = False
     wheels: bool = False
+    thrusters: bool = False
+    max_duty: float = 1.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.horizon, (int, np.integer)) or self.horizon < 1:
@@ -154,6 +168,16 @@ class ProblemOptions:
                              f"found {self.solvers!r}")
 
 
+#: the duty [-] at which the LQR cost-to-go of a thruster problem replaces the linear propellant
+#: cost c d by its tangent quadratic c (d² / d_ref + d_ref) / 2 (the horizon's own sum keeps it exact)
+PROPELLANT_REF_DUTY = 0.5
+#: the weight [-] of sum(d²) over a thruster plan's duties: thrusters of a hub couple act alike in
+#: the design state, so without it the optimum is a face, not a point, and the interior-point
+#: solver fails numerically on settled states; it is 1e-3 of the cheapest thruster's propellant
+#: term per unit duty on FlexSat-ThrusterVibration-v0
+DUTY_REGULARISATION = 1e-4
+
+
 class ConvexProblem:
     """The convex problem of the module docstring for one model, compiled once (cvxpy
     Parameters: the initial state ``s0``, the disturbance ``W``, the previous command
@@ -165,13 +189,18 @@ class ConvexProblem:
         self.dm = dm = design_model(model, dt)
         #: the reaction wheels' arrays when the problem plans wheel torques (options.wheels)
         self.wheels = wa = model.wheel_arrays if options.wheels else None
-        self.am = am = actuated_model(dm, cfg.actuator, dt, None if wa is None else -wa.axes.T)
+        #: the thrusters' arrays when the problem plans duty cycles (options.thrusters)
+        self.thrusters = ta = model.thruster_arrays if options.thrusters else None
+        self.am = am = actuated_model(dm, cfg.actuator, dt, None if wa is None else -wa.axes.T,
+                                      None if ta is None else thruster_input_map(model, dm))
         self.options, H = options, int(options.horizon)
         self.H = H
         self.retries = 0     # solves that needed a later attempt (see solve)
         self.last_cpu_s = 0.0    # CPU time of the last solve [s]
         ac = cfg.actuator
         tmax = np.asarray(ac.max_torque if wa is None else wa.max_torque, dtype=float)
+        if ta is not None:     # a duty is its own scale (the env's effort term divides by 1)
+            tmax = np.ones(len(ta.mass_flow))
         self.s0 = cp.Parameter(am.ns)
         self.u_prev = cp.Parameter(am.nu)
         # the wheels' friction torque on the hub enters as a disturbance (solve)
@@ -221,7 +250,10 @@ class ConvexProblem:
         dm, am, H = self.dm, self.am, self.H
         ac, N = cfg.actuator, dm.n_elastic
         sat = tmax if ac.saturation is None else np.asarray(ac.saturation, dtype=float)
-        cons = [cp.abs(U) <= np.tile(tmax, (H, 1))]
+        if self.thrusters is not None:     # duty cycles: the relaxation of on/off firing
+            cons = [U >= 0.0, U <= self.options.max_duty]
+        else:
+            cons = [cp.abs(U) <= np.tile(tmax, (H, 1))]
         if not self.options.condensed:
             drive = S[:-1] @ am.A.T + U @ am.B.T
             if self.W is not None:
@@ -281,9 +313,13 @@ class ConvexProblem:
             cost += rc.vibration_weight / (Smap.shape[1] * rc.strain_scale**2) * cp.sum_squares(eta @ Smap)
         nu = am.nu     # the reward divides the effort and action-rate terms by the action width
         cost += rc.effort_weight / nu * cp.sum_squares(T[1:] @ np.diag(1.0 / tmax))
+        if self.thrusters is not None:    # linear in the applied duties, + a strictly convex tie-break
+            cost += cp.sum(T[1:] @ self._propellant_per_duty(rc)) + DUTY_REGULARISATION * cp.sum_squares(U)
         if opt.terminal:   # cost-to-go beyond the horizon: the reward-matched LQR's (unconstrained)
             weights = opt.terminal_weights or WeightOptions(pointing_ref=opt.pointing_ref)
             Q, R, Nx = reward_weights(rc, model, dm, am, tmax, Smap, weights)
+            if self.thrusters is not None:   # the linear propellant cost as its tangent quadratic
+                R = R + np.diag(self._propellant_per_duty(rc) / (2.0 * PROPELLANT_REF_DUTY))
             P = solve_discrete_are(am.A, am.B, Q, R, s=Nx)
             if not opt.terminal_stage:   # the stage cost of s_H is in the horizon's sum already
                 P = P - reward_weights(rc, model, dm, am, tmax, Smap,
@@ -294,6 +330,10 @@ class ConvexProblem:
             dU = cp.vstack([cp.reshape(U[0] - self.u_prev, (1, nu), order="C"), U[1:] - U[:-1]])
             cost += rc.action_rate_weight / nu * cp.sum_squares(dU @ np.diag(1.0 / tmax))
         return cost
+
+    def _propellant_per_duty(self, rc) -> np.ndarray:
+        """The reward's propellant term per step and unit duty of each thruster (n,) [-]."""
+        return rc.propellant_weight / rc.propellant_scale * self.thrusters.mass_flow * self.dm.dt
 
     def solve(self, s0, W, u_prev, h0=None):
         """``(commands (H, nu) [N m] or None, status, wall time [s])`` from the state ``s0``, the
@@ -375,6 +415,12 @@ class OracleController(Controller):
         self.core, self.cfg = core, cfg
         #: with reaction wheels the plan is the wheels' motor torques (ProblemOptions.wheels)
         self.wheels = cfg.actuator.kind == "reaction_wheels"
+        #: with thrusters the plan is their duty cycles, the convex relaxation of on/off firing
+        self.thrusters = cfg.actuator.kind == "thrusters"
+        if self.thrusters and cfg.actuator.command == "on_off":
+            raise OracleError("oracle: on/off thrusters are not convex; the oracle is their "
+                              "relaxation, run on the same env with duty-cycle commands "
+                              f"({RELAXED_THRUSTERS!r}; flexsat_gym.control.oracle.relaxed_env_kwargs)")
         self.nu = len(self.max_torque)
         if horizon is None:
             horizon = getattr(base, "max_episode_steps", None)
@@ -386,7 +432,7 @@ class OracleController(Controller):
         self.H = int(horizon)
         self.plan_horizon = min(int(plan_horizon), self.H)
         if solver == "CLARABEL" and solver_options is None:
-            attempts = ORACLE_SOLVERS
+            attempts = THRUSTER_SOLVERS if cfg.actuator.kind == "thrusters" else ORACLE_SOLVERS
         else:
             options = dict(solver_options or {})
             attempts = ((solver, options),) + (((solver, {}),) if options else ())
@@ -424,7 +470,7 @@ class OracleController(Controller):
         key = id(model)
         if key not in self._problems:
             opt = ProblemOptions(self.plan_horizon, terminal=self.plan_horizon < self.H,
-                                 solvers=self.solvers, wheels=self.wheels)
+                                 solvers=self.solvers, wheels=self.wheels, thrusters=self.thrusters)
             self._problems[key] = ConvexProblem(model, self.cfg, self.dt, opt)
         return self._problems[key]
 
@@ -483,6 +529,24 @@ class OracleController(Controller):
     def solve_time_per_episode_s(self) -> float:
         """Mean solver wall time per episode so far [s]."""
         return self.solve_time_s / max(self.episodes, 1)
+
+
+#: the env keywords that turn an env with on/off thrusters into its relaxation: the same thrusters
+#: commanded by duty cycles (a superset of the on/off commands: an on-time of 0 or of
+#: ``pulse_time`` is one of them); the oracle of such an env runs there
+RELAXED_THRUSTERS = {"actuator": {"command": "duty_cycle", "pulse_time": None}}
+
+
+def relaxed_env_kwargs(config, env_kwargs: dict | None = None) -> dict | None:
+    """The env keywords on which the oracle of an env with ``config`` (EnvConfig) runs: ``None``
+    where it runs on the env itself, else ``env_kwargs`` with :data:`RELAXED_THRUSTERS` merged
+    in (on/off thrusters)."""
+    ac = config.actuator
+    if ac.kind != "thrusters" or ac.command != "on_off":
+        return None
+    out = dict(env_kwargs or {})
+    out["actuator"] = {**dict(out.get("actuator") or {}), **RELAXED_THRUSTERS["actuator"]}
+    return out
 
 
 def make_oracle(env, **kwargs) -> OracleController:

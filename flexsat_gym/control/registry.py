@@ -15,6 +15,7 @@ from .baselines import (
     ZeroController,
 )
 from .controller import Controller, base_env
+from .modulation import ThrusterModulatedController
 from .mpc import MPCController
 from .oracle import PRIVILEGED, make_oracle
 
@@ -31,14 +32,23 @@ def make_baseline(name: str, env, **kwargs) -> Controller:
     with ``actuator.kind: reaction_wheels`` the baseline's body torque is allocated to the wheels
     (:class:`flexsat_gym.control.allocation.WheelAllocatedController`; keywords ``null_gain``,
     ``null_share`` go to its allocation), except ``mpc``'s, which plans the wheels' torques
-    itself (:mod:`flexsat_gym.control.mpc`)."""
+    itself (:mod:`flexsat_gym.control.mpc`).  On an env with ``actuator.kind: thrusters`` every
+    baseline's body torque (``mpc``'s too: its torque box is the hub thrusters' duty-cycle
+    relaxation) is allocated to thruster duty cycles and, with on/off commands, PWPF-modulated
+    (:class:`flexsat_gym.control.modulation.ThrusterModulatedController`; keywords
+    ``appendage_weight``, ``modulator``, ``propellant_ref``)."""
     if name in PRIVILEGED:   # flexsat_gym.control.oracle; never ranked as a controller
         return make_oracle(env, **kwargs)
     if name not in BASELINES:
         hint = difflib.get_close_matches(name, [*BASELINES, *PRIVILEGED], n=1)
         extra = f"; did you mean {hint[0]!r}?" if hint else ""
         raise ValueError(f"baseline: expected one of {sorted(BASELINES)}, found {name!r}{extra}")
-    if getattr(base_env(env).config.actuator, "kind", "torque") == "reaction_wheels" and name != "mpc":
+    kind = getattr(base_env(env).config.actuator, "kind", "torque")
+    if kind == "thrusters":
+        opts = {k: kwargs.pop(k) for k in ("appendage_weight", "modulator", "propellant_ref")
+                if k in kwargs}
+        return ThrusterModulatedController(env, lambda view: BASELINES[name](view, **kwargs), **opts)
+    if kind == "reaction_wheels" and name != "mpc":
         # the baseline computes body torque; the allocation maps it to wheel commands
         opts = {k: kwargs.pop(k) for k in ("null_gain", "null_share") if k in kwargs}
         return WheelAllocatedController(env, lambda view: BASELINES[name](view, **kwargs), **opts)

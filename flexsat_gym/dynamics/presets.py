@@ -85,10 +85,10 @@ THRUSTER_MIN_ON_TIME = 0.02   # [s]
 THRUSTER_ISP = 220.0          # [s]
 
 
-def rcs_thrusters(hub_radius: float = 1.0, wings=("wing_+x", "wing_-x"),
-                  wing_length: float = KANE_LENGTH) -> tuple[Thruster, ...]:
-    """The reaction-control set of the module docstring: hub couples at ``hub_radius`` [m] and
-    tip thrusters at ``wing_length`` [m] on the appendages named ``wings``."""
+def rcs_thrusters(hub_radius: float = 1.0, appendages=()) -> tuple[Thruster, ...]:
+    """The reaction-control set of the module docstring: hub couples at ``hub_radius`` [m] and,
+    at the tip of each of ``appendages`` (:class:`Appendage`), two thrusters along ± its second
+    bending direction (axis x bending_axis)."""
     out = []
     axes = np.eye(3)
     for k in range(3):            # couple about +e_k and -e_k: lever e_l, force e_f, e_l x e_f = e_k
@@ -98,11 +98,13 @@ def rcs_thrusters(hub_radius: float = 1.0, wings=("wing_+x", "wing_-x"),
                 out.append(Thruster(direction=sign * side * f, thrust=HUB_THRUST,
                                     min_on_time=THRUSTER_MIN_ON_TIME, position=side * hub_radius * l,
                                     isp=THRUSTER_ISP, name=f"hub_{tag}{'xyz'[k]}_{'ab'[side < 0]}"))
-    for w in wings:
-        for sign, tag in ((1.0, "+z"), (-1.0, "-z")):
-            out.append(Thruster(direction=(0.0, 0.0, sign), thrust=TIP_THRUST,
-                                min_on_time=THRUSTER_MIN_ON_TIME, appendage=w, station=wing_length,
-                                isp=THRUSTER_ISP, name=f"tip_{w}_{tag}"))
+    for a in appendages:
+        for sign in (1.0, -1.0):
+            d = sign * a.second_bending_axis
+            k = int(np.argmax(np.abs(d)))
+            out.append(Thruster(direction=d, thrust=TIP_THRUST, min_on_time=THRUSTER_MIN_ON_TIME,
+                                appendage=a.name, station=a.length, isp=THRUSTER_ISP,
+                                name=f"tip_{a.name}_{'+' if d[k] > 0 else '-'}{'xyz'[k]}"))
     return tuple(out)
 
 
@@ -119,4 +121,4 @@ def default_spacecraft(n_modes: int = 4, damping_ratio: float = 0.005, wheels: b
     ]
     return Spacecraft(hub=hub, appendages=wings, name="default",
                       wheels=pyramid_wheels() if wheels else (),
-                      thrusters=rcs_thrusters() if thrusters else ())
+                      thrusters=rcs_thrusters(hub.radius, wings) if thrusters else ())

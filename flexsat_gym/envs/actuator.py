@@ -8,7 +8,8 @@ import numpy as np
 from . import step_kernels
 from .config import ActuatorConfig
 
-__all__ = ["Actuator", "validate_action", "body_torque_capacity"]
+__all__ = ["Actuator", "ThrusterValves", "validate_action", "validate_binary_action",
+           "body_torque_capacity", "thruster_torque_capacity"]
 
 
 def body_torque_capacity(axes: np.ndarray, max_torque: np.ndarray) -> np.ndarray:
@@ -16,6 +17,36 @@ def body_torque_capacity(axes: np.ndarray, max_torque: np.ndarray) -> np.ndarray
     ``axes`` (n_wheels, 3) and torque limits ``max_torque`` (n_wheels,) [N m] can exert (their
     torque on the hub is ``-A^T h_dot``, Eq. 15b'): ``sum_i |a_i,c| max_torque_i``."""
     return np.abs(np.asarray(axes, float)).T @ np.asarray(max_torque, float)
+
+
+def thruster_torque_capacity(torques: np.ndarray) -> np.ndarray:
+    """The body torque [N m] about each body axis (3,) that thrusters with full-thrust torques
+    ``torques`` (n, 3) about O can give in both senses: per axis, the smaller of the sums of
+    the positive and of the negative components (all thrusters of a sense firing)."""
+    t = np.asarray(torques, float)
+    return np.minimum(np.clip(t, 0.0, None).sum(0), np.clip(-t, 0.0, None).sum(0))
+
+
+def validate_binary_action(action, shape: tuple[int, ...]) -> np.ndarray:
+    """Float64 copy of an on/off ``action`` (``MultiBinary``: integers, booleans or floats, each
+    exactly 0 or 1); ``ValueError`` naming the expected space otherwise."""
+    space = f"MultiBinary({shape[-1]})" + (f" per env, shape {shape}" if len(shape) > 1 else "")
+    try:
+        raw = np.asarray(action)
+    except (TypeError, ValueError):
+        raise ValueError(f"action: expected {space} (each entry 0 or 1), found {action!r}") from None
+    if raw.dtype.kind not in "biuf":
+        raise ValueError(f"action: expected {space} (0 or 1 as integers, booleans or floats), found "
+                         f"{_kind(raw)}: {action!r}")
+    if raw.shape != shape:
+        raise ValueError(f"action: expected {space}, found shape {raw.shape}")
+    a = raw.astype(np.float64, order="C")
+    bad = np.flatnonzero((a != 0.0) & (a != 1.0))
+    if bad.size:
+        where = [int(i) for i in np.unravel_index(bad[0], shape)]
+        raise ValueError(f"action: expected {space} (each entry 0 or 1), found {float(a[tuple(where)])!r} "
+                         f"at index {where}")
+    return a
 
 
 def validate_action(action, shape: tuple[int, ...]) -> np.ndarray:
@@ -79,6 +110,11 @@ class Actuator:
         self.torque[idx] = 0.0
         self.buffer[idx] = 0.0
 
+    @staticmethod
+    def validate(action, shape: tuple[int, ...]) -> np.ndarray:
+        """The checked action (:func:`validate_action`)."""
+        return validate_action(action, shape)
+
     def apply(self, action: np.ndarray) -> np.ndarray:
         """The applied commands (B, n) [N m] for validated actions (B, n) (float64, C order); the
         stages are compiled (:func:`flexsat_gym.envs.step_kernels.actuate`)."""
@@ -87,3 +123,55 @@ class Actuator:
                          -1.0 if self.max_delta is None else float(self.max_delta), self.sat, out)
         self.torque = out
         return out
+
+
+class ThrusterValves:
+    """Maps thruster actions (B, n) to on-times [s] (B, n): the configured ``delay_steps``, then
+    ``command`` ``"on_off"`` (1 fires for ``pulse_time``) or ``"duty_cycle"`` (the fraction of the
+    step, rounded to ``pulse_resolution``; an on-time under the thruster's ``min_on_time`` [s] is
+    not fired and counted in :attr:`dropped`)."""
+
+    def __init__(self, cfg: ActuatorConfig, dt: float, num_envs: int, min_on_time: np.ndarray) -> None:
+        self.cfg = cfg
+        self.dt = float(dt)
+        self.min_on_time = np.asarray(min_on_time, dtype=np.float64)
+        self.n = n = self.min_on_time.shape[0]
+        self.on_off = cfg.command == "on_off"
+        self.pulse_time = self.dt if cfg.pulse_time is None else float(cfg.pulse_time)
+        if self.on_off and np.any(self.pulse_time < self.min_on_time):
+            raise ValueError(f"actuator.pulse_time: expected at least the thrusters' minimum on-time "
+                             f"{float(self.min_on_time.max())} s, found {self.pulse_time} s")
+        #: the effort term's normalisation: an on-time is measured against the step
+        self.max_torque = np.ones(n)
+        self.torque = np.zeros((num_envs, n))        # applied on-times over dt (the duty) [-]
+        self.on_time = np.zeros((num_envs, n))       # applied on-times [s]
+        self.dropped = np.zeros(num_envs, dtype=np.int64)
+        self.buffer = np.zeros((num_envs, cfg.delay_steps, n))
+
+    def validate(self, action, shape: tuple[int, ...]) -> np.ndarray:
+        """The checked action: ``MultiBinary`` entries, or duty cycles clipped to [0, 1]."""
+        if self.on_off:
+            return validate_binary_action(action, shape)
+        return np.clip(validate_action(action, shape), 0.0, 1.0)
+
+    def reset(self, idx) -> None:
+        for a in (self.torque, self.on_time, self.dropped, self.buffer):
+            a[idx] = 0
+
+    def apply(self, action: np.ndarray) -> np.ndarray:
+        """The on-times [s] (B, n) of validated actions (B, n), after the delay."""
+        if self.buffer.shape[1]:
+            self.buffer = np.concatenate([self.buffer, action[:, None]], axis=1)
+            action, self.buffer = self.buffer[:, 0], self.buffer[:, 1:]
+        if self.on_off:
+            ton = action * self.pulse_time
+            self.dropped = np.zeros(len(action), dtype=np.int64)
+        else:
+            res = self.cfg.pulse_resolution
+            ton = np.minimum(np.rint(action * self.dt / res) * res, self.dt)
+            short = (ton > 0.0) & (ton < self.min_on_time - 1e-12)
+            self.dropped = short.sum(axis=1)
+            ton = np.where(short, 0.0, ton)
+        self.on_time = ton
+        self.torque = ton / self.dt
+        return ton

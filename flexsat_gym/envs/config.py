@@ -35,7 +35,14 @@ from typing import Any, get_args, get_origin, get_type_hints
 
 import numpy as np
 
-from flexsat_gym.dynamics import Appendage, Hub, Spacecraft, check_elastic_coordinates, default_spacecraft
+from flexsat_gym.dynamics import (
+    Appendage,
+    Hub,
+    Spacecraft,
+    check_elastic_coordinates,
+    default_spacecraft,
+    rcs_thrusters,
+)
 from flexsat_gym.util.resources import shipped_config
 from flexsat_gym.util.yaml_io import ConfigFileError, YamlError, line_of, read_text
 from flexsat_gym.util.yaml_io import load as load_yaml
@@ -277,14 +284,15 @@ class SpacecraftConfig:
 
     def to_spacecraft(self, stiffness_scale: float = 1.0, mass_scale: float = 1.0,
                       inertia_scale: float = 1.0, damping_ratio: float | None = None,
-                      wheels: tuple = ()) -> Spacecraft:
-        """The physical description, with optional domain-randomisation factors applied and
-        the reaction ``wheels`` (:class:`flexsat_gym.dynamics.ReactionWheel`) added."""
-        return Spacecraft(
-            hub=self.hub.to_hub(inertia_scale),
-            appendages=[a.to_appendage(stiffness_scale, mass_scale, damping_ratio)
-                        for a in self.appendages],
-            name=self.name, wheels=tuple(wheels))
+                      wheels: tuple = (), thrusters: bool = False) -> Spacecraft:
+        """The physical description, with optional domain-randomisation factors applied, the
+        reaction ``wheels`` (:class:`flexsat_gym.dynamics.ReactionWheel`) added and, with
+        ``thrusters``, the reaction-control set :func:`flexsat_gym.dynamics.rcs_thrusters` for
+        this hub and these appendages."""
+        hub = self.hub.to_hub(inertia_scale)
+        apps = [a.to_appendage(stiffness_scale, mass_scale, damping_ratio) for a in self.appendages]
+        return Spacecraft(hub=hub, appendages=apps, name=self.name, wheels=tuple(wheels),
+                          thrusters=rcs_thrusters(hub.radius, apps) if thrusters else ())
 
 
 # --------------------------------------------------------------------------- tasks
@@ -370,6 +378,8 @@ TaskConfig = VibrationTaskConfig | SlewTaskConfig | DisturbanceTaskConfig
 SENSORS = ("gyro", "attitude", "strain", "previous_action")
 #: ``actuator.kind`` values
 ACTUATOR_KINDS = ("torque", "reaction_wheels", "thrusters")
+#: ``actuator.command`` values (thrusters): on/off per step, or a duty cycle per step
+THRUSTER_COMMANDS = ("on_off", "duty_cycle")
 
 
 # --------------------------------------------------------------------------- sensors
@@ -455,14 +465,21 @@ class ActuatorConfig:
     #: ``"reaction_wheels"`` (the motor torque commands of the dynamics' four-wheel pyramid,
     #: :func:`flexsat_gym.dynamics.pyramid_wheels`, added to the spacecraft: the action has one
     #: entry per wheel, scaled by the wheels' torque limit, and the same delay, lag and rate
-    #: limit apply to each wheel's command) or ``"thrusters"`` (not available yet)
+    #: limit apply to each wheel's command) or ``"thrusters"`` (the dynamics' reaction-control
+    #: set, :func:`flexsat_gym.dynamics.rcs_thrusters`, added to the spacecraft: one entry per
+    #: thruster, see ``command``; the delay applies, a lag or rate limit has no meaning for a valve)
     kind: str = "torque"
+    #: thrusters only: ``"on_off"`` (``MultiBinary``: a thruster commanded 1 fires for
+    #: ``pulse_time`` from the start of the step) or ``"duty_cycle"`` (``Box(0, 1)``: it fires
+    #: for the fraction of the step, rounded to ``pulse_resolution``; an on-time under the
+    #: thruster's minimum impulse bit is not fired, and counted in ``info["thruster_dropped"]``)
+    command: str = "on_off"
+    pulse_time: float | None = None       # [s] on-time of an "on" command (None: the whole step)
+    pulse_resolution: float = 0.005       # [s] the valve driver's timing resolution (duty cycles)
 
     def __post_init__(self) -> None:
         _choice("kind", self.kind, ACTUATOR_KINDS)
-        if self.kind == "thrusters":
-            raise _FieldError("kind", "", self.kind, message="'thrusters' is not implemented yet; "
-                              "expected 'torque' or 'reaction_wheels'")
+        _choice("command", self.command, THRUSTER_COMMANDS)
         _set(self, "max_torque", self._per_axis("max_torque", self.max_torque))
         _set(self, "lag_time_constant", _nonneg("lag_time_constant", self.lag_time_constant, "s"))
         if self.rate_limit is not None:
@@ -471,12 +488,36 @@ class ActuatorConfig:
                                        integer=True))
         if self.saturation is not None:
             _set(self, "saturation", self._per_axis("saturation", self.saturation))
-        if self.kind == "reaction_wheels" and (self.max_torque != (1.0, 1.0, 1.0)
-                                               or self.saturation is not None):
+        if self.pulse_time is not None:
+            _set(self, "pulse_time", _pos("pulse_time", self.pulse_time, "s"))
+        _set(self, "pulse_resolution", _pos("pulse_resolution", self.pulse_resolution, "s"))
+        if self.kind != "torque" and (self.max_torque != (1.0, 1.0, 1.0) or self.saturation is not None):
             name = "saturation" if self.saturation is not None else "max_torque"
+            own = "the wheels' own torque limit" if self.kind == "reaction_wheels" else "the thrust"
             raise _FieldError(name, "", getattr(self, name), message=(
-                "with kind 'reaction_wheels' the wheels' own torque limit scales and saturates "
-                f"the action; leave {name} at its default, found {getattr(self, name)!r}"))
+                f"with kind {self.kind!r} {own} scales and saturates the action; leave {name} "
+                f"at its default, found {getattr(self, name)!r}"))
+        self._check_kind_fields()
+
+    def _check_kind_fields(self) -> None:
+        """The fields only thrusters read, and the stages a valve has no use for."""
+        if self.kind == "thrusters":
+            if self.command == "duty_cycle" and self.pulse_time is not None:
+                raise _FieldError("pulse_time", "", self.pulse_time, message=(
+                    "read only with command 'on_off' (a duty cycle sets the on-time itself); "
+                    f"leave it unset, found {self.pulse_time!r} with command 'duty_cycle'"))
+            for name, unset in (("lag_time_constant", self.lag_time_constant == 0.0),
+                                ("rate_limit", self.rate_limit is None)):
+                if not unset:
+                    raise _FieldError(name, "", getattr(self, name), message=(
+                        f"with kind 'thrusters' the valves are on or off: {name} has no meaning; "
+                        f"leave it unset, found {getattr(self, name)!r}"))
+            return
+        for name, default in (("command", "on_off"), ("pulse_time", None), ("pulse_resolution", 0.005)):
+            if getattr(self, name) != default:
+                raise _FieldError(name, "", getattr(self, name), message=(
+                    f"read only with kind 'thrusters', found {getattr(self, name)!r} "
+                    f"with kind {self.kind!r}"))
 
     @staticmethod
     def _per_axis(name, v) -> tuple[float, float, float]:
@@ -497,7 +538,9 @@ class RewardConfig:
                     = -vibration_weight * mean(eps²) / strain_scale²   ("strain", gauges, [m/m])
         effort      = -effort_weight * mean((tau / max_torque)²)       tau: applied torque
                       (reaction wheels: the applied wheel commands over the wheels' limit,
-                      mean over the wheels)
+                      mean over the wheels; thrusters: each thruster's on-time over the step)
+        propellant  = -propellant_weight * m_step / propellant_scale  (thrusters only)
+                      m_step: propellant used in the step [kg], sum of thrust / (Isp g0) x on-time
         action_rate = -action_rate_weight * mean((a - a_prev)²)
         settle      = +settle_bonus  while |e| < settle_angle, |omega| < settle_rate and
                       E_el < settle_energy
@@ -524,15 +567,17 @@ class RewardConfig:
     settle_energy: float = 1e-4                # [J]
     termination_penalty: float = 100.0
     max_strain: float = 2e-4                   # [m/m] (200 microstrain)
+    propellant_weight: float = 0.0             # thrusters only
+    propellant_scale: float = 1e-5             # [kg] per step
 
     def __post_init__(self) -> None:
         _choice("vibration", self.vibration, ("modal_energy", "strain"))
         for nm in ("pointing_weight", "vibration_weight", "effort_weight", "action_rate_weight",
-                   "settle_bonus", "termination_penalty"):
+                   "settle_bonus", "termination_penalty", "propellant_weight"):
             _set(self, nm, _nonneg(nm, getattr(self, nm), "-"))
         for nm, unit in (("pointing_scale", "rad"), ("energy_scale", "J"), ("strain_scale", "m/m"),
                          ("settle_angle", "rad"), ("settle_rate", "rad/s"),
-                         ("settle_energy", "J"), ("max_strain", "m/m")):
+                         ("settle_energy", "J"), ("max_strain", "m/m"), ("propellant_scale", "kg")):
             _set(self, nm, _pos(nm, getattr(self, nm), unit))
 
 
@@ -600,9 +645,21 @@ class EnvConfig:
                 "initial_wheel_speed needs actuator.kind 'reaction_wheels', found "
                 f"{self.actuator.kind!r}"))
         _set(self, "dt", _num("dt", self.dt, "s", lo=0.0, lo_open=True, hi=1.0))
+        self._check_thruster_fields()
         _set(self, "geometric_stiffening", _bool("geometric_stiffening",
                                                  self.geometric_stiffening))
         _set(self, "integrator", _choice("integrator", self.integrator, ("rk4", "etd2")))
+
+    def _check_thruster_fields(self) -> None:
+        a = self.actuator
+        if a.kind == "thrusters" and a.pulse_time is not None and a.pulse_time > self.dt:
+            raise _FieldError("actuator", "", a.pulse_time, message=(
+                f"pulse_time: expected an on-time within the control step (<= dt = {self.dt} s), "
+                f"found {a.pulse_time}"))
+        if a.kind != "thrusters" and self.reward.propellant_weight:
+            raise _FieldError("reward", "", self.reward.propellant_weight, message=(
+                "propellant_weight is read only with actuator.kind 'thrusters', found "
+                f"{self.reward.propellant_weight} with kind {a.kind!r}"))
 
     def to_dict(self) -> dict:
         """Plain-data form (what a YAML file would hold)."""

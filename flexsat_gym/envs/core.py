@@ -27,6 +27,7 @@ import weakref
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from gymnasium import spaces
 
 from flexsat_gym.dynamics import HybridModel, kernels, pyramid_wheels
 from flexsat_gym.dynamics.integrators import SimulationDivergedError, describe_component
@@ -34,9 +35,9 @@ from flexsat_gym.dynamics.rotations import quat_multiply
 from flexsat_gym.util.progress import CompileNotice
 
 from . import step_kernels
-from .actuator import Actuator
+from .actuator import Actuator, ThrusterValves, thruster_torque_capacity
 from .config import PHYSICS_KEYS, SCALE_RANGE, EnvConfig
-from .rewards import REWARD_TERMS
+from .rewards import REWARD_TERMS, THRUSTER_TERMS, propellant_term
 from .sensors import ObservationLayout, strain_map
 from .tasks import make_task
 
@@ -92,6 +93,7 @@ class _ModelEntry:
         self.params = params
         # the step's integrator (its matrix exponentials are built now, not on the first step)
         self.integrator = model.integrator(method=method)
+        self.method = method
 
 
 class FlexSatCore:
@@ -104,6 +106,8 @@ class FlexSatCore:
         self.task = make_task(cfg.task)
         #: the reaction wheels added to the spacecraft (actuator.kind "reaction_wheels")
         self.wheels = pyramid_wheels() if cfg.actuator.kind == "reaction_wheels" else ()
+        #: whether the reaction-control thrusters are added (actuator.kind "thrusters")
+        self.thrusters = cfg.actuator.kind == "thrusters"
         self._entries: list[_ModelEntry] = []
         self._param_rows = np.zeros((0, len(PHYSICS_KEYS)))   # entry -> params, for params_batch
         self._keys: dict[tuple, int] = {}
@@ -134,9 +138,8 @@ class FlexSatCore:
         self.q_target = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (B, 1))
         self._Lt = np.tile(np.eye(4), (B, 1, 1))       # left product by q_target*
         self.gyro_bias = np.zeros((B, 3))
-        wa = m.wheel_arrays
-        self.actuator = Actuator(cfg.actuator, cfg.dt, B, wa.max_torque if m.n_wheels else None,
-                                 wa.axes if m.n_wheels else None)
+        self.actuator = self._make_actuator(m)
+        self.propellant = np.zeros(B)     # propellant used since the reset [kg] (thrusters)
         #: the action width: 3 body axes, or one command per reaction wheel
         self.n_action = self.actuator.n
         self.prev_action = np.zeros((B, self.n_action))
@@ -149,6 +152,41 @@ class FlexSatCore:
         self._all = np.arange(B)
         self._active_all = np.ones(B, dtype=np.bool_)
         self._no_reason = np.full(B, "", dtype=object)
+
+    def action_space(self) -> spaces.Space:
+        """One env's action space: ``Box(-1, 1, (n,))`` (body torque, wheel commands),
+        ``MultiBinary(n)`` (thrusters on/off) or ``Box(0, 1, (n,))`` (thruster duty cycles)."""
+        if self.thrusters and self.actuator.on_off:
+            return spaces.MultiBinary(self.n_action)
+        lo = 0.0 if self.thrusters else -1.0
+        return spaces.Box(lo, 1.0, (self.n_action,), dtype=np.float32)
+
+    def validate_action(self, action, shape: tuple[int, ...]) -> np.ndarray:
+        """The checked float64 action of the actuator kind (``ValueError`` naming the expected
+        space otherwise)."""
+        return self.actuator.validate(action, shape)
+
+    @property
+    def reward_terms(self) -> tuple[str, ...]:
+        """The names of ``info["reward_terms"]``: :data:`REWARD_TERMS`, and the propellant term
+        with thrusters."""
+        return REWARD_TERMS + (THRUSTER_TERMS if self.thrusters else ())
+
+    def _make_actuator(self, m: HybridModel):
+        """The actuator stages for ``actuator.kind``: :class:`Actuator` (body torque, wheel
+        commands) or :class:`ThrusterValves` (with the thrusters' torque capacity per axis)."""
+        cfg = self.cfg
+        if self.thrusters:
+            ta = m.thruster_arrays
+            valves = ThrusterValves(cfg.actuator, cfg.dt, self.B, ta.min_on_time)
+            #: the thrusters' full-thrust torques about O (n, 3) [N m], undeformed levers
+            self.thruster_torques = np.cross(ta.r, ta.force)
+            duty = valves.pulse_time / cfg.dt if valves.on_off else 1.0   # the largest duty
+            valves.body_max_torque = thruster_torque_capacity(self.thruster_torques) * duty
+            return valves
+        wa = m.wheel_arrays
+        return Actuator(cfg.actuator, cfg.dt, self.B, wa.max_torque if m.n_wheels else None,
+                        wa.axes if m.n_wheels else None)
 
     def _noise_columns(self, noise: bool, n_wheels: int) -> dict[str, slice]:
         """The columns of the per-step random numbers: [gyro noise (3), bias walk (3), attitude
@@ -222,7 +260,7 @@ class FlexSatCore:
                         stiffness_scale=full["bending_stiffness_scale"],
                         mass_scale=full["mass_per_length_scale"],
                         inertia_scale=full["hub_inertia_scale"], damping_ratio=full["damping_ratio"],
-                        wheels=self.wheels)
+                        wheels=self.wheels, thrusters=self.thrusters)
                     model = HybridModel(sc, geometric_stiffening=cfg.geometric_stiffening, dt=cfg.dt)
                     if full["damping_ratio"] is None:
                         full["damping_ratio"] = [a.damping_ratio for a in sc.appendages][0]
@@ -325,10 +363,11 @@ class FlexSatCore:
         self.prev_action[idx] = 0.0
         self.steps[idx] = 0
         self.actuator.reset(idx)
+        self.propellant[idx] = 0.0
         rn, _ = self._rows(idx)
         meas = self._measure(idx, rn)
         info = self._info(idx, meas, np.zeros((len(idx), 3)),
-                          {k: np.zeros(len(idx)) for k in REWARD_TERMS},
+                          {k: np.zeros(len(idx)) for k in self.reward_terms},
                           np.full(len(idx), "", dtype=object))
         return meas["obs"], info
 
@@ -465,11 +504,13 @@ class FlexSatCore:
         for k, g in groups:
             flagged += step_kernels.post_step(
                 self._all if isinstance(g, slice) else g, xn, x, act, self._Lt, rn,
-                self.gyro_bias, self.prev_action, prev, tq, self.actuator.max_torque,
+                self.gyro_bias, self.prev_action, prev, self.actuator.torque, self.actuator.max_torque,
                 *self._entries[k].arrays, self._P, self._I, self.steps, obs, err, strain,
                 energy, fastest, status, terms, reward)
         self.x = xn
         terms = dict(zip(REWARD_TERMS, terms, strict=True))
+        if self.thrusters:
+            reward = self._propellant(tq, act, terms, reward)
         reason = self._no_reason.copy()
         detail: dict = {}
         if flagged:                   # an episode ends, or a reward came out non-finite
@@ -488,20 +529,29 @@ class FlexSatCore:
             info["reason_detail"] = detail
         return obs, reward, terminated, info
 
+    def _propellant(self, on_time: np.ndarray, active: np.ndarray, terms: dict,
+                    reward: np.ndarray) -> np.ndarray:
+        """Book the propellant of the step's on-times (B, n) [s] and add its reward term."""
+        used = (on_time @ self.model.thruster_arrays.mass_flow) * active
+        self.propellant += used
+        terms["propellant"] = propellant_term(self.cfg.reward, used)
+        return reward + terms["propellant"]
+
     def _step_models(self, groups, x: np.ndarray, command: np.ndarray,
                      dist: np.ndarray | None) -> np.ndarray:
-        """The states after one control step under the actuator's ``command`` (B, n) [N m]
-        (body torques, or reaction-wheel commands) plus the disturbance torques ``dist`` (B, 3)
-        [N m] (None: none): ``model.step`` of each model group."""
-        wheels = command if self.wheels else None
-        total = command if wheels is None else np.zeros((x.shape[0], 3))
+        """The states after one control step under the actuator's ``command`` (B, n) (body
+        torques or reaction-wheel commands [N m], or thruster on-times [s]) plus the disturbance
+        torques ``dist`` (B, 3) [N m] (None: none): ``model.step`` of each model group."""
+        body = not (self.wheels or self.thrusters)
+        total = command if body else np.zeros((x.shape[0], 3))
         total = total if dist is None else total + dist
+        kw = {} if body else {"wheel_torque" if self.wheels else "thrust_on_time": command}
         if len(groups) == 1:
-            return self._step_group(self._entries[groups[0][0]], x, total, wheels)
+            return self._step_group(self._entries[groups[0][0]], x, total, kw)
         xn = np.empty_like(x)
         for k, g in groups:
             xn[g] = self._step_group(self._entries[k], x[g], total[g],
-                                     None if wheels is None else wheels[g])
+                                     {n: v[g] for n, v in kw.items()})
         return xn
 
     def _wheel_info(self, x: np.ndarray, command: np.ndarray) -> dict:
@@ -519,20 +569,23 @@ class FlexSatCore:
                 "wheel_momentum": x[:, self.model.sl_wheels].copy(), "wheel_clipped": clipped}
 
     @staticmethod
-    def _step_group(entry: _ModelEntry, x: np.ndarray, u: np.ndarray,
-                    w: np.ndarray | None = None) -> np.ndarray:
+    def _step_group(entry: _ModelEntry, x: np.ndarray, u: np.ndarray, kw: dict) -> np.ndarray:
         """``model.step`` of a group (its cached integrator); a member whose step diverges (the
         kernel raises :class:`SimulationDivergedError`) comes back as NaN rows, the others are
-        stepped.  ``w``: the reaction-wheel commands (B, n_wheels) [N m], or None."""
-        step = entry.integrator.step
+        stepped.  ``kw``: the reaction-wheel commands (``wheel_torque``, (B, n_wheels) [N m]) or
+        the thruster on-times (``thrust_on_time``, (B, n) [s]), or nothing."""
+        if "thrust_on_time" in kw:
+            def step(x, u, thrust_on_time):
+                return entry.model.step(x, u, thrust_on_time=thrust_on_time, method=entry.method)
+        else:
+            step = entry.integrator.step
         try:
-            return step(x, u) if w is None else step(x, u, wheel_torque=w)
+            return step(x, u, **kw)
         except SimulationDivergedError:
             out = np.full_like(x, np.nan)
             for r in range(len(x)):    # only after a divergence: find the member(s)
                 try:
-                    out[r] = (step(x[r:r + 1], u[r:r + 1]) if w is None else
-                              step(x[r:r + 1], u[r:r + 1], wheel_torque=w[r:r + 1]))[0]
+                    out[r] = step(x[r:r + 1], u[r:r + 1], **{n: v[r:r + 1] for n, v in kw.items()})[0]
                 except SimulationDivergedError:
                     pass
             return out
@@ -626,7 +679,18 @@ class FlexSatCore:
         }
         if self.wheels:    # "torque" is the wheels' reaction on the hub
             out.update(self._wheel_info(out["state"], rows(self.actuator.torque)))
+        if self.thrusters:
+            out.update(self._thruster_info(rows))
         return out
+
+    def _thruster_info(self, rows) -> dict:
+        """``info`` entries of the thrusters: ``torque`` (B, 3) their torque about O averaged over
+        the step [N m] (undeformed levers), ``thruster_on_time`` (B, n) [s], ``thruster_dropped``
+        (B,) the commands under the minimum on-time left unfired, ``propellant_used`` (B,) since
+        the reset [kg]."""
+        v = self.actuator
+        return {"torque": rows(v.torque) @ self.thruster_torques, "thruster_on_time": rows(v.on_time),
+                "thruster_dropped": rows(v.dropped), "propellant_used": rows(self.propellant)}
 
 
 class DesignAPI:

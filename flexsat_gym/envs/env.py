@@ -10,7 +10,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .actuator import validate_action
 from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
 from .info_format import check_info_format, flat_info
@@ -247,7 +246,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
         self.core = FlexSatCore(self.config, 1)
         high = self.core.layout.high
         self.observation_space = spaces.Box(-high, high, dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, (self.core.n_action,), dtype=np.float32)
+        self.action_space = self.core.action_space()
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.config.dt))}
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: expected None or one of "
@@ -285,7 +284,7 @@ class FlexSatEnv(DesignAPI, gym.Env):
     def step(self, action):
         if not self._has_reset:
             raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
-        a = validate_action(action, (self.core.n_action,))
+        a = self.core.validate_action(action, (self.core.n_action,))
         obs, reward, terminated, info = self.core.step(a[None], [self.np_random])
         out = unbatch_info(info) if self.info_format == "nested" else self._flat(info)
         if self._plugin is not None:

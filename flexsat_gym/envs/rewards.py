@@ -20,10 +20,12 @@ from .config import RewardConfig
 
 __all__ = ["REWARD_TERMS", "RewardInputs", "elastic_energy", "reward_terms",
            "pointing_term", "vibration_term", "effort_term", "action_rate_term", "settle_term",
-           "termination_term", "reward_terms_reference"]
+           "termination_term", "reward_terms_reference", "propellant_term", "THRUSTER_TERMS"]
 
 #: names of the terms in ``info["reward_terms"]``; they sum to the reward.
 REWARD_TERMS = ("pointing", "vibration", "effort", "action_rate", "settle", "termination")
+#: the extra term of envs with ``actuator.kind: thrusters`` (after the six)
+THRUSTER_TERMS = ("propellant",)
 
 
 @dataclass(frozen=True)
@@ -83,6 +85,12 @@ def settle_term(cfg: RewardConfig, attitude_error: np.ndarray, rate: np.ndarray,
 def termination_term(cfg: RewardConfig, terminated: np.ndarray) -> np.ndarray:
     """``-termination_penalty`` on a terminating step (structural limit, divergence), else 0."""
     return -cfg.termination_penalty * terminated
+
+
+def propellant_term(cfg: RewardConfig, used: np.ndarray) -> np.ndarray:
+    """``-propellant_weight * m_step / propellant_scale``: the propellant used in the step
+    [kg] (B,) over the scale [kg] (thrusters only; the env computes it with this function)."""
+    return -cfg.propellant_weight * np.asarray(used) / cfg.propellant_scale
 
 
 def reward_terms_reference(cfg: RewardConfig, r: RewardInputs) -> dict[str, np.ndarray]:

@@ -21,6 +21,12 @@ no rerun, no gymnasium).
   wheel's angle relative to the hub slowed down :data:`WHEEL_SPIN_SLOWDOWN` times (at thousands
   of rpm the true angle would alias from one 50 ms sample to the next), coloured by
   ``|Omega| / max_speed`` on the strain palette (blue at rest, red at the speed limit).
+* **Thrusters** (:func:`thruster_points`, :func:`thruster_plume`): each thruster sits at its hub
+  point, or at its appendage station moved with the beam, ``r + a phi eta`` with the same
+  exaggeration ``a`` as the panels (so it stays on the drawn wing); a firing thruster has a
+  plume, a cone from the nozzle opposite to its force, :func:`plume_length` long
+  (:data:`PLUME_LENGTH_PER_NEWTON` per newton of thrust, at most :data:`PLUME_MAX_LENGTH`),
+  half-angle :data:`PLUME_HALF_ANGLE`.
 """
 
 from __future__ import annotations
@@ -33,11 +39,19 @@ __all__ = [
     "TARGET_FRACTION", "STRAIN_DECADES", "DEFAULT_STRAIN_LIMIT", "exaggeration_for",
     "predicted_peak_tip", "peak_tip_deflection", "panel_width", "centerline", "panel_mesh",
     "strain_unit", "strain_colors", "strain_legend", "camera", "span", "WHEEL_SPIN_SLOWDOWN",
-    "wheel_layout", "wheel_drawing", "wheel_colors",
+    "wheel_layout", "wheel_drawing", "wheel_colors", "PLUME_LENGTH_PER_NEWTON", "PLUME_MAX_LENGTH",
+    "PLUME_HALF_ANGLE", "thruster_points", "plume_length", "thruster_plume",
 ]
 
 #: the drawn spoke turns this many times slower than the wheel relative to the hub
 WHEEL_SPIN_SLOWDOWN = 200.0
+
+#: drawn length of a thruster's plume per newton of thrust [m/N] (1 m for a 0.1 N thruster)
+PLUME_LENGTH_PER_NEWTON = 10.0
+#: the longest plume drawn [m] (a 0.5 N hub thruster's 5 m is drawn 2.5 m long)
+PLUME_MAX_LENGTH = 2.5
+#: half the opening angle of the drawn plume cone [rad] (15 degrees)
+PLUME_HALF_ANGLE = math.radians(15.0)
 
 #: Peak tip deflection drawn at this fraction of the wing length (lower, upper, aim).
 TARGET_FRACTION = (0.10, 0.15, 0.125)
@@ -224,3 +238,39 @@ def wheel_colors(speed, max_speed) -> np.ndarray:
     u = np.clip(np.abs(np.asarray(speed, dtype=float)) / np.asarray(max_speed, dtype=float), 0.0, 1.0)
     rgb = np.stack([np.interp(u, _CMAP_STOPS, _CMAP_RGB[:, c]) for c in range(3)], axis=-1)
     return np.round(rgb).astype(np.uint8)
+
+
+def thruster_points(model, x, exaggeration: float = 1.0) -> np.ndarray:
+    """Each thruster's point now, ``(..., nt, 3)`` [m] body axes, for states ``x`` ``(..., nx)``:
+    ``r + a phi eta`` from ``model.thruster_arrays`` (``r`` the undeformed point, ``phi`` the
+    mode vectors at it, zero on the hub) with the deflection exaggerated ``a = exaggeration``
+    times, as the panels are drawn (1: the true point)."""
+    ta = model.thruster_arrays
+    eta = np.asarray(x, dtype=float)[..., model.sl_eta]
+    return ta.r + float(exaggeration) * np.einsum("iaj,...j->...ia", ta.phi, eta)
+
+
+def plume_length(thrust):
+    """Drawn plume length [m] of a thrust [N] (scalar or array):
+    ``min(PLUME_LENGTH_PER_NEWTON * thrust, PLUME_MAX_LENGTH)``."""
+    return np.minimum(PLUME_LENGTH_PER_NEWTON * np.asarray(thrust, dtype=float), PLUME_MAX_LENGTH)
+
+
+def thruster_plume(point, direction, thrust: float, n: int = 8) -> list[np.ndarray]:
+    """The plume of a firing thruster [m], body axes, as line strips: ``[axis (2, 3), rim
+    (n + 1, 3), edge (2, 3) x n]``. The cone's apex is the nozzle at ``point``; its axis points
+    opposite to the force ``direction`` (unit), :func:`plume_length` ``(thrust [N])`` long; the
+    closed rim at the far end has radius ``length * tan(PLUME_HALF_ANGLE)``, and ``n`` edges
+    join the apex to it."""
+    p = np.asarray(point, dtype=float).reshape(3)
+    d = -np.asarray(direction, dtype=float).reshape(3)
+    d = d / np.linalg.norm(d)
+    length = float(plume_length(thrust))
+    ref = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = ref - (ref @ d) * d
+    u /= np.linalg.norm(u)
+    v = np.cross(d, u)
+    end = p + length * d
+    th = np.linspace(0.0, 2.0 * math.pi, n + 1)
+    rim = end + length * math.tan(PLUME_HALF_ANGLE) * (np.cos(th)[:, None] * u + np.sin(th)[:, None] * v)
+    return [np.stack([p, end]), rim, *(np.stack([p, q]) for q in rim[:-1])]

@@ -37,7 +37,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import ENV_IDS
-from .actuator import validate_action
 from .config import EnvConfig, load_config
 from .core import DesignAPI, FlexSatCore
 from .env import check_keywords
@@ -91,8 +90,7 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
         self.core = FlexSatCore(self.config, self.num_envs)
         high = self.core.layout.high
         self.single_observation_space = spaces.Box(-high, high, dtype=np.float32)
-        self.single_action_space = spaces.Box(-1.0, 1.0, (self.core.n_action,),
-                                              dtype=np.float32)
+        self.single_action_space = self.core.action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         if max_episode_steps == "default":
@@ -174,7 +172,7 @@ class FlexSatVectorEnv(DesignAPI, VectorEnv):
     def step(self, actions):
         if self._obs is None:   # as gymnasium's OrderEnforcing does for a single env
             raise ResetNeeded("Cannot call step() before calling reset()")
-        a = validate_action(actions, (self.num_envs, self.core.n_action))
+        a = self.core.validate_action(actions, (self.num_envs, self.core.n_action))
         rngs = self.sub_env_rngs
         mode = self.metadata["autoreset_mode"]
         todo = self._needs_reset

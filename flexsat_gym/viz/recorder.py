@@ -18,6 +18,13 @@ What gets logged (entity paths are fixed; the tests read them back; ``<a>`` is t
     world/spacecraft/wheels/<w>             reaction wheel <w>: rim and spoke (the spoke
                                             turned by the wheel's angle relative to the hub
                                             slowed 200x), coloured by |Omega| / limit  sim_time
+    world/spacecraft/thrusters/<t>          thruster <t>: a marker at its point (on the hub:
+                                            static; on a wing: moving with the drawn,
+                                            exaggerated deflection)            static / sim_time
+    world/spacecraft/thrusters/<t>/plume    its plume (orange cone opposite to the force,
+                                            scene.thruster_plume) on each sample whose step
+                                            fired it (thruster_on_time > 0), Clear on the
+                                            first sample after                        sim_time
     world/target                            target pose: Transform3D(R, q_target)     sim_time
     world/target/ghost                      wireframe hub + panel outlines (labelled) static
     plots/body_rates                        omega x, y, z [deg/s]                     sim_time
@@ -28,6 +35,8 @@ What gets logged (entity paths are fixed; the tests read them back; ``<a>`` is t
     plots/torque                            torque x, y, z [N m]                      sim_time
     plots/wheel_speed                       reaction-wheel speeds relative to the hub
                                             [rad/s] (a spacecraft with wheels)        sim_time
+    plots/propellant                        propellant used since the reset [g]
+                                            (a spacecraft with thrusters)             sim_time
     plots/reward/<term>                     each reward term [-]                      sim_time
     plots/strain_gauges                     extras["strain_gauges"] (an env's gauges) [µε]
     plots/extras/<key>                      other caller-supplied numbers             sim_time
@@ -86,6 +95,8 @@ DEFAULT_EXAGGERATION = "auto"
 _AXIS_COLORS = np.array([[230, 60, 60], [60, 200, 60], [60, 110, 240]], dtype=np.uint8)
 _GREY = [150, 150, 150]
 _GHOST = [255, 150, 40]
+_THRUSTER = [90, 90, 105]     # a thruster's marker
+_PLUME = [255, 110, 10]       # a firing thruster's plume
 _FLUSH_TIMEOUT_S = 10.0     # a viewer that died must not hang the program
 
 
@@ -288,6 +299,11 @@ class RerunRecorder(contextlib.AbstractContextManager):
         #: the reaction wheels' entity names (``world/spacecraft/wheels/<w>``)
         self.wheel_paths = [entity_name(w.name, f"wheel_{i}") for i, w in enumerate(sc.wheels)]
         self._wheel_centres, self._wheel_radius = scene.wheel_layout(sc)
+        #: the thrusters' entity names (``world/spacecraft/thrusters/<t>``)
+        self.thruster_paths = []
+        for j, th in enumerate(sc.thrusters):
+            e = entity_name(th.name, f"thruster_{j}")
+            self.thruster_paths.append(e if e not in self.thruster_paths else f"{e}_{j}")
 
     def _init_state(self, spawn: bool) -> None:
         """What the recorder keeps track of while it records (none of it logged yet)."""
@@ -308,7 +324,8 @@ class RerunRecorder(contextlib.AbstractContextManager):
         self._last_time = None         # last sim_time logged
         self._step = 0                 # global sample counter (the ``step`` timeline)
         self._episode_samples = 0
-        self._buffer: list[tuple[float, int, np.ndarray]] = []   # auto: (sim_time, step, x)
+        # auto: (sim_time, step, x, thruster on-times or None)
+        self._buffer: list[tuple[float, int, np.ndarray, np.ndarray | None]] = []
         self._blueprint_key = None
         self._ranges: dict[str, list] = {}     # plot -> [min, max, number of series]
         #: sim_time [s] of the largest tip deflection of each episode ended so far
@@ -319,6 +336,9 @@ class RerunRecorder(contextlib.AbstractContextManager):
         #: last sample (the angle integrates the speed by the trapezoidal rule)
         self.wheel_angle = np.zeros(n_w)
         self._wheel_last = (np.zeros(n_w), 0.0)
+        #: whether each thruster's plume is drawn at the last sample logged (cleared at the next
+        #: sample that does not fire it)
+        self._plume_drawn = np.zeros(len(self.thruster_paths), dtype=bool)
 
     def _open_sinks(self, spawn: bool = False) -> None:
         rr = self._rr
@@ -385,6 +405,8 @@ class RerunRecorder(contextlib.AbstractContextManager):
         ]
         if self.wheel_paths:
             tabs.append(("wheels", [ts("plots/wheel_speed", "wheel speeds relative to the hub [rad/s]")]))
+        if self.thruster_paths:
+            tabs.append(("thrusters", [ts("plots/propellant", "propellant used [g]")]))
         known = {"action": "action [-]", "disturbance_torque": "disturbance torque [N m]",
                  "elastic_energy": "elastic energy [J]"}
         more = [ts("plots/reward", "reward terms [-]")] if self._reward_names else []
@@ -493,9 +515,21 @@ class RerunRecorder(contextlib.AbstractContextManager):
         if self.wheel_paths:
             rec.log("plots/wheel_speed", rr.SeriesLines(
                 names=[w.name for w in self.model.spacecraft.wheels]), static=True)
+        if self.thruster_paths:
+            self._log_thrusters_static()
         rec.log("plots/attitude_error", rr.SeriesLines(names=["attitude error"]), static=True)
         rec.log("plots/pointing_error", rr.SeriesLines(names=["pointing error"]), static=True)
         self._static_done = True
+
+    def _log_thrusters_static(self) -> None:
+        """The markers of the thrusters on the hub (fixed in body axes) and the propellant plot's
+        series name."""
+        rr, rec = self._rr, self.recording
+        for th, p in zip(self.model.spacecraft.thrusters, self.thruster_paths, strict=True):
+            if th.appendage is None:
+                rec.log(f"world/spacecraft/thrusters/{p}", rr.Points3D(
+                    [th.position], colors=[_THRUSTER], radii=0.08), static=True)
+        rec.log("plots/propellant", rr.SeriesLines(names=["propellant used [g]"]), static=True)
 
     def _log_legend(self) -> None:
         """The strain colour bar: a strip in world axes below the spacecraft, one labelled stop
@@ -577,7 +611,10 @@ class RerunRecorder(contextlib.AbstractContextManager):
             observation: the observation (any array; flattened into ``observation``).
             reward_terms: ``{name: value}``; each goes to ``plots/reward/<name>``.
             target_quaternion: target attitude, scalar-first, body->inertial (None: no target).
-            extras: more numbers (scalars or arrays) for ``plots/extras/<key>``.
+            extras: more numbers (scalars or arrays) for ``plots/extras/<key>``. With a
+                spacecraft with thrusters, ``thruster_on_time`` (nt,) [s] (the on-times of the
+                step that ends here: a thruster with one > 0 is drawn firing) and
+                ``propellant_used`` [kg] (``plots/propellant``, in grams) are taken out of them.
         """
         self._check_open()
         if self._deferred_file:
@@ -592,11 +629,15 @@ class RerunRecorder(contextlib.AbstractContextManager):
                              f"found shape {np.shape(x)}")
         if not np.isfinite(t):
             raise ValueError(f"RerunRecorder.log_step t: expected a finite time [s], found {t!r}")
+        on_time, propellant, extras = self._thruster_inputs(extras)
         self._rr_time(self._offset + float(t))
         self._step += 1
         self._episode_samples += 1
         q = np.asarray(model.quaternion(x), dtype=float).reshape(4)
-        self._log_structure(x, q)
+        self._log_structure(x, q, on_time)
+        if propellant is not None:
+            self.recording.log("plots/propellant", self._rr.Scalars(propellant * 1e3))
+            self._grow("plots/propellant", propellant * 1e3)
         w = x[model.sl_omega]
         self.recording.log("plots/body_rates", self._rr.Scalars(np.degrees(w)))
         self._grow("plots/body_rates", np.degrees(w))
@@ -613,16 +654,35 @@ class RerunRecorder(contextlib.AbstractContextManager):
         if extras:
             self._log_extras(extras)
 
-    def _log_structure(self, x: np.ndarray, q: np.ndarray) -> None:
-        """The hub pose, the 3-D geometry (or its buffering until the episode's end), and each
-        appendage's root strain and tip deflection."""
+    def _thruster_inputs(self, extras: dict | None):
+        """``(on-times (nt,) [s] or None, propellant used [kg] or None, the other extras)``:
+        ``thruster_on_time`` and ``propellant_used`` taken out of ``extras`` when the spacecraft
+        has thrusters (else left there, plotted as any extra)."""
+        if not self.thruster_paths or not extras:
+            return None, None, extras
+        rest = dict(extras)
+        on = rest.pop("thruster_on_time", None)
+        prop = rest.pop("propellant_used", None)
+        if on is not None:
+            on = np.asarray(on, dtype=float).reshape(-1)
+            if on.shape != (len(self.thruster_paths),):
+                raise ValueError(f"RerunRecorder.log_step extras['thruster_on_time']: expected "
+                                 f"{len(self.thruster_paths)} on-times [s], found shape {on.shape}")
+        if prop is not None:
+            prop = float(np.asarray(prop, dtype=float).reshape(()))
+        return on, prop, rest or None
+
+    def _log_structure(self, x: np.ndarray, q: np.ndarray, on_time: np.ndarray | None = None) -> None:
+        """The hub pose, the 3-D geometry (or its buffering until the episode's end) with the
+        thrusters firing for ``on_time`` (nt,) [s] (None: none), and each appendage's root strain
+        and tip deflection."""
         rr, rec, model = self._rr, self.recording, self.model
         rec.log("world/spacecraft", rr.Transform3D(
             translation=x[model.sl_R], quaternion=rr.Quaternion(xyzw=[q[1], q[2], q[3], q[0]])))
         if self.fixed_exaggeration is not None:
-            self._log_geometry(x, self.fixed_exaggeration)
+            self._log_geometry(x, self.fixed_exaggeration, on_time)
         else:
-            self._buffer.append((self._last_time, self._step - 1, x.copy()))
+            self._buffer.append((self._last_time, self._step - 1, x.copy(), on_time))
         for k, p in enumerate(self.appendage_paths):
             root_eps = np.asarray(model.strain(x, k, [0.0])).reshape(2)
             tip = np.asarray(model.tip_deflection(x, k)).reshape(2)
@@ -726,10 +786,12 @@ class RerunRecorder(contextlib.AbstractContextManager):
         r[0], r[1] = min(r[0], float(v.min())), max(r[1], float(v.max()))
         r[2] = max(r[2], v.size if n_series is None else n_series)
 
-    def _log_geometry(self, x: np.ndarray, a: float) -> None:
+    def _log_geometry(self, x: np.ndarray, a: float, on_time: np.ndarray | None = None) -> None:
         """The deformed panels, centre lines and tips of one sample, exaggerated by ``a``
-        (at the recording's current time)."""
+        (at the recording's current time), and the thrusters firing for ``on_time`` [s]."""
         rr, rec, model = self._rr, self.recording, self.model
+        if self.thruster_paths:
+            self._log_thrusters(x, a, on_time)
         for k, p in enumerate(self.appendage_paths):
             verts, tri, vmag = scene.panel_mesh(model, x, k, self._stations[k], a)
             pts, eps = scene.centerline(model, x, k, self._stations[k], a)
@@ -744,6 +806,26 @@ class RerunRecorder(contextlib.AbstractContextManager):
                 radii=0.03))
             rec.log(f"{base}/tip", rr.Points3D(
                 pts[-1:], radii=0.1, colors=scene.strain_colors(mag[-1:], self.strain_limit)))
+
+    def _log_thrusters(self, x: np.ndarray, a: float, on_time: np.ndarray | None) -> None:
+        """The markers of the thrusters on the appendages (at ``r + a phi eta``,
+        :func:`~flexsat_gym.envs.scene.thruster_points`), the plume of each thruster with an
+        on-time > 0 (:func:`~flexsat_gym.envs.scene.thruster_plume`), and a Clear of each plume
+        drawn at the last sample that no longer fires."""
+        rr, rec = self._rr, self.recording
+        pts = scene.thruster_points(self.model, x, a)
+        fired = np.zeros(len(self.thruster_paths), dtype=bool) if on_time is None else on_time > 0
+        for j, (th, p) in enumerate(zip(self.model.spacecraft.thrusters, self.thruster_paths, strict=True)):
+            base = f"world/spacecraft/thrusters/{p}"
+            if th.appendage is not None:
+                rec.log(base, rr.Points3D(pts[j:j + 1], colors=[_THRUSTER], radii=0.08))
+            if fired[j]:
+                strips = scene.thruster_plume(pts[j], th.direction, th.thrust)
+                rec.log(f"{base}/plume", rr.LineStrips3D(
+                    strips, colors=[_PLUME], radii=[0.04] + [0.02] * (len(strips) - 1)))
+            elif self._plume_drawn[j]:
+                rec.log(f"{base}/plume", rr.Clear(recursive=False))
+        self._plume_drawn = fired
 
     def _log_observation(self, o: np.ndarray) -> None:
         rr, rec = self._rr, self.recording
@@ -782,13 +864,13 @@ class RerunRecorder(contextlib.AbstractContextManager):
             return
         a = self.fixed_exaggeration
         if a is None:
-            peak = scene.peak_tip_deflection(self.model, [x for *_, x in self._buffer]) \
+            peak = scene.peak_tip_deflection(self.model, [b[2] for b in self._buffer]) \
                 if self._buffer else 0.0
             a = scene.exaggeration_for(peak, self._L)
-            for sim_time, step, x in self._buffer:
+            for sim_time, step, x, on_time in self._buffer:
                 self.recording.set_time("sim_time", duration=sim_time)
                 self.recording.set_time("step", sequence=step)
-                self._log_geometry(x, a)
+                self._log_geometry(x, a, on_time)
             self._buffer = []
         self.exaggerations.append(a)
         self.peak_times.append(self._peak[1])

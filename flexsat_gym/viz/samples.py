@@ -26,7 +26,8 @@ def sample_from_info(obs, info: dict, action=None, t: float | None = None,
                      unwrapped=None) -> dict:
     """Keyword arguments of :meth:`RerunRecorder.log_step` for one FlexSat sample, from its
     ``info`` (``state``, ``time``, ``torque``, ``target_attitude``, ``reward_terms``, ``strain``,
-    ``disturbance_torque``, ``elastic_energy``); missing ones are taken from ``unwrapped`` (the
+    ``disturbance_torque``, ``elastic_energy``, and with thrusters ``thruster_on_time`` and
+    ``propellant_used``, passed on in ``extras``); missing ones are taken from ``unwrapped`` (the
     env) when given."""
     u = unwrapped
     x = _first(info, "state")
@@ -50,6 +51,9 @@ def sample_from_info(obs, info: dict, action=None, t: float | None = None,
             extras[key] = np.asarray(info[key], dtype=float)
     if info.get("strain") is not None:
         extras["strain_gauges"] = np.asarray(info["strain"], dtype=float)
+    for key in ("thruster_on_time", "propellant_used"):     # thrusters: plumes, plots/propellant
+        if info.get(key) is not None:
+            extras[key] = np.asarray(info[key], dtype=float)
     return dict(t=float(t), x=np.asarray(x, dtype=float), torque=torque, observation=obs,
                 reward_terms=info.get("reward_terms"), target_quaternion=target,
                 extras=extras or None)

@@ -216,7 +216,7 @@ def test_mpc_plans_the_wheels_from_the_sensors_and_its_actuator_copy():
     state, first, seen = None, np.ones(1, bool), []
     for _ in range(12):
         act, state = mpc_a.predict(obs, state, episode_start=first)
-        np.testing.assert_allclose(state.wheel_before[0], a_env.core.actuator.torque, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(state.own_before[0], a_env.core.actuator.torque, rtol=1e-12, atol=1e-15)
         seen.append((obs.copy(), act.copy()))
         first[:] = False
         obs, *_ = a_env.step(act)

@@ -36,7 +36,7 @@ def test_spaces_and_action_errors():
         env.step(np.full(16, 0.5))
     with pytest.raises(ValueError, match=r"MultiBinary\(16\).*strings"):
         env.step(np.array(["1"] * 16))
-    duty = _env(actuator={"command": "duty_cycle"})
+    duty = _env(actuator={"command": "duty_cycle", "pulse_time": None})
     assert duty.action_space == gym.spaces.Box(0.0, 1.0, (16,), np.float32)
     duty.reset(seed=0)
     with pytest.raises(ValueError, match=r"expected shape \(16,\)"):
@@ -71,7 +71,7 @@ def test_a_step_fires_the_pulse_the_physics_integrates():
 def test_duty_cycles_are_quantised_and_the_minimum_impulse_bit_holds():
     """Duty 0.5 of 50 ms is 25 ms; duty 0.3 (15 ms) is under the 20 ms minimum impulse bit: not
     fired, and counted; the delay holds commands back by its steps."""
-    env = _env(actuator={"command": "duty_cycle", "delay_steps": 1}, sensors=QUIET)
+    env = _env(actuator={"command": "duty_cycle", "pulse_time": None, "delay_steps": 1}, sensors=QUIET)
     env.reset(seed=0)
     d = np.zeros(16, np.float32)
     d[0], d[1], d[2] = 0.5, 0.3, 0.52
@@ -93,6 +93,8 @@ def test_config_errors_name_the_field():
         load_config(actuator={"pulse_time": 0.02})
     with pytest.raises(ConfigError, match=r"pulse_time: expected an on-time within the control step"):
         load_config(actuator={"kind": "thrusters", "pulse_time": 0.06})
+    with pytest.raises(ConfigError, match="actuator.pulse_time: read only with command 'on_off'"):
+        load_config(actuator={"kind": "thrusters", "command": "duty_cycle", "pulse_time": 0.02})
     with pytest.raises(ConfigError, match="propellant_weight is read only with actuator.kind"):
         load_config(reward={"propellant_weight": 0.1})
     with pytest.raises(ValueError, match="actuator.pulse_time: expected at least the thrusters' minimum"):

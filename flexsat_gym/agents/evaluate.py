@@ -19,6 +19,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from flexsat_gym.control.oracle import relaxed_env_kwargs
 from flexsat_gym.util.files import atomic_write_json, check_writable
 from flexsat_gym.util.progress import Meter
 
@@ -287,6 +288,17 @@ def plot_timeseries(trajs: list[Trajectory], root_cols, path: Path, title: str) 
 ORACLE_CACHE_VERSION = 1
 
 
+def oracle_env_kwargs(env_id: str, env_kwargs: dict | None) -> dict | None:
+    """The env keywords the oracle of ``env_id`` runs with: ``env_kwargs``, or for on/off
+    thrusters their relaxation (duty cycles; :func:`flexsat_gym.control.oracle.relaxed_env_kwargs`)."""
+    venv = make_vec(env_id, 1, env_kwargs)
+    try:
+        relaxed = relaxed_env_kwargs(venv.config, env_kwargs)
+    finally:
+        venv.close()
+    return env_kwargs if relaxed is None else relaxed
+
+
 def _oracle_cache_file(env_id: str, env_kwargs: dict | None) -> Path:
     venv = make_vec(env_id, 1, env_kwargs)
     try:
@@ -335,6 +347,7 @@ def reference_returns(env_id: str, episodes: int, seed: int, env_kwargs: dict | 
     seeds = list(range(seed, seed + episodes))
     zt, _, _ = rollout(env_id, "zero", episodes, seed, env_kwargs)
     zero = [float(np.sum(t.reward)) for t in zt]
+    env_kwargs = oracle_env_kwargs(env_id, env_kwargs)
     path = _oracle_cache_file(env_id, env_kwargs)
     cache = _read_cache(path)
     if known:
@@ -370,6 +383,9 @@ def _normalisation(metrics: dict, rows: list[dict], env_id: str, episodes: int, 
     zm, om = float(np.mean(zero)), float(np.mean(oracle))
     metrics.update({"normalized_score": normalized_score(metrics["mean_return"], zm, om),
                     "zero_return": zm, "oracle_return": om, "oracle_cache": info["oracle_cache"]})
+    relaxed = oracle_env_kwargs(env_id, env_kwargs)
+    if relaxed != env_kwargs:     # on/off thrusters: the 100 is the oracle of the relaxation
+        metrics["oracle_env_kwargs"] = relaxed
     if metrics["normalized_score"] is None:
         metrics["normalization_error"] = (f"the oracle ({om:.4g}) is no better than zero torque ({zm:.4g}) "
                                           f"on these episodes: the scale is undefined")
@@ -379,7 +395,8 @@ def _metrics(spec: EvalSpec, policy: Any, log=None) -> tuple[dict, list[dict], l
     t0 = time.perf_counter()
     stats: dict = {}
     opt = RolloutOptions(spec.deterministic, spec.algo, spec.progress, policy_options=spec.policy_options)
-    trajs, name, labels = rollout(spec.env_id, policy, spec.episodes, spec.seed, spec.env_kwargs, opt, stats)
+    kwargs = oracle_env_kwargs(spec.env_id, spec.env_kwargs) if policy == "oracle" else spec.env_kwargs
+    trajs, name, labels = rollout(spec.env_id, policy, spec.episodes, spec.seed, kwargs, opt, stats)
     wall = time.perf_counter() - t0
     cols = root_strain_columns(labels)
     rows = [{"episode": i, "seed": spec.seed + i, **episode_metrics(tr, cols, spec.pointing_tol, spec.energy_tol)}

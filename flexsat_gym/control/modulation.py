@@ -170,7 +170,8 @@ class ThrusterModulatedController:
         inner, (f, u) = state if state is not None else (None, (np.zeros((B, self.n)), np.zeros((B, self.n))))
         f, u = np.where(start[:, None], 0.0, f), np.where(start[:, None], 0.0, u)
         tau, inner = self.inner.torque(O, inner, start)
-        duty = self.allocation.allocate(tau)
+        # a controller that plans the duties itself (mpc) returns them; the others body torque
+        duty = tau if getattr(self.inner, "thrusters", None) is not None else self.allocation.allocate(tau)
         if self.on_off:
             cmd, mod = self.modulator.step(duty / self.max_duty, (f, u))
             act = cmd.astype(np.int8)

@@ -46,6 +46,14 @@ of the wheel actuator (:class:`flexsat_gym.envs.actuator.Actuator`, fed the comm
 The LQG runs on the env's body-torque view (its estimator is fed the commands' hub torque
 ``-A^T u``), and its fallback command is allocated to the wheels as the other baselines' are.
 
+**Thrusters** (``actuator.kind: thrusters``): the plan is the thrusters' duty cycles in [0, the
+largest duty] (the oracle's relaxation, :class:`.oracle.ProblemOptions` ``thrusters``: hub
+torques and the tip thrusters' modal forces, the propellant exact), from the controller's copy of
+the delay line of the duties it planned; the LQG runs on the env's body-torque view (its
+estimator is fed the duties' mean hub torque), its fallback command is allocated to duties
+(:class:`.modulation.ThrusterModulatedController`), and that wrapper modulates the plan into
+on/off commands.
+
 **Fallback.**  A solve that fails (infeasible from an estimate outside the strain limit, a
 numerical failure) warns once, naming the env index and the step, and that step's command is
 the LQG's; the next step re-plans.  Every fallback is counted (:attr:`MPCController.fallbacks`,
@@ -70,7 +78,8 @@ from .allocation import WheelAllocatedController
 from .baselines import LQGController
 from .controller import Controller, base_env
 from .design import WeightOptions
-from .oracle import ORACLE_SOLVERS, ConvexProblem, OracleError, ProblemOptions
+from .modulation import ThrusterModulatedController
+from .oracle import ORACLE_SOLVERS, THRUSTER_SOLVERS, ConvexProblem, OracleError, ProblemOptions
 
 __all__ = ["MPCController", "MPCOptions", "REALTIME_HORIZON", "CONDENSED_UP_TO"]
 
@@ -122,10 +131,11 @@ class _MPCState:
     plan: np.ndarray           # (B, H, nu) planned commands [N m]
     planned_at: np.ndarray     # (B,) step of the plan's first command (-1: no valid plan)
     steps: np.ndarray          # (B,) steps since the episode started
-    # reaction wheels: the wheel actuator copy before the last command (torque (B, nw), buffer
-    # (B, d, nw)) and that command (B, nw) [N m]; None without wheels
-    wheel_before: tuple | None = None
-    wheel_cmd: np.ndarray | None = None
+    # reaction wheels or thrusters: the controller's own actuator copy before the last command
+    # (applied (B, nu), buffer (B, d, nu)) and that command (B, nu) (wheel torques [N m] or duties
+    # [-]); None with body torque
+    own_before: tuple | None = None
+    own_cmd: np.ndarray | None = None
 
 
 class MPCController(Controller):
@@ -148,13 +158,24 @@ class MPCController(Controller):
         #: with reaction wheels: the allocation that senses the wheel momenta and maps the LQG's
         #: fallback command to the wheels (its LQG runs on the body-torque view); else None
         self.alloc = None
-        if self.cfg.actuator.kind == "reaction_wheels":
+        #: with thrusters: the allocation of the LQG's fallback torque to duties; else None
+        self.thrusters = None
+        kind = self.cfg.actuator.kind
+        if kind == "reaction_wheels":
             self.alloc = WheelAllocatedController(env, lambda view: LQGController(view, **lqg_kwargs))
             self.lqg = self.alloc.inner
+        elif kind == "thrusters":
+            self.thrusters = ThrusterModulatedController(env, lambda view: LQGController(view, **lqg_kwargs))
+            self.lqg = self.thrusters.inner
+            self.max_torque = np.full(self.model.n_thrusters, self.thrusters.max_duty)
         else:
             self.lqg = LQGController(env, **lqg_kwargs)
         self.problem_options = opt.problem_options(self.lqg.weight_options, bool(self.lqg.nw),
                                                    self.alloc is not None)
+        if self.thrusters is not None:
+            self.problem_options = dataclasses.replace(
+                self.problem_options, thrusters=True, max_duty=self.thrusters.max_duty,
+                **({} if opt.realtime else {"solvers": THRUSTER_SOLVERS}))
         self.problem = ConvexProblem(self.model, self.cfg, self.dt, self.problem_options)
         self.nu = self.problem.am.nu
         # one solve now, so that the first control step does not pay cvxpy's first compilation
@@ -211,19 +232,34 @@ class MPCController(Controller):
         act.torque[start], act.buffer[start] = 0.0, 0.0
         return act.torque.copy(), act.buffer.copy()
 
+    def _duty_line(self, before: tuple | None, cmd: np.ndarray | None, start: np.ndarray, B: int) -> tuple:
+        """The thrusters' delay line now (applied duties (B, nu), buffer (B, d, nu)): ``before``
+        advanced by the last planned duties ``cmd``; zero where an episode starts."""
+        d = int(self.cfg.actuator.delay_steps)
+        if before is None:
+            return np.zeros((B, self.nu)), np.zeros((B, d, self.nu))
+        line = np.concatenate([before[1], cmd[:, None]], axis=1)
+        applied, buf = line[:, 0].copy(), line[:, 1:].copy()
+        applied[start], buf[start] = 0.0, 0.0
+        return applied, buf
+
     def _inputs(self, obs, state, episode_start):
         """The LQG's fallback command (B, nu) [N m] and new state, the actuator copy now
         (torque (B, nu), buffer (B, d, nu)) and, with wheels, the sensed wheel momenta."""
         B = obs.shape[0]
+        if self.thrusters is not None:
+            tau, lqg = self.lqg.torque(obs, state.lqg, episode_start)
+            act = self._duty_line(state.own_before, state.own_cmd, episode_start, B)
+            return self.thrusters.allocation.allocate(tau), lqg, act, None
         if self.alloc is None:
             u_lqg, lqg = self.lqg.torque(obs, state.lqg, episode_start)
             return u_lqg, lqg, (lqg.before.torque, lqg.before.buffer), None
         u_lqg, lqg = self.alloc.wheel_torque(obs, state.lqg, episode_start)
         d = int(self.cfg.actuator.delay_steps)
-        if state.wheel_before is None:
+        if state.own_before is None:
             act = (np.zeros((B, self.nu)), np.zeros((B, d, self.nu)))
         else:
-            act = self._wheel_actuator(state.wheel_before, state.wheel_cmd, episode_start)
+            act = self._wheel_actuator(state.own_before, state.own_cmd, episode_start)
         return u_lqg, lqg, act, self.alloc.sensed_momentum(obs)[0]
 
     def torque(self, obs, state, episode_start):
@@ -241,7 +277,7 @@ class MPCController(Controller):
                 s0 = np.concatenate([lqg.z[i, :nz], act[0][i], act[1][i].reshape(-1)])
                 bias = lqg.z[i, nz + 3:] if self.lqg.nw else None
                 u_prev = np.zeros(self.nu) if episode_start[i] else (
-                    state.lqg.cmd[i] if self.alloc is None else state.wheel_cmd[i])
+                    state.lqg.cmd[i] if self.alloc is None and self.thrusters is None else state.own_cmd[i])
                 U, status = self._solve(s0, bias, u_prev, None if h is None else h[i])
                 if U is None:
                     self._fallback(i, k, status)
@@ -251,6 +287,10 @@ class MPCController(Controller):
                 plan[i], planned_at[i] = U, k
             u[i] = plan[i, k - planned_at[i]]
         u = np.clip(u, -self.max_torque, self.max_torque)
+        if self.thrusters is not None:    # duties; the estimator is fed their mean hub torque
+            u = np.clip(u, 0.0, self.max_torque)
+            body = u @ base_env(self.env).core.thruster_torques
+            return u, _MPCState(dataclasses.replace(lqg, cmd=body), plan, planned_at, steps + 1, act, u)
         if self.alloc is None:
             return u, _MPCState(dataclasses.replace(lqg, cmd=u), plan, planned_at, steps + 1)
         # the LQG's estimator is fed the commands' hub torque -A^T u (Eq. 15b')

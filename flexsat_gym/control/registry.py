@@ -47,6 +47,8 @@ def make_baseline(name: str, env, **kwargs) -> Controller:
     if kind == "thrusters":
         opts = {k: kwargs.pop(k) for k in ("appendage_weight", "modulator", "propellant_ref")
                 if k in kwargs}
+        if name == "mpc":    # it plans the thrusters' duty cycles itself, on the env
+            return ThrusterModulatedController(env, lambda view: MPCController(env, **kwargs), **opts)
         return ThrusterModulatedController(env, lambda view: BASELINES[name](view, **kwargs), **opts)
     if kind == "reaction_wheels" and name != "mpc":
         # the baseline computes body torque; the allocation maps it to wheel commands

@@ -270,6 +270,9 @@ def pulse_step(model, x, on_time, torque=None, dt: float | None = None, force=No
     ton = check_on_time(model, on_time, B, h)
     inputs = (model.check_input("torque", torque, B), model.check_input("force", force, B),
               model.check_wheel_torque(wheel_torque, B))
+    if not ton.any():        # nothing fires: the plain step
+        out = integrator(model, h, method).step(X, *inputs)
+        return out[0] if x.ndim == 1 else out
     groups: dict[tuple, list[int]] = {}
     for i in range(B):
         groups.setdefault(tuple(_pulse_breaks(ton[i], h)), []).append(i)

@@ -67,6 +67,12 @@ class FlexSatEnv(DesignAPI, gym.Env):
       on every wheel, while two of them have 3.1 N m s (62.8 rad/s) left before their limit: a
       naive bang-bang (all four wheels at full torque) stops those two after 12.6 s.  Managing
       the null-space momentum (or any other use of the wheels' redundancy) is part of the task.
+    * ``FlexSat-ThrusterVibration-v0`` — the Vibration task with ten times the initial elastic
+      energy (0.05–0.5 J), flown with 16 on/off thrusters (``actuator.kind: thrusters``, preset
+      ``thruster_vibration``): a thruster commanded on fires its 20 ms minimum impulse bit, and
+      the propellant counts in the reward.  On/off firing is not convex: the classical scheme
+      (allocation and pulse modulation) loses to the relaxation of duty cycles, and the wing-tip
+      thrusters can push the structure where its modes move most.
 
     The default spacecraft is a 400 kg hub (inertia 200 kg m², radius 1 m) with two 10 m
     Kane–Ryan–Banerjee beams as wings along ±x (yaw inertia ≈ 1264 kg m², first free-free modes
@@ -94,7 +100,17 @@ class FlexSatEnv(DesignAPI, gym.Env):
     (0.25 N m); the same delay, lag and rate limit act on each wheel's command
     (``max_torque`` and ``saturation`` stay at their defaults: the wheel limit scales and
     saturates).  A wheel at its speed limit takes no command that would speed it up further
-    (Eq. W2 of the dynamics).  ``actuator.kind: thrusters`` is not available yet.
+    (Eq. W2 of the dynamics).
+
+    With ``actuator={"kind": "thrusters"}`` the spacecraft carries the dynamics' reaction-control
+    set (:func:`flexsat_gym.dynamics.rcs_thrusters`: 12 hub thrusters of 0.5 N in pure couples,
+    two 0.1 N thrusters at each wing tip along ±z; 20 ms minimum impulse bit).  With
+    ``actuator.command: on_off`` (default) the action is ``MultiBinary(16)``: a 1 fires that
+    thruster for ``actuator.pulse_time`` from the start of the step (the whole step when unset),
+    integrated as fired; with ``duty_cycle`` it is ``Box(0, 1, (16,), float32)``, the on-time as a
+    fraction of the step (rounded to ``pulse_resolution``; under the minimum impulse bit: not
+    fired, counted in ``info["thruster_dropped"]``).  The delay applies; lag and rate limit are
+    refused.
 
     ## Observation Space
 
@@ -179,6 +195,8 @@ class FlexSatEnv(DesignAPI, gym.Env):
       torque -107).
     * ``FlexSat-WheelSlew-v0`` — 2000 steps (100 s); ``reward_threshold`` -3500 (shaped
       slew with wheel allocation -3458, PD -3883, zero torque -7479).
+    * ``FlexSat-ThrusterVibration-v0`` — 600 steps (30 s); ``reward_threshold`` -300 (lqg
+      through allocation and PWPF modulation -253.1 on 4 episodes, zero thrust -344.8).
 
     ## Info
 

@@ -153,6 +153,12 @@ def _add_mpc_stats(stats: dict, pol, seed: int) -> None:
     m["options"] = {"mpc_horizon": pol.options.horizon, "mpc_replan_every": pol.options.replan_every}
 
 
+def _planner(pol):
+    """The controller that plans: ``pol``, or the one inside a thruster modulator (``mpc`` on a
+    thruster env is flown through :class:`flexsat_gym.control.modulation.ThrusterModulatedController`)."""
+    return pol if hasattr(pol, "fallback_events") else getattr(pol, "inner", None)
+
+
 def _mpc_metrics(m: dict) -> dict:
     """The ``mpc_*`` entries of metrics.json from ``stats["mpc"]``."""
     n = max(m["solves"], 1)
@@ -193,8 +199,8 @@ def rollout(env_id: str, policy: Any, episodes: int, seed: int = 0, env_kwargs: 
             venv.close()
         if stats is not None and getattr(pol, "privileged", False) and hasattr(pol, "solve_time_s"):
             _add_solver_stats(stats, pol)
-        elif stats is not None and hasattr(pol, "fallback_events"):
-            _add_mpc_stats(stats, pol, seed + start)
+        elif stats is not None and hasattr(_planner(pol), "fallback_events"):
+            _add_mpc_stats(stats, _planner(pol), seed + start)
     meter.close()
     if stats is not None:
         stats["privileged"] = bool(getattr(pol, "privileged", False))

@@ -47,6 +47,13 @@ tasks:
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
                 ars_residual_lqg: 0}
     baselines: [zero, pd, lqr, lqg, mpc]
+  # headroom 35.2 over real-time mpc (64.8; lqg 48.8, pd -19.2) on 1000..1019, against the oracle
+  # of the duty-cycle relaxation (on/off firing is not convex): an upper estimate; classical
+  # baselines only
+  FlexSat-ThrusterVibration-v0:
+    timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
+                ars_residual_lqg: 0}
+    baselines: [zero, pd, lqg, mpc]
 eval: {episodes: 20, seed: 1000}      # final evaluation: episodes 1000..1019, deterministic, same for every policy
 heldout: {episodes: 20, seed: 2000}   # learned rows and each task's fair bar again on episodes 2000..2019
 statistics: {reps: 10000, confidence: 0.95, seed: 0}   # bootstrap of the intervals (docs/benchmark.md)

@@ -23,7 +23,8 @@ keeps running on every measurement.
 
 **Settings.**
 
-* real time (the default, ``mpc_horizon=10``, ``mpc_replan_every=1``): the pointing term
+* real time (the default, ``mpc_horizon=10`` (5 with thrusters: :data:`THRUSTER_REALTIME_HORIZON`),
+  ``mpc_replan_every=1``): the pointing term
   ``|e|`` is replaced by its tangent quadratic at the LQG's ``pointing_ref`` (as the LQR design
   does), so the problem is a QP, and the dynamics are eliminated (condensed: the 3 H commands
   are the only variables); Clarabel solves it from a fresh solver each time (a plan depends on
@@ -81,10 +82,14 @@ from .design import WeightOptions
 from .modulation import ThrusterModulatedController
 from .oracle import ORACLE_SOLVERS, THRUSTER_SOLVERS, ConvexProblem, OracleError, ProblemOptions
 
-__all__ = ["MPCController", "MPCOptions", "REALTIME_HORIZON", "CONDENSED_UP_TO"]
+__all__ = ["MPCController", "MPCOptions", "REALTIME_HORIZON", "THRUSTER_REALTIME_HORIZON", "CONDENSED_UP_TO"]
 
 #: the real-time default horizon [steps]
 REALTIME_HORIZON = 10
+#: the real-time default horizon with thrusters [steps]: their 16 channels make a 10-step plan's
+#: QP take 90 ms of CPU (max 109 ms), two control periods; 5 steps take 12 ms (max 18 ms) and
+#: return within 3 % of it on FlexSat-ThrusterVibration-v0 seeds 1000, 1001
+THRUSTER_REALTIME_HORIZON = 5
 #: horizons up to this use the real-time QP (condensed, tangent pointing); longer the oracle's problem
 CONDENSED_UP_TO = 20
 
@@ -144,9 +149,12 @@ class MPCController(Controller):
 
     name = "mpc"
 
-    def __init__(self, env, mpc_horizon: int = REALTIME_HORIZON, mpc_replan_every: int = 1,
+    def __init__(self, env, mpc_horizon: int | None = None, mpc_replan_every: int = 1,
                  **lqg_kwargs) -> None:
         super().__init__(env)
+        if mpc_horizon is None:    # the real-time default
+            kind = base_env(env).config.actuator.kind
+            mpc_horizon = THRUSTER_REALTIME_HORIZON if kind == "thrusters" else REALTIME_HORIZON
         self.options = opt = MPCOptions(mpc_horizon, mpc_replan_every)
         try:
             import cvxpy  # noqa: F401  (the optional 'oracle' extra)

@@ -156,3 +156,18 @@ def test_lqg_through_the_modulator_damps_the_vibration():
         ends[pol] = info
     assert ends["lqg"]["elastic_energy"] < 0.05 * ends["zero"]["elastic_energy"]
     assert 0.0 < ends["lqg"]["propellant_used"] < 0.015
+
+
+def test_previous_action_and_effort_cover_every_thruster():
+    """The previous-action channel has one entry per thruster, and the effort term averages
+    the duty squared over all 16 (a thruster past the third counts: 0.4² / 16 for the last
+    one alone)."""
+    env = _env(sensors=QUIET, reward={"effort_weight": 0.5})
+    env.reset(seed=0)
+    a = np.zeros(16, np.int8)
+    a[15] = 1
+    obs, _, _, _, info = env.step(a)
+    ch = env.observation_layout()["previous_action"]
+    assert ch.slice.stop - ch.slice.start == 16 and ch.labels[15] == "a_" + _names(env)[15]
+    np.testing.assert_array_equal(obs[ch.slice], a)
+    assert info["reward_terms"]["effort"] == pytest.approx(-0.5 * 0.4**2 / 16, rel=1e-12)

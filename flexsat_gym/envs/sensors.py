@@ -11,8 +11,8 @@ channel                        size       unit    value
                                                   q_target* ⊗ q (body axes) + white noise
 ``strain``                     2 n_g      m/m     gauge strain at each (appendage, station,
                                per app            bending direction e2 / e3) + white noise
-``previous_action``            3 (n_w)    none    last clipped action (one per wheel with
-                                                  reaction wheels)
+``previous_action``            3 (n_w,    none    last clipped action (one per wheel with
+                               n_t)               reaction wheels, per thruster with thrusters)
 ``wheel_speed`` (wheels only)  n_w        rad/s   tachometer: h_i / I_i - a_i . omega (Eq. W1)
                                                   + white noise
 ``true_state`` (optional)      12+2N      SI      [R, e, V, omega, eta, eta_dot] (the
@@ -107,8 +107,8 @@ class ObservationLayout:
                 specs.append((name, self.n_strain, "m/m", cfg.strain_scale, cfg.strain_noise_std,
                               tuple(gauge_labels), "gauge surface strain + white noise"))
             elif name == "previous_action":
-                labels = tuple(f"a_{w.name}" for w in model.spacecraft.wheels) \
-                    if model.n_wheels else ("a_x", "a_y", "a_z")
+                labels = tuple(f"a_{a.name}" for a in model.spacecraft.wheels or model.spacecraft.thrusters) \
+                    or ("a_x", "a_y", "a_z")
                 specs.append((name, len(labels), "-", 1.0, 0.0, labels,
                               "previous clipped action"))
         if model.n_wheels:

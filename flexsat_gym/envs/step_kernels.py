@@ -99,7 +99,7 @@ def pack(cfg, layout, model, rn: dict, max_rotation: float) -> tuple[np.ndarray,
         sc.strain_noise_std
     P[P_BIAS_STEP] = sc.gyro_bias_walk * np.sqrt(cfg.dt)      # random-walk step [rad/s]
     P[P_OBS_CLIP], P[P_DT], P[P_MAX_ROT] = sc.obs_clip, cfg.dt, max_rotation
-    na = nw if cfg.actuator.kind == "reaction_wheels" else 3
+    na = {"reaction_wheels": nw, "thrusters": model.n_thrusters}.get(cfg.actuator.kind, 3)   # action width
     P[P_REWARD:P_VIB_STRAIN + 1] = reward_params(cfg.reward, layout.n_strain, na)
     P[P_WHEEL_SCALE], P[P_WHEEL_STD] = sc.wheel_speed_scale, sc.wheel_speed_noise_std
     wa = model.wheel_arrays

@@ -311,3 +311,27 @@ def test_a_bogus_statistics_file_is_one_line(run_dir, tmp_path, capsys, case, wo
         load_normalizer(npz)
     assert time.perf_counter() - t0 < 5
     _one_error(*_evaluate(run, tmp_path, capsys), *words)
+
+
+def test_an_on_off_thruster_model_loads_without_unpickling(tmp_path):
+    """A PPO model of FlexSat-ThrusterVibration-v0 (a MultiBinary action space) loads with the
+    safe loader and acts exactly as the pickled load of the same file."""
+    import gymnasium as gym
+    import torch
+
+    from flexsat_gym.agents.train import TrainSpec, train
+
+    torch.set_num_threads(1)
+    out = tmp_path / "thr"
+    train(TrainSpec("FlexSat-ThrusterVibration-v0", "ppo", 256, 0, out, hyperparams=TINY,
+                    checkpoint_every=0, eval_every=10**6, eval_episodes=1, progress=False, quiet=True))
+    env = gym.make("FlexSat-ThrusterVibration-v0")
+    safe = load_trained(out, env=env)
+    trusted = load_trained(out, env=env, trust_pickle=True)
+    assert isinstance(safe.model.action_space, gym.spaces.MultiBinary)
+    obs, _ = env.reset(seed=0)
+    for _ in range(20):
+        a, _ = safe.predict(obs, deterministic=True)
+        b, _ = trusted.predict(obs, deterministic=True)
+        np.testing.assert_array_equal(a, b)
+        obs, *_ = env.step(a)

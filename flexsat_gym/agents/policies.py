@@ -387,9 +387,18 @@ def _space_shape(entry: dict, key: str, path: Path) -> tuple[int, ...]:
 
 
 def _box(entry: dict, key: str, path: Path, given=None):
+    """The space of a model's ``key`` entry without unpickling: a ``Box`` (bounds read from the
+    entry's text, or the env's ``given`` space of the same shape) or a ``MultiBinary`` (on/off
+    thruster actions: its shape is all there is)."""
+    if "gymnasium.spaces.multi_binary.MultiBinary" in str(entry.get(":type:", "")) and "_shape" in entry:
+        shape = _space_shape(entry, key, path)
+        if given is not None and (not isinstance(given, spaces.MultiBinary) or tuple(given.shape) != shape):
+            raise AgentsError(f"policy {str(path)!r}: the model's {key} is MultiBinary{shape}, the "
+                              f"env's {given}: use it on the env it was trained on")
+        return spaces.MultiBinary(shape[0] if len(shape) == 1 else list(shape))
     if "gymnasium.spaces.box.Box" not in str(entry.get(":type:", "")) or "_shape" not in entry:
-        raise AgentsError(f"policy {str(path)!r}: {key} is not a Box space; only Box spaces "
-                          f"are loaded without unpickling (or pass --trust-pickle)")
+        raise AgentsError(f"policy {str(path)!r}: {key} is not a Box or MultiBinary space; only "
+                          f"those are loaded without unpickling (or pass --trust-pickle)")
     shape = _space_shape(entry, key, path)
     dtype = entry.get("dtype", "float32")
     if dtype not in BOX_DTYPES:

@@ -94,3 +94,14 @@ def test_mpc_plans_duties_and_the_modulator_fires_them():
         obs, *_ = env.step(a)
     assert tips > 0.1
     assert c.inner.fallbacks == 0
+
+
+def test_evaluation_normalises_by_the_relaxations_oracle(tmp_path, monkeypatch):
+    """``reference_returns`` on the on/off id runs the oracle on the duty-cycle twin (the on/off
+    env would refuse it) and says so; its returns are above zero thrust's on the same episodes."""
+    from flexsat_gym.agents.evaluate import reference_returns
+
+    monkeypatch.setenv("FLEXSAT_ORACLE_CACHE", str(tmp_path))
+    zero, oracle, info = reference_returns(ID, 2, 1000, {"max_episode_steps": 40})
+    assert info["oracle_env_kwargs"] == {"max_episode_steps": 40, **RELAXED_THRUSTERS}
+    assert all(o > z for o, z in zip(oracle, zero, strict=True))

@@ -349,7 +349,8 @@ def reference_returns(env_id: str, episodes: int, seed: int, env_kwargs: dict | 
     """Per-episode returns of zero torque and of the privileged oracle on episodes ``seed``..
     ``seed + episodes - 1`` (the oracle's from the cache where present; ``known``: oracle
     returns by seed just measured).  Returns ``(zero, oracle, info)`` with ``info`` holding the
-    oracle's solve time per episode (of the episodes solved now) and the cache file."""
+    oracle's solve time per episode (of the episodes solved now), the cache file and the env
+    keywords the oracle ran with (:func:`oracle_env_kwargs`)."""
     seeds = list(range(seed, seed + episodes))
     zt, _, _ = rollout(env_id, "zero", episodes, seed, env_kwargs)
     zero = [float(np.sum(t.reward)) for t in zt]
@@ -359,7 +360,7 @@ def reference_returns(env_id: str, episodes: int, seed: int, env_kwargs: dict | 
     if known:
         cache.update(known)
         _write_cache(path, known, env_id)
-    info: dict = {"oracle_cache": str(path)}
+    info: dict = {"oracle_cache": str(path), "oracle_env_kwargs": env_kwargs}
     todo = [s for s in seeds if s not in cache]
     if todo:
         if log:
@@ -389,9 +390,8 @@ def _normalisation(metrics: dict, rows: list[dict], env_id: str, episodes: int, 
     zm, om = float(np.mean(zero)), float(np.mean(oracle))
     metrics.update({"normalized_score": normalized_score(metrics["mean_return"], zm, om),
                     "zero_return": zm, "oracle_return": om, "oracle_cache": info["oracle_cache"]})
-    relaxed = oracle_env_kwargs(env_id, env_kwargs)
-    if relaxed != env_kwargs:     # on/off thrusters: the 100 is the oracle of the relaxation
-        metrics["oracle_env_kwargs"] = relaxed
+    if info["oracle_env_kwargs"] != env_kwargs:   # on/off thrusters: the 100 is the relaxation's oracle
+        metrics["oracle_env_kwargs"] = info["oracle_env_kwargs"]
     if metrics["normalized_score"] is None:
         metrics["normalization_error"] = (f"the oracle ({om:.4g}) is no better than zero torque ({zm:.4g}) "
                                           f"on these episodes: the scale is undefined")

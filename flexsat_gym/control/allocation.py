@@ -25,7 +25,7 @@ import numpy as np
 
 from flexsat_gym.dynamics.equations import wheel_friction
 
-from .controller import base_env, physical
+from .controller import base_env, batch_request, physical
 
 __all__ = ["WheelAllocation", "WheelAllocatedController", "BodyTorqueView"]
 
@@ -174,14 +174,7 @@ class WheelAllocatedController:
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
         """As :meth:`flexsat_gym.control.Controller.predict`, with wheel actions."""
-        obs = np.asarray(obs)
-        single = obs.ndim == 1
-        O = obs[None] if single else obs
-        B = O.shape[0]
-        if episode_start is None or state is None:
-            start = np.full(B, True) if state is None else np.full(B, False)
-        else:
-            start = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,)).copy()
+        O, single, start = batch_request(obs, state, episode_start)
         tw, state = self.wheel_torque(O, state, start)
         act = np.clip(tw / self.wheels.max_torque, -1.0, 1.0).astype(np.float32)
         return (act[0] if single else act), state

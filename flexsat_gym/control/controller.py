@@ -9,7 +9,7 @@ import numpy as np
 
 from flexsat_gym.dynamics.rotations import quat_multiply, quat_to_rotvec
 
-__all__ = ["Controller", "base_env", "physical", "design_state"]
+__all__ = ["Controller", "base_env", "physical", "design_state", "batch_request"]
 
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
 
@@ -31,6 +31,21 @@ def design_state(model, x: np.ndarray, q_target: np.ndarray) -> np.ndarray:
     e = quat_to_rotvec(quat_multiply(q_target * _CONJ, x[..., model.sl_att]))
     return np.concatenate([e, x[..., model.sl_omega], x[..., model.sl_eta],
                            x[..., model.sl_eta_dot]], axis=-1)
+
+
+def batch_request(obs, state, episode_start) -> tuple[np.ndarray, bool, np.ndarray]:
+    """A ``predict`` call's inputs as a batch: the observations (B, n_obs), whether one
+    observation was given, and the episode starts (B,) bool (all True without a ``state``; all
+    False without ``episode_start`` but with a state)."""
+    obs = np.asarray(obs)
+    single = obs.ndim == 1
+    O = obs[None] if single else obs
+    B = O.shape[0]
+    if state is None:
+        return O, single, np.full(B, True)
+    if episode_start is None:
+        return O, single, np.full(B, False)
+    return O, single, np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,)).copy()
 
 
 class Controller:
@@ -55,16 +70,7 @@ class Controller:
         raise NotImplementedError
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        obs = np.asarray(obs)
-        single = obs.ndim == 1
-        O = obs[None] if single else obs
-        B = O.shape[0]
-        if episode_start is None:
-            start = np.full(B, state is None)
-        else:
-            start = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,)).copy()
-        if state is None:
-            start[:] = True
+        O, single, start = batch_request(obs, state, episode_start)
         tau, state = self.torque(O, state, start)
         act = np.clip(tau / self.max_torque, -1.0, 1.0).astype(np.float32)
         return (act[0] if single else act), state

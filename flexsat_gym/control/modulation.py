@@ -36,7 +36,7 @@ from scipy.optimize import lsq_linear
 from flexsat_gym.envs.actuator import thruster_torque_capacity
 
 from .allocation import BodyTorqueView
-from .controller import base_env
+from .controller import base_env, batch_request
 
 __all__ = ["ThrusterAllocation", "PWPFModulator", "ThrusterModulatedController"]
 
@@ -159,14 +159,8 @@ class ThrusterModulatedController:
         """As :meth:`flexsat_gym.control.Controller.predict`, with thruster actions: 0/1
         (``int8``) for on/off commands, duties in [0, 1] (``float32``) otherwise.  ``state``:
         ``(inner state, modulator state)``."""
-        obs = np.asarray(obs)
-        single = obs.ndim == 1
-        O = obs[None] if single else obs
+        O, single, start = batch_request(obs, state, episode_start)
         B = O.shape[0]
-        if episode_start is None or state is None:
-            start = np.full(B, True) if state is None else np.full(B, False)
-        else:
-            start = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (B,)).copy()
         inner, (f, u) = state if state is not None else (None, (np.zeros((B, self.n)), np.zeros((B, self.n))))
         f, u = np.where(start[:, None], 0.0, f), np.where(start[:, None], 0.0, u)
         tau, inner = self.inner.torque(O, inner, start)

@@ -129,10 +129,12 @@ def test_repository_benchmark_config_is_valid():
 
     cfg = load_benchmark_config(ROOT / "configs" / "benchmark.yaml")
     assert set(cfg["tasks"]) == {"FlexSat-VibrationRateLimited-v0", "FlexSat-Slew-v0",
-                                 "FlexSat-VibrationRateLimitedRandomized-v0", "FlexSat-ThrusterVibration-v0"}
-    for classical_only in ("FlexSat-Slew-v0", "FlexSat-VibrationRateLimitedRandomized-v0",
-                           "FlexSat-ThrusterVibration-v0"):
+                                 "FlexSat-VibrationRateLimitedRandomized-v0", "FlexSat-ThrusterVibration-v0",
+                                 "FlexSat-ThrusterSlew-v0"}
+    for classical_only in ("FlexSat-Slew-v0", "FlexSat-ThrusterVibration-v0", "FlexSat-ThrusterSlew-v0"):
         assert not any(cfg["tasks"][classical_only]["timesteps"].values())
+    learned = cfg["tasks"]["FlexSat-VibrationRateLimitedRandomized-v0"]["timesteps"]
+    assert {k for k, v in learned.items() if v} == {"ars_residual_lqg"}
     assert all("lqg" in t["baselines"] for t in cfg["tasks"].values()) and len(cfg["seeds"]) >= 3
 
 

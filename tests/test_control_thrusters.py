@@ -19,8 +19,11 @@ pytest.importorskip("cvxpy")
 ID = "FlexSat-ThrusterVibration-v0"
 
 
-def _duty_env(**kw):
-    return FlexSatEnv("vibration", config="thruster_vibration", **RELAXED_THRUSTERS, **kw)
+def _duty_env(actuator=None, **kw):
+    """The relaxed twin of ``ID`` (duties with on-times up to its 20 ms pulse), ``actuator``
+    merged in."""
+    return FlexSatEnv("vibration", config="thruster_vibration",
+                      actuator={**RELAXED_THRUSTERS["actuator"], **(actuator or {})}, **kw)
 
 
 def test_input_map_predicts_a_full_duty_step():
@@ -30,7 +33,7 @@ def test_input_map_predicts_a_full_duty_step():
     attitude component, the env integrator's own error on the attitude under the fast modes the
     tip thruster excites; 1e-8 elsewhere); a map without the modal forces (the tip thruster
     through its hub torque only) is off by more than 10 %."""
-    env = _duty_env(sensors={"noise": False})
+    env = _duty_env(actuator={"pulse_time": None}, sensors={"noise": False})    # on-times up to dt
     env.reset(seed=0, options={"state": env.nominal_model.state()})
     m = env.nominal_model
     dm = design_model(m, env.config.dt)
@@ -53,14 +56,15 @@ def test_on_off_oracle_is_refused_and_runs_on_its_relaxation():
     with pytest.raises(OracleError, match="relaxation, run on the same env with duty-cycle commands"):
         make_baseline("oracle", env)
     kw = relaxed_env_kwargs(env.unwrapped.config, {"sensors": {"noise": False}})
-    assert kw == {"sensors": {"noise": False}, "actuator": {"command": "duty_cycle", "pulse_time": None}}
+    assert kw == {"sensors": {"noise": False}, "actuator": {"command": "duty_cycle"}}
     assert relaxed_env_kwargs(gym.make("FlexSat-Vibration-v0").unwrapped.config) is None
 
 
 def test_relaxed_oracle_plans_duties_and_beats_the_modulated_lqg():
-    """On 150 steps of seed 1000 the relaxation's oracle (duties in [0, 1], propellant in its
-    cost) returns more than the modulated lqg on the on/off env, from the same initial state."""
-    returns = {}
+    """On 150 steps of seed 1000 the relaxation's oracle (duties in [0, 0.4]: on-times up to the
+    on/off env's 20 ms pulse, propellant in its cost) returns more than the modulated lqg on the
+    on/off env, from the same initial state, and its plan reaches that largest duty."""
+    returns, top = {}, 0.0
     for name, env in (("oracle", _duty_env()), ("lqg", FlexSatEnv("vibration", config="thruster_vibration"))):
         env = gym.wrappers.TimeLimit(env, 150)
         c = make_baseline(name, env, **({"plan_horizon": 150} if name == "oracle" else {}))
@@ -69,11 +73,13 @@ def test_relaxed_oracle_plans_duties_and_beats_the_modulated_lqg():
         for _ in range(150):
             a, st = c.predict(obs, st)
             if name == "oracle":
-                assert a.min() >= -1e-6 and a.max() <= 1.0 + 1e-6
+                assert a.min() >= -1e-6 and a.max() <= 0.4 + 1e-6
+                top = max(top, float(a.max()))
             obs, r, te, tr, _ = env.step(a)
             total += r
         returns[name] = total
     assert returns["oracle"] > returns["lqg"] + 5.0
+    assert top > 0.39
 
 
 def test_mpc_plans_duties_and_the_modulator_fires_them():

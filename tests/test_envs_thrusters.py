@@ -82,6 +82,19 @@ def test_duty_cycles_are_quantised_and_the_minimum_impulse_bit_holds():
     assert info["thruster_dropped"] == 1
 
 
+def test_duty_cycles_are_capped_at_the_pulse_time():
+    """With ``pulse_time`` a duty cycle's on-time is at most it (the convex hull of that on/off
+    valve's commands): duty 1 and 0.7 (35 ms) fire for 30 ms, duty 0.5 for 25 ms, duty 0.4 for 20 ms."""
+    env = _env(actuator={"command": "duty_cycle", "pulse_time": 0.03}, sensors=QUIET)
+    env.reset(seed=0)
+    d = np.zeros(16, np.float32)
+    d[:4] = 1.0, 0.7, 0.5, 0.4
+    _, _, _, _, info = env.step(d)
+    np.testing.assert_allclose(info["thruster_on_time"][:4], [0.03, 0.03, 0.025, 0.02], rtol=0, atol=1e-15)
+    assert not info["thruster_on_time"][4:].any()
+    assert env.core.actuator.max_duty == pytest.approx(0.6, rel=1e-15)
+
+
 def test_config_errors_name_the_field():
     with pytest.raises(ConfigError, match="actuator.lag_time_constant: with kind 'thrusters'"):
         load_config(actuator={"kind": "thrusters", "lag_time_constant": 0.1})
@@ -93,12 +106,14 @@ def test_config_errors_name_the_field():
         load_config(actuator={"pulse_time": 0.02})
     with pytest.raises(ConfigError, match=r"pulse_time: expected an on-time within the control step"):
         load_config(actuator={"kind": "thrusters", "pulse_time": 0.06})
-    with pytest.raises(ConfigError, match="actuator.pulse_time: read only with command 'on_off'"):
-        load_config(actuator={"kind": "thrusters", "command": "duty_cycle", "pulse_time": 0.02})
+    assert load_config(actuator={"kind": "thrusters", "command": "duty_cycle",
+                                 "pulse_time": 0.02}).actuator.pulse_time == 0.02
     with pytest.raises(ConfigError, match="propellant_weight is read only with actuator.kind"):
         load_config(reward={"propellant_weight": 0.1})
     with pytest.raises(ValueError, match="actuator.pulse_time: expected at least the thrusters' minimum"):
         _env(actuator={"pulse_time": 0.01})
+    with pytest.raises(ValueError, match="actuator.pulse_time: expected at least the thrusters' minimum"):
+        _env(actuator={"command": "duty_cycle", "pulse_time": 0.01})   # every on-time dropped
 
 
 def test_checkers_and_vector_env_agree_with_single_envs():

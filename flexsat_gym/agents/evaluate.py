@@ -345,10 +345,12 @@ def _contiguous(seeds: list[int]) -> list[list[int]]:
 
 
 def reference_returns(env_id: str, episodes: int, seed: int, env_kwargs: dict | None = None,
-                      known: dict | None = None, log=None) -> tuple[list[float], list[float], dict]:
+                      known: dict | None = None, log=None,
+                      progress: bool = False) -> tuple[list[float], list[float], dict]:
     """Per-episode returns of zero torque and of the privileged oracle on episodes ``seed``..
     ``seed + episodes - 1`` (the oracle's from the cache where present; ``known``: oracle
-    returns by seed just measured).  Returns ``(zero, oracle, info)`` with ``info`` holding the
+    returns by seed just measured; ``progress``: show the oracle's episode-steps on stderr, as
+    :class:`RolloutOptions` does).  Returns ``(zero, oracle, info)`` with ``info`` holding the
     oracle's solve time per episode (of the episodes solved now), the cache file and the env
     keywords the oracle ran with (:func:`oracle_env_kwargs`)."""
     seeds = list(range(seed, seed + episodes))
@@ -367,7 +369,8 @@ def reference_returns(env_id: str, episodes: int, seed: int, env_kwargs: dict | 
             log(f"oracle: solving {len(todo)} episode(s) of {env_id} (cached in {path})")
         new, st = {}, {}
         for r in _contiguous(todo):
-            ot, _, _ = rollout(env_id, "oracle", len(r), r[0], env_kwargs, stats=st)
+            ot, _, _ = rollout(env_id, "oracle", len(r), r[0], env_kwargs,
+                               RolloutOptions(progress=progress), stats=st)
             new.update({s: float(np.sum(t.reward)) for s, t in zip(r, ot, strict=True)})
         _write_cache(path, new, env_id)
         cache.update(new)
@@ -375,11 +378,12 @@ def reference_returns(env_id: str, episodes: int, seed: int, env_kwargs: dict | 
     return zero, [cache[s] for s in seeds], info
 
 
-def _normalisation(metrics: dict, rows: list[dict], env_id: str, episodes: int, seed: int, env_kwargs,
-                   known: dict | None, log=None) -> None:
+def _normalisation(metrics: dict, rows: list[dict], spec: EvalSpec, known: dict | None,
+                   log=None) -> None:
     """Add normalized_score, zero_return, oracle_return (per episode too) to ``metrics``."""
     try:
-        zero, oracle, info = reference_returns(env_id, episodes, seed, env_kwargs, known, log)
+        zero, oracle, info = reference_returns(spec.env_id, spec.episodes, spec.seed, spec.env_kwargs,
+                                               known, log, progress=spec.progress)
     except AgentsError as exc:
         metrics.update({"normalized_score": None, "zero_return": None, "oracle_return": None,
                         "normalization_error": str(exc)})
@@ -390,11 +394,12 @@ def _normalisation(metrics: dict, rows: list[dict], env_id: str, episodes: int, 
     zm, om = float(np.mean(zero)), float(np.mean(oracle))
     metrics.update({"normalized_score": normalized_score(metrics["mean_return"], zm, om),
                     "zero_return": zm, "oracle_return": om, "oracle_cache": info["oracle_cache"]})
-    if info["oracle_env_kwargs"] != env_kwargs:   # on/off thrusters: the 100 is the relaxation's oracle
+    if info["oracle_env_kwargs"] != spec.env_kwargs:   # on/off thrusters: the 100 is the relaxation's oracle
         metrics["oracle_env_kwargs"] = info["oracle_env_kwargs"]
     if metrics["normalized_score"] is None:
         metrics["normalization_error"] = (f"the oracle ({om:.4g}) is no better than zero torque ({zm:.4g}) "
                                           f"on these episodes: the scale is undefined")
+
 
 def _metrics(spec: EvalSpec, policy: Any, log=None) -> tuple[dict, list[dict], list, list]:
     """Run the episodes: ``(metrics, per-episode rows, trajectories, strain labels)``."""
@@ -426,7 +431,7 @@ def _metrics(spec: EvalSpec, policy: Any, log=None) -> tuple[dict, list[dict], l
     if spec.normalize:
         known = ({r["seed"]: r["return"] for r in rows} if name == "oracle" and spec.deterministic
                  and not hasattr(policy, "predict") else None)
-        _normalisation(metrics, rows, spec.env_id, spec.episodes, spec.seed, spec.env_kwargs, known, log)
+        _normalisation(metrics, rows, spec, known, log)
     return metrics, rows, trajs, labels
 
 

@@ -32,7 +32,7 @@ tasks:
   # Left out (registered, measured in docs/benchmark.md): FlexSat-VibrationActuator-v0 (headroom
   # 3.5, lqg 96.5) and FlexSat-VibrationActuatorRandomized-v0 (headroom 4.9, lqg 95.1) are below
   # the 5-point bar since the LQG starts from the task's prior.
-  FlexSat-VibrationRateLimited-v0:       # headroom 7.8 (lqg 92.2)
+  FlexSat-VibrationRateLimited-v0:       # headroom 2.5 over real-time mpc (97.5; lqg 92.2): the main task
     timesteps: {ppo: 1500000,            # the main job's budget
                 ars_residual_lqg: 18432000}   # 120 iterations: 2.5 min per seed on an idle core
     baselines: [zero, pd, lqr, lqg, mpc]
@@ -41,19 +41,24 @@ tasks:
                 ars_residual_lqg: 0}
     baselines: [zero, pd, lqr, lqg, shaped, mpc]
   # headroom 12.2 over real-time mpc (87.8; lqg 86.6) on 1000..1019, 28.6 on 2000..2019: the
-  # structure the nominal designs do not know (real-time mpc 97.5 on the nominal structure);
-  # classical baselines only
+  # structure the nominal designs do not know (real-time mpc 97.5 on the nominal structure)
   FlexSat-VibrationRateLimitedRandomized-v0:
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
-                ars_residual_lqg: 0}
+                ars_residual_lqg: 18432000}   # the ARS residual learns over the randomised structure
     baselines: [zero, pd, lqr, lqg, mpc]
-  # headroom 35.2 over real-time mpc (64.8; lqg 48.8, pd -19.2) on 1000..1019, against the oracle
-  # of the duty-cycle relaxation (on/off firing is not convex): an upper estimate; classical
-  # baselines only
+  # headroom 6.4 over real-time mpc (93.6; lqg 70.5, pd -27.7) on 1000..1019, against the oracle
+  # of the duty-cycle relaxation (on-times in [0, 20 ms], the convex hull of on/off firing): an
+  # upper estimate; classical baselines only
   FlexSat-ThrusterVibration-v0:
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
                 ars_residual_lqg: 0}
     baselines: [zero, pd, lqg, mpc]
+  # headroom 11.4 over lqg (88.6; shaped 87.9, real-time mpc 78.2, pd 48.3) on 1000..1019, against
+  # the same relaxation's oracle: an upper estimate; classical baselines only
+  FlexSat-ThrusterSlew-v0:
+    timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
+                ars_residual_lqg: 0}
+    baselines: [zero, pd, lqg, shaped, mpc]
 eval: {episodes: 20, seed: 1000}      # final evaluation: episodes 1000..1019, deterministic, same for every policy
 heldout: {episodes: 20, seed: 2000}   # learned rows and each task's fair bar again on episodes 2000..2019
 statistics: {reps: 10000, confidence: 0.95, seed: 0}   # bootstrap of the intervals (docs/benchmark.md)

@@ -124,7 +124,7 @@ class ThrusterModulatedController:
         base = base_env(env)
         valves = base.core.actuator
         self.on_off = valves.on_off
-        self.max_duty = valves.pulse_time / valves.dt if self.on_off else 1.0
+        self.max_duty = valves.max_duty
         ths = base.nominal_model.spacecraft.thrusters
         ta = base.nominal_model.thruster_arrays
         w = ta.mass_flow / ta.mass_flow.max()

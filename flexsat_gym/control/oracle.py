@@ -470,7 +470,8 @@ class OracleController(Controller):
         key = id(model)
         if key not in self._problems:
             opt = ProblemOptions(self.plan_horizon, terminal=self.plan_horizon < self.H,
-                                 solvers=self.solvers, wheels=self.wheels, thrusters=self.thrusters)
+                                 solvers=self.solvers, wheels=self.wheels, thrusters=self.thrusters,
+                                 max_duty=self.core.actuator.max_duty if self.thrusters else 1.0)
             self._problems[key] = ConvexProblem(model, self.cfg, self.dt, opt)
         return self._problems[key]
 
@@ -532,9 +533,10 @@ class OracleController(Controller):
 
 
 #: the env keywords that turn an env with on/off thrusters into its relaxation: the same thrusters
-#: commanded by duty cycles (a superset of the on/off commands: an on-time of 0 or of
-#: ``pulse_time`` is one of them); the oracle of such an env runs there
-RELAXED_THRUSTERS = {"actuator": {"command": "duty_cycle", "pulse_time": None}}
+#: commanded by duty cycles with on-times in [0, ``pulse_time``], the convex hull of the on/off
+#: commands (0 or ``pulse_time``; a longer on-time would give the relaxation an authority no
+#: on/off command has); the oracle of such an env runs there
+RELAXED_THRUSTERS = {"actuator": {"command": "duty_cycle"}}
 
 
 def relaxed_env_kwargs(config, env_kwargs: dict | None = None) -> dict | None:

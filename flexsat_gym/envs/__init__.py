@@ -5,13 +5,13 @@ Registered on ``import flexsat_gym``::
     FlexSat-Vibration-v0   FlexSat-Slew-v0   FlexSat-Disturbance-v0
     FlexSat-VibrationActuator-v0   FlexSat-VibrationRateLimited-v0
     FlexSat-VibrationActuatorRandomized-v0   FlexSat-VibrationRateLimitedRandomized-v0
-    FlexSat-WheelSlew-v0   FlexSat-ThrusterVibration-v0
+    FlexSat-WheelSlew-v0   FlexSat-ThrusterVibration-v0   FlexSat-ThrusterSlew-v0
 
 (VibrationActuator, VibrationRateLimited, VibrationActuatorRandomized,
 VibrationRateLimitedRandomized: the Vibration task with actuator dynamics, the last two with a
 structure randomised per episode; WheelSlew: a 30-45 deg slew about z with reaction wheels whose momentum
-limit binds; ThrusterVibration: the vibration task flown with on/off thrusters, propellant in the
-reward; the env presets of :data:`ENV_PRESETS`; see docs/benchmark.md)
+limit binds; ThrusterVibration, ThrusterSlew: the vibration and slew tasks flown with on/off
+thrusters, propellant in the reward; the env presets of :data:`ENV_PRESETS`; see docs/benchmark.md)
 
 each with a ``vector_entry_point`` (:class:`FlexSatVectorEnv`); the stable-baselines3 adapter is
 :class:`flexsat_gym.envs.sb3.FlexSatSB3VecEnv` (imported on demand: it needs the ``train``
@@ -55,6 +55,11 @@ ENV_IDS = {
     # the lqg baseline through allocation and PWPF modulation (4 episodes from seed 1000:
     # -253.1; mpc -256.1, pd -416.4, zero thrust -344.8), rounded towards easier
     "FlexSat-ThrusterVibration-v0": ("vibration", 600, -300.0),
+    # the slew with on/off thrusters (configs/env/thruster_slew.yaml): threshold at the mean
+    # return of the best classical baseline, the lqg through allocation and PWPF modulation
+    # (20 episodes from seed 1000: -243.3; shaped -245.1, pd -344.7, zero thrust -466.0),
+    # rounded towards easier
+    "FlexSat-ThrusterSlew-v0": ("slew", 1000, -250.0),
 }
 
 #: id -> env preset (configs/env/<name>.yaml) that the
@@ -66,6 +71,7 @@ ENV_PRESETS = {
     "FlexSat-VibrationRateLimitedRandomized-v0": "vibration_rate_limited_randomized",
     "FlexSat-WheelSlew-v0": "wheel_slew",
     "FlexSat-ThrusterVibration-v0": "thruster_vibration",
+    "FlexSat-ThrusterSlew-v0": "thruster_slew",
 }
 
 _LAZY = {"FlexSatEnv": "env", "FlexSatVectorEnv": "vector", "REWARD_TERMS": "rewards"}

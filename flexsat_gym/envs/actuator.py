@@ -128,8 +128,8 @@ class Actuator:
 class ThrusterValves:
     """Maps thruster actions (B, n) to on-times [s] (B, n): the configured ``delay_steps``, then
     ``command`` ``"on_off"`` (1 fires for ``pulse_time``) or ``"duty_cycle"`` (the fraction of the
-    step, rounded to ``pulse_resolution``; an on-time under the thruster's ``min_on_time`` [s] is
-    not fired and counted in :attr:`dropped`)."""
+    step, rounded to ``pulse_resolution`` and at most ``pulse_time``; an on-time under the
+    thruster's ``min_on_time`` [s] is not fired and counted in :attr:`dropped`)."""
 
     def __init__(self, cfg: ActuatorConfig, dt: float, num_envs: int, min_on_time: np.ndarray) -> None:
         self.cfg = cfg
@@ -137,8 +137,11 @@ class ThrusterValves:
         self.min_on_time = np.asarray(min_on_time, dtype=np.float64)
         self.n = n = self.min_on_time.shape[0]
         self.on_off = cfg.command == "on_off"
+        #: the on-time of an "on" command, or the longest duty-cycle on-time [s]
         self.pulse_time = self.dt if cfg.pulse_time is None else float(cfg.pulse_time)
-        if self.on_off and np.any(self.pulse_time < self.min_on_time):
+        #: the largest duty [-]: the on-time over the step of a full command
+        self.max_duty = self.pulse_time / self.dt
+        if np.any(self.pulse_time < self.min_on_time):
             raise ValueError(f"actuator.pulse_time: expected at least the thrusters' minimum on-time "
                              f"{float(self.min_on_time.max())} s, found {self.pulse_time} s")
         #: the effort term's normalisation: an on-time is measured against the step
@@ -168,7 +171,7 @@ class ThrusterValves:
             self.dropped = np.zeros(len(action), dtype=np.int64)
         else:
             res = self.cfg.pulse_resolution
-            ton = np.minimum(np.rint(action * self.dt / res) * res, self.dt)
+            ton = np.minimum(np.rint(action * self.dt / res) * res, self.pulse_time)
             short = (ton > 0.0) & (ton < self.min_on_time - 1e-12)
             self.dropped = short.sum(axis=1)
             ton = np.where(short, 0.0, ton)

@@ -471,10 +471,12 @@ class ActuatorConfig:
     kind: str = "torque"
     #: thrusters only: ``"on_off"`` (``MultiBinary``: a thruster commanded 1 fires for
     #: ``pulse_time`` from the start of the step) or ``"duty_cycle"`` (``Box(0, 1)``: it fires
-    #: for the fraction of the step, rounded to ``pulse_resolution``; an on-time under the
-    #: thruster's minimum impulse bit is not fired, and counted in ``info["thruster_dropped"]``)
+    #: for the fraction of the step, rounded to ``pulse_resolution`` and at most ``pulse_time``;
+    #: an on-time under the thruster's minimum impulse bit is not fired, and counted in
+    #: ``info["thruster_dropped"]``)
     command: str = "on_off"
-    pulse_time: float | None = None       # [s] on-time of an "on" command (None: the whole step)
+    #: [s] on-time of an "on" command; with duty cycles the longest on-time (None: the whole step)
+    pulse_time: float | None = None
     pulse_resolution: float = 0.005       # [s] the valve driver's timing resolution (duty cycles)
 
     def __post_init__(self) -> None:
@@ -502,10 +504,6 @@ class ActuatorConfig:
     def _check_kind_fields(self) -> None:
         """The fields only thrusters read, and the stages a valve has no use for."""
         if self.kind == "thrusters":
-            if self.command == "duty_cycle" and self.pulse_time is not None:
-                raise _FieldError("pulse_time", "", self.pulse_time, message=(
-                    "read only with command 'on_off' (a duty cycle sets the on-time itself); "
-                    f"leave it unset, found {self.pulse_time!r} with command 'duty_cycle'"))
             for name, unset in (("lag_time_constant", self.lag_time_constant == 0.0),
                                 ("rate_limit", self.rate_limit is None)):
                 if not unset:

@@ -70,9 +70,12 @@ class FlexSatEnv(DesignAPI, gym.Env):
     * ``FlexSat-ThrusterVibration-v0`` — the Vibration task with ten times the initial elastic
       energy (0.05–0.5 J), flown with 16 on/off thrusters (``actuator.kind: thrusters``, preset
       ``thruster_vibration``): a thruster commanded on fires its 20 ms minimum impulse bit, and
-      the propellant counts in the reward.  On/off firing is not convex: the classical scheme
-      (allocation and pulse modulation) loses to the relaxation of duty cycles, and the wing-tip
-      thrusters can push the structure where its modes move most.
+      the propellant counts in the reward.  On/off firing is not convex (the oracle plans its
+      convex hull: duty cycles with on-times up to the pulse), and the wing-tip thrusters can
+      push the structure where its modes move most.
+    * ``FlexSat-ThrusterSlew-v0`` — the Slew task (2–10° about body z, arrive quiet) flown with
+      the same 16 on/off thrusters and 20 ms pulses (preset ``thruster_slew``), propellant in the
+      reward: a slew must be started and stopped by pulses, and every pulse rings the wings.
 
     The default spacecraft is a 400 kg hub (inertia 200 kg m², radius 1 m) with two 10 m
     Kane–Ryan–Banerjee beams as wings along ±x (yaw inertia ≈ 1264 kg m², first free-free modes
@@ -197,6 +200,9 @@ class FlexSatEnv(DesignAPI, gym.Env):
       slew with wheel allocation -3458, PD -3883, zero torque -7479).
     * ``FlexSat-ThrusterVibration-v0`` — 600 steps (30 s); ``reward_threshold`` -300 (lqg
       through allocation and PWPF modulation -253.1 on 4 episodes, zero thrust -344.8).
+    * ``FlexSat-ThrusterSlew-v0`` — 1000 steps (50 s); ``reward_threshold`` -250 (lqg
+      through allocation and PWPF modulation -243.3 on 20 episodes, shaped -245.1, zero thrust
+      -466.0).
 
     ## Info
 

@@ -48,13 +48,15 @@ tasks:
     baselines: [zero, pd, lqr, lqg, mpc]
   # headroom 6.4 over real-time mpc (93.6; lqg 70.5, pd -27.7) on 1000..1019, against the oracle
   # of the duty-cycle relaxation (on-times in [0, 20 ms], the convex hull of on/off firing): an
-  # upper estimate; classical baselines only
+  # upper estimate; why the fair bar loses: the per-step real-time budget (best-effort mpc 99.7),
+  # not the on/off firing (real-time mpc on duty cycles 94.0); classical baselines only
   FlexSat-ThrusterVibration-v0:
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
                 ars_residual_lqg: 0}
     baselines: [zero, pd, lqg, mpc]
   # headroom 11.4 over lqg (88.6; shaped 87.9, real-time mpc 78.2, pd 48.3) on 1000..1019, against
-  # the same relaxation's oracle: an upper estimate; classical baselines only
+  # the same relaxation's oracle: an upper estimate; why: the per-step real-time budget
+  # (best-effort mpc 98.8), not the on/off firing (lqg on duty cycles 88.6); classical baselines only
   FlexSat-ThrusterSlew-v0:
     timesteps: {ppo: 0, ppo_residual_lqg: 0, ppo_residual_lqg_first5: 0, tqc_residual_lqg_first5: 0,
                 ars_residual_lqg: 0}

@@ -225,3 +225,16 @@ def test_repository_benchmark_config_has_the_statistics_settings():
     assert cfg["seeds"] == [0, 1, 2, 3, 4]
     assert cfg["eval"] == {"episodes": 20, "seed": 1000} and cfg["heldout"] == {"episodes": 20, "seed": 2000}
     assert cfg["statistics"] == {"reps": 10000, "confidence": 0.95, "seed": 0}
+
+
+def test_learning_curves_with_more_baselines_than_line_styles(tmp_path):
+    """A task with six classical baselines and the oracle (FlexSat-Slew-v0's list) draws its
+    learning-curve figure: the line styles repeat (the benchmark stopped at this plot, after every
+    evaluation, when a task had more baselines than styles)."""
+    from flexsat_gym.agents.benchmark import learning_curves
+
+    names = ("zero", "pd", "lqr", "lqg", "shaped", "mpc", "oracle")
+    baselines = {b: -400.0 + 40.0 * i for i, b in enumerate(names)}
+    cfg = {"algos": [], "seeds": [0], "train": {"eval_episodes": 8}}
+    p = learning_curves(tmp_path, "FlexSat-Slew-v0", cfg, baselines)
+    assert p == tmp_path / "learning_curves_slew.png" and p.stat().st_size > 10_000

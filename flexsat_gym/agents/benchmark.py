@@ -5,6 +5,7 @@ budget, plus every baseline and the privileged oracle; a markdown table and lear
 from __future__ import annotations
 
 import csv
+import itertools
 import json
 import multiprocessing as mp
 import os
@@ -616,7 +617,7 @@ def _plot_returns(ax, env_id: str, cfg: dict, curves: list, baselines: dict) -> 
         drawn.append((algo, c, x, y))
         top = max(top, float(y.max()))
         bottom = min(bottom, float(y.mean(0).min()))
-    styles = iter(_STYLES)
+    styles = itertools.cycle(_STYLES)      # more baselines than styles: they repeat
     for b, v in baselines.items():
         if b in PRIVILEGED_POLICIES:
             ax.axhline(v, color="k", ls="-", lw=1.5, label=f"{b} (privileged, = 100) ({v:.1f})")
@@ -649,7 +650,7 @@ def _plot_scores(az, drawn: list, baselines: dict, r0: float, r100: float) -> No
     for algo, c, x, y in drawn:
         az.plot(x, score(y.mean(0)), color=c, marker=".", ms=3, label=algo)
         az.fill_between(x, score(y.min(0)), score(y.max(0)), color=c, alpha=0.2)
-    styles = iter(_STYLES)
+    styles = itertools.cycle(_STYLES)      # more baselines than styles: they repeat
     for b, v in baselines.items():
         if b in PRIVILEGED_POLICIES:
             az.axhline(100.0, color="k", ls="-", lw=1.5, label=f"{b} (privileged) 100")
